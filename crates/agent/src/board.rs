@@ -1,0 +1,115 @@
+//! Helpers to run a whole board of agents, one cell at a time, with nothing but this crate:
+//! the board frame, the initial state and a reference step. The batched engine of the
+//! `ncasense` library is checked against [`step_board`].
+
+use crate::layout::{StateLayout, Variant};
+use crate::rule::UpdateRule;
+use crate::{BLOCK_CELLS, MAX_CHANNELS};
+
+/// Centre of cell (`row`, `col`) in the board frame (SPEC §1): origin at the board centre,
+/// `x = -W/2 + (col + 0.5) p`, `y = -H/2 + (row + 0.5) p` with `W = cols p`, `H = rows p`.
+pub fn cell_position(rows: usize, cols: usize, pitch: f32, row: usize, col: usize) -> [f32; 2] {
+    let w = cols as f32 * pitch;
+    let h = rows as f32 * pitch;
+    [-w / 2.0 + (col as f32 + 0.5) * pitch, -h / 2.0 + (row as f32 + 0.5) * pitch]
+}
+
+/// Write a cell's initial state into `out` (`channels` long): for the absolute variant the
+/// estimate and the constants are the cell's `position` (the estimate gets `position[k]` for
+/// its first two channels, zeros beyond); for the relative variant the estimate is zero. The
+/// sensor channels get `reading`, the hidden channels zero.
+pub fn initial_state(layout: &StateLayout, variant: Variant, position: [f32; 2], reading: &[f32], out: &mut [f32]) {
+    let out = &mut out[..layout.channels()];
+    out.fill(0.0);
+    if variant == Variant::Absolute {
+        for (k, ch) in layout.estimate_range().enumerate().take(2) {
+            out[ch] = position[k];
+        }
+        for (k, ch) in layout.constants_range().enumerate().take(2) {
+            out[ch] = position[k];
+        }
+    }
+    for (ch, v) in layout.sensor_range().zip(reading) {
+        out[ch] = *v;
+    }
+}
+
+/// One synchronous-or-masked step of a whole `rows x cols` board, cell by cell.
+///
+/// `state` and `next` are row-major `[rows][cols][channels]`. A cell fires when
+/// `fires(row, col)` is true; otherwise its state is copied unchanged. Cells off the board are
+/// zeros. This is the reference the batched engine is tested against; it is not fast.
+///
+/// # Panics
+/// If `state` or `next` is shorter than `rows * cols * channels`.
+pub fn step_board(
+    rule: &UpdateRule<'_>,
+    rows: usize,
+    cols: usize,
+    state: &[f32],
+    mut fires: impl FnMut(usize, usize) -> bool,
+    next: &mut [f32],
+) {
+    let c = rule.layout().channels();
+    let mut block = [0.0f32; BLOCK_CELLS * MAX_CHANNELS];
+    for row in 0..rows {
+        for col in 0..cols {
+            let at = (row * cols + col) * c;
+            if !fires(row, col) {
+                next[at..at + c].copy_from_slice(&state[at..at + c]);
+                continue;
+            }
+            gather_block(state, rows, cols, c, row, col, &mut block);
+            rule.step(&block[..BLOCK_CELLS * c], &mut next[at..at + c]);
+        }
+    }
+}
+
+/// Copy the 3x3 neighbourhood of (`row`, `col`) into `block` (zeros off the board).
+pub fn gather_block(
+    state: &[f32],
+    rows: usize,
+    cols: usize,
+    channels: usize,
+    row: usize,
+    col: usize,
+    block: &mut [f32],
+) {
+    for dy in 0..3 {
+        for dx in 0..3 {
+            let dst = &mut block[(dy * 3 + dx) * channels..(dy * 3 + dx + 1) * channels];
+            let (r, q) = (row as isize + dy as isize - 1, col as isize + dx as isize - 1);
+            if r < 0 || q < 0 || r >= rows as isize || q >= cols as isize {
+                dst.fill(0.0);
+            } else {
+                let at = (r as usize * cols + q as usize) * channels;
+                dst.copy_from_slice(&state[at..at + channels]);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn board_frame_of_the_paper() {
+        let p = cell_position(4, 4, 37.5, 0, 0);
+        assert_eq!(p, [-56.25, -56.25]);
+        let p = cell_position(4, 4, 37.5, 3, 2);
+        assert_eq!(p, [18.75, 56.25]);
+    }
+
+    #[test]
+    fn initial_states() {
+        let l = StateLayout::PAPER_ABSOLUTE;
+        let mut s = [9.0f32; 15];
+        initial_state(&l, Variant::Absolute, [1.0, 2.0], &[3.0], &mut s);
+        assert_eq!(&s[..5], &[1.0, 2.0, 1.0, 2.0, 3.0]);
+        assert!(s[5..].iter().all(|&v| v == 0.0));
+        let l = StateLayout::PAPER_RELATIVE;
+        initial_state(&l, Variant::Relative, [1.0, 2.0], &[1.0], &mut s);
+        assert_eq!(&s[..3], &[0.0, 0.0, 1.0]);
+    }
+}

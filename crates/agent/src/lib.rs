@@ -1,0 +1,35 @@
+//! # ncasense-agent: one agent's update rule, `no_std`, no allocator
+//!
+//! This crate is the single definition of what one sensing cell (an *agent*) computes in the
+//! Neural Cellular Automaton of the paper: its state layout ([`StateLayout`]), the fixed 3x3
+//! perception of its neighbourhood ([`perception`]), the two-layer MLP and the residual update
+//! ([`UpdateRule`]). It uses neither `std` nor an allocator, so the same code runs on a
+//! micro-controller next to each coil, inside the batched training engine's tests, and in the
+//! decentralized swarm runtime. Everything else in ncasense is checked against it.
+//!
+//! The rule is split the way cellular systems compose it: *perceive* (a fixed depthwise filter
+//! bank, identity / Sobel-x / Sobel-y per channel, masked by the [`Neighbourhood`]) and *update*
+//! (an MLP that maps the perception vector to residual changes of the estimate and hidden
+//! channels). Whether a cell fires on a given step (the asynchrony of the paper) is the caller's
+//! choice: an agent on its own clock simply calls [`UpdateRule::step`] when it ticks.
+#![no_std]
+#![deny(missing_docs)]
+
+pub mod board;
+pub mod layout;
+pub mod perception;
+pub mod rule;
+
+pub use board::{cell_position, gather_block, initial_state, step_board};
+pub use layout::{LayoutError, StateLayout, Variant};
+pub use perception::{perceive, Neighbourhood, PerceptionKernels};
+pub use rule::{MlpWeights, RuleError, UpdateRule};
+
+/// The largest number of state channels an agent may have (fixed-size buffers on the stack).
+pub const MAX_CHANNELS: usize = 32;
+/// The largest hidden width of the MLP (fixed-size buffers on the stack).
+pub const MAX_HIDDEN_UNITS: usize = 256;
+/// Number of perception filters per channel: identity, Sobel-x, Sobel-y.
+pub const FILTERS_PER_CHANNEL: usize = 3;
+/// Number of cells in a 3x3 neighbourhood block.
+pub const BLOCK_CELLS: usize = 9;

@@ -1,0 +1,29 @@
+//! The `ncasense` command-line tool: argument parsing and wiring only; the work is done by the
+//! `ncasense` library.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+/// Decentralized sensing with Neural Cellular Automata on sensor arrays.
+#[derive(Parser)]
+#[command(name = "ncasense", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print the model configuration of the paper as JSON.
+    Config,
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Config => {
+            println!("{}", serde_json::to_string_pretty(&ncasense::model::NcaConfig::paper_absolute())?);
+        }
+    }
+    Ok(())
+}

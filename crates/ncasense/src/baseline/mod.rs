@@ -1,0 +1,1 @@
+//! The centralized CNN baseline of SPEC §4 (being built).

@@ -1,0 +1,1 @@
+//! The sensor board: geometry, objects, physics twin, LDC1614 codes, calibration (being built).

@@ -1,0 +1,1 @@
+//! Data sets: on-disk format, kit import, split, generation (being built).

@@ -1,0 +1,1 @@
+//! The hardware link: wire protocol, serial port, simulated board, live sensing (being built).

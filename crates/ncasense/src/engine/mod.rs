@@ -1,0 +1,1 @@
+//! Batched grid forward and backward through time for the NCA (being built).

@@ -1,0 +1,1 @@
+//! The paper's experimental protocols and their statistics (being built).

@@ -1,0 +1,1 @@
+//! The pool trainer: sample pool, Adam, losses (being built).
