@@ -4,6 +4,7 @@
 
 use crate::layout::{StateLayout, Variant};
 use crate::rule::UpdateRule;
+use crate::state::CellRule;
 use crate::{BLOCK_CELLS, MAX_CHANNELS};
 
 /// Centre of cell (`row`, `col`) in the board frame (SPEC §1): origin at the board centre,
@@ -44,6 +45,22 @@ pub fn initial_state(layout: &StateLayout, variant: Variant, position: [f32; 2],
 /// If `state` or `next` is shorter than `rows * cols * channels`.
 pub fn step_board(
     rule: &UpdateRule<'_>,
+    rows: usize,
+    cols: usize,
+    state: &[f32],
+    fires: impl FnMut(usize, usize) -> bool,
+    next: &mut [f32],
+) {
+    step_board_with(rule, rows, cols, state, fires, next)
+}
+
+/// [`step_board`] for any [`CellRule`]: the f32 [`UpdateRule`] or the int8
+/// [`QuantizedRule`](crate::QuantizedRule).
+///
+/// # Panics
+/// If `state` or `next` is shorter than `rows * cols * channels`.
+pub fn step_board_with<R: CellRule + ?Sized>(
+    rule: &R,
     rows: usize,
     cols: usize,
     state: &[f32],

@@ -12,18 +12,29 @@
 //! (an MLP that maps the perception vector to residual changes of the estimate and hidden
 //! channels). Whether a cell fires on a given step (the asynchrony of the paper) is the caller's
 //! choice: an agent on its own clock simply calls [`UpdateRule::step`] when it ticks.
+//!
+//! On a micro-controller an agent is an [`Agent`]: a fixed-size state array ([`AgentState`]),
+//! the 3x3 neighbourhood as arrays ([`StateBlock`]), and the weights borrowed from a `static`
+//! (f32 [`MlpWeights`] or int8 [`QuantizedWeights`], see [`quant`] for the quantization).
 #![no_std]
 #![deny(missing_docs)]
 
 pub mod board;
 pub mod layout;
 pub mod perception;
+pub mod quant;
 pub mod rule;
+pub mod state;
 
-pub use board::{cell_position, gather_block, initial_state, step_board};
+pub use board::{cell_position, gather_block, initial_state, step_board, step_board_with};
 pub use layout::{LayoutError, StateLayout, Variant};
 pub use perception::{perceive, Neighbourhood, PerceptionKernels};
+pub use quant::{QuantRuleError, QuantizedRule, QuantizedWeights};
 pub use rule::{MlpWeights, RuleError, UpdateRule};
+pub use state::{
+    assemble_block, Agent, AgentState, CellRule, StateBlock, StateSizeError, PAPER_ABSOLUTE_CHANNELS,
+    PAPER_RELATIVE_CHANNELS,
+};
 
 /// The largest number of state channels an agent may have (fixed-size buffers on the stack).
 pub const MAX_CHANNELS: usize = 32;

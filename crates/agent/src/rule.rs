@@ -136,17 +136,19 @@ impl<'a> UpdateRule<'a> {
         }
     }
 
-    /// The MLP's residual outputs for a neighbourhood `block` (see [`perceive`] for its
-    /// layout), written to `delta[..update_width]`. Does not apply the activity rule.
-    pub fn residual(&self, block: &[f32], delta: &mut [f32]) {
+    /// The first half of the MLP for a neighbourhood `block`: the perception vector goes to
+    /// `features[..perception_width]` and the hidden layer's activations (after the ReLU) to
+    /// `hidden[..hidden_units]`. Used by [`UpdateRule::residual`] and by quantizers that need
+    /// the activation ranges.
+    ///
+    /// # Panics
+    /// If `block`, `features` or `hidden` is too short.
+    pub fn activations(&self, block: &[f32], features: &mut [f32], hidden: &mut [f32]) {
         let c = self.layout.channels();
         let pw = self.layout.perception_width();
-        let uw = self.layout.update_width();
         let hu = self.weights.hidden_units;
-        let mut features = [0.0f32; FILTERS_PER_CHANNEL * MAX_CHANNELS];
-        perceive(&self.kernels, c, block, &mut features);
+        perceive(&self.kernels, c, block, features);
         let features = &features[..pw];
-        let mut hidden = [0.0f32; MAX_HIDDEN_UNITS];
         for (j, h) in hidden[..hu].iter_mut().enumerate() {
             let row = &self.weights.w1[j * pw..(j + 1) * pw];
             let mut acc = self.weights.b1[j];
@@ -155,6 +157,16 @@ impl<'a> UpdateRule<'a> {
             }
             *h = if acc > 0.0 { acc } else { 0.0 };
         }
+    }
+
+    /// The MLP's residual outputs for a neighbourhood `block` (see [`perceive`] for its
+    /// layout), written to `delta[..update_width]`. Does not apply the activity rule.
+    pub fn residual(&self, block: &[f32], delta: &mut [f32]) {
+        let uw = self.layout.update_width();
+        let hu = self.weights.hidden_units;
+        let mut features = [0.0f32; FILTERS_PER_CHANNEL * MAX_CHANNELS];
+        let mut hidden = [0.0f32; MAX_HIDDEN_UNITS];
+        self.activations(block, &mut features, &mut hidden);
         let hidden = &hidden[..hu];
         for (k, d) in delta[..uw].iter_mut().enumerate() {
             let row = &self.weights.w2[k * hu..(k + 1) * hu];
