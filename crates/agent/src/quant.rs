@@ -334,7 +334,7 @@ mod tests {
         let mut p = [0u8; 1];
         rule.activations(&block, &mut q, &mut p);
         assert_eq!((q, p), ([1, 0, 0, 0, 2, 0], [20])); // the centre estimate 1.0 is feature 0
-        // The ReLU cuts a negative pre-activation; the relative variant skips cells without contact.
+                                                        // The ReLU cuts a negative pre-activation; the relative variant skips cells without contact.
         block[(3 + 2) * 2 + 1] = -8.0;
         rule.step(&block, &mut out);
         assert_eq!(out, [1.5, 0.0]);

@@ -169,12 +169,10 @@ mod tests {
         let weights = MlpWeights { hidden_units: 2, w1: &w1, b1: &[0.1, -0.2], w2: &w2, b2: &[0.01; 12] };
         let rule =
             UpdateRule::new(StateLayout::PAPER_ABSOLUTE, Neighbourhood::Manhattan, Variant::Absolute, weights).unwrap();
-        assert_eq!(
-            Agent::<_, 13>::new(rule).unwrap_err(),
-            StateSizeError { layout_channels: 15, array_channels: 13 }
-        );
+        assert_eq!(Agent::<_, 13>::new(rule).unwrap_err(), StateSizeError { layout_channels: 15, array_channels: 13 });
         let agent = Agent::<_, PAPER_ABSOLUTE_CHANNELS>::new(rule).unwrap();
-        let block: StateBlock<15> = core::array::from_fn(|k| core::array::from_fn(|c| (k * 15 + c) as f32 * 0.03 - 2.0));
+        let block: StateBlock<15> =
+            core::array::from_fn(|k| core::array::from_fn(|c| (k * 15 + c) as f32 * 0.03 - 2.0));
         let mut expected = [0.0f32; 15];
         rule.step(block.as_flattened(), &mut expected);
         assert_eq!(agent.update(&block), expected);

@@ -10,6 +10,8 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 pub mod io;
+pub mod precision;
+pub mod quantize;
 
 /// Half-open range `[min, max)` of the number of NCA steps per run, drawn uniformly.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

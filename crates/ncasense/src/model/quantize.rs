@@ -1,0 +1,416 @@
+//! Post-training int8 quantization of an [`NcaModel`]: calibrate the activation ranges on
+//! real runs, then quantize both layers with one symmetric scale per output channel.
+//!
+//! The arithmetic the result runs with is defined (and documented) once, in
+//! [`ncasense_agent::quant`]; this module only chooses the numbers, which needs an allocator:
+//!
+//! - [`calibrate`] runs the f32 model over calibration readings exactly as inference does
+//!   (same initial states, fire rate and step count) and records, for every neighbourhood it
+//!   meets, the largest magnitude of each perception feature and the largest hidden activation
+//!   ([`ActivationRanges`]);
+//! - [`quantize`] turns the model and those ranges into a [`QuantizedModel`]: perception scale
+//!   `s_i = range_i / 127`, first-layer rows `W1[j][i] · s_i` quantized with
+//!   `w1_scale[j] = max_i |W1[j][i] · s_i| / 127`, hidden scale `range_h / 255`, second-layer rows
+//!   with `max_j |W2[k][j]| / 127` times the hidden scale. Rounding is to nearest; biases stay
+//!   `f32`.
+//!
+//! A feature that never moved during calibration (range 0) gets the range 1, so it still
+//! quantizes sensibly if it moves later; an all-zero weight row gets the dequantization factor 0.
+
+use ncasense_agent::{
+    cell_position, gather_block, initial_state, step_board, QuantRuleError, QuantizedRule, QuantizedWeights, RuleError,
+    UpdateRule, BLOCK_CELLS,
+};
+use rand::Rng;
+
+use super::{NcaConfig, NcaModel};
+
+/// Why a model could not be calibrated or quantized.
+#[derive(Debug, thiserror::Error)]
+pub enum QuantizeError {
+    /// The model's weights do not fit its configuration.
+    #[error("model does not form a valid update rule: {0}")]
+    Rule(RuleError),
+    /// The quantized numbers do not form a valid int8 rule.
+    #[error("quantized model is not a valid int8 rule: {0}")]
+    QuantRule(QuantRuleError),
+    /// A calibration reading vector has the wrong length for the board.
+    #[error("calibration sample {index} has {found} readings; a {rows}x{cols} board with {sensor} sensor channel(s) needs {expected}")]
+    ReadingCount {
+        /// Index of the sample among the calibration readings.
+        index: usize,
+        /// Board rows.
+        rows: usize,
+        /// Board columns.
+        cols: usize,
+        /// Sensor channels per cell.
+        sensor: usize,
+        /// Readings expected (`rows * cols * sensor`).
+        expected: usize,
+        /// Readings given.
+        found: usize,
+    },
+    /// No calibration data at all.
+    #[error("no calibration readings were given; quantization needs at least one sample")]
+    NoCalibration,
+    /// The ranges were recorded for a different layout or hidden width.
+    #[error("activation ranges have {found_features} features and were taken from {found_blocks} blocks; the model needs {expected_features} features from at least 1 block")]
+    RangeShape {
+        /// Perception width of the model.
+        expected_features: usize,
+        /// Features in the ranges.
+        found_features: usize,
+        /// Blocks observed.
+        found_blocks: usize,
+    },
+    /// A weight or recorded range is not finite.
+    #[error("{tensor}[{index}] is {value}; every weight and activation range must be finite")]
+    NotFinite {
+        /// Which tensor or range.
+        tensor: &'static str,
+        /// Index of the entry.
+        index: usize,
+        /// Its value.
+        value: f32,
+    },
+}
+
+// The agent crate's errors are `no_std` and do not implement `std::error::Error`, so they are
+// carried as values (with their `Display`) rather than as `#[source]`.
+impl From<RuleError> for QuantizeError {
+    fn from(e: RuleError) -> Self {
+        QuantizeError::Rule(e)
+    }
+}
+
+impl From<QuantRuleError> for QuantizeError {
+    fn from(e: QuantRuleError) -> Self {
+        QuantizeError::QuantRule(e)
+    }
+}
+
+/// The largest activations seen during calibration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ActivationRanges {
+    /// `[perception_width]`: largest `|x_i|` of each perception feature.
+    pub features: Vec<f32>,
+    /// Largest hidden activation (after the ReLU, so never negative).
+    pub hidden: f32,
+    /// Number of neighbourhoods observed.
+    pub blocks: usize,
+}
+
+impl ActivationRanges {
+    /// Empty ranges for a configuration.
+    pub fn new(config: &NcaConfig) -> Self {
+        ActivationRanges { features: vec![0.0; config.layout.perception_width()], hidden: 0.0, blocks: 0 }
+    }
+
+    /// Record the activations of one neighbourhood `block` (`9 * channels` numbers).
+    pub fn observe(&mut self, rule: &UpdateRule<'_>, block: &[f32]) {
+        let mut features = vec![0.0f32; rule.layout().perception_width()];
+        let mut hidden = vec![0.0f32; rule.weights().hidden_units];
+        rule.activations(block, &mut features, &mut hidden);
+        for (range, x) in self.features.iter_mut().zip(&features) {
+            *range = range.max(x.abs());
+        }
+        self.hidden = hidden.iter().fold(self.hidden, |m, &h| m.max(h));
+        self.blocks += 1;
+    }
+
+    /// Record every cell's neighbourhood of a `rows x cols` board state (the ones that would
+    /// update: the relative variant's cells without contact are skipped).
+    pub fn observe_board(&mut self, rule: &UpdateRule<'_>, rows: usize, cols: usize, state: &[f32]) {
+        let c = rule.layout().channels();
+        let mut block = vec![0.0f32; BLOCK_CELLS * c];
+        for row in 0..rows {
+            for col in 0..cols {
+                let at = (row * cols + col) * c;
+                if !rule.is_active(&state[at..at + c]) {
+                    continue;
+                }
+                gather_block(state, rows, cols, c, row, col, &mut block);
+                self.observe(rule, &block);
+            }
+        }
+    }
+}
+
+/// The initial board state for one reading vector (`rows * cols * sensor` numbers, cells
+/// row-major, each cell's sensor channels together), as inference builds it.
+pub fn initial_board(config: &NcaConfig, rows: usize, cols: usize, readings: &[f32]) -> Vec<f32> {
+    let layout = config.layout;
+    let c = layout.channels();
+    let mut state = vec![0.0f32; rows * cols * c];
+    for row in 0..rows {
+        for col in 0..cols {
+            let cell = row * cols + col;
+            let pos = cell_position(rows, cols, config.pitch, row, col);
+            let reading = &readings[cell * layout.sensor..(cell + 1) * layout.sensor];
+            initial_state(&layout, config.variant, pos, reading, &mut state[cell * c..(cell + 1) * c]);
+        }
+    }
+    state
+}
+
+/// Check that a reading vector fits the board.
+pub(crate) fn check_readings(
+    config: &NcaConfig,
+    rows: usize,
+    cols: usize,
+    index: usize,
+    readings: &[f32],
+) -> Result<(), QuantizeError> {
+    let expected = rows * cols * config.layout.sensor;
+    if readings.len() != expected {
+        return Err(QuantizeError::ReadingCount {
+            index,
+            rows,
+            cols,
+            sensor: config.layout.sensor,
+            expected,
+            found: readings.len(),
+        });
+    }
+    Ok(())
+}
+
+/// Run the f32 model on every calibration reading vector as inference does (a step count drawn
+/// from the model's range, each cell firing with the model's fire rate) and record the
+/// activations of every neighbourhood before every step.
+pub fn calibrate<'r, R: Rng + ?Sized>(
+    model: &NcaModel,
+    rows: usize,
+    cols: usize,
+    readings: impl IntoIterator<Item = &'r [f32]>,
+    rng: &mut R,
+) -> Result<ActivationRanges, QuantizeError> {
+    let rule = model.rule()?;
+    let config = &model.config;
+    let mut ranges = ActivationRanges::new(config);
+    let mut samples = 0;
+    for (index, r) in readings.into_iter().enumerate() {
+        check_readings(config, rows, cols, index, r)?;
+        let mut state = initial_board(config, rows, cols, r);
+        let mut next = state.clone();
+        for _ in 0..config.steps.sample(rng) {
+            ranges.observe_board(&rule, rows, cols, &state);
+            step_board(&rule, rows, cols, &state, |_, _| rng.gen::<f32>() < config.fire_rate, &mut next);
+            std::mem::swap(&mut state, &mut next);
+        }
+        samples += 1;
+    }
+    if samples == 0 {
+        return Err(QuantizeError::NoCalibration);
+    }
+    Ok(ranges)
+}
+
+/// An int8 model: the configuration plus the quantized numbers the agent crate's
+/// [`QuantizedRule`] runs on (see [`ncasense_agent::quant`] for their meaning).
+#[derive(Clone, Debug, PartialEq)]
+pub struct QuantizedModel {
+    /// The configuration (unchanged from the f32 model).
+    pub config: NcaConfig,
+    /// `[perception_width]`: int8 units per perception feature unit.
+    pub input_inv_scale: Vec<f32>,
+    /// `[hidden_units][perception_width]`.
+    pub w1: Vec<i8>,
+    /// `[hidden_units]`.
+    pub w1_scale: Vec<f32>,
+    /// `[hidden_units]`.
+    pub b1: Vec<f32>,
+    /// uint8 units per hidden activation unit.
+    pub hidden_inv_scale: f32,
+    /// `[update_width][hidden_units]`.
+    pub w2: Vec<i8>,
+    /// `[update_width]` (hidden scale folded in).
+    pub w2_scale: Vec<f32>,
+    /// `[update_width]`.
+    pub b2: Vec<f32>,
+}
+
+impl QuantizedModel {
+    /// Borrow the numbers as the agent crate's int8 rule (checks every length and scale).
+    pub fn rule(&self) -> Result<QuantizedRule<'_>, QuantRuleError> {
+        QuantizedRule::new(self.config.layout, self.config.neighbourhood, self.config.variant, self.weights())
+    }
+
+    /// Borrow the numbers as [`QuantizedWeights`].
+    pub fn weights(&self) -> QuantizedWeights<'_> {
+        QuantizedWeights {
+            hidden_units: self.config.hidden_units,
+            input_inv_scale: &self.input_inv_scale,
+            w1: &self.w1,
+            w1_scale: &self.w1_scale,
+            b1: &self.b1,
+            hidden_inv_scale: self.hidden_inv_scale,
+            w2: &self.w2,
+            w2_scale: &self.w2_scale,
+            b2: &self.b2,
+        }
+    }
+
+    /// Bytes the numbers take in flash: one per int8 weight, four per `f32` scale and bias.
+    pub fn flash_bytes(&self) -> usize {
+        self.w1.len()
+            + self.w2.len()
+            + 4 * (self.input_inv_scale.len()
+                + self.w1_scale.len()
+                + self.b1.len()
+                + 1
+                + self.w2_scale.len()
+                + self.b2.len())
+    }
+}
+
+fn check_finite(tensor: &'static str, values: &[f32]) -> Result<(), QuantizeError> {
+    match values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        Some((index, &value)) => Err(QuantizeError::NotFinite { tensor, index, value }),
+        None => Ok(()),
+    }
+}
+
+/// Quantize a row with a given real-unit factor per entry: returns the int8 row and its scale
+/// (`max |v| / 127`, or 0 for an all-zero row).
+fn quantize_row(values: impl Iterator<Item = f64> + Clone) -> (Vec<i8>, f64) {
+    let max = values.clone().fold(0.0f64, |m, v| m.max(v.abs()));
+    if max == 0.0 {
+        return (values.map(|_| 0).collect(), 0.0);
+    }
+    let scale = max / 127.0;
+    (values.map(|v| (v / scale).round().clamp(-127.0, 127.0) as i8).collect(), scale)
+}
+
+/// Quantize a model with calibrated activation ranges (see the [module docs](self)).
+pub fn quantize(model: &NcaModel, ranges: &ActivationRanges) -> Result<QuantizedModel, QuantizeError> {
+    model.rule()?;
+    let config = model.config;
+    let pw = config.layout.perception_width();
+    let uw = config.layout.update_width();
+    let hu = config.hidden_units;
+    if ranges.features.len() != pw || ranges.blocks == 0 {
+        return Err(QuantizeError::RangeShape {
+            expected_features: pw,
+            found_features: ranges.features.len(),
+            found_blocks: ranges.blocks,
+        });
+    }
+    for (tensor, values) in [("w1", &model.w1), ("b1", &model.b1), ("w2", &model.w2), ("b2", &model.b2)] {
+        check_finite(tensor, values)?;
+    }
+    check_finite("feature range", &ranges.features)?;
+    check_finite("hidden range", std::slice::from_ref(&ranges.hidden))?;
+
+    let feature_range: Vec<f64> = ranges.features.iter().map(|&r| if r > 0.0 { f64::from(r) } else { 1.0 }).collect();
+    let input_scale: Vec<f64> = feature_range.iter().map(|r| r / 127.0).collect();
+    let input_inv_scale = feature_range.iter().map(|r| (127.0 / r) as f32).collect();
+
+    let mut w1 = Vec::with_capacity(hu * pw);
+    let mut w1_scale = Vec::with_capacity(hu);
+    for row in model.w1.chunks(pw) {
+        let (q, scale) = quantize_row(row.iter().zip(&input_scale).map(|(&w, s)| f64::from(w) * s));
+        w1.extend(q);
+        w1_scale.push(scale as f32);
+    }
+
+    let hidden_range = if ranges.hidden > 0.0 { f64::from(ranges.hidden) } else { 1.0 };
+    let hidden_scale = hidden_range / 255.0;
+    let mut w2 = Vec::with_capacity(uw * hu);
+    let mut w2_scale = Vec::with_capacity(uw);
+    for row in model.w2.chunks(hu) {
+        let (q, scale) = quantize_row(row.iter().map(|&w| f64::from(w)));
+        w2.extend(q);
+        w2_scale.push((scale * hidden_scale) as f32);
+    }
+
+    let quantized = QuantizedModel {
+        config,
+        input_inv_scale,
+        w1,
+        w1_scale,
+        b1: model.b1.clone(),
+        hidden_inv_scale: (255.0 / hidden_range) as f32,
+        w2,
+        w2_scale,
+        b2: model.b2.clone(),
+    };
+    quantized.rule()?;
+    Ok(quantized)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn readings(rng: &mut ChaCha8Rng, n: usize) -> Vec<Vec<f32>> {
+        (0..n).map(|_| (0..16).map(|_| rng.gen_range(0.0..3.0)).collect()).collect()
+    }
+
+    #[test]
+    fn quantized_rule_tracks_the_f32_rule() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.1, &mut rng);
+        let calib = readings(&mut rng, 4);
+        let ranges = calibrate(&model, 4, 4, calib.iter().map(|r| r.as_slice()), &mut rng).unwrap();
+        assert!(ranges.blocks >= 4 * 16 * 15, "every cell before every step: {}", ranges.blocks);
+        assert!(ranges.features.iter().all(|&r| r > 0.0) && ranges.hidden > 0.0);
+        let q = quantize(&model, &ranges).unwrap();
+        assert!(q.w1.iter().any(|&w| w == 127 || w == -127), "rows use the full int8 range");
+        assert_eq!(q.flash_bytes(), 45 * 128 + 12 * 128 + 4 * (45 + 128 + 128 + 1 + 12 + 12));
+        let (f, i) = (model.rule().unwrap(), q.rule().unwrap());
+        // One firing on calibration-like blocks: the residuals agree to a few per cent of their spread.
+        let state = initial_board(&model.config, 4, 4, &calib[0]);
+        let mut block = vec![0.0; 9 * 15];
+        let (mut df, mut di) = ([0.0f32; 12], [0.0f32; 12]);
+        let (mut worst, mut spread) = (0.0f32, 0.0f32);
+        for cell in 0..16 {
+            gather_block(&state, 4, 4, 15, cell / 4, cell % 4, &mut block);
+            f.residual(&block, &mut df);
+            i.residual(&block, &mut di);
+            for (a, b) in df.iter().zip(&di) {
+                worst = worst.max((a - b).abs());
+                spread = spread.max(a.abs());
+            }
+        }
+        assert!(worst < 0.03 * spread, "int8 residual off by {worst}, residuals up to {spread}");
+    }
+
+    #[test]
+    fn bad_inputs_are_refused() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.1, &mut rng);
+        let short = vec![0.0f32; 15];
+        let err = calibrate(&model, 4, 4, [short.as_slice()], &mut rng).unwrap_err();
+        assert!(err.to_string().contains("calibration sample 0 has 15 readings"), "{err}");
+        let none: [&[f32]; 0] = [];
+        assert!(matches!(calibrate(&model, 4, 4, none, &mut rng), Err(QuantizeError::NoCalibration)));
+        let ranges = ActivationRanges::new(&model.config);
+        assert!(matches!(quantize(&model, &ranges), Err(QuantizeError::RangeShape { .. })));
+        let mut bad = model.clone();
+        bad.w2[3] = f32::NAN;
+        let mut ranges = ActivationRanges::new(&model.config);
+        ranges.blocks = 1;
+        let err = quantize(&bad, &ranges).unwrap_err();
+        assert!(err.to_string().starts_with("w2[3] is NaN"), "{err}");
+    }
+
+    #[test]
+    fn fresh_model_with_zero_last_layer_quantizes() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let model = NcaModel::new(NcaConfig::paper_relative(), &mut rng);
+        let calib = vec![vec![1.0f32; 64]];
+        let ranges = calibrate(&model, 8, 8, calib.iter().map(|r| r.as_slice()), &mut rng).unwrap();
+        let q = quantize(&model, &ranges).unwrap();
+        assert!(q.w2.iter().all(|&w| w == 0) && q.w2_scale.iter().all(|&s| s == 0.0));
+        let mut out = [0.0f32; 13];
+        let block = vec![1.0f32; 9 * 13];
+        q.rule().unwrap().step(&block, &mut out);
+        for k in 0..12 {
+            let target = model.config.layout.update_target(k);
+            assert_eq!(out[target], 1.0 + model.b2[k], "only the bias moves channel {target}");
+        }
+    }
+}
