@@ -12,6 +12,7 @@
 //! - [`board`]: the digital twin of the sensor board, its LDC1614 codes and calibration;
 //! - [`dataset`]: the data-set format, the reference kit importer, splits and generation;
 //! - [`experiments`] and [`report`]: the paper's protocols, statistics, figures and report;
+//! - [`firmware`]: the agent as C or Rust code for the board's micro-controllers, and its footprint;
 //! - [`device`]: the wire protocol, serial link, simulated board and live sensing;
 //! - [`vision`]: camera ground truth for recording new data sets.
 #![deny(missing_docs)]
@@ -22,6 +23,7 @@ pub mod dataset;
 pub mod device;
 pub mod engine;
 pub mod experiments;
+pub mod firmware;
 pub mod model;
 pub mod report;
 pub mod train;
