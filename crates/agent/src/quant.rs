@@ -166,15 +166,15 @@ impl<'a> QuantizedRule<'a> {
                 return Err(RuleError::WeightLength { tensor, expected, found }.into());
             }
         }
-        let positive = |v: f32| v.is_finite() && v > 0.0;
-        let non_negative = |v: f32| v.is_finite() && v >= 0.0;
-        let checks: [(&'static str, &[f32], &dyn Fn(f32) -> bool); 4] = [
-            ("input_inv_scale", weights.input_inv_scale, &positive),
-            ("w1_scale", weights.w1_scale, &non_negative),
-            ("hidden_inv_scale", core::slice::from_ref(&weights.hidden_inv_scale), &positive),
-            ("w2_scale", weights.w2_scale, &non_negative),
+        // (tensor, values, whether 0 is allowed): inverse scales must be > 0, factors >= 0.
+        let checks: [(&'static str, &[f32], bool); 4] = [
+            ("input_inv_scale", weights.input_inv_scale, false),
+            ("w1_scale", weights.w1_scale, true),
+            ("hidden_inv_scale", core::slice::from_ref(&weights.hidden_inv_scale), false),
+            ("w2_scale", weights.w2_scale, true),
         ];
-        for (tensor, values, ok) in checks {
+        for (tensor, values, zero_ok) in checks {
+            let ok = |v: f32| v.is_finite() && (v > 0.0 || (zero_ok && v == 0.0));
             if let Some((index, &value)) = values.iter().enumerate().find(|(_, &v)| !ok(v)) {
                 return Err(QuantRuleError::Scale { tensor, index, value });
             }

@@ -17,12 +17,7 @@ use rand_chacha::ChaCha8Rng;
 
 fn find_compiler() -> Option<String> {
     let candidates = std::env::var("CC").ok().into_iter().chain(["cc".to_string(), "gcc".to_string()]);
-    for cc in candidates {
-        if Command::new(&cc).arg("--version").output().is_ok_and(|o| o.status.success()) {
-            return Some(cc);
-        }
-    }
-    None
+    candidates.into_iter().find(|cc| Command::new(cc).arg("--version").output().is_ok_and(|o| o.status.success()))
 }
 
 /// Compile `header` with a main that steps every block and prints the outputs; returns them.

@@ -39,7 +39,7 @@ pub fn rust_module(weights: &FirmwareWeights<'_>, source: &str) -> Result<String
         Variant::Relative => "Relative",
     };
     let source = source.replace('\n', " ");
-    let mut imports = vec![error_type, "Neighbourhood", rule_type, "StateLayout", "Variant", weights_type];
+    let mut imports = [error_type, "Neighbourhood", rule_type, "StateLayout", "Variant", weights_type];
     imports.sort_unstable();
     let imports = imports.join(", ");
     let mut out = String::new();

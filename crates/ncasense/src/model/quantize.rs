@@ -401,7 +401,7 @@ mod tests {
     fn fresh_model_with_zero_last_layer_quantizes() {
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let model = NcaModel::new(NcaConfig::paper_relative(), &mut rng);
-        let calib = vec![vec![1.0f32; 64]];
+        let calib = [vec![1.0f32; 64]];
         let ranges = calibrate(&model, 8, 8, calib.iter().map(|r| r.as_slice()), &mut rng).unwrap();
         let q = quantize(&model, &ranges).unwrap();
         assert!(q.w2.iter().all(|&w| w == 0) && q.w2_scale.iter().all(|&s| s == 0.0));
