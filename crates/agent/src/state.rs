@@ -30,6 +30,8 @@ pub type StateBlock<const C: usize> = [[f32; C]; BLOCK_CELLS];
 pub trait CellRule {
     /// The state layout the rule runs on.
     fn layout(&self) -> StateLayout;
+    /// The variant (absolute or relative estimate).
+    fn variant(&self) -> Variant;
     /// One firing: `out[..channels]` becomes the updated centre state of `block`
     /// (`9 * channels` numbers, see [`crate::perceive`]).
     fn step(&self, block: &[f32], out: &mut [f32]);
@@ -39,6 +41,9 @@ impl CellRule for UpdateRule<'_> {
     fn layout(&self) -> StateLayout {
         UpdateRule::layout(self)
     }
+    fn variant(&self) -> Variant {
+        UpdateRule::variant(self)
+    }
     fn step(&self, block: &[f32], out: &mut [f32]) {
         UpdateRule::step(self, block, out)
     }
@@ -47,6 +52,9 @@ impl CellRule for UpdateRule<'_> {
 impl CellRule for QuantizedRule<'_> {
     fn layout(&self) -> StateLayout {
         QuantizedRule::layout(self)
+    }
+    fn variant(&self) -> Variant {
+        QuantizedRule::variant(self)
     }
     fn step(&self, block: &[f32], out: &mut [f32]) {
         QuantizedRule::step(self, block, out)
@@ -110,28 +118,13 @@ impl<R: CellRule, const C: usize> Agent<R, C> {
     }
 
     /// The agent's initial state at board `position` with sensor `reading` (in every sensor
-    /// channel), as [`crate::initial_state`] writes it for this rule's variant.
+    /// channel), as [`crate::initial_state`] writes it for the rule's variant.
     pub fn initial_state(&self, position: [f32; 2], reading: f32) -> AgentState<C> {
-        self.initial_state_for(self.variant_of_layout(), position, reading)
-    }
-
-    /// The initial state for an explicit variant (the relative variant zeroes the estimate).
-    pub fn initial_state_for(&self, variant: Variant, position: [f32; 2], reading: f32) -> AgentState<C> {
         let layout = self.rule.layout();
         let mut out = [0.0; C];
         let readings = [reading; crate::MAX_CHANNELS];
-        crate::initial_state(&layout, variant, position, &readings[..layout.sensor], &mut out);
+        crate::initial_state(&layout, self.rule.variant(), position, &readings[..layout.sensor], &mut out);
         out
-    }
-
-    /// Absolute when the layout has constant channels, relative otherwise (the paper's two
-    /// layouts); use [`Agent::initial_state_for`] to choose explicitly.
-    fn variant_of_layout(&self) -> Variant {
-        if self.rule.layout().constants > 0 {
-            Variant::Absolute
-        } else {
-            Variant::Relative
-        }
     }
 
     /// One firing: the agent's updated state from its neighbourhood (`block[4]` is its own).
