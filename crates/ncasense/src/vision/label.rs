@@ -93,10 +93,10 @@ pub struct PhotoResult {
 /// Decodes a photo (PNG or JPEG) into RGB.
 pub fn load_image(path: &Path) -> Result<RgbImage, VisionError> {
     let reader = image::ImageReader::open(path)
-        .map_err(|source| VisionError::Io { action: "cannot open image", path: path.to_path_buf(), source })?
+        .map_err(|cause| VisionError::Io { action: "cannot open image", path: path.to_path_buf(), cause })?
         .with_guessed_format()
-        .map_err(|source| VisionError::Io { action: "cannot read image", path: path.to_path_buf(), source })?;
-    let img = reader.decode().map_err(|source| VisionError::ImageRead { path: path.to_path_buf(), source })?;
+        .map_err(|cause| VisionError::Io { action: "cannot read image", path: path.to_path_buf(), cause })?;
+    let img = reader.decode().map_err(|cause| VisionError::ImageRead { path: path.to_path_buf(), cause })?;
     Ok(img.to_rgb8())
 }
 
@@ -124,10 +124,10 @@ pub fn locate_photo(
 /// Writes the kit's `center_of_mass_estimate.csv` (header `,CAMERA`; rows `0,x` and `1,y`).
 pub fn write_centre_csv(path: &Path, centre_mm: [f64; 2]) -> Result<(), VisionError> {
     let text = format!(",CAMERA\n0,{}\n1,{}\n", centre_mm[0], centre_mm[1]);
-    std::fs::write(path, text).map_err(|source| VisionError::Io {
+    std::fs::write(path, text).map_err(|cause| VisionError::Io {
         action: "cannot write",
         path: path.to_path_buf(),
-        source,
+        cause,
     })
 }
 
@@ -148,10 +148,10 @@ pub fn label_folder(root: &Path, opts: &LabelOptions) -> Result<Vec<LabelOutcome
         });
     }
     if let Some(d) = &opts.overlay_dir {
-        std::fs::create_dir_all(d).map_err(|source| VisionError::Io {
+        std::fs::create_dir_all(d).map_err(|cause| VisionError::Io {
             action: "cannot create folder",
             path: d.clone(),
-            source,
+            cause,
         })?;
     }
     let mut out = Vec::with_capacity(folders.len());
@@ -247,7 +247,7 @@ fn collect_folders(
         return Ok(());
     }
     let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|source| VisionError::Io { action: "cannot list folder", path: dir.to_path_buf(), source })?
+        .map_err(|cause| VisionError::Io { action: "cannot list folder", path: dir.to_path_buf(), cause })?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .collect();
     entries.sort();

@@ -153,7 +153,7 @@ pub fn locate(img: &RgbImage, reg: &Registration, opts: &LocateOptions) -> Resul
     };
     let mut candidates: Vec<_> =
         comps.regions.iter().filter(|r| r.area_px >= seg.min_region_px.max(1) && !in_marker(r.centroid_px)).collect();
-    candidates.sort_by(|a, b| b.area_px.cmp(&a.area_px));
+    candidates.sort_by_key(|r| std::cmp::Reverse(r.area_px));
     let Some(best) = candidates.first() else {
         return Err(VisionError::NoObject {
             threshold: t,

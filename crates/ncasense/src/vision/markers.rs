@@ -135,7 +135,7 @@ pub fn marker_candidates(img: &RgbImage, opts: &MarkerOptions) -> Vec<DetectedMa
             filled,
         });
     }
-    out.sort_by(|a, b| b.area_px.cmp(&a.area_px));
+    out.sort_by_key(|m| std::cmp::Reverse(m.area_px));
     out
 }
 

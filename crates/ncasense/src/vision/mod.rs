@@ -52,33 +52,30 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum VisionError {
     /// The image file could not be opened or decoded.
-    #[error("cannot read image {path}: {source}")]
+    #[error("cannot read image {path}: {cause}")]
     ImageRead {
         /// The file.
         path: PathBuf,
         /// The decoder's reason.
-        #[source]
-        source: image::ImageError,
+        cause: image::ImageError,
     },
     /// An image could not be encoded or written.
-    #[error("cannot write image {path}: {source}")]
+    #[error("cannot write image {path}: {cause}")]
     ImageWrite {
         /// The file.
         path: PathBuf,
         /// The encoder's reason.
-        #[source]
-        source: image::ImageError,
+        cause: image::ImageError,
     },
     /// A file or folder could not be read or written.
-    #[error("{action} {path}: {source}")]
+    #[error("{action} {path}: {cause}")]
     Io {
-        /// What was being done ("cannot write", "cannot list").
+        /// What was being done ("cannot write", "cannot list folder").
         action: &'static str,
         /// The file or folder.
         path: PathBuf,
         /// The operating system's reason.
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// Pixel and board point lists differ in length or have too few points.
     #[error(

@@ -77,7 +77,7 @@ pub fn draw_overlay(img: &RgbImage, reg: &Registration, grid: &BoardGrid, loc: O
 
 /// Writes an image as PNG (or JPEG, by the file's extension).
 pub fn save_image(img: &RgbImage, path: &Path) -> Result<(), VisionError> {
-    img.save(path).map_err(|source| VisionError::ImageWrite { path: path.to_path_buf(), source })
+    img.save(path).map_err(|cause| VisionError::ImageWrite { path: path.to_path_buf(), cause })
 }
 
 fn draw_cross(img: &mut RgbImage, p: [f64; 2], r: f64, c: Rgb<u8>) {

@@ -260,7 +260,8 @@ fn label_writes_the_kit_csv_for_each_placement() {
         std::fs::create_dir_all(&folder).unwrap();
         let placed = centred(&Footprint::kit_object(name.chars().next().unwrap()).unwrap()).placed(pos, 20.0);
         truths.push((folder.clone(), placed.area_centroid().1));
-        render(&scene_with(cam, vec![placed], 20 + i as u64)).unwrap().save(folder.join("photo.png")).unwrap();
+        let file = if i == 0 { "photo.png" } else { "photo.jpg" };
+        render(&scene_with(cam, vec![placed], 20 + i as u64)).unwrap().save(folder.join(file)).unwrap();
     }
     let empty = root.join("Z_009");
     std::fs::create_dir_all(&empty).unwrap();
