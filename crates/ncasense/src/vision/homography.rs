@@ -436,6 +436,10 @@ mod tests {
         assert!(matches!(err, VisionError::PointCount { pixel: 3, board: 3 }));
         let nan = [[f64::NAN, 80.0], [540.0, 95.0], [520.0, 420.0], [90.0, 400.0]];
         assert!(matches!(Registration::from_points(&nan, &mm), Err(VisionError::InvalidParameter { .. })));
+        // Five points, four of them on one line: no unique map.
+        let five = [[0.0, 0.0], [100.0, 0.0], [200.0, 0.0], [300.0, 0.0], [50.0, 120.0]];
+        let err = Homography::from_correspondences(&five, &five).unwrap_err();
+        assert!(matches!(err, VisionError::DegeneratePoints { .. }), "{err}");
         let line: Vec<[f64; 2]> = (0..6).map(|i| [i as f64, 2.0 * i as f64]).collect();
         let err = Homography::from_correspondences(&line, &line).unwrap_err();
         assert!(err.to_string().contains("collinear"), "{err}");

@@ -15,12 +15,12 @@
 //! 3. **Perspective-correct moments** ([`moments`]): every pixel of the region is mapped through
 //!    the homography as a small quadrilateral and the area centroid is computed in the board
 //!    frame; the image centroid mapped as a point would be biased under a tilted camera.
-//! 4. **Location** ([`locate`]): centre (x, y mm), area (mm²) and confidence flags (touches the
+//! 4. **Location** ([`locate`](mod@locate)): centre (x, y mm), area (mm²) and confidence flags (touches the
 //!    image border, several large regions, area far from the expected one); [`label`] walks a
 //!    folder of placements and writes the kit's `center_of_mass_estimate.csv`; [`overlay`] draws
 //!    the result on the photo for checking by eye.
 //!
-//! [`render`] draws the twin's objects under a known pinhole camera (tilt, lighting gradient,
+//! [`render`](mod@render) draws the twin's objects under a known pinhole camera (tilt, lighting gradient,
 //! blur, noise, anti-aliasing), so the whole chain is tested against exact truth.
 
 pub mod homography;
