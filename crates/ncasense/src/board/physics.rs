@@ -1,0 +1,327 @@
+//! The twin's physics, one small function per step, from an object on the surface to a
+//! coil's inductance. All numbers live in [`TwinParameters`], whose defaults are the paper's
+//! figures (SPEC §1) where the paper gives one and stated, plausible choices where it does not.
+//!
+//! The chain, per coil `k`:
+//! 1. [`contact_pressure`]: a rigid flat face presses uniformly, `p = m g / A_face`.
+//! 2. [`direct_loads`]: the force on coil `k`'s square is `p * overlap_k` (exact polygon
+//!    overlap; load on the gaps between coils is sensed by no coil directly).
+//! 3. [`spread_loads`]: the foam and ferrite sheet spread each coil's load to its neighbours,
+//!    a fraction `crosstalk_edge` to each edge neighbour and `crosstalk_diagonal` to each
+//!    diagonal one; the coil keeps the rest (shares leaving the board are lost).
+//! 4. [`saturate`]: the foam stops compressing near `F_sat` (6.72 N ± 0.78 N): a soft knee
+//!    `F_eff = F / (1 + (F / F_sat)^n)^(1/n)`.
+//! 5. [`response`]: the fractional inductance change, mostly linear:
+//!    `dL/L = s * F_eff * (1 + q F_eff / F_sat) + hysteresis`, with a per-coil sensitivity `s`
+//!    (manufacturing spread, edge coils weaker) and a small quadratic term `q`; on unloading
+//!    from a peak `F_p` the foam lags, adding `s * h * 2 F_eff (1 - F_eff / F_p)`.
+//! 6. [`inductance`]: `L = L0 (1 + dL/L)`; the ferrite approaching the coil raises `L`, so
+//!    the resonance frequency and the LDC1614 code fall under load
+//!    (see [`super::ldc_codes`]).
+
+use super::geometry::BoardGeometry;
+use serde::{Deserialize, Serialize};
+
+/// Standard gravity, m/s² (turns grams into newtons: `F = m g / 1000`).
+pub const STANDARD_GRAVITY: f64 = 9.80665;
+
+/// Every number of the twin, defaults from the paper (SPEC §1) or stated choices.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TwinParameters {
+    /// Gravity, m/s².
+    pub gravity: f64,
+    /// Fraction of a coil's load sensed by each edge neighbour (paper: 1.57 %).
+    pub crosstalk_edge: f64,
+    /// Fraction sensed by each diagonal neighbour (choice: 0.3 %, about the edge share squared
+    /// times ten; the paper reports only the neighbour figure).
+    pub crosstalk_diagonal: f64,
+    /// Mean saturation force per coil, N (paper: 6.72 N).
+    pub saturation_n: f64,
+    /// Coil-to-coil spread (sd) of the saturation force, N (paper: ± 0.78 N).
+    pub saturation_sd_n: f64,
+    /// Sharpness `n` of the saturation knee (larger is sharper; 8 keeps 600 g within 4 % of
+    /// linear).
+    pub knee_sharpness: f64,
+    /// Nominal fractional inductance change per newton (0.075 %/N: 600 g lowers f by about
+    /// 0.22 %, some 55,000 codes).
+    pub sensitivity_per_n: f64,
+    /// Relative coil-to-coil spread (sd) of the sensitivity (manufacturing).
+    pub sensitivity_sd: f64,
+    /// Sensitivity factor for each board edge a coil touches (edge coils 0.9, corners 0.81).
+    pub edge_gain_factor: f64,
+    /// Mean quadratic term `q` of the response (relative to `F_sat`).
+    pub nonlinearity: f64,
+    /// Coil-to-coil spread (sd) of `q`.
+    pub nonlinearity_sd: f64,
+    /// Mean hysteresis coefficient `h` (unloading lags loading by up to `h/2` of the peak).
+    pub hysteresis: f64,
+    /// Coil-to-coil spread (sd) of `h`.
+    pub hysteresis_sd: f64,
+    /// Nominal coil inductance with no load, H.
+    pub inductance_h: f64,
+    /// Relative coil-to-coil spread (sd) of the idle inductance (the offset spread).
+    pub inductance_sd: f64,
+    /// Tank capacitance, F.
+    pub capacitance_f: f64,
+    /// LDC1614 reference clock, Hz.
+    pub f_ref_hz: f64,
+    /// Sample noise, sd in codes (about 0.6 g at the nominal sensitivity).
+    pub noise_codes: f64,
+    /// Slow drift: random walk of the idle code, sd in codes per square-root second.
+    pub drift_codes_per_sqrt_s: f64,
+    /// Sampling rate, Hz (paper: 20 Hz).
+    pub sample_rate_hz: f64,
+    /// Per-placement, per-coil relative spread (sd) of the sensed load: how the object seats
+    /// in the foam each time it is put down (the repeatability the paper measures).
+    pub seating_gain_sd: f64,
+    /// Per-placement, per-coil additive load spread (sd), N (foam creep and recovery).
+    pub seating_offset_sd_n: f64,
+    /// Unloaded samples averaged for the baseline before each placement.
+    pub baseline_samples: usize,
+    /// Codes per unit of the uncalibrated reading: uncalibrated = (baseline - code) / this
+    /// (256: the 28-bit result's upper 20 bits, so readings stay in the hundreds).
+    pub uncalibrated_codes_per_unit: f64,
+}
+
+impl Default for TwinParameters {
+    fn default() -> Self {
+        TwinParameters {
+            gravity: STANDARD_GRAVITY,
+            crosstalk_edge: 0.0157,
+            crosstalk_diagonal: 0.003,
+            saturation_n: 6.72,
+            saturation_sd_n: 0.78,
+            knee_sharpness: 8.0,
+            sensitivity_per_n: 7.5e-4,
+            sensitivity_sd: 0.10,
+            edge_gain_factor: 0.9,
+            nonlinearity: 0.03,
+            nonlinearity_sd: 0.01,
+            hysteresis: 0.04,
+            hysteresis_sd: 0.015,
+            inductance_h: 18e-6,
+            inductance_sd: 0.01,
+            capacitance_f: 100e-12,
+            f_ref_hz: 40e6,
+            noise_codes: 60.0,
+            drift_codes_per_sqrt_s: 20.0,
+            sample_rate_hz: 20.0,
+            seating_gain_sd: 0.03,
+            seating_offset_sd_n: 0.01,
+            baseline_samples: 20,
+            uncalibrated_codes_per_unit: 256.0,
+        }
+    }
+}
+
+impl TwinParameters {
+    /// The ideal twin: no noise, drift, spread, seating variation or crosstalk (for tests and
+    /// for checking the chain by hand).
+    pub fn ideal() -> Self {
+        TwinParameters {
+            crosstalk_edge: 0.0,
+            crosstalk_diagonal: 0.0,
+            saturation_sd_n: 0.0,
+            sensitivity_sd: 0.0,
+            edge_gain_factor: 1.0,
+            nonlinearity: 0.0,
+            nonlinearity_sd: 0.0,
+            hysteresis: 0.0,
+            hysteresis_sd: 0.0,
+            inductance_sd: 0.0,
+            noise_codes: 0.0,
+            drift_codes_per_sqrt_s: 0.0,
+            seating_gain_sd: 0.0,
+            seating_offset_sd_n: 0.0,
+            ..Self::default()
+        }
+    }
+
+    /// Check ranges: fractions in [0, 1) with the spread summing below 1, positive physical
+    /// constants, non-negative spreads.
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = [
+            ("gravity", self.gravity),
+            ("saturation_n", self.saturation_n),
+            ("knee_sharpness", self.knee_sharpness),
+            ("sensitivity_per_n", self.sensitivity_per_n),
+            ("edge_gain_factor", self.edge_gain_factor),
+            ("inductance_h", self.inductance_h),
+            ("capacitance_f", self.capacitance_f),
+            ("f_ref_hz", self.f_ref_hz),
+            ("sample_rate_hz", self.sample_rate_hz),
+            ("uncalibrated_codes_per_unit", self.uncalibrated_codes_per_unit),
+        ];
+        for (name, v) in pos {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} must be a positive number, got {v}"));
+            }
+        }
+        let nonneg = [
+            ("crosstalk_edge", self.crosstalk_edge),
+            ("crosstalk_diagonal", self.crosstalk_diagonal),
+            ("saturation_sd_n", self.saturation_sd_n),
+            ("sensitivity_sd", self.sensitivity_sd),
+            ("nonlinearity_sd", self.nonlinearity_sd),
+            ("hysteresis", self.hysteresis),
+            ("hysteresis_sd", self.hysteresis_sd),
+            ("inductance_sd", self.inductance_sd),
+            ("noise_codes", self.noise_codes),
+            ("drift_codes_per_sqrt_s", self.drift_codes_per_sqrt_s),
+            ("seating_gain_sd", self.seating_gain_sd),
+            ("seating_offset_sd_n", self.seating_offset_sd_n),
+        ];
+        for (name, v) in nonneg {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} must be a number >= 0, got {v}"));
+            }
+        }
+        if 4.0 * (self.crosstalk_edge + self.crosstalk_diagonal) >= 1.0 {
+            return Err(format!(
+                "crosstalk shares must leave the coil most of its load: 4 * ({} + {}) must be < 1",
+                self.crosstalk_edge, self.crosstalk_diagonal
+            ));
+        }
+        if self.baseline_samples == 0 {
+            return Err("baseline_samples must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// Step 1: uniform contact pressure of a rigid flat face, N/mm² (`mass_g` in g, area in mm²).
+pub fn contact_pressure(mass_g: f64, face_area_mm2: f64, gravity: f64) -> f64 {
+    mass_g / 1000.0 * gravity / face_area_mm2
+}
+
+/// Step 2: force on each coil's square, N: pressure times the face's overlap with the square.
+pub fn direct_loads(pressure: f64, overlaps_mm2: &[f64]) -> Vec<f64> {
+    overlaps_mm2.iter().map(|a| pressure * a).collect()
+}
+
+/// Step 3: spread through foam and ferrite. Each coil passes `edge` of its load to each edge
+/// neighbour and `diagonal` to each diagonal neighbour and keeps `1 - 4 edge - 4 diagonal`.
+pub fn spread_loads(board: &BoardGeometry, loads: &[f64], edge: f64, diagonal: f64) -> Vec<f64> {
+    let keep = 1.0 - 4.0 * (edge + diagonal);
+    let mut out: Vec<f64> = loads.iter().map(|l| l * keep).collect();
+    for (k, &l) in loads.iter().enumerate() {
+        if l == 0.0 {
+            continue;
+        }
+        for j in board.edge_neighbours(k) {
+            out[j] += edge * l;
+        }
+        if diagonal > 0.0 {
+            for j in board.diagonal_neighbours(k) {
+                out[j] += diagonal * l;
+            }
+        }
+    }
+    out
+}
+
+/// Step 4: soft saturation `F / (1 + (F / F_sat)^n)^(1/n)` (0 for loads <= 0).
+pub fn saturate(force_n: f64, saturation_n: f64, sharpness: f64) -> f64 {
+    if force_n <= 0.0 {
+        return 0.0;
+    }
+    force_n / (1.0 + (force_n / saturation_n).powf(sharpness)).powf(1.0 / sharpness)
+}
+
+/// One coil's own constants, drawn once per twin from [`TwinParameters`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CoilProperties {
+    /// Idle inductance, H.
+    pub inductance_h: f64,
+    /// Fractional inductance change per newton (edge factor included).
+    pub sensitivity_per_n: f64,
+    /// Saturation force, N.
+    pub saturation_n: f64,
+    /// Quadratic term `q`.
+    pub nonlinearity: f64,
+    /// Hysteresis coefficient `h`.
+    pub hysteresis: f64,
+}
+
+/// Step 5: fractional inductance change for an effective load `f_eff` (N) reached on the way
+/// down from a peak effective load `peak_eff` (pass `peak_eff = f_eff` when loading).
+pub fn response(coil: &CoilProperties, f_eff: f64, peak_eff: f64) -> f64 {
+    let linear = f_eff * (1.0 + coil.nonlinearity * f_eff / coil.saturation_n);
+    let lag =
+        if peak_eff > f_eff && peak_eff > 0.0 { 2.0 * coil.hysteresis * f_eff * (1.0 - f_eff / peak_eff) } else { 0.0 };
+    coil.sensitivity_per_n * (linear + lag)
+}
+
+/// Step 6: inductance under a fractional change, H.
+pub fn inductance(coil: &CoilProperties, fractional_change: f64) -> f64 {
+    coil.inductance_h * (1.0 + fractional_change)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pressure_by_hand() {
+        // 91.77 g on 900 mm²: 0.9 N / 900 mm² = 0.001 N/mm².
+        let p = contact_pressure(900.0 / STANDARD_GRAVITY, 900.0, STANDARD_GRAVITY);
+        assert!((p - 0.001).abs() < 1e-15);
+    }
+
+    #[test]
+    fn spread_by_hand() {
+        let b = BoardGeometry::PAPER;
+        let mut loads = vec![0.0; 16];
+        loads[5] = 1.0;
+        let s = spread_loads(&b, &loads, 0.02, 0.01);
+        assert!((s[5] - 0.88).abs() < 1e-12);
+        for j in [1, 4, 6, 9] {
+            assert!((s[j] - 0.02).abs() < 1e-12);
+        }
+        for j in [0, 2, 8, 10] {
+            assert!((s[j] - 0.01).abs() < 1e-12);
+        }
+        assert!((s.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        // A corner coil loses the shares that would leave the board.
+        let mut c = vec![0.0; 16];
+        c[0] = 1.0;
+        let s = spread_loads(&b, &c, 0.02, 0.01);
+        assert!((s.iter().sum::<f64>() - (0.88 + 0.04 + 0.01)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn saturation_knee() {
+        assert_eq!(saturate(-1.0, 6.72, 8.0), 0.0);
+        assert!((saturate(1.0, 6.72, 8.0) - 1.0).abs() < 1e-6);
+        // At F = F_sat: F / 2^(1/8).
+        assert!((saturate(6.72, 6.72, 8.0) - 6.72 / 2f64.powf(0.125)).abs() < 1e-12);
+        assert!(saturate(100.0, 6.72, 8.0) < 6.72);
+    }
+
+    #[test]
+    fn response_and_hysteresis() {
+        let c = CoilProperties {
+            inductance_h: 18e-6,
+            sensitivity_per_n: 1e-3,
+            saturation_n: 6.0,
+            nonlinearity: 0.06,
+            hysteresis: 0.1,
+        };
+        // Loading: 1e-3 * 3 * (1 + 0.06 * 0.5) = 3.09e-3.
+        assert!((response(&c, 3.0, 3.0) - 3.09e-3).abs() < 1e-15);
+        // Unloading from 6 to 3: lag 2 * 0.1 * 3 * 0.5 = 0.3 -> 1e-3 * (3.09 + 0.3).
+        assert!((response(&c, 3.0, 6.0) - 3.39e-3).abs() < 1e-15);
+        assert!((inductance(&c, 0.01) - 18.18e-6).abs() < 1e-18);
+    }
+
+    #[test]
+    fn parameter_validation() {
+        assert!(TwinParameters::default().validate().is_ok());
+        assert!(TwinParameters::ideal().validate().is_ok());
+        let bad = TwinParameters { crosstalk_edge: 0.3, ..TwinParameters::default() };
+        assert!(bad.validate().is_err());
+        let bad = TwinParameters { f_ref_hz: 0.0, ..TwinParameters::default() };
+        assert!(bad.validate().unwrap_err().contains("f_ref_hz"));
+    }
+}
