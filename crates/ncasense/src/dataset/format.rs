@@ -171,6 +171,7 @@ mod tests {
                 y_mm: -2.0,
                 rotation_deg: None,
                 source: None,
+                parent_id: None,
             }],
             calibrated_unit: "g".into(),
             uncalibrated_unit: "codes/256".into(),

@@ -24,9 +24,9 @@ pub mod stats;
 #[cfg(test)]
 pub(crate) mod testdir;
 
-// TMP pub use generate
-// TMP kit
-// TMP stats
+pub use generate::{generate, GenerateOptions, Generated};
+pub use kit_import::{import_kit, ImportPolicy, ImportProblem, ImportReport};
+pub use stats::DatasetStats;
 
 /// Which reading of a sample to use.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -75,6 +75,9 @@ pub struct PlacementInfo {
     pub rotation_deg: Option<f32>,
     /// Where it came from (the kit folder, for imported data).
     pub source: Option<String>,
+    /// The placement's id in the data set this one was derived from (splits, subsets).
+    #[serde(default)]
+    pub parent_id: Option<u32>,
 }
 
 /// Where a data set's readings came from.
