@@ -4,6 +4,9 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod board;
+mod data;
+
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
 #[derive(Parser)]
 #[command(name = "ncasense", version, about)]
@@ -16,6 +19,12 @@ struct Cli {
 enum Command {
     /// Print the model configuration of the paper as JSON.
     Config,
+    /// The sensor board twin: simulate, calibrate, characterize.
+    #[command(subcommand)]
+    Board(board::BoardCommand),
+    /// Data sets: generate, import the kit, split, threshold, stats.
+    #[command(subcommand)]
+    Data(data::DataCommand),
 }
 
 fn main() -> Result<()> {
@@ -24,6 +33,8 @@ fn main() -> Result<()> {
         Command::Config => {
             println!("{}", serde_json::to_string_pretty(&ncasense::model::NcaConfig::paper_absolute())?);
         }
+        Command::Board(cmd) => board::run(cmd)?,
+        Command::Data(cmd) => data::run(cmd)?,
     }
     Ok(())
 }

@@ -320,7 +320,7 @@ mod tests {
         let c = twin.geometry.coil(5).centre;
         let rec = twin.record_placement(&ind, &Placement::new(c[0], c[1], 0.0), 10, 3);
         let g: f32 = rec.samples.iter().map(|s| cal.apply(s, &rec.baseline)[5]).sum::<f32>() / 10.0;
-        assert!((g - 200.0 * (1.0 - 4.0 * 0.0157 - 4.0 * 0.003) as f32).abs() < 25.0, "{g}");
+        assert!((g - 200.0 * (1.0 - 4.0 * 0.0146 - 4.0 * 0.003) as f32).abs() < 25.0, "{g}");
     }
 
     #[test]

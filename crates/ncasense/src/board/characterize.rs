@@ -4,10 +4,10 @@
 //!
 //! Definitions (the paper names the metrics but not their formulas; these are ours):
 //! - sensitivity: slope of a least-squares line through the coil's loading levels, codes/g;
-//! - range: the load at which the response first falls 10 % below the coil's low-load line
-//!   (least squares through the origin over the levels up to 40 % of the largest load),
-//!   linearly interpolated, N; when it never does, the largest load applied
-//!   (`saturated: false`);
+//! - range: the load at which the response falls 5 % below the coil's low-load line (least
+//!   squares through the origin over the levels up to 25 % of the largest load; two
+//!   consecutive levels must fall below), linearly interpolated, N; when it never does, the
+//!   largest load applied (`saturated: false`);
 //! - crosstalk: at the largest loading level, the mean over the pressed coil's edge
 //!   neighbours of `delta_neighbour / delta_pressed`, %;
 //! - fit RMSE: the calibration curve's RMS residual, g and % of the largest load;
@@ -187,13 +187,14 @@ pub fn characterize(
 }
 
 /// The end of the linear range of a loading curve: (load in g, reached?). The low-load
-/// slope is a least-squares line through the origin over the levels up to 40 % of the
-/// largest load; the range ends where the response first falls 10 % below that line
-/// (linearly interpolated between levels).
+/// slope is a least-squares line through the origin over the levels up to 25 % of the
+/// largest load; from there on, the range ends at the first of two consecutive levels whose
+/// response lies 5 % or more below that line (two, so that one badly seated level does not
+/// end it), interpolated from the level before.
 fn knee(levels: &[(f64, Vec<f64>)]) -> (f64, bool) {
     let pts: Vec<(f64, f64)> = levels.iter().map(|(l, v)| (*l, mean(v))).filter(|p| p.0 > 0.0).collect();
     let Some(last) = pts.last().copied() else { return (0.0, false) };
-    let mut low: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.0 <= 0.4 * last.0).collect();
+    let mut low: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.0 <= 0.25 * last.0).collect();
     if low.len() < 2 {
         low = pts.iter().copied().take(2).collect();
     }
@@ -202,17 +203,17 @@ fn knee(levels: &[(f64, Vec<f64>)]) -> (f64, bool) {
     if !(slope > 0.0) {
         return (last.0, false);
     }
-    let ratio = |p: &(f64, f64)| p.1 / (slope * p.0);
-    let mut prev: Option<(f64, f64)> = None;
-    for p in &pts {
-        let r = ratio(p);
-        if r < 0.9 {
-            return match prev {
-                Some((l0, r0)) if r0 > r => (l0 + (r0 - 0.9) / (r0 - r) * (p.0 - l0), true),
-                _ => (p.0, true),
-            };
+    let cut = 0.95;
+    let ratios: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.1 / (slope * p.0))).collect();
+    let start = ratios.iter().position(|p| p.0 > 0.25 * last.0).unwrap_or(ratios.len());
+    for i in start.max(1)..ratios.len() {
+        let below_next = ratios.get(i + 1).map_or(true, |n| n.1 < cut);
+        if ratios[i].1 < cut && below_next {
+            let (l0, r0) = ratios[i - 1];
+            let (l1, r1) = ratios[i];
+            let t = if r0 > r1 { ((r0 - cut) / (r0 - r1)).clamp(0.0, 1.0) } else { 1.0 };
+            return (l0 + t * (l1 - l0), true);
         }
-        prev = Some((p.0, r));
     }
     (last.0, false)
 }
@@ -285,7 +286,7 @@ mod tests {
         let r = characterize(&recs, Some(&over), &cal, |k| g.edge_neighbours(k), twin.params.gravity);
         assert!(r.coils.iter().all(|c| c.saturated));
         assert!((r.range_n.mean - 6.72).abs() < 1.0, "range {:?}", r.range_n);
-        // Crosstalk seen: 1.57 % / (1 - 4 (1.57 + 0.3) %) = 1.69 % plus the diagonal pickup.
+        // Crosstalk seen: 1.46 % / (1 - 4 (1.46 + 0.3) %) = 1.57 %, plus noise.
         assert!(r.crosstalk_pct.mean > 1.0 && r.crosstalk_pct.mean < 3.0, "{:?}", r.crosstalk_pct);
         let h = r.hysteresis_pct.unwrap();
         assert!(h.mean > 0.5 && h.mean < 5.0, "{h:?}");
@@ -297,12 +298,17 @@ mod tests {
 
     #[test]
     fn knee_by_hand() {
-        // Linear 1/g to 400 g, then flat: the slope halves in the 400..500 interval.
+        // Linear 1/g to 400 g, then flat: the ratio to the line is 1 at 400 g and 0.8 at
+        // 500 g, so it crosses 0.95 a quarter of the way: 425 g.
         let pts: Vec<(f64, Vec<f64>)> =
             (1..=6).map(|i| (i as f64 * 100.0, vec![(i as f64 * 100.0).min(400.0)])).collect();
         let (g, sat) = knee(&pts);
         assert!(sat);
-        assert!((g - 450.0).abs() < 1e-9, "{g}");
+        assert!((g - 425.0).abs() < 1e-9, "{g}");
+        // One low level alone does not end the range.
+        let mut dip = pts.clone();
+        dip[2].1[0] = 250.0;
+        assert!((knee(&dip).0 - 425.0).abs() < 1e-9);
         let lin: Vec<(f64, Vec<f64>)> = (1..=6).map(|i| (i as f64 * 100.0, vec![i as f64 * 100.0])).collect();
         assert_eq!(knee(&lin), (600.0, false));
     }

@@ -141,6 +141,12 @@ impl Placement {
         let y_mm = range(extent[1], extent[3], b[1], b[3], rng);
         Placement { x_mm, y_mm, rotation_deg }
     }
+
+    /// [`Placement::random`] from a seed.
+    pub fn random_seeded(object: &ObjectShape, extent: [f64; 4], seed: u64) -> Placement {
+        use rand::SeedableRng;
+        Self::random(object, extent, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed))
+    }
 }
 
 fn disc(r: f64) -> Vec<Point> {

@@ -31,7 +31,8 @@ pub const STANDARD_GRAVITY: f64 = 9.80665;
 pub struct TwinParameters {
     /// Gravity, m/s².
     pub gravity: f64,
-    /// Fraction of a coil's load sensed by each edge neighbour (paper: 1.57 %).
+    /// Fraction of a coil's load passed to each edge neighbour (1.46 %: with the diagonal
+    /// share, a neighbour then reads 1.57 % of what the pressed coil reads, the paper's figure).
     pub crosstalk_edge: f64,
     /// Fraction sensed by each diagonal neighbour (choice: 0.3 %, about the edge share squared
     /// times ten; the paper reports only the neighbour figure).
@@ -66,7 +67,7 @@ pub struct TwinParameters {
     pub capacitance_f: f64,
     /// LDC1614 reference clock, Hz.
     pub f_ref_hz: f64,
-    /// Sample noise, sd in codes (about 0.6 g at the nominal sensitivity).
+    /// Sample noise, sd in codes (about 1 g at the nominal sensitivity).
     pub noise_codes: f64,
     /// Slow drift: random walk of the idle code, sd in codes per square-root second.
     pub drift_codes_per_sqrt_s: f64,
@@ -88,7 +89,7 @@ impl Default for TwinParameters {
     fn default() -> Self {
         TwinParameters {
             gravity: STANDARD_GRAVITY,
-            crosstalk_edge: 0.0157,
+            crosstalk_edge: 0.0146,
             crosstalk_diagonal: 0.003,
             saturation_n: 6.72,
             saturation_sd_n: 0.78,
@@ -104,11 +105,11 @@ impl Default for TwinParameters {
             inductance_sd: 0.01,
             capacitance_f: 100e-12,
             f_ref_hz: 40e6,
-            noise_codes: 60.0,
+            noise_codes: 100.0,
             drift_codes_per_sqrt_s: 20.0,
             sample_rate_hz: 20.0,
-            seating_gain_sd: 0.03,
-            seating_offset_sd_n: 0.01,
+            seating_gain_sd: 0.02,
+            seating_offset_sd_n: 0.03,
             baseline_samples: 20,
             uncalibrated_codes_per_unit: 256.0,
         }

@@ -1,0 +1,275 @@
+//! `ncasense data ...`: data sets from the command line: generate from the twin, import the
+//! reference kit, split by placement, threshold, statistics and coverage map.
+
+use crate::board::{parse_fault, TwinArgs};
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use ncasense::board::objects::{all_catalogue, paper_objects};
+use ncasense::board::{BoardGeometry, ObjectShape};
+use ncasense::dataset::heatmap::write_coverage_png;
+use ncasense::dataset::{generate, import_kit, Dataset, GenerateOptions, ImportPolicy, ReadingKind};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// `ncasense data` subcommands.
+#[derive(Subcommand, Debug)]
+pub enum DataCommand {
+    /// Generate the paper's data set (or a smaller one) from the board twin.
+    Generate(GenerateArgs),
+    /// Import the reference kit's folder layout into the project's format.
+    Import(ImportArgs),
+    /// Split a data set 50/50 (or --test-fraction) by placement into train and test folders.
+    Split(SplitArgs),
+    /// Set readings under a threshold to 0 (the kit's 25 g / 40 g copies).
+    Threshold(ThresholdArgs),
+    /// Counts per object, value ranges, and a PNG coverage map of the placements.
+    Stats(StatsArgs),
+}
+
+/// `data generate`.
+#[derive(Args, Debug)]
+pub struct GenerateArgs {
+    /// Output folder (dataset.json + samples.csv).
+    #[arg(long)]
+    out: PathBuf,
+    /// Seed of the twin, the calibration run and the placements.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Small and fast (CI): a tenth of the placements, 10 samples each.
+    #[arg(long)]
+    quick: bool,
+    /// Multiplier on the paper's 50–150 placements per object.
+    #[arg(long)]
+    placements_scale: Option<f64>,
+    /// Exactly this many placements per object instead.
+    #[arg(long)]
+    placements: Option<usize>,
+    /// Samples per placement (default 50, 10 with --quick).
+    #[arg(long)]
+    samples: Option<usize>,
+    /// Objects, comma-separated catalogue names (default: the paper's A,B,H,J,L,S,T,Z,X).
+    #[arg(long, value_delimiter = ',')]
+    objects: Option<Vec<String>>,
+    /// JSON file of extra user objects (usable in --objects; all placed when --objects is not given).
+    #[arg(long)]
+    objects_file: Option<PathBuf>,
+    /// Calibration polynomial degree.
+    #[arg(long, default_value_t = 2)]
+    degree: usize,
+    /// Also save the calibration used for the calibrated readings.
+    #[arg(long)]
+    calibration_out: Option<PathBuf>,
+    /// JSON file of twin parameters.
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// Coil rows.
+    #[arg(long, default_value_t = 4)]
+    rows: usize,
+    /// Coil columns.
+    #[arg(long, default_value_t = 4)]
+    cols: usize,
+    /// Faulty coil while recording: `K:dead`, `K:stuck=CODE`, `K:flags=HEX` (repeatable).
+    #[arg(long = "fault")]
+    faults: Vec<String>,
+}
+
+/// `data import`.
+#[derive(Args, Debug)]
+pub struct ImportArgs {
+    /// The kit folder (e.g. Dataset/Threshold0g).
+    #[arg(long)]
+    kit: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Skip placement folders with a missing or malformed CSV (each is reported) instead of refusing.
+    #[arg(long)]
+    skip_bad: bool,
+}
+
+/// `data split`.
+#[derive(Args, Debug)]
+pub struct SplitArgs {
+    /// The data set folder.
+    #[arg(long)]
+    data: PathBuf,
+    /// Train output folder.
+    #[arg(long)]
+    train_out: PathBuf,
+    /// Test output folder.
+    #[arg(long)]
+    test_out: PathBuf,
+    /// Fraction of placements for the test side.
+    #[arg(long, default_value_t = 0.5)]
+    test_fraction: f64,
+    /// Seed of the shuffle.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+/// `data threshold`.
+#[derive(Args, Debug)]
+pub struct ThresholdArgs {
+    /// The data set folder.
+    #[arg(long)]
+    data: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// The threshold, in the readings' unit (g for calibrated).
+    #[arg(long)]
+    value: f32,
+    /// Which readings: calibrated or uncalibrated.
+    #[arg(long, default_value = "calibrated")]
+    kind: ReadingKind,
+}
+
+/// `data stats`.
+#[derive(Args, Debug)]
+pub struct StatsArgs {
+    /// The data set folder.
+    #[arg(long)]
+    data: PathBuf,
+    /// Write the coverage heat map PNG here.
+    #[arg(long)]
+    png: Option<PathBuf>,
+    /// Bin size of the heat map, mm.
+    #[arg(long, default_value_t = 7.5)]
+    bin_mm: f64,
+    /// Print JSON instead of Markdown.
+    #[arg(long)]
+    json: bool,
+}
+
+fn choose_objects(names: &Option<Vec<String>>, file: &Option<PathBuf>) -> Result<Vec<ObjectShape>> {
+    let user = match file {
+        Some(f) => ObjectShape::from_json_file(f)?,
+        None => Vec::new(),
+    };
+    match names {
+        None if user.is_empty() => Ok(paper_objects()),
+        None => Ok(user),
+        Some(names) => {
+            let cat = all_catalogue();
+            names
+                .iter()
+                .map(|n| {
+                    user.iter().chain(&cat).find(|o| &o.name == n).cloned().with_context(|| {
+                        let known: Vec<&str> = cat.iter().chain(&user).map(|o| o.name.as_str()).collect();
+                        format!("no object {n:?}; known: {}", known.join(", "))
+                    })
+                })
+                .collect()
+        }
+    }
+}
+
+fn generate_cmd(a: GenerateArgs) -> Result<()> {
+    let twin = TwinArgs { twin_seed: a.seed, params: a.params.clone(), rows: a.rows, cols: a.cols, faults: vec![] };
+    let base = if a.quick { GenerateOptions::quick(a.seed) } else { GenerateOptions::paper(a.seed) };
+    let opts = GenerateOptions {
+        geometry: BoardGeometry { rows: a.rows, cols: a.cols, ..BoardGeometry::PAPER },
+        params: twin.parameters()?,
+        objects: choose_objects(&a.objects, &a.objects_file)?,
+        placements_scale: a.placements_scale.unwrap_or(base.placements_scale),
+        placements_per_object: a.placements,
+        samples_per_placement: a.samples.unwrap_or(base.samples_per_placement),
+        calibration_degree: a.degree,
+        faults: a.faults.iter().map(|f| parse_fault(f)).collect::<Result<_>>()?,
+        ..base
+    };
+    let t0 = Instant::now();
+    let g = generate(&opts)?;
+    let t_gen = t0.elapsed();
+    g.dataset.save(&a.out)?;
+    let t_all = t0.elapsed();
+    if let Some(p) = &a.calibration_out {
+        g.calibration.save(p)?;
+    }
+    println!(
+        "generated {} samples in {} placements of {} objects in {:.2} s (calibration included), written to {} in {:.2} s total",
+        g.dataset.samples.len(),
+        g.dataset.info.placements.len(),
+        opts.objects.len(),
+        t_gen.as_secs_f64(),
+        a.out.display(),
+        t_all.as_secs_f64()
+    );
+    Ok(())
+}
+
+fn import_cmd(a: ImportArgs) -> Result<()> {
+    let policy = if a.skip_bad { ImportPolicy::Skip } else { ImportPolicy::Refuse };
+    let (d, rep) = import_kit(&a.kit, BoardGeometry::PAPER, policy)?;
+    for p in &rep.skipped {
+        eprintln!("skipped {p}");
+    }
+    d.save(&a.out)?;
+    println!(
+        "imported {} placements, {} samples ({} folders skipped) into {}",
+        rep.placements,
+        rep.samples,
+        rep.skipped.len(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn split_cmd(a: SplitArgs) -> Result<()> {
+    let d = Dataset::load(&a.data)?;
+    let (train, test) = d.split_by_placement(a.test_fraction, a.seed)?;
+    if a.train_out == a.test_out {
+        bail!("--train-out and --test-out must differ");
+    }
+    train.save(&a.train_out)?;
+    test.save(&a.test_out)?;
+    println!(
+        "train: {} placements, {} samples -> {}; test: {} placements, {} samples -> {}",
+        train.info.placements.len(),
+        train.samples.len(),
+        a.train_out.display(),
+        test.info.placements.len(),
+        test.samples.len(),
+        a.test_out.display()
+    );
+    Ok(())
+}
+
+fn threshold_cmd(a: ThresholdArgs) -> Result<()> {
+    let d = Dataset::load(&a.data)?.thresholded(a.kind, a.value)?;
+    d.save(&a.out)?;
+    println!(
+        "{:?} readings under {} set to 0; {} samples written to {}",
+        a.kind,
+        a.value,
+        d.samples.len(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn stats_cmd(a: StatsArgs) -> Result<()> {
+    let d = Dataset::load(&a.data)?;
+    let st = d.stats();
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&st)?);
+    } else {
+        print!("{}", st.to_markdown());
+    }
+    if let Some(p) = &a.png {
+        write_coverage_png(&d, p, a.bin_mm)?;
+        eprintln!("wrote coverage map {}", p.display());
+    }
+    Ok(())
+}
+
+/// Run a `data` subcommand.
+pub fn run(cmd: DataCommand) -> Result<()> {
+    match cmd {
+        DataCommand::Generate(a) => generate_cmd(a),
+        DataCommand::Import(a) => import_cmd(a),
+        DataCommand::Split(a) => split_cmd(a),
+        DataCommand::Threshold(a) => threshold_cmd(a),
+        DataCommand::Stats(a) => stats_cmd(a),
+    }
+}
