@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 mod board;
 mod data;
+mod vision;
 
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
 #[derive(Parser)]
@@ -25,6 +26,8 @@ enum Command {
     /// Data sets: generate, import the kit, split, threshold, stats.
     #[command(subcommand)]
     Data(data::DataCommand),
+    /// Camera ground truth: locate an object in a photo, label placement folders, render test photos.
+    Vision(vision::VisionArgs),
 }
 
 fn main() -> Result<()> {
@@ -35,6 +38,7 @@ fn main() -> Result<()> {
         }
         Command::Board(cmd) => board::run(cmd)?,
         Command::Data(cmd) => data::run(cmd)?,
+        Command::Vision(args) => vision::run(args)?,
     }
     Ok(())
 }

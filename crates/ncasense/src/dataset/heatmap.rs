@@ -73,14 +73,9 @@ pub fn write_coverage_png(dataset: &Dataset, path: &Path, bin_mm: f64) -> Result
             px[(py * w + pxi) * 3..(py * w + pxi) * 3 + 3].copy_from_slice(&rgb);
         }
     }
-    let err = |m: String| DatasetError::Png { path: path.into(), message: m };
-    let file = std::fs::File::create(path).map_err(|e| DatasetError::Io { path: path.into(), source: e })?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut writer = enc.write_header().map_err(|e| err(e.to_string()))?;
-    writer.write_image_data(&px).map_err(|e| err(e.to_string()))?;
-    writer.finish().map_err(|e| err(e.to_string()))
+    let img = image::RgbImage::from_raw(w as u32, h as u32, px).expect("buffer is w * h * 3 bytes");
+    img.save_with_format(path, image::ImageFormat::Png)
+        .map_err(|e| DatasetError::Png { path: path.into(), message: e.to_string() })
 }
 
 #[cfg(test)]
@@ -105,9 +100,8 @@ mod tests {
         write_coverage_png(&g.dataset, &p, 10.0).unwrap();
         let bytes = std::fs::read(&p).unwrap();
         assert_eq!(&bytes[1..4], b"PNG");
-        let dec = png::Decoder::new(std::fs::File::open(&p).unwrap());
-        let reader = dec.read_info().unwrap();
-        assert_eq!((reader.info().width, reader.info().height), (600, 600));
+        let img = image::open(&p).unwrap();
+        assert_eq!((img.width(), img.height()), (600, 600));
         assert!(write_coverage_png(&g.dataset, &p, 0.0).is_err());
     }
 }
