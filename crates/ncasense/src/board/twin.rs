@@ -337,6 +337,16 @@ mod tests {
     }
 
     #[test]
+    fn codes_past_28_bits_are_flagged() {
+        // 18 µH with 0.5 pF resonates at 53 MHz: 53 / 40 * 2^28 does not fit 28 bits.
+        let p = TwinParameters { capacitance_f: 0.5e-12, ..TwinParameters::ideal() };
+        let t = BoardTwin::new(BoardGeometry::PAPER, p, 1).unwrap();
+        let a = catalogue_object("A").unwrap();
+        let rec = t.record_placement(&a, &Placement::new(0.0, 0.0, 0.0), 1, 1);
+        assert!(rec.samples[0].iter().all(|r| r.flags == super::super::ldc_codes::FLAG_OVER_RANGE));
+    }
+
+    #[test]
     fn seed_fixes_the_board() {
         let a = BoardTwin::new(BoardGeometry::PAPER, TwinParameters::default(), 5).unwrap();
         let b = BoardTwin::new(BoardGeometry::PAPER, TwinParameters::default(), 5).unwrap();

@@ -224,6 +224,8 @@ mod tests {
             let total: f32 = s.calibrated.iter().sum();
             assert!(total < mass * 1.15 + 20.0, "{total} g for {mass} g");
         }
+        let arrays = d.training_arrays(ReadingKind::Calibrated, Some(25.0));
+        assert_eq!((arrays.rows, arrays.cols, arrays.targets.len()), (4, 4, d.samples.len()));
         let (r, t) = d.readings_and_targets(ReadingKind::Uncalibrated, None);
         assert_eq!(r.len(), d.samples.len() * 16);
         assert_eq!(t.len(), d.samples.len());

@@ -26,6 +26,7 @@ pub(crate) mod testdir;
 
 pub use generate::{generate, GenerateOptions, Generated};
 pub use kit_import::{import_kit, ImportPolicy, ImportProblem, ImportReport};
+pub use split::split_placement_ids;
 pub use stats::DatasetStats;
 
 /// Which reading of a sample to use.
@@ -167,6 +168,20 @@ impl Sample {
     }
 }
 
+/// Readings and targets ready for training: `readings` holds `n * rows * cols` values (each
+/// sample's coils row-major), `targets` the `n` true centres in mm.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainingArrays {
+    /// Coil rows.
+    pub rows: usize,
+    /// Coil columns.
+    pub cols: usize,
+    /// Readings, sample-major, coils row-major.
+    pub readings: Vec<f32>,
+    /// True centres, mm.
+    pub targets: Vec<[f32; 2]>,
+}
+
 /// A data set: side-car and samples.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Dataset {
@@ -254,6 +269,13 @@ impl Dataset {
             targets.push(s.centre);
         }
         (readings, targets)
+    }
+
+    /// [`Dataset::readings_and_targets`] with the board's shape: what the trainer's
+    /// `TrainingData` holds, field for field.
+    pub fn training_arrays(&self, kind: ReadingKind, threshold: Option<f32>) -> TrainingArrays {
+        let (readings, targets) = self.readings_and_targets(kind, threshold);
+        TrainingArrays { rows: self.info.geometry.rows, cols: self.info.geometry.cols, readings, targets }
     }
 
     /// Object name per sample, in sample order (for per-object results).
