@@ -3,13 +3,16 @@
 //!
 //! The maths of one agent lives in [`ncasense_agent`]; a model here owns the weights and lends
 //! them to an [`UpdateRule`]. Weight files (safetensors with PyTorch names) are read and written
-//! by the [`io`] submodule.
+//! by the [`io`] submodule; [`readings`] parses board readings as text and [`inference`] runs a
+//! model on them.
 
 use ncasense_agent::{MlpWeights, Neighbourhood, RuleError, StateLayout, UpdateRule, Variant};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+pub mod inference;
 pub mod io;
+pub mod readings;
 
 /// Half-open range `[min, max)` of the number of NCA steps per run, drawn uniformly.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

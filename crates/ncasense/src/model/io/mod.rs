@@ -1,0 +1,556 @@
+//! Weight files: an [`NcaModel`] as safetensors with the PyTorch `nn.Sequential` names of
+//! SPEC §6, so a model trained by the reference kit loads here and one trained here loads into
+//! the kit's PyTorch module.
+//!
+//! | tensor | shape | holds |
+//! |---|---|---|
+//! | `update.0.weight` | `[3C, 1, 3, 3]` | the fixed perception bank: out channel `3c + f` is filter `f` (identity, Sobel-x, Sobel-y) on state channel `c`, PyTorch's grouped-conv order |
+//! | `update.1.weight` | `[H, 3C, 1, 1]` | first 1x1 layer ([`NcaModel::w1`]) |
+//! | `update.1.bias` | `[H]` | |
+//! | `update.3.weight` | `[U, H, 1, 1]` | second 1x1 layer ([`NcaModel::w2`]), `U` = estimate + hidden channels |
+//! | `update.3.bias` | `[U]` | |
+//!
+//! All tensors are little-endian `F32`. The [`metadata`] block records the rest of the
+//! [`NcaConfig`]; files are written with sorted header keys, so the same model always gives the
+//! same bytes.
+//!
+//! Loading checks every tensor's presence, dtype and shape, rejects NaN and infinite weights and
+//! checks the metadata's ranges. Each setting is taken from, in order: the caller's
+//! [`LoadOptions`], the file's metadata (this crate's keys, or for the layout the kit's
+//! `estimation_dim`/`constant_dim`/`sensor_dim`/`hidden_dim`), and finally the paper's defaults:
+//! the layout from the shapes (15 channels = 2/2/1/10, 13 = 2/0/1/10; otherwise estimate 2,
+//! sensor 1, hidden = residual outputs - 2, and constants 0 or 2), the variant relative when the
+//! layout has no constants and absolute otherwise, the pitch 37.5 mm (absolute) or 1 tile
+//! (relative), fire rate 0.8, steps 15..30. This is how a file written by PyTorch's
+//! `safetensors.torch.save_file(model.state_dict())` (no metadata) loads.
+//!
+//! The perception bank is checked against the neighbourhood. Files written here hold the
+//! *masked* bank (for Manhattan the corner taps are zero), so a plain PyTorch grouped conv
+//! computes the right thing. The reference kit stores the *unmasked* identity/Sobel bank (its
+//! models are all Chebyshev, where both are the same); a file whose neighbourhood is stated as
+//! Manhattan but which holds the unmasked bank is accepted too, read as "mask applied at run
+//! time" ([`ModelFileInfo::unmasked_filters`]). When no neighbourhood is stated, a file holding
+//! exactly the Manhattan-masked bank is read as Manhattan, one holding the full bank as
+//! Chebyshev; any other bank is refused.
+
+mod error;
+pub mod metadata;
+#[cfg(test)]
+mod tests;
+
+use std::borrow::Cow;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use ncasense_agent::{Neighbourhood, StateLayout, Variant, FILTERS_PER_CHANNEL};
+use safetensors::tensor::{Dtype, SafeTensorError, View};
+use safetensors::SafeTensors;
+
+pub use error::{ModelFileError, RuleErrorDisplay};
+pub use metadata::{format_layout, parse_layout, LayoutParseError, LayoutSource, FORMAT_VERSION};
+
+use super::{NcaConfig, NcaModel, StepRange};
+
+/// Name of the fixed perception filters.
+pub const PERCEPTION: &str = "update.0.weight";
+/// Name of the first layer's weights.
+pub const W1: &str = "update.1.weight";
+/// Name of the first layer's bias.
+pub const B1: &str = "update.1.bias";
+/// Name of the second layer's weights.
+pub const W2: &str = "update.3.weight";
+/// Name of the second layer's bias.
+pub const B2: &str = "update.3.bias";
+/// Every tensor of an NCA file.
+pub const TENSOR_NAMES: [&str; 5] = [PERCEPTION, W1, B1, W2, B2];
+
+/// Caller overrides for settings a file may not state (files without metadata) or that the
+/// caller wants otherwise. A `Some` wins over the file's metadata; the shapes are still checked
+/// against the result.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LoadOptions {
+    /// The state layout (channel counts).
+    pub layout: Option<StateLayout>,
+    /// Absolute or relative.
+    pub variant: Option<Variant>,
+    /// Chebyshev or Manhattan.
+    pub neighbourhood: Option<Neighbourhood>,
+    /// Fire rate in `(0, 1]`.
+    pub fire_rate: Option<f32>,
+    /// Steps per run.
+    pub steps: Option<StepRange>,
+    /// Board pitch in the estimate's units.
+    pub pitch: Option<f32>,
+}
+
+/// What a loaded file said about itself, beyond the model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelFileInfo {
+    /// The raw `__metadata__` block (empty when the file has none), unknown keys included.
+    pub metadata: BTreeMap<String, String>,
+    /// Where the state layout came from.
+    pub layout_from: LayoutSource,
+    /// Settings neither stated by the file nor overridden, so taken from the paper's defaults
+    /// or inferred (names: `layout`, `variant`, `neighbourhood`, `fire_rate`, `steps`, `pitch`).
+    pub defaulted: Vec<&'static str>,
+    /// The file holds the unmasked identity/Sobel bank although the neighbourhood is Manhattan
+    /// (the reference kit's convention); the mask is applied at run time.
+    pub unmasked_filters: bool,
+}
+
+/// A model read from a file, with what the file said about itself.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoadedModel {
+    /// The model.
+    pub model: NcaModel,
+    /// Provenance of its settings.
+    pub info: ModelFileInfo,
+}
+
+/// Read a weight file (see the module docs for what is checked and the order of precedence).
+pub fn load(path: impl AsRef<Path>, options: &LoadOptions) -> Result<LoadedModel, ModelFileError> {
+    let path = path.as_ref();
+    let bytes = std::fs::read(path).map_err(|source| ModelFileError::Io { path: path.to_path_buf(), source })?;
+    from_bytes(&bytes, path, options)
+}
+
+/// Write a model to `path` with the standard metadata.
+pub fn save(model: &NcaModel, path: impl AsRef<Path>) -> Result<(), ModelFileError> {
+    save_with_metadata(model, path, &BTreeMap::new())
+}
+
+/// Write a model with extra metadata (e.g. training provenance); the extra keys must not be
+/// ones the format reserves.
+pub fn save_with_metadata(
+    model: &NcaModel,
+    path: impl AsRef<Path>,
+    extra: &BTreeMap<String, String>,
+) -> Result<(), ModelFileError> {
+    let path = path.as_ref();
+    let bytes = encode(model, extra, path)?;
+    std::fs::write(path, bytes).map_err(|source| ModelFileError::Io { path: path.to_path_buf(), source })
+}
+
+/// The bytes of a weight file for `model` (what [`save_with_metadata`] writes).
+pub fn to_bytes(model: &NcaModel, extra: &BTreeMap<String, String>) -> Result<Vec<u8>, ModelFileError> {
+    encode(model, extra, Path::new("<memory>"))
+}
+
+/// Read a weight file from memory; `origin` names it in errors.
+pub fn from_bytes(bytes: &[u8], origin: &Path, options: &LoadOptions) -> Result<LoadedModel, ModelFileError> {
+    let path = origin;
+    let tensors = parse(bytes, path)?;
+    let raw_meta: BTreeMap<String, String> = SafeTensors::read_metadata(bytes)
+        .ok()
+        .and_then(|(_, m)| m.metadata().clone())
+        .map(|m| m.into_iter().collect())
+        .unwrap_or_default();
+    let stated = metadata::read(&raw_meta, path)?;
+    check_overrides(options, path)?;
+
+    // Presence, no strangers, dtype.
+    let names: Vec<String> = {
+        let mut n: Vec<String> = tensors.names().into_iter().map(String::from).collect();
+        n.sort();
+        n
+    };
+    let mut views = HashMap::new();
+    for name in TENSOR_NAMES {
+        let view = tensors.tensor(name).map_err(|_| ModelFileError::MissingTensor {
+            tensor: name,
+            found: names.clone(),
+            path: path.to_path_buf(),
+        })?;
+        if view.dtype() != Dtype::F32 {
+            return Err(ModelFileError::WrongDtype {
+                tensor: name,
+                expected: "F32",
+                found: format!("{:?}", view.dtype()),
+                path: path.to_path_buf(),
+            });
+        }
+        views.insert(name, view);
+    }
+    if let Some(extra) = names.iter().find(|n| !TENSOR_NAMES.contains(&n.as_str())) {
+        return Err(ModelFileError::UnexpectedTensor { tensor: extra.clone(), path: path.to_path_buf() });
+    }
+    let shape = |name: &str| views[name].shape().to_vec();
+
+    // Layout and hidden width: stated, or inferred from the shapes.
+    let (layout, layout_from) = match (options.layout, stated.layout) {
+        (Some(l), _) => (l, LayoutSource::Override),
+        (None, Some((l, from))) => (l, from),
+        (None, None) => (infer_layout(&shape(W1), &shape(W2), path)?, LayoutSource::Shapes),
+    };
+    let w1_shape = shape(W1);
+    let hidden_units = match stated.hidden_units {
+        Some(h) => h,
+        None => match w1_shape.as_slice() {
+            [h, _, 1, 1] if *h >= 1 => *h,
+            _ => {
+                return Err(ModelFileError::UnusableShape {
+                    tensor: W1,
+                    found: w1_shape,
+                    reason: "expected [hidden_units, 3*channels, 1, 1] with hidden_units >= 1".into(),
+                    path: path.to_path_buf(),
+                })
+            }
+        },
+    };
+    let c = layout.channels();
+    let pw = layout.perception_width();
+    let uw = layout.update_width();
+    let because = format!(
+        "layout {} from {}, {hidden_units} hidden units",
+        format_layout(&layout),
+        match layout_from {
+            LayoutSource::Override => "the caller",
+            LayoutSource::Metadata => "the metadata",
+            LayoutSource::KitMetadata => "the kit's metadata",
+            LayoutSource::Shapes => "the shapes",
+        }
+    );
+    for (name, expected) in [
+        (PERCEPTION, vec![FILTERS_PER_CHANNEL * c, 1, 3, 3]),
+        (W1, vec![hidden_units, pw, 1, 1]),
+        (B1, vec![hidden_units]),
+        (W2, vec![uw, hidden_units, 1, 1]),
+        (B2, vec![uw]),
+    ] {
+        let found = shape(name);
+        if found != expected {
+            return Err(ModelFileError::WrongShape {
+                tensor: name,
+                expected,
+                found,
+                because: because.clone(),
+                path: path.to_path_buf(),
+            });
+        }
+    }
+
+    // Numbers: little-endian f32, all finite.
+    let mut values = HashMap::new();
+    for name in TENSOR_NAMES {
+        let v: Vec<f32> =
+            views[name].data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+        if let Some((index, &value)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return Err(ModelFileError::NonFinite { tensor: name, index, value, path: path.to_path_buf() });
+        }
+        values.insert(name, v);
+    }
+
+    // The fixed perception bank, and with it the neighbourhood when not stated.
+    let mut defaulted = Vec::new();
+    if layout_from == LayoutSource::Shapes {
+        defaulted.push("layout");
+    }
+    let bank = &values[PERCEPTION];
+    let (neighbourhood, unmasked_filters) = match options.neighbourhood.or(stated.neighbourhood) {
+        Some(n) => {
+            if filter_mismatch(bank, c, n).is_none() {
+                (n, false)
+            } else if n != Neighbourhood::Chebyshev && filter_mismatch(bank, c, Neighbourhood::Chebyshev).is_none() {
+                (n, true)
+            } else {
+                return Err(wrong_filters(bank, c, n, path));
+            }
+        }
+        None => {
+            defaulted.push("neighbourhood");
+            if filter_mismatch(bank, c, Neighbourhood::Manhattan).is_none() {
+                (Neighbourhood::Manhattan, false)
+            } else if filter_mismatch(bank, c, Neighbourhood::Chebyshev).is_none() {
+                (Neighbourhood::Chebyshev, false)
+            } else {
+                return Err(wrong_filters(bank, c, Neighbourhood::Chebyshev, path));
+            }
+        }
+    };
+
+    let variant = options.variant.or(stated.variant).unwrap_or_else(|| {
+        defaulted.push("variant");
+        if layout.constants == 0 {
+            Variant::Relative
+        } else {
+            Variant::Absolute
+        }
+    });
+    let paper = match variant {
+        Variant::Absolute => NcaConfig::paper_absolute(),
+        Variant::Relative => NcaConfig::paper_relative(),
+    };
+    let fire_rate = options.fire_rate.or(stated.fire_rate).unwrap_or_else(|| {
+        defaulted.push("fire_rate");
+        paper.fire_rate
+    });
+    let steps = options.steps.or(stated.steps).unwrap_or_else(|| {
+        defaulted.push("steps");
+        paper.steps
+    });
+    let pitch = options.pitch.or(stated.pitch).unwrap_or_else(|| {
+        defaulted.push("pitch");
+        paper.pitch
+    });
+
+    let config = NcaConfig { layout, variant, neighbourhood, hidden_units, fire_rate, steps, pitch };
+    let mut take = |name| values.remove(name).unwrap_or_default();
+    let model = NcaModel { config, w1: take(W1), b1: take(B1), w2: take(W2), b2: take(B2) };
+    model.rule().map_err(|e| ModelFileError::Rule { source: RuleErrorDisplay(e), path: path.to_path_buf() })?;
+    Ok(LoadedModel { model, info: ModelFileInfo { metadata: raw_meta, layout_from, defaulted, unmasked_filters } })
+}
+
+impl NcaModel {
+    /// Read a weight file with no overrides (see [`load`]).
+    pub fn load(path: impl AsRef<Path>) -> Result<NcaModel, ModelFileError> {
+        load(path, &LoadOptions::default()).map(|l| l.model)
+    }
+
+    /// Write this model to a weight file (see [`save`]).
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), ModelFileError> {
+        save(self, path)
+    }
+}
+
+/// The perception bank `[3C, 1, 3, 3]` for `channels` state channels, masked by the
+/// neighbourhood, flat row-major: element `((3c + f) * 3 + row) * 3 + col`.
+pub fn perception_bank(channels: usize, neighbourhood: Neighbourhood) -> Vec<f32> {
+    let kernels = neighbourhood.kernels();
+    let mut out = Vec::with_capacity(channels * FILTERS_PER_CHANNEL * 9);
+    for _ in 0..channels {
+        for k in &kernels {
+            for row in k {
+                out.extend_from_slice(row);
+            }
+        }
+    }
+    out
+}
+
+/// The first element where `bank` differs from the expected bank (tolerance 1e-6).
+fn filter_mismatch(bank: &[f32], channels: usize, n: Neighbourhood) -> Option<(usize, f32, f32)> {
+    let expected = perception_bank(channels, n);
+    expected.iter().zip(bank).enumerate().find(|(_, (e, f))| (*e - *f).abs() > 1e-6).map(|(i, (e, f))| (i, *e, *f))
+}
+
+fn wrong_filters(bank: &[f32], channels: usize, n: Neighbourhood, path: &Path) -> ModelFileError {
+    let (i, expected, found) = filter_mismatch(bank, channels, n).unwrap_or((0, 0.0, 0.0));
+    ModelFileError::WrongFilters {
+        neighbourhood: n.name(),
+        index: [i / 9, 0, (i % 9) / 3, i % 3],
+        expected,
+        found,
+        path: path.to_path_buf(),
+    }
+}
+
+/// The layout from the shapes with the paper's defaults.
+fn infer_layout(w1: &[usize], w2: &[usize], path: &Path) -> Result<StateLayout, ModelFileError> {
+    let unusable = |tensor, found: &[usize], reason: &str| ModelFileError::UnusableShape {
+        tensor,
+        found: found.to_vec(),
+        reason: reason.to_string(),
+        path: path.to_path_buf(),
+    };
+    let pw = match w1 {
+        [_, pw, 1, 1] if *pw > 0 && pw % FILTERS_PER_CHANNEL == 0 => *pw,
+        _ => return Err(unusable(W1, w1, "expected [hidden_units, 3*channels, 1, 1]")),
+    };
+    let uw = match w2 {
+        [uw, _, 1, 1] if *uw > 0 => *uw,
+        _ => return Err(unusable(W2, w2, "expected [estimate+hidden channels, hidden_units, 1, 1]")),
+    };
+    let channels = pw / FILTERS_PER_CHANNEL;
+    let ambiguous = ModelFileError::AmbiguousLayout { channels, update_width: uw, path: path.to_path_buf() };
+    // estimate 2, sensor 1, hidden = uw - 2, constants = the rest (0 or 2).
+    if uw < 2 || channels < uw + 1 {
+        return Err(ambiguous);
+    }
+    let constants = channels - uw - 1;
+    if constants != 0 && constants != 2 {
+        return Err(ambiguous);
+    }
+    let layout = StateLayout { estimate: 2, constants, sensor: 1, hidden: uw - 2 };
+    layout.check().map_err(|_| ambiguous)?;
+    Ok(layout)
+}
+
+fn check_overrides(options: &LoadOptions, path: &Path) -> Result<(), ModelFileError> {
+    let bad = |option, value: String, reason: String| ModelFileError::BadOverride {
+        option,
+        value,
+        reason,
+        path: path.to_path_buf(),
+    };
+    if let Some(l) = options.layout {
+        let max = ncasense_agent::MAX_CHANNELS;
+        if [l.estimate, l.constants, l.sensor, l.hidden].iter().any(|&n| n > max) {
+            return Err(bad("layout", format!("{l:?}"), format!("each channel count must be in 0..={max}")));
+        }
+        l.check().map_err(|e| bad("layout", format_layout(&l), e.to_string()))?;
+    }
+    if let Some(r) = options.fire_rate {
+        metadata::check_fire_rate(r).map_err(|e| bad("fire_rate", r.to_string(), e))?;
+    }
+    if let Some(s) = options.steps {
+        metadata::check_steps(s).map_err(|e| bad("steps", format!("{}..{}", s.min, s.max), e))?;
+    }
+    if let Some(p) = options.pitch {
+        metadata::check_pitch(p).map_err(|e| bad("pitch", p.to_string(), e))?;
+    }
+    Ok(())
+}
+
+/// Parse the container, turning the safetensors crate's errors into words.
+fn parse<'a>(bytes: &'a [u8], path: &Path) -> Result<SafeTensors<'a>, ModelFileError> {
+    let corrupt = |reason: String| ModelFileError::Corrupt { path: path.to_path_buf(), reason };
+    if bytes.len() < 8 {
+        return Err(corrupt(format!(
+            "the file is {} bytes long; a safetensors file starts with an 8-byte header length",
+            bytes.len()
+        )));
+    }
+    let header_len = u64::from_le_bytes(bytes[..8].try_into().unwrap_or_default());
+    let rest = bytes.len() as u64 - 8;
+    if header_len > rest {
+        return Err(corrupt(format!(
+            "the header length field says {header_len} bytes but only {rest} follow (truncated, or not safetensors)"
+        )));
+    }
+    SafeTensors::deserialize(bytes).map_err(|e| {
+        corrupt(match e {
+            SafeTensorError::MetadataIncompleteBuffer => {
+                let data = rest - header_len;
+                match declared_data_len(bytes, header_len as usize) {
+                    Some(need) if need > data => {
+                        format!("truncated: the header's tensors need {need} data bytes, the file holds {data}")
+                    }
+                    Some(need) => format!("{} unexpected bytes after the last tensor's data", data - need),
+                    None => "the data section does not match the header".to_string(),
+                }
+            }
+            SafeTensorError::InvalidHeader(e) => format!("the header is not UTF-8: {e}"),
+            SafeTensorError::InvalidHeaderDeserialization(e) => format!("the header is not a valid JSON table: {e}"),
+            other => other.to_string(),
+        })
+    })
+}
+
+/// The end of the last tensor's data according to the header, if the header parses.
+fn declared_data_len(bytes: &[u8], header_len: usize) -> Option<u64> {
+    let header: serde_json::Value = serde_json::from_slice(bytes.get(8..8 + header_len)?).ok()?;
+    header
+        .as_object()?
+        .iter()
+        .filter(|(k, _)| k.as_str() != "__metadata__")
+        .filter_map(|(_, v)| v.get("data_offsets")?.get(1)?.as_u64())
+        .max()
+}
+
+/// One tensor to write: shape and little-endian bytes.
+struct F32Tensor {
+    shape: Vec<usize>,
+    bytes: Vec<u8>,
+}
+
+impl F32Tensor {
+    fn new(shape: Vec<usize>, values: &[f32]) -> Self {
+        F32Tensor { shape, bytes: values.iter().flat_map(|v| v.to_le_bytes()).collect() }
+    }
+}
+
+impl View for &F32Tensor {
+    fn dtype(&self) -> Dtype {
+        Dtype::F32
+    }
+    fn shape(&self) -> &[usize] {
+        &self.shape
+    }
+    fn data(&self) -> Cow<'_, [u8]> {
+        Cow::Borrowed(&self.bytes)
+    }
+    fn data_len(&self) -> usize {
+        self.bytes.len()
+    }
+}
+
+fn encode(model: &NcaModel, extra: &BTreeMap<String, String>, path: &Path) -> Result<Vec<u8>, ModelFileError> {
+    let p = || PathBuf::from(path);
+    model.rule().map_err(|e| ModelFileError::Rule { source: RuleErrorDisplay(e), path: p() })?;
+    let c = &model.config;
+    let bad = |key, value: String, reason| ModelFileError::BadMetadata { key, value, reason, path: p() };
+    metadata::check_fire_rate(c.fire_rate).map_err(|r| bad("fire_rate", c.fire_rate.to_string(), r))?;
+    metadata::check_steps(c.steps).map_err(|r| bad("steps_max", format!("{}..{}", c.steps.min, c.steps.max), r))?;
+    metadata::check_pitch(c.pitch).map_err(|r| bad("pitch", c.pitch.to_string(), r))?;
+    if let Some(key) = extra.keys().find(|k| metadata::RESERVED.contains(&k.as_str())) {
+        return Err(ModelFileError::ReservedKey { key: key.clone(), path: p() });
+    }
+    let (l, hu) = (c.layout, c.hidden_units);
+    let bank = perception_bank(l.channels(), c.neighbourhood);
+    let tensors = [
+        (PERCEPTION, F32Tensor::new(vec![FILTERS_PER_CHANNEL * l.channels(), 1, 3, 3], &bank)),
+        (W1, F32Tensor::new(vec![hu, l.perception_width(), 1, 1], &model.w1)),
+        (B1, F32Tensor::new(vec![hu], &model.b1)),
+        (W2, F32Tensor::new(vec![l.update_width(), hu, 1, 1], &model.w2)),
+        (B2, F32Tensor::new(vec![l.update_width()], &model.b2)),
+    ];
+    for (name, t) in &tensors {
+        let values = t.bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        if let Some((index, value)) = values.enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(ModelFileError::NonFinite { tensor: name, index, value, path: p() });
+        }
+    }
+    let mut meta = metadata::write(c);
+    meta.extend(extra.iter().map(|(k, v)| (k.clone(), v.clone())));
+    let bytes = safetensors::serialize(tensors.iter().map(|(n, t)| (*n, t)), Some(meta.into_iter().collect()))
+        .map_err(|e| ModelFileError::Serialize { reason: e.to_string(), path: p() })?;
+    canonical_header(bytes).map_err(|reason| ModelFileError::Serialize { reason, path: p() })
+}
+
+/// Rewrite the JSON header with sorted keys (the writer's hash maps give a random order), so a
+/// model always gives the same bytes. The data section is unchanged.
+fn canonical_header(bytes: Vec<u8>) -> Result<Vec<u8>, String> {
+    let n = u64::from_le_bytes(bytes[..8].try_into().map_err(|_| "short buffer".to_string())?) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).map_err(|e| e.to_string())?;
+    let mut json = Vec::new();
+    write_sorted(&header, &mut json)?;
+    json.resize(json.len().next_multiple_of(8), b' ');
+    let mut out = Vec::with_capacity(8 + json.len() + bytes.len() - 8 - n);
+    out.extend_from_slice(&(json.len() as u64).to_le_bytes());
+    out.extend_from_slice(&json);
+    out.extend_from_slice(&bytes[8 + n..]);
+    Ok(out)
+}
+
+/// Compact JSON with every object's keys sorted, whatever map type serde_json was built with.
+fn write_sorted(value: &serde_json::Value, out: &mut Vec<u8>) -> Result<(), String> {
+    use serde_json::Value;
+    match value {
+        Value::Object(map) => {
+            let mut entries: Vec<_> = map.iter().collect();
+            entries.sort_by(|a, b| a.0.cmp(b.0));
+            out.push(b'{');
+            for (i, (k, v)) in entries.into_iter().enumerate() {
+                if i > 0 {
+                    out.push(b',');
+                }
+                out.extend(serde_json::to_vec(k).map_err(|e| e.to_string())?);
+                out.push(b':');
+                write_sorted(v, out)?;
+            }
+            out.push(b'}');
+        }
+        Value::Array(items) => {
+            out.push(b'[');
+            for (i, v) in items.iter().enumerate() {
+                if i > 0 {
+                    out.push(b',');
+                }
+                write_sorted(v, out)?;
+            }
+            out.push(b']');
+        }
+        other => out.extend(serde_json::to_vec(other).map_err(|e| e.to_string())?),
+    }
+    Ok(())
+}
