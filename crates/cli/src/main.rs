@@ -4,6 +4,8 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod infer;
+
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
 #[derive(Parser)]
 #[command(name = "ncasense", version, about)]
@@ -16,6 +18,8 @@ struct Cli {
 enum Command {
     /// Print the model configuration of the paper as JSON.
     Config,
+    /// Run a weight file on board readings (one per line) and print the estimates as JSON.
+    Infer(infer::InferArgs),
 }
 
 fn main() -> Result<()> {
@@ -24,6 +28,7 @@ fn main() -> Result<()> {
         Command::Config => {
             println!("{}", serde_json::to_string_pretty(&ncasense::model::NcaConfig::paper_absolute())?);
         }
+        Command::Infer(args) => infer::run(args)?,
     }
     Ok(())
 }

@@ -190,35 +190,31 @@ pub(super) fn read(meta: &BTreeMap<String, String>, path: &Path) -> Result<State
     };
 
     let mut stated = Stated::default();
-    stated.layout =
-        group([ESTIMATE, CONSTANTS, SENSOR, HIDDEN], &count, &bad)?.map(|[estimate, constants, sensor, hidden]| {
-            (StateLayout { estimate, constants, sensor, hidden }, LayoutSource::Metadata)
-        });
-    if stated.layout.is_none() {
-        if let Some([estimate, constants, sensor, hidden]) =
-            group([KIT_ESTIMATE, KIT_CONSTANTS, KIT_SENSOR, KIT_HIDDEN], &count, &bad)?
-        {
-            let layout = StateLayout { estimate, constants, sensor, hidden };
-            if let Some(state) = count(KIT_STATE)? {
-                if state != layout.channels() {
-                    return Err(bad(
-                        KIT_STATE,
-                        &meta[KIT_STATE],
-                        format!("disagrees with the channel counts, which sum to {}", layout.channels()),
-                    ));
-                }
+    if let Some([estimate, constants, sensor, hidden]) = group([ESTIMATE, CONSTANTS, SENSOR, HIDDEN], &count, &bad)? {
+        stated.layout = Some((StateLayout { estimate, constants, sensor, hidden }, LayoutSource::Metadata));
+    } else if let Some([estimate, constants, sensor, hidden]) =
+        group([KIT_ESTIMATE, KIT_CONSTANTS, KIT_SENSOR, KIT_HIDDEN], &count, &bad)?
+    {
+        let layout = StateLayout { estimate, constants, sensor, hidden };
+        if let Some(state) = count(KIT_STATE)? {
+            if state != layout.channels() {
+                return Err(bad(
+                    KIT_STATE,
+                    &meta[KIT_STATE],
+                    format!("disagrees with the channel counts, which sum to {}", layout.channels()),
+                ));
             }
-            if let Some(out) = count(KIT_OUT)? {
-                if out != layout.update_width() {
-                    return Err(bad(
-                        KIT_OUT,
-                        &meta[KIT_OUT],
-                        format!("disagrees with estimation_dim + hidden_dim = {}", layout.update_width()),
-                    ));
-                }
-            }
-            stated.layout = Some((layout, LayoutSource::KitMetadata));
         }
+        if let Some(out) = count(KIT_OUT)? {
+            if out != layout.update_width() {
+                return Err(bad(
+                    KIT_OUT,
+                    &meta[KIT_OUT],
+                    format!("disagrees with estimation_dim + hidden_dim = {}", layout.update_width()),
+                ));
+            }
+        }
+        stated.layout = Some((layout, LayoutSource::KitMetadata));
     }
     if let Some((layout, _)) = stated.layout {
         if let Err(e) = layout.check() {

@@ -24,14 +24,14 @@
 //! (relative), fire rate 0.8, steps 15..30. This is how a file written by PyTorch's
 //! `safetensors.torch.save_file(model.state_dict())` (no metadata) loads.
 //!
-//! The perception bank is checked against the neighbourhood. Files written here hold the
-//! *masked* bank (for Manhattan the corner taps are zero), so a plain PyTorch grouped conv
-//! computes the right thing. The reference kit stores the *unmasked* identity/Sobel bank (its
-//! models are all Chebyshev, where both are the same); a file whose neighbourhood is stated as
-//! Manhattan but which holds the unmasked bank is accepted too, read as "mask applied at run
-//! time" ([`ModelFileInfo::unmasked_filters`]). When no neighbourhood is stated, a file holding
-//! exactly the Manhattan-masked bank is read as Manhattan, one holding the full bank as
-//! Chebyshev; any other bank is refused.
+//! The perception bank is checked against the neighbourhood: it must be the identity/Sobel
+//! bank multiplied by the neighbourhood's mask, which is what the reference kit builds and
+//! stores (`kernel * mask`), and what a plain PyTorch grouped conv then computes with. When no
+//! neighbourhood is stated, the bank says which: exactly the Manhattan-masked bank is read as
+//! Manhattan, the full bank as Chebyshev (the kit's shipped models, whose metadata does not name
+//! the neighbourhood, hold the full bank). A stated neighbourhood that disagrees with the bank
+//! is refused rather than run, because the result would differ from what PyTorch computes with
+//! the same file.
 
 mod error;
 pub mod metadata;
@@ -93,9 +93,6 @@ pub struct ModelFileInfo {
     /// Settings neither stated by the file nor overridden, so taken from the paper's defaults
     /// or inferred (names: `layout`, `variant`, `neighbourhood`, `fire_rate`, `steps`, `pitch`).
     pub defaulted: Vec<&'static str>,
-    /// The file holds the unmasked identity/Sobel bank although the neighbourhood is Manhattan
-    /// (the reference kit's convention); the mask is applied at run time.
-    pub unmasked_filters: bool,
 }
 
 /// A model read from a file, with what the file said about itself.
@@ -246,22 +243,15 @@ pub fn from_bytes(bytes: &[u8], origin: &Path, options: &LoadOptions) -> Result<
         defaulted.push("layout");
     }
     let bank = &values[PERCEPTION];
-    let (neighbourhood, unmasked_filters) = match options.neighbourhood.or(stated.neighbourhood) {
-        Some(n) => {
-            if filter_mismatch(bank, c, n).is_none() {
-                (n, false)
-            } else if n != Neighbourhood::Chebyshev && filter_mismatch(bank, c, Neighbourhood::Chebyshev).is_none() {
-                (n, true)
-            } else {
-                return Err(wrong_filters(bank, c, n, path));
-            }
-        }
+    let neighbourhood = match options.neighbourhood.or(stated.neighbourhood) {
+        Some(n) if filter_mismatch(bank, c, n).is_none() => n,
+        Some(n) => return Err(wrong_filters(bank, c, n, path)),
         None => {
             defaulted.push("neighbourhood");
             if filter_mismatch(bank, c, Neighbourhood::Manhattan).is_none() {
-                (Neighbourhood::Manhattan, false)
+                Neighbourhood::Manhattan
             } else if filter_mismatch(bank, c, Neighbourhood::Chebyshev).is_none() {
-                (Neighbourhood::Chebyshev, false)
+                Neighbourhood::Chebyshev
             } else {
                 return Err(wrong_filters(bank, c, Neighbourhood::Chebyshev, path));
             }
@@ -297,7 +287,7 @@ pub fn from_bytes(bytes: &[u8], origin: &Path, options: &LoadOptions) -> Result<
     let mut take = |name| values.remove(name).unwrap_or_default();
     let model = NcaModel { config, w1: take(W1), b1: take(B1), w2: take(W2), b2: take(B2) };
     model.rule().map_err(|e| ModelFileError::Rule { source: RuleErrorDisplay(e), path: path.to_path_buf() })?;
-    Ok(LoadedModel { model, info: ModelFileInfo { metadata: raw_meta, layout_from, defaulted, unmasked_filters } })
+    Ok(LoadedModel { model, info: ModelFileInfo { metadata: raw_meta, layout_from, defaulted } })
 }
 
 impl NcaModel {

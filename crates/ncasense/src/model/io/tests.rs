@@ -86,7 +86,6 @@ fn round_trip_is_identical_and_bytes_are_reproducible() {
             assert_eq!(loaded.model, m);
             assert!(loaded.info.defaulted.is_empty(), "{:?}", loaded.info.defaulted);
             assert_eq!(loaded.info.layout_from, LayoutSource::Metadata);
-            assert!(!loaded.info.unmasked_filters);
             assert_eq!(loaded.info.metadata["format_version"], "1");
             assert_eq!(std::fs::read(&path).unwrap(), to_bytes(&m, &BTreeMap::new()).unwrap());
         }
@@ -371,13 +370,15 @@ fn perception_bank_is_checked() {
         other => panic!("{other}"),
     }
 
-    // Manhattan stated, unmasked bank (the kit's convention): accepted and flagged.
+    // Manhattan stated (or asked for), full bank: refused, PyTorch would compute Chebyshev.
     let mut c = m.config;
     c.neighbourhood = Neighbourhood::Manhattan;
     let bytes = write(&torch_tensors(&m), Some(&metadata::write(&c)));
-    let loaded = read(&bytes).unwrap();
-    assert_eq!(loaded.model.config.neighbourhood, Neighbourhood::Manhattan);
-    assert!(loaded.info.unmasked_filters);
+    let e = read(&bytes).unwrap_err();
+    assert!(matches!(e, ModelFileError::WrongFilters { neighbourhood: "manhattan", index: [1, 0, 0, 0], .. }), "{e}");
+    let opts = LoadOptions { neighbourhood: Some(Neighbourhood::Manhattan), ..Default::default() };
+    let e = from_bytes(&write(&torch_tensors(&m), None), Path::new("m"), &opts).unwrap_err();
+    assert!(matches!(e, ModelFileError::WrongFilters { .. }), "{e}");
     // Chebyshev stated, Manhattan bank: refused (the corners are missing).
     let mut mm = m.clone();
     mm.config.neighbourhood = Neighbourhood::Manhattan;

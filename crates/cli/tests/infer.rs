@@ -1,0 +1,227 @@
+//! `ncasense infer` end to end: the binary on the reference kit's models and on models written
+//! here, its JSON output, determinism, and every refusal of bad input.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+use ncasense::agent::StateLayout;
+use ncasense::model::{NcaConfig, NcaModel};
+use rand::SeedableRng;
+use serde_json::Value;
+
+fn kit(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../ncasense/tests/fixtures/kit").join(name)
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("infer-tests");
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// Run `ncasense infer ARGS` with `stdin` as the readings (`--readings -`).
+fn infer(args: &[&str], stdin: &str) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ncasense"))
+        .arg("infer")
+        .args(args)
+        .args(["--readings", "-"])
+        .env_remove("RUST_BACKTRACE")
+        .env_remove("RUST_LIB_BACKTRACE")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The binary may refuse before reading its input (a bad model): a broken pipe is fine.
+    let _ = child.stdin.take().unwrap().write_all(stdin.as_bytes());
+    child.wait_with_output().unwrap()
+}
+
+fn ok_json(out: &Output) -> Value {
+    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn refused(out: &Output) -> String {
+    assert!(!out.status.success(), "expected a refusal, got {}", String::from_utf8_lossy(&out.stdout));
+    assert!(out.stdout.is_empty(), "nothing on stdout when refused");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn line(values: &[f64]) -> String {
+    values.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")
+}
+
+fn numbers(v: &Value) -> Vec<f64> {
+    match v {
+        Value::Array(a) => a.iter().flat_map(numbers).collect(),
+        Value::Number(n) => vec![n.as_f64().unwrap()],
+        other => panic!("not a number: {other}"),
+    }
+}
+
+#[test]
+fn kit_model_output_matches_pytorch() {
+    let fixture: Value =
+        serde_json::from_str(&std::fs::read_to_string(kit("../crosscheck/kit_torch.json")).expect("torch fixture"))
+            .unwrap();
+    let case = fixture["cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == "Calibrated.safetensors-all-fire")
+        .expect("case");
+    let reading = line(&numbers(&case["reading"]));
+    let model = kit("Calibrated.safetensors");
+    let out = infer(&["--model", model.to_str().unwrap(), "--fire-rate", "1", "--steps", "20"], &reading);
+    let v = ok_json(&out);
+    let agents = numbers(&v["agents"]);
+    let expected = numbers(&case["agents"]);
+    assert_eq!(agents.len(), 32, "16 agents, [x, y] each");
+    for (a, b) in agents.iter().zip(&expected) {
+        assert!((a - b).abs() <= 2e-4 * b.abs().max(1.0), "{a} vs PyTorch {b}");
+    }
+    let mean = numbers(&v["mean"]);
+    let mx = agents.iter().step_by(2).sum::<f64>() / 16.0;
+    assert!((mean[0] - mx).abs() < 1e-3, "mean is the agents' mean");
+    // The kit file has no ncasense metadata: a note says what was defaulted.
+    assert!(String::from_utf8_lossy(&out.stderr).contains("paper's defaults"));
+}
+
+#[test]
+fn one_reading_gives_an_object_several_an_array() {
+    let model = kit("Calibrated.safetensors");
+    let m = model.to_str().unwrap();
+    let r1 = line(&[0.0, 0.0, 1.5, 0.0, 0.0, 10.0, 80.0, 20.0, 0.0, 30.0, 170.0, 40.0, 0.0, 5.0, 30.0, 5.0]);
+    let r2 = line(&[50.0; 16]);
+    let v = ok_json(&infer(&["--model", m, "--steps", "3"], &r1));
+    assert!(v.is_object() && v["agents"].as_array().unwrap().len() == 16);
+    let text = format!("# two readings\n{r1}\n\n{r2}  # second\n");
+    let v = ok_json(&infer(&["--model", m, "--steps", "3"], &text));
+    assert_eq!(v.as_array().unwrap().len(), 2);
+    let v = ok_json(&infer(&["--model", m, "--steps", "3", "--array"], &r1));
+    assert_eq!(v.as_array().unwrap().len(), 1);
+}
+
+#[test]
+fn deterministic_at_fire_rate_one_and_seeded_otherwise() {
+    let model = kit("Uncalibrated.safetensors");
+    let m = model.to_str().unwrap();
+    let r = line(&(0..16).map(|i| (i * 7 % 5) as f64 * 20.0).collect::<Vec<_>>());
+    let a = infer(&["--model", m, "--fire-rate", "1", "--steps", "12", "--seed", "1"], &r);
+    let b = infer(&["--model", m, "--fire-rate", "1", "--steps", "12", "--seed", "2"], &r);
+    assert_eq!(ok_json(&a), ok_json(&b));
+    let c = infer(&["--model", m, "--seed", "5"], &r);
+    let d = infer(&["--model", m, "--seed", "5"], &r);
+    let e = infer(&["--model", m, "--seed", "6"], &r);
+    assert_eq!(ok_json(&c), ok_json(&d), "same seed, same output");
+    assert_ne!(ok_json(&c), ok_json(&e), "another seed draws other steps and masks");
+}
+
+#[test]
+fn other_board_sizes_and_the_relative_model() {
+    let model = kit("Scalability.safetensors");
+    let m = model.to_str().unwrap();
+    // A horizontal domino on a 3x5 board: contact at (1, 1) and (1, 2).
+    let mut r = vec![0.0; 15];
+    r[6] = 1.0;
+    r[7] = 1.0;
+    let v =
+        ok_json(&infer(&["--model", m, "--rows", "3", "--cols", "5", "--fire-rate", "1", "--steps", "20"], &line(&r)));
+    assert_eq!(v["agents"].as_array().unwrap().len(), 15);
+    assert_eq!(numbers(&v["mean"]).len(), 2);
+    // No contact: the relative model estimates nothing.
+    let v = ok_json(&infer(&["--model", m, "--rows", "3", "--cols", "5", "--steps", "2"], &line(&[0.0; 15])));
+    assert!(v["mean"].is_null());
+}
+
+#[test]
+fn bad_readings_name_the_line() {
+    let model = kit("Calibrated.safetensors");
+    let m = model.to_str().unwrap();
+    let good = line(&[1.0; 16]);
+    let err = refused(&infer(&["--model", m], &format!("{good}\n# c\n1,2,3\n")));
+    assert!(err.contains("line 3") && err.contains("expected 16"), "{err}");
+    assert!(err.contains("--rows"), "hints at the board size: {err}");
+    let err = refused(&infer(&["--model", m], &format!("{good}\n1,2,x,4,5,6,7,8,9,10,11,12,13,14,15,16\n")));
+    assert!(err.contains("line 2, field 3") && err.contains("not a number"), "{err}");
+    let err = refused(&infer(&["--model", m], "1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,NaN"));
+    assert!(err.contains("line 1, field 16") && err.contains("not a finite number"), "{err}");
+    let err = refused(&infer(&["--model", m], "1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,inf"));
+    assert!(err.contains("not a finite number"), "{err}");
+    let err = refused(&infer(&["--model", m], "# nothing here\n"));
+    assert!(err.contains("no readings"), "{err}");
+    let err = refused(&infer(&["--model", m, "--fire-rate", "1.5"], &good));
+    assert!(err.contains("fire rate 1.5"), "{err}");
+}
+
+#[test]
+fn models_that_do_not_fit_the_board_are_refused_before_running() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    // A relative model whose layout carries position constants.
+    let mut c = NcaConfig::paper_relative();
+    c.layout = StateLayout::PAPER_ABSOLUTE;
+    let path = tmp("relative-with-constants.safetensors");
+    NcaModel::random(c, 0.1, &mut rng).save(&path).unwrap();
+    let err = refused(&infer(&["--model", path.to_str().unwrap()], &line(&[1.0; 16])));
+    assert!(err.contains("relative variant takes no position constants"), "{err}");
+    // Three sensor channels: a board gives one reading per cell.
+    let mut c = NcaConfig::paper_absolute();
+    c.layout.sensor = 3;
+    let path = tmp("three-sensors.safetensors");
+    NcaModel::random(c, 0.1, &mut rng).save(&path).unwrap();
+    let err = refused(&infer(&["--model", path.to_str().unwrap()], &line(&[1.0; 16])));
+    assert!(err.contains("3 sensor channels"), "{err}");
+    // The override makes the kit's absolute file relative: its shapes carry constants.
+    let kit_model = kit("Calibrated.safetensors");
+    let err = refused(&infer(&["--model", kit_model.to_str().unwrap(), "--variant", "relative"], &line(&[1.0; 16])));
+    assert!(err.contains("relative variant takes no position constants"), "{err}");
+    // A layout override that does not fit the shapes names the tensor.
+    let err = refused(&infer(&["--model", kit_model.to_str().unwrap(), "--layout", "2/0/1/10"], &line(&[1.0; 16])));
+    assert!(err.contains("update.0.weight") && err.contains("expected [39, 1, 3, 3]"), "{err}");
+}
+
+#[test]
+fn files_without_metadata_take_the_layout_from_the_shapes_or_the_flags() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    let mut c = NcaConfig::paper_absolute();
+    c.layout = StateLayout { estimate: 2, constants: 2, sensor: 1, hidden: 6 };
+    let m = NcaModel::random(c, 0.1, &mut rng);
+    // Strip the metadata: what torch's save_file(state_dict()) writes.
+    let bytes = ncasense::model::io::to_bytes(&m, &Default::default()).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let mut header: Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    header.as_object_mut().unwrap().remove("__metadata__");
+    let mut json = serde_json::to_vec(&header).unwrap();
+    json.resize(json.len().next_multiple_of(8), b' ');
+    let mut stripped = (json.len() as u64).to_le_bytes().to_vec();
+    stripped.extend(json);
+    stripped.extend(&bytes[8 + n..]);
+    let path = tmp("no-metadata.safetensors");
+    std::fs::write(&path, stripped).unwrap();
+    let p = path.to_str().unwrap();
+    // 11 channels and 8 outputs: 2/2/1/6 is the paper-default reading of those shapes.
+    let v = ok_json(&infer(&["--model", p, "--steps", "2"], &line(&[3.0; 16])));
+    assert_eq!(v["agents"].as_array().unwrap().len(), 16);
+    let err = refused(&infer(&["--model", p, "--layout", "2/2/1/7"], &line(&[3.0; 16])));
+    assert!(err.contains("has shape [33, 1, 3, 3], expected [36, 1, 3, 3]"), "{err}");
+    let v = ok_json(&infer(
+        &["--model", p, "--layout", "2/2/1/6", "--variant", "absolute", "--steps", "2"],
+        &line(&[3.0; 16]),
+    ));
+    assert!(v.is_object());
+    let err = refused(&infer(&["--model", p, "--variant", "diagonal"], &line(&[3.0; 16])));
+    assert!(err.contains("accepted: absolute, relative"), "{err}");
+}
+
+#[test]
+fn missing_or_corrupt_model_files_are_named() {
+    let err = refused(&infer(&["--model", "/nonexistent/model.safetensors"], &line(&[1.0; 16])));
+    assert!(err.contains("/nonexistent/model.safetensors"), "{err}");
+    let path = tmp("truncated.safetensors");
+    let bytes = std::fs::read(kit("Calibrated.safetensors")).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    let err = refused(&infer(&["--model", path.to_str().unwrap()], &line(&[1.0; 16])));
+    assert!(err.contains("truncated") && err.contains("truncated.safetensors"), "{err}");
+}
