@@ -10,7 +10,8 @@
 //! (SPEC §1) and the global estimate is the mean over all agents. For the relative variant an
 //! agent's position estimate is its cell's position plus its `E` (an offset in the estimate's
 //! units), and the global estimate is the mean over contact cells (reading `> 0`) only; with no
-//! contact it is `None`.
+//! contact it is `None`. (The reference kit's shipped `Scalability` model orders its estimate
+//! `(Δrow, Δcol)` instead; see `tests/fixtures/kit/README.md`.)
 //!
 //! Randomness ([`RunOptions`]): one ChaCha8 generator seeded with `seed` serves the readings
 //! in order. For each reading, unless `steps` is fixed, the step count is drawn from the
