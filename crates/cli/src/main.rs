@@ -5,6 +5,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod infer;
+mod vision;
 
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
 #[derive(Parser)]
@@ -20,6 +21,8 @@ enum Command {
     Config,
     /// Run a weight file on board readings (one per line) and print the estimates as JSON.
     Infer(infer::InferArgs),
+    /// Camera ground truth: locate an object in a photo, label placement folders, render test photos.
+    Vision(vision::VisionArgs),
 }
 
 fn main() -> Result<()> {
@@ -29,6 +32,7 @@ fn main() -> Result<()> {
             println!("{}", serde_json::to_string_pretty(&ncasense::model::NcaConfig::paper_absolute())?);
         }
         Command::Infer(args) => infer::run(args)?,
+        Command::Vision(args) => vision::run(args)?,
     }
     Ok(())
 }
