@@ -4,6 +4,8 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod board;
+mod data;
 mod infer;
 mod vision;
 
@@ -21,6 +23,12 @@ enum Command {
     Config,
     /// Run a weight file on board readings (one per line) and print the estimates as JSON.
     Infer(infer::InferArgs),
+    /// The sensor board twin: simulate, calibrate, characterize.
+    #[command(subcommand)]
+    Board(board::BoardCommand),
+    /// Data sets: generate, import the kit, split, threshold, stats.
+    #[command(subcommand)]
+    Data(data::DataCommand),
     /// Camera ground truth: locate an object in a photo, label placement folders, render test photos.
     Vision(vision::VisionArgs),
 }
@@ -32,6 +40,8 @@ fn main() -> Result<()> {
             println!("{}", serde_json::to_string_pretty(&ncasense::model::NcaConfig::paper_absolute())?);
         }
         Command::Infer(args) => infer::run(args)?,
+        Command::Board(cmd) => board::run(cmd)?,
+        Command::Data(cmd) => data::run(cmd)?,
         Command::Vision(args) => vision::run(args)?,
     }
     Ok(())
