@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 mod board;
 mod data;
+mod export;
 mod infer;
 mod vision;
 
@@ -29,6 +30,10 @@ enum Command {
     /// Data sets: generate, import the kit, split, threshold, stats.
     #[command(subcommand)]
     Data(data::DataCommand),
+    /// Firmware: the model as a C header or a Rust module (f32 or int8), or its footprint on a Cortex-M7.
+    Export(export::ExportArgs),
+    /// What int8 costs: mean error of the f32 model and its int8 quantization on the same test samples.
+    Int8Report(export::Int8ReportArgs),
     /// Camera ground truth: locate an object in a photo, label placement folders, render test photos.
     Vision(vision::VisionArgs),
 }
@@ -42,6 +47,8 @@ fn main() -> Result<()> {
         Command::Infer(args) => infer::run(args)?,
         Command::Board(cmd) => board::run(cmd)?,
         Command::Data(cmd) => data::run(cmd)?,
+        Command::Export(args) => export::run_export(args)?,
+        Command::Int8Report(args) => export::run_int8_report(args)?,
         Command::Vision(args) => vision::run(args)?,
     }
     Ok(())

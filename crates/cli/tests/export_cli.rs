@@ -1,0 +1,98 @@
+//! `ncasense export` and `ncasense int8-report` end to end, on the reference kit's model.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn ncasense(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_ncasense")).args(args).output().expect("run ncasense");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ncasense-cli-export-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn kit_model() -> String {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../ncasense/tests/fixtures/kit/Calibrated.safetensors");
+    p.to_string_lossy().into_owned()
+}
+
+#[test]
+fn footprint_of_the_paper_model() {
+    let (ok, out, err) = ncasense(&["export", "--footprint"]);
+    assert!(ok, "{err}");
+    // 7,436 f32 numbers; int8: 7,296 weights + 326 f32 scales and biases.
+    assert!(out.contains("29744 B") && out.contains("8600 B"), "{out}");
+    assert!(out.contains("7701") && out.contains("600 MHz"), "{out}");
+    let (ok, out, err) = ncasense(&["export", "--footprint", "--model", &kit_model()]);
+    assert!(ok, "{err}");
+    assert!(out.contains("Calibrated.safetensors") && out.contains("29744 B"));
+}
+
+#[test]
+fn exports_c_and_rust_and_refuses_int8_without_calibration() {
+    let dir = temp_dir("formats");
+    let header = dir.join("nca_model.h");
+    let (ok, _, err) =
+        ncasense(&["export", "--model", &kit_model(), "--format", "c-header", "--out", header.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let text = std::fs::read_to_string(&header).unwrap();
+    assert!(text.contains("#define NCA_CHANNELS 15") && text.contains("static inline void nca_step("));
+    assert!(text.contains("static const float nca_w1[NCA_HIDDEN_UNITS * NCA_PERCEPTION_WIDTH]"));
+
+    let (ok, out, err) = ncasense(&["export", "--model", &kit_model(), "--format", "rust"]);
+    assert!(ok, "{err}");
+    assert!(out.contains("pub static WEIGHTS: MlpWeights<'static>") && out.contains("static W1: [f32; 5760]"));
+
+    let (ok, _, err) = ncasense(&["export", "--model", &kit_model(), "--format", "rust", "--precision", "int8"]);
+    assert!(!ok && err.contains("--precision int8 needs --calibration"), "{err}");
+    let (ok, _, err) = ncasense(&["export", "--model", "/nonexistent/model.safetensors", "--format", "rust"]);
+    assert!(!ok && err.contains("/nonexistent/model.safetensors"), "{err}");
+    let (ok, _, err) = ncasense(&["export", "--model", &kit_model()]);
+    assert!(!ok && err.contains("--format"), "{err}");
+}
+
+#[test]
+fn int8_export_and_accuracy_report_on_twin_data() {
+    let dir = temp_dir("int8");
+    let data = dir.join("data");
+    let (ok, _, err) = ncasense(&["data", "generate", "--quick", "--seed", "3", "--out", data.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let (ok, out, err) = ncasense(&[
+        "export",
+        "--model",
+        &kit_model(),
+        "--format",
+        "c-header",
+        "--precision",
+        "int8",
+        "--calibration",
+        data.to_str().unwrap(),
+        "--calibration-samples",
+        "5",
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("#define NCA_PRECISION_INT8 1") && out.contains("static const int8_t nca_w1["));
+
+    let (ok, out, err) = ncasense(&[
+        "int8-report",
+        "--model",
+        &kit_model(),
+        "--data",
+        data.to_str().unwrap(),
+        "--samples",
+        "12",
+        "--calibration-samples",
+        "6",
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("12 samples") && out.contains("f32 error") && out.contains("int8 error"), "{out}");
+    assert!(out.contains("int8 mean error - f32 mean error:"), "{out}");
+}
