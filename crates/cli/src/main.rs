@@ -4,6 +4,9 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod bench;
+mod train;
+
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
 #[derive(Parser)]
 #[command(name = "ncasense", version, about)]
@@ -16,6 +19,10 @@ struct Cli {
 enum Command {
     /// Print the model configuration of the paper as JSON.
     Config,
+    /// Train an NCA with the pool trainer of the paper.
+    Train(train::TrainArgs),
+    /// Measure the engine's speed (training step, whole training, forward) and memory.
+    Bench(bench::BenchArgs),
 }
 
 fn main() -> Result<()> {
@@ -24,6 +31,8 @@ fn main() -> Result<()> {
         Command::Config => {
             println!("{}", serde_json::to_string_pretty(&ncasense::model::NcaConfig::paper_absolute())?);
         }
+        Command::Train(args) => train::run(args)?,
+        Command::Bench(args) => bench::run(args)?,
     }
     Ok(())
 }

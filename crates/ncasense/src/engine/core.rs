@@ -9,7 +9,7 @@ use ncasense_agent::{cell_position, Variant};
 use rand::Rng;
 
 use super::ops::Ops;
-use super::packed::{taps, Dims, Packed, Tap};
+use super::packed::{taps, AlignedBuf, Dims, Packed, Tap};
 use super::portable::{Epilogue, Geo};
 use super::Backend;
 use crate::model::{NcaConfig, NcaModel};
@@ -28,27 +28,27 @@ pub(crate) enum FireStep<'a> {
 
 /// Per-tile scratch of the inference forward.
 #[derive(Clone, Debug, Default)]
-pub(crate) struct Scratch<T> {
-    p: Vec<T>,
-    h: Vec<T>,
-    d: Vec<T>,
+pub(crate) struct Scratch<T: Copy + Default> {
+    p: AlignedBuf<T>,
+    h: AlignedBuf<T>,
+    d: AlignedBuf<T>,
 }
 
 /// What the backward pass needs of one forward step: the firing cells and their perception
 /// vectors and hidden activations.
 #[derive(Clone, Debug, Default)]
-pub(crate) struct StepRecord<T> {
+pub(crate) struct StepRecord<T: Copy + Default> {
     /// Flat indices of the cells that fired.
     pub fired: Vec<u32>,
     /// Their perception vectors, `[fired][kp]`.
-    pub p: Vec<T>,
+    pub p: AlignedBuf<T>,
     /// Their post-ReLU hidden activations, `[fired][hu]`.
-    pub h: Vec<T>,
+    pub h: AlignedBuf<T>,
 }
 
 /// The generic engine: configuration, packed weights, perception taps, kernel backend.
 #[derive(Clone, Debug)]
-pub(crate) struct Core<T> {
+pub(crate) struct Core<T: Copy + Default> {
     pub config: NcaConfig,
     pub dims: Dims,
     pub taps: Vec<Tap<T>>,
@@ -123,9 +123,9 @@ impl<T: Ops> Core<T> {
     pub(crate) fn step(&self, geo: &Geo, cur: &[T], next: &mut [T], fired: &[u32], scratch: &mut Scratch<T>) {
         let d = &self.dims;
         next.copy_from_slice(cur);
-        scratch.p.resize(TILE * d.kp, T::ZERO);
-        scratch.h.resize(TILE * d.hu, T::ZERO);
-        scratch.d.resize(TILE * d.up, T::ZERO);
+        scratch.p.resize(TILE * d.kp);
+        scratch.h.resize(TILE * d.hu);
+        scratch.d.resize(TILE * d.up);
         for cells in fired.chunks(TILE) {
             self.mlp(geo, cur, cells, &mut scratch.p, &mut scratch.h, &mut scratch.d);
             self.apply(next, cells, &scratch.d);
@@ -134,13 +134,20 @@ impl<T: Ops> Core<T> {
 
     /// One forward step that keeps what the backward pass needs in `rec` (`rec.fired` must be
     /// filled already); `d` is scratch.
-    pub(crate) fn step_recorded(&self, geo: &Geo, cur: &[T], next: &mut [T], rec: &mut StepRecord<T>, d: &mut Vec<T>) {
+    pub(crate) fn step_recorded(
+        &self,
+        geo: &Geo,
+        cur: &[T],
+        next: &mut [T],
+        rec: &mut StepRecord<T>,
+        d: &mut AlignedBuf<T>,
+    ) {
         let dims = &self.dims;
         let m = rec.fired.len();
         next.copy_from_slice(cur);
-        rec.p.resize(m * dims.kp, T::ZERO);
-        rec.h.resize(m * dims.hu, T::ZERO);
-        d.resize(m * dims.up, T::ZERO);
+        rec.p.resize(m * dims.kp);
+        rec.h.resize(m * dims.hu);
+        d.resize(m * dims.up);
         self.mlp(geo, cur, &rec.fired, &mut rec.p, &mut rec.h, d);
         self.apply(next, &rec.fired, d);
     }

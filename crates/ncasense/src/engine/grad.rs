@@ -11,23 +11,23 @@ use rand::Rng;
 
 use super::core::{Core, FireStep, StepRecord};
 use super::ops::Ops;
-use super::packed::GradBuffers;
+use super::packed::{AlignedBuf, GradBuffers};
 use super::portable::{col_sum_acc, Epilogue};
 use super::real::Real;
 use super::{Fire, LossKind};
 
 /// Buffers reused from one training step to the next (no allocation once warm).
 #[derive(Clone, Debug)]
-pub(crate) struct Workspace<T> {
+pub(crate) struct Workspace<T: Copy + Default> {
     records: Vec<StepRecord<T>>,
     next: Vec<T>,
     /// The estimate (first two channels) of every frame, `[steps][cells][2]`.
     est: Vec<T>,
     g: Vec<T>,
     gprev: Vec<T>,
-    d: Vec<T>,
-    dz: Vec<T>,
-    dp: Vec<T>,
+    d: AlignedBuf<T>,
+    dz: AlignedBuf<T>,
+    dp: AlignedBuf<T>,
     /// Per-cell target `[cells][2]` and weight (`1 / counted cells of its sample`, or 0).
     target: Vec<T>,
     weight: Vec<T>,
@@ -43,9 +43,9 @@ impl<T: Ops> Workspace<T> {
             est: Vec::new(),
             g: Vec::new(),
             gprev: Vec::new(),
-            d: Vec::new(),
-            dz: Vec::new(),
-            dp: Vec::new(),
+            d: AlignedBuf::zeros(0),
+            dz: AlignedBuf::zeros(0),
+            dp: AlignedBuf::zeros(0),
             target: Vec::new(),
             weight: Vec::new(),
             grads: GradBuffers::zeros(&core.dims),
@@ -201,9 +201,9 @@ impl<T: Ops> Core<T> {
         rec: &StepRecord<T>,
         g: &[T],
         gprev: &mut [T],
-        d: &mut Vec<T>,
-        dz: &mut Vec<T>,
-        dp: &mut Vec<T>,
+        d: &mut AlignedBuf<T>,
+        dz: &mut AlignedBuf<T>,
+        dp: &mut AlignedBuf<T>,
         grads: &mut GradBuffers<T>,
     ) {
         let dims = &self.dims;
@@ -215,16 +215,16 @@ impl<T: Ops> Core<T> {
         if m == 0 {
             return;
         }
-        d.clear();
-        d.resize(m * up, T::ZERO);
+        d.resize(m * up);
+        d.fill(T::ZERO);
         for (i, &cell) in rec.fired.iter().enumerate() {
             let s = &g[cell as usize * c..(cell as usize + 1) * c];
             for (o, &t) in self.targets.iter().enumerate() {
                 d[i * up + o] = s[t];
             }
         }
-        dz.resize(m * hu, T::ZERO);
-        dp.resize(m * kp, T::ZERO);
+        dz.resize(m * hu);
+        dp.resize(m * kp);
         // dZ = (dD · W2) ⊙ [H > 0]
         T::gemm(be, m, hu, uw, d, up, &w.w2, hu, dz, hu, Epilogue::ReluMask { h: &rec.h, ldh: hu });
         // dP = dZ · W1

@@ -29,11 +29,14 @@ mod packed;
 mod portable;
 mod real;
 mod simulation;
+pub mod speed;
 
 #[cfg(test)]
 mod tests_forward;
 #[cfg(test)]
 mod tests_grad;
+#[cfg(test)]
+mod tests_speed;
 
 use ncasense_agent::RuleError;
 use rand::Rng;

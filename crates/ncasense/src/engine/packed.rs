@@ -83,19 +83,19 @@ pub(crate) fn taps<T: Real>(neighbourhood: Neighbourhood) -> Vec<Tap<T>> {
 
 /// The MLP weights in the layouts the kernels read.
 #[derive(Clone, Debug)]
-pub(crate) struct Packed<T> {
+pub(crate) struct Packed<T: Copy + Default> {
     /// Layer 1 transposed, `[pw][hu]`, rows in internal feature order (forward).
-    pub w1t: Vec<T>,
+    pub w1t: AlignedBuf<T>,
     /// Layer 1, `[hu][kp]`, columns in internal feature order, zero padded (backward).
-    pub w1: Vec<T>,
+    pub w1: AlignedBuf<T>,
     /// Layer 1 bias, `[hu]`.
-    pub b1: Vec<T>,
+    pub b1: AlignedBuf<T>,
     /// Layer 2 transposed, `[hu][up]`, zero padded (forward).
-    pub w2t: Vec<T>,
+    pub w2t: AlignedBuf<T>,
     /// Layer 2, `[uw][hu]` (backward).
-    pub w2: Vec<T>,
+    pub w2: AlignedBuf<T>,
     /// Layer 2 bias, `[up]`, zero padded.
-    pub b2: Vec<T>,
+    pub b2: AlignedBuf<T>,
 }
 
 impl<T: Real> Packed<T> {
@@ -130,30 +130,37 @@ impl<T: Real> Packed<T> {
         }
         let mut b2 = vec![T::ZERO; up];
         b2[..uw].copy_from_slice(&tb2[..uw]);
-        Packed { w1t, w1, b1: tb1.to_vec(), w2t, w2, b2 }
+        Packed {
+            w1t: AlignedBuf::from_slice(&w1t),
+            w1: AlignedBuf::from_slice(&w1),
+            b1: AlignedBuf::from_slice(tb1),
+            w2t: AlignedBuf::from_slice(&w2t),
+            w2: AlignedBuf::from_slice(&w2),
+            b2: AlignedBuf::from_slice(&b2),
+        }
     }
 }
 
 /// Gradient accumulators in the kernels' layouts.
 #[derive(Clone, Debug)]
-pub(crate) struct GradBuffers<T> {
+pub(crate) struct GradBuffers<T: Copy + Default> {
     /// `[hu][kp]`, internal feature order.
-    pub w1: Vec<T>,
+    pub w1: AlignedBuf<T>,
     /// `[hu]`.
-    pub b1: Vec<T>,
+    pub b1: AlignedBuf<T>,
     /// `[uw][hu]`.
-    pub w2: Vec<T>,
+    pub w2: AlignedBuf<T>,
     /// `[up]`.
-    pub b2: Vec<T>,
+    pub b2: AlignedBuf<T>,
 }
 
 impl<T: Real> GradBuffers<T> {
     pub(crate) fn zeros(d: &Dims) -> Self {
         GradBuffers {
-            w1: vec![T::ZERO; d.hu * d.kp],
-            b1: vec![T::ZERO; d.hu],
-            w2: vec![T::ZERO; d.uw * d.hu],
-            b2: vec![T::ZERO; d.up],
+            w1: AlignedBuf::zeros(d.hu * d.kp),
+            b1: AlignedBuf::zeros(d.hu),
+            w2: AlignedBuf::zeros(d.uw * d.hu),
+            b2: AlignedBuf::zeros(d.up),
         }
     }
 
@@ -171,6 +178,62 @@ impl<T: Real> GradBuffers<T> {
                 w1[j * d.pw + i] = self.w1[j * d.kp + d.internal_feature(i)];
             }
         }
-        [w1, self.b1.clone(), self.w2.clone(), self.b2[..d.uw].to_vec()]
+        [w1, self.b1.to_vec(), self.w2.to_vec(), self.b2[..d.uw].to_vec()]
+    }
+}
+
+/// A buffer whose data start on a 64-byte (cache line, one AVX-512 vector) boundary, so the
+/// kernels' vector loads of padded rows never straddle two cache lines.
+#[derive(Debug, Default)]
+pub(crate) struct AlignedBuf<T> {
+    raw: Vec<T>,
+    off: usize,
+    len: usize,
+}
+
+impl<T: Copy + Default> AlignedBuf<T> {
+    /// `n` zeros (`T::default()`).
+    pub(crate) fn zeros(n: usize) -> Self {
+        let mut b = AlignedBuf { raw: Vec::new(), off: 0, len: 0 };
+        b.resize(n);
+        b.fill(T::default());
+        b
+    }
+
+    /// A copy of `s`.
+    pub(crate) fn from_slice(s: &[T]) -> Self {
+        let mut b = Self::zeros(s.len());
+        b.copy_from_slice(s);
+        b
+    }
+
+    /// Make the buffer `n` long. The contents after a resize are unspecified (but initialised);
+    /// callers overwrite what they read.
+    pub(crate) fn resize(&mut self, n: usize) {
+        let slack = 64 / core::mem::size_of::<T>().max(1);
+        if self.raw.len() < n + slack {
+            self.raw = vec![T::default(); n + slack];
+        }
+        self.off = self.raw.as_ptr().align_offset(64).min(slack);
+        self.len = n;
+    }
+}
+
+impl<T: Copy + Default> Clone for AlignedBuf<T> {
+    fn clone(&self) -> Self {
+        Self::from_slice(self)
+    }
+}
+
+impl<T> core::ops::Deref for AlignedBuf<T> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        &self.raw[self.off..self.off + self.len]
+    }
+}
+
+impl<T> core::ops::DerefMut for AlignedBuf<T> {
+    fn deref_mut(&mut self) -> &mut [T] {
+        &mut self.raw[self.off..self.off + self.len]
     }
 }

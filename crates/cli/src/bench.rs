@@ -1,0 +1,225 @@
+//! `ncasense bench`: the engine's speed and memory in the paper's setting and on large boards,
+//! with the machine's FMA peak for scale.
+//!
+//! Figures: median milliseconds per training step (batch 10, 4 x 4, 15..30 NCA steps,
+//! forward + backward + Adam, pool 1000, built-in stand-in data); seconds for a whole
+//! 5000-step training; forward cell-updates per second on 100 x 100 and 1000 x 1000 boards
+//! (fire rate 1, every cell computed; and at the paper's 0.8, where only firing cells compute);
+//! the peak memory of the 1000 x 1000 forward; and the share of the FMA peak the 1000 x 1000
+//! forward reaches, counting the model's multiply-adds per cell update (7,296 for the paper).
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use anyhow::Result;
+use clap::Args;
+use ncasense::engine::speed;
+use ncasense::engine::{BoardShape, Engine, ForwardOptions};
+use ncasense::model::{NcaConfig, NcaModel};
+use ncasense::train::synthetic::{disc_press, DiscPressConfig};
+use ncasense::train::{PoolTrainer, TrainConfig};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+
+/// Heap accounting: current and peak bytes allocated through the global allocator.
+struct CountingAlloc;
+
+static CURRENT: AtomicUsize = AtomicUsize::new(0);
+static PEAK: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: defers to the system allocator; only counts.
+unsafe impl GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let p = System.alloc(layout);
+        if !p.is_null() {
+            let now = CURRENT.fetch_add(layout.size(), Ordering::Relaxed) + layout.size();
+            PEAK.fetch_max(now, Ordering::Relaxed);
+        }
+        p
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        System.dealloc(ptr, layout);
+        CURRENT.fetch_sub(layout.size(), Ordering::Relaxed);
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        let p = System.realloc(ptr, layout, new_size);
+        if !p.is_null() {
+            if new_size >= layout.size() {
+                let now = CURRENT.fetch_add(new_size - layout.size(), Ordering::Relaxed) + new_size - layout.size();
+                PEAK.fetch_max(now, Ordering::Relaxed);
+            } else {
+                CURRENT.fetch_sub(layout.size() - new_size, Ordering::Relaxed);
+            }
+        }
+        p
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAlloc = CountingAlloc;
+
+/// Arguments of `ncasense bench`.
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Timed training steps for the per-step median (after 20 warm-up steps).
+    #[arg(long, default_value_t = 300)]
+    pub train_steps: usize,
+    /// Skip the whole 5000-step training (its figure is then null).
+    #[arg(long)]
+    pub skip_full_training: bool,
+    /// NCA steps per forward run on the large boards.
+    #[arg(long, default_value_t = 10)]
+    pub forward_steps: usize,
+    /// Repeats of each forward measurement (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        f64::NAN
+    } else if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+/// Median seconds of `repeats` forward runs of `steps` steps on one `size x size` board.
+fn forward_rate(engine: &Engine, size: usize, steps: usize, fire: f32, repeats: usize) -> Result<f64> {
+    let shape = BoardShape::new(1, size, size);
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let readings: Vec<f32> = (0..size * size).map(|i| ((i * 7919) % 101) as f32 / 100.0).collect();
+    let start = engine.initial_states(shape, &readings)?;
+    let mut times = Vec::new();
+    for _ in 0..repeats.max(1) {
+        let mut s = start.clone();
+        let t = Instant::now();
+        engine.forward(shape, &mut s, steps, &ForwardOptions::rate(fire), &mut rng)?;
+        times.push(t.elapsed().as_secs_f64());
+    }
+    Ok((size * size * steps) as f64 / median(&mut times))
+}
+
+/// Run `ncasense bench`.
+pub fn run(args: BenchArgs) -> Result<()> {
+    let say = |s: String| {
+        if !args.json {
+            eprintln!("{s}");
+        }
+    };
+    // The machine.
+    let ghz = median(&mut (0..5).map(|_| speed::clock_ghz(300_000_000)).collect::<Vec<_>>());
+    let fma1 = median(&mut (0..3).map(|_| speed::fma_rate_one_thread(10_000_000)).collect::<Vec<_>>());
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let fma_all = speed::fma_rate_threads(threads, 10_000_000);
+    let fma_units = (fma1 / 16.0 / (ghz * 1e9)).round().max(1.0);
+    let theoretical = threads as f64 * fma_units * 16.0 * ghz * 1e9;
+    let measured_peak = fma1.max(fma_all);
+    say(format!(
+        "machine: {threads} hardware threads, clock {ghz:.2} GHz (dependent adds), 512-bit FMA: {:.1} G multiply-adds/s on one thread ({fma_units} FMA units x 16 lanes), {:.1} G/s on {threads} threads; theoretical peak {threads} x {fma_units} x 16 x {ghz:.2} GHz = {:.1} G/s",
+        fma1 / 1e9,
+        fma_all / 1e9,
+        theoretical / 1e9
+    ));
+
+    // Training step, the paper's setting.
+    let data = disc_press(&DiscPressConfig { samples: 1000, ..Default::default() });
+    let cfg = TrainConfig { steps: usize::MAX, seed: 1, ..Default::default() };
+    let mut trainer = PoolTrainer::new(NcaConfig::paper_absolute(), cfg, &data)?;
+    for _ in 0..20 {
+        trainer.step()?;
+    }
+    let mut step_ms = Vec::new();
+    let mut nca_steps = 0usize;
+    for _ in 0..args.train_steps.max(1) {
+        let t = Instant::now();
+        let r = trainer.step()?;
+        step_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        nca_steps += r.nca_steps;
+    }
+    let train_step_ms = median(&mut step_ms);
+    let mean_nca = nca_steps as f64 / args.train_steps.max(1) as f64;
+    say(format!("training step (batch 10, 4x4, 15..30 steps, fwd+bwd+Adam): median {train_step_ms:.3} ms (mean {mean_nca:.1} NCA steps)"));
+
+    // A whole training.
+    let train_5000_s = if args.skip_full_training {
+        None
+    } else {
+        let cfg = TrainConfig { seed: 2, ..Default::default() };
+        let mut trainer = PoolTrainer::new(NcaConfig::paper_absolute(), cfg, &data)?;
+        let t = Instant::now();
+        trainer.run(|_| {})?;
+        let s = t.elapsed().as_secs_f64();
+        say(format!("whole training (5000 steps): {s:.2} s, final loss {:.3}", trainer.curve().tail_mean(100)));
+        Some(s)
+    };
+
+    // Forward on large boards (random weights of small scale keep the values bounded).
+    let model = NcaModel::random(NcaConfig::paper_absolute(), 0.05, &mut ChaCha8Rng::seed_from_u64(3));
+    let engine = Engine::new(&model)?;
+    let macs = engine.multiply_adds_per_update() as f64;
+    let f100 = forward_rate(&engine, 100, 20, 1.0, args.repeats.max(5))?;
+    let f100_08 = forward_rate(&engine, 100, 20, 0.8, args.repeats.max(5))?;
+    say(format!(
+        "forward 100x100: {:.2} M cell-updates/s (fire rate 1), {:.2} M/s (fire rate 0.8)",
+        f100 / 1e6,
+        f100_08 / 1e6
+    ));
+
+    let heap_before = CURRENT.load(Ordering::Relaxed);
+    PEAK.store(heap_before, Ordering::Relaxed);
+    let rss_reset = speed::reset_peak_resident();
+    let rss_before = speed::resident_mib();
+    let f1000 = forward_rate(&engine, 1000, args.forward_steps, 1.0, args.repeats)?;
+    let heap_peak_mib = (PEAK.load(Ordering::Relaxed) - heap_before) as f64 / (1024.0 * 1024.0);
+    let rss_peak = if rss_reset { speed::peak_resident_mib() } else { None };
+    let f1000_08 = forward_rate(&engine, 1000, args.forward_steps, 0.8, args.repeats)?;
+    let fma_share = f1000 * macs / measured_peak;
+    let fma_share_theoretical = f1000 * macs / theoretical;
+    say(format!(
+        "forward 1000x1000: {:.2} M cell-updates/s (fire rate 1), {:.2} M/s (fire rate 0.8); {:.1} G multiply-adds/s = {:.0} % of the measured FMA peak, {:.0} % of the theoretical",
+        f1000 / 1e6,
+        f1000_08 / 1e6,
+        f1000 * macs / 1e9,
+        fma_share * 100.0,
+        fma_share_theoretical * 100.0
+    ));
+    say(format!(
+        "forward 1000x1000 memory: {heap_peak_mib:.1} MiB heap at peak (states in and out, 2 x 57 MiB, plus tiles); peak resident {} (before: {})",
+        rss_peak.map_or("n/a".into(), |m| format!("{m:.1} MiB")),
+        rss_before.map_or("n/a".into(), |m| format!("{m:.1} MiB"))
+    ));
+    if args.json {
+        let v = json!({
+            "train_step_ms": train_step_ms,
+            "train_5000_s": train_5000_s,
+            "forward_100_cell_updates_per_s": f100,
+            "forward_1000_cell_updates_per_s": f1000,
+            "forward_1000_peak_mib": heap_peak_mib,
+            "forward_100_cell_updates_per_s_fire_0_8": f100_08,
+            "forward_1000_cell_updates_per_s_fire_0_8": f1000_08,
+            "forward_1000_peak_resident_mib": rss_peak,
+            "forward_1000_fma_share_of_measured_peak": fma_share,
+            "forward_1000_fma_share_of_theoretical_peak": fma_share_theoretical,
+            "multiply_adds_per_cell_update": macs,
+            "train_mean_nca_steps": mean_nca,
+            "clock_ghz": ghz,
+            "fma_per_s_one_thread": fma1,
+            "fma_per_s_all_threads": fma_all,
+            "fma_units_per_core": fma_units,
+            "hardware_threads": threads,
+            "theoretical_peak_fma_per_s": theoretical,
+            "backend": engine.backend().name(),
+        });
+        println!("{v}");
+    }
+    Ok(())
+}

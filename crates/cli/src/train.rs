@@ -1,0 +1,196 @@
+//! `ncasense train`: train an NCA with the pool trainer and save the model and its loss curve.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use ncasense::engine::LossKind;
+use ncasense::model::{NcaConfig, NcaModel, StepRange};
+use ncasense::train::scalability::{scalability_data, ScalabilityConfig};
+use ncasense::train::synthetic::{disc_press, DiscPressConfig};
+use ncasense::train::{PoolTrainer, TrainConfig, TrainingData};
+use ncasense_agent::Neighbourhood;
+
+/// Which model variant to train.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum VariantArg {
+    /// Real-data model: estimate in board mm.
+    Absolute,
+    /// Scalability model: relative estimate in tiles, updates at contact cells only.
+    Relative,
+}
+
+/// The loss.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum LossArg {
+    /// Mean squared error (the reference's).
+    Mse,
+    /// Mean Euclidean distance (the paper's text).
+    Distance,
+}
+
+/// The neighbourhood.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum NeighbourhoodArg {
+    /// All 8 neighbours (Moore).
+    Chebyshev,
+    /// The 4 edge neighbours (von Neumann).
+    Manhattan,
+}
+
+/// Arguments of `ncasense train`.
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Training data: a JSON file `{"rows", "cols", "readings": [...], "targets": [[x, y], ...]}`
+    /// (readings row-major per sample; targets in mm for absolute, tiles for relative). Without
+    /// it: built-in data (absolute: the synthetic disc-press stand-in; relative: random
+    /// tetrominoes on 8 x 8).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Model variant.
+    #[arg(long, value_enum, default_value = "absolute")]
+    pub variant: VariantArg,
+    /// Training steps.
+    #[arg(long, default_value_t = 5000)]
+    pub steps: usize,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Where to write the model (JSON with the configuration and the PyTorch-ordered weights).
+    #[arg(long, default_value = "model.json")]
+    pub out: PathBuf,
+    /// Where to write the loss curve as CSV (a JSON copy is written beside it); default:
+    /// `<out>.loss.csv`.
+    #[arg(long)]
+    pub loss_curve: Option<PathBuf>,
+    /// Pool size.
+    #[arg(long, default_value_t = 1000)]
+    pub pool: usize,
+    /// Batch size.
+    #[arg(long, default_value_t = 10)]
+    pub batch: usize,
+    /// Adam learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f32,
+    /// The loss.
+    #[arg(long, value_enum, default_value = "mse")]
+    pub loss: LossArg,
+    /// The neighbourhood.
+    #[arg(long, value_enum, default_value = "chebyshev")]
+    pub neighbourhood: NeighbourhoodArg,
+    /// Fire rate (default: the model's, 0.8).
+    #[arg(long)]
+    pub fire_rate: Option<f32>,
+    /// Fewest NCA steps per run (default 15).
+    #[arg(long, default_value_t = 15)]
+    pub min_steps: usize,
+    /// Most NCA steps per run, exclusive (default 30).
+    #[arg(long, default_value_t = 30)]
+    pub max_steps: usize,
+    /// Samples of the built-in data.
+    #[arg(long, default_value_t = 1000)]
+    pub samples: usize,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Run `ncasense train`.
+pub fn run(args: TrainArgs) -> Result<()> {
+    let mut config = match args.variant {
+        VariantArg::Absolute => NcaConfig::paper_absolute(),
+        VariantArg::Relative => NcaConfig::paper_relative(),
+    };
+    config.neighbourhood = match args.neighbourhood {
+        NeighbourhoodArg::Chebyshev => Neighbourhood::Chebyshev,
+        NeighbourhoodArg::Manhattan => Neighbourhood::Manhattan,
+    };
+    if args.min_steps == 0 || args.max_steps < args.min_steps {
+        bail!("--min-steps {} --max-steps {}: need 1 <= min <= max", args.min_steps, args.max_steps);
+    }
+    config.steps = StepRange { min: args.min_steps, max: args.max_steps };
+    let data = match &args.data {
+        Some(path) => read_data(path)?,
+        None => match args.variant {
+            VariantArg::Absolute => {
+                disc_press(&DiscPressConfig { samples: args.samples, seed: args.seed, ..Default::default() })
+            }
+            VariantArg::Relative => {
+                scalability_data(&ScalabilityConfig { samples: args.samples, seed: args.seed, ..Default::default() })
+            }
+        },
+    };
+    let train = TrainConfig {
+        pool_size: args.pool,
+        batch_size: args.batch,
+        steps: args.steps,
+        loss: match args.loss {
+            LossArg::Mse => LossKind::Mse,
+            LossArg::Distance => LossKind::MeanDistance,
+        },
+        adam: ncasense::train::AdamConfig { learning_rate: args.lr, ..Default::default() },
+        fire_rate: args.fire_rate,
+        seed: args.seed,
+        ..Default::default()
+    };
+    let mut trainer = PoolTrainer::new(config, train, &data)?;
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(args.steps as u64) };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} [{elapsed_precise}<{eta_precise}] {msg}")
+            .expect("valid template"),
+    );
+    trainer.run(|r| {
+        bar.set_position(r.step as u64);
+        if r.step % 10 == 0 || r.step == r.total {
+            let rate = r.step as f64 / r.elapsed_s.max(1e-9);
+            bar.set_message(format!("loss {:.4} | {:.0} steps/s", r.loss, rate));
+        }
+    })?;
+    bar.finish();
+    let curve = trainer.curve().clone();
+    let secs = curve.points.last().map_or(0.0, |p| p.elapsed_s);
+    let model = trainer.into_model();
+    write_model_json(&model, &args.out)?;
+    let csv = args.loss_curve.clone().unwrap_or_else(|| with_suffix(&args.out, ".loss.csv"));
+    curve.write_csv(&csv).with_context(|| format!("writing {}", csv.display()))?;
+    let json = csv.with_extension("json");
+    curve.write_json(&json).with_context(|| format!("writing {}", json.display()))?;
+    eprintln!(
+        "trained {} steps in {secs:.2} s; final loss (mean of last 100) {:.4}; model {}; loss curve {} and {}",
+        curve.points.len(),
+        curve.tail_mean(100),
+        args.out.display(),
+        csv.display(),
+        json.display()
+    );
+    Ok(())
+}
+
+fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
+    let mut s = path.as_os_str().to_owned();
+    s.push(suffix);
+    PathBuf::from(s)
+}
+
+/// Read a training data set from JSON.
+fn read_data(path: &Path) -> Result<TrainingData> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let data: TrainingData =
+        serde_json::from_str(&text).with_context(|| format!("{}: not a training data JSON file", path.display()))?;
+    data.validate().with_context(|| format!("{}", path.display()))?;
+    Ok(data)
+}
+
+/// Save a model as JSON (`{"config": ..., "w1": [...], "b1", "w2", "b2"}`, PyTorch order).
+/// A stop-gap until safetensors files (`ncasense::model::io`) are available.
+pub fn write_model_json(model: &NcaModel, path: &Path) -> Result<()> {
+    let value = serde_json::json!({
+        "config": model.config,
+        "w1": model.w1,
+        "b1": model.b1,
+        "w2": model.w2,
+        "b2": model.b2,
+    });
+    std::fs::write(path, serde_json::to_string(&value)?).with_context(|| format!("writing {}", path.display()))
+}
