@@ -92,20 +92,38 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
-/// Median seconds of `repeats` forward runs of `steps` steps on one `size x size` board.
-fn forward_rate(engine: &Engine, size: usize, steps: usize, fire: f32, repeats: usize) -> Result<f64> {
+/// Wall-clock and CPU-time seconds of `f` (the process's CPU time: all its threads).
+fn timed<T>(f: impl FnOnce() -> T) -> (T, f64, f64) {
+    let cpu = speed::process_cpu_seconds();
+    let t = Instant::now();
+    let r = f();
+    let wall = t.elapsed().as_secs_f64();
+    let cpu = match (cpu, speed::process_cpu_seconds()) {
+        (Some(a), Some(b)) => b - a,
+        _ => wall,
+    };
+    (r, wall, cpu)
+}
+
+/// Cell updates per second of `repeats` forward runs of `steps` steps on one `size x size`
+/// board: (median by wall clock, median per core-second of the process's CPU time).
+fn forward_rate(engine: &Engine, size: usize, steps: usize, fire: f32, repeats: usize) -> Result<(f64, f64)> {
     let shape = BoardShape::new(1, size, size);
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let readings: Vec<f32> = (0..size * size).map(|i| ((i * 7919) % 101) as f32 / 100.0).collect();
     let start = engine.initial_states(shape, &readings)?;
-    let mut times = Vec::new();
+    let mut walls = Vec::new();
+    let mut cpus = Vec::new();
+    let mut s = start.clone();
     for _ in 0..repeats.max(1) {
-        let mut s = start.clone();
-        let t = Instant::now();
-        engine.forward(shape, &mut s, steps, &ForwardOptions::rate(fire), &mut rng)?;
-        times.push(t.elapsed().as_secs_f64());
+        s.copy_from_slice(&start);
+        let (r, wall, cpu) = timed(|| engine.forward(shape, &mut s, steps, &ForwardOptions::rate(fire), &mut rng));
+        r?;
+        walls.push(wall);
+        cpus.push(cpu);
     }
-    Ok((size * size * steps) as f64 / median(&mut times))
+    let n = (size * size * steps) as f64;
+    Ok((n / median(&mut walls), n / median(&mut cpus)))
 }
 
 /// Run `ncasense bench`.
@@ -115,18 +133,30 @@ pub fn run(args: BenchArgs) -> Result<()> {
             eprintln!("{s}");
         }
     };
-    // The machine.
-    let ghz = median(&mut (0..5).map(|_| speed::clock_ghz(300_000_000)).collect::<Vec<_>>());
-    let fma1 = median(&mut (0..3).map(|_| speed::fma_rate_one_thread(10_000_000)).collect::<Vec<_>>());
+    // The machine, timed by this thread's CPU time (other processes' share left out).
+    let (adds, _, add_cpu) = timed(|| speed::clock_ghz(1_000_000_000));
+    let _ = adds;
+    let ghz = 1.0 / add_cpu; // 1e9 dependent adds, one per cycle
+    let fma_iters = 10_000_000usize;
+    let mut fma_cpu: Vec<f64> = (0..3)
+        .map(|_| {
+            let (_, _, cpu) = timed(|| speed::fma_rate_one_thread(fma_iters));
+            (fma_iters * 24 * 16) as f64 / cpu
+        })
+        .collect();
+    let fma1 = median(&mut fma_cpu);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let fma_all = speed::fma_rate_threads(threads, 10_000_000);
+    let (fma_all_wall, fma_all_cpu) = speed::fma_rate_threads(threads, fma_iters);
     let fma_units = (fma1 / 16.0 / (ghz * 1e9)).round().max(1.0);
-    let theoretical = threads as f64 * fma_units * 16.0 * ghz * 1e9;
-    let measured_peak = fma1.max(fma_all);
+    // Physical cores that deliver FMA throughput: hyper-thread siblings share one core's units.
+    let cores = (fma_all_cpu / fma1).round().clamp(1.0, threads as f64);
+    let core_peak = fma_units * 16.0 * ghz * 1e9;
+    let theoretical = cores * core_peak;
     say(format!(
-        "machine: {threads} hardware threads, clock {ghz:.2} GHz (dependent adds), 512-bit FMA: {:.1} G multiply-adds/s on one thread ({fma_units} FMA units x 16 lanes), {:.1} G/s on {threads} threads; theoretical peak {threads} x {fma_units} x 16 x {ghz:.2} GHz = {:.1} G/s",
+        "machine: {threads} hardware threads; clock {ghz:.2} GHz (1e9 dependent adds in CPU time); 512-bit FMA on one thread: {:.1} G multiply-adds/s = {fma_units} FMA units x 16 lanes x clock; {threads} threads at once: {:.1} G/s together ({:.1} G/s of wall time) = {cores} core(s) of FMA units; peak {cores} x {fma_units} x 16 x {ghz:.2} GHz = {:.1} G multiply-adds/s",
         fma1 / 1e9,
-        fma_all / 1e9,
+        fma_all_cpu / 1e9,
+        fma_all_wall / 1e9,
         theoretical / 1e9
     ));
 
@@ -137,40 +167,46 @@ pub fn run(args: BenchArgs) -> Result<()> {
     for _ in 0..20 {
         trainer.step()?;
     }
-    let mut step_ms = Vec::new();
+    let (mut step_wall, mut step_cpu) = (Vec::new(), Vec::new());
     let mut nca_steps = 0usize;
     for _ in 0..args.train_steps.max(1) {
-        let t = Instant::now();
-        let r = trainer.step()?;
-        step_ms.push(t.elapsed().as_secs_f64() * 1e3);
-        nca_steps += r.nca_steps;
+        let (r, wall, cpu) = timed(|| trainer.step());
+        nca_steps += r?.nca_steps;
+        step_wall.push(wall * 1e3);
+        step_cpu.push(cpu * 1e3);
     }
-    let train_step_ms = median(&mut step_ms);
+    let train_step_ms = median(&mut step_wall);
+    let train_step_cpu_ms = median(&mut step_cpu);
     let mean_nca = nca_steps as f64 / args.train_steps.max(1) as f64;
-    say(format!("training step (batch 10, 4x4, 15..30 steps, fwd+bwd+Adam): median {train_step_ms:.3} ms (mean {mean_nca:.1} NCA steps)"));
+    say(format!(
+        "training step (batch 10, 4x4, 15..30 steps, fwd+bwd+Adam): median {train_step_ms:.3} ms wall, {train_step_cpu_ms:.3} ms CPU (mean {mean_nca:.1} NCA steps)"
+    ));
 
     // A whole training.
-    let train_5000_s = if args.skip_full_training {
+    let full = if args.skip_full_training {
         None
     } else {
         let cfg = TrainConfig { seed: 2, ..Default::default() };
         let mut trainer = PoolTrainer::new(NcaConfig::paper_absolute(), cfg, &data)?;
-        let t = Instant::now();
-        trainer.run(|_| {})?;
-        let s = t.elapsed().as_secs_f64();
-        say(format!("whole training (5000 steps): {s:.2} s, final loss {:.3}", trainer.curve().tail_mean(100)));
-        Some(s)
+        let (r, wall, cpu) = timed(|| trainer.run(|_| {}));
+        r?;
+        say(format!(
+            "whole training (5000 steps): {wall:.2} s wall, {cpu:.2} s CPU; final loss (mean of last 100) {:.1}",
+            trainer.curve().tail_mean(100)
+        ));
+        Some((wall, cpu))
     };
 
     // Forward on large boards (random weights of small scale keep the values bounded).
     let model = NcaModel::random(NcaConfig::paper_absolute(), 0.05, &mut ChaCha8Rng::seed_from_u64(3));
     let engine = Engine::new(&model)?;
-    let macs = engine.multiply_adds_per_update() as f64;
-    let f100 = forward_rate(&engine, 100, 20, 1.0, args.repeats.max(5))?;
-    let f100_08 = forward_rate(&engine, 100, 20, 0.8, args.repeats.max(5))?;
+    let macs = engine.mlp_multiply_adds() as f64;
+    let (f100, f100_cpu) = forward_rate(&engine, 100, 20, 1.0, args.repeats.max(5))?;
+    let (f100_08, _) = forward_rate(&engine, 100, 20, 0.8, args.repeats.max(5))?;
     say(format!(
-        "forward 100x100: {:.2} M cell-updates/s (fire rate 1), {:.2} M/s (fire rate 0.8)",
+        "forward 100x100: {:.2} M cell-updates/s wall ({:.2} M per core-second of CPU time) at fire rate 1; {:.2} M/s wall at fire rate 0.8",
         f100 / 1e6,
+        f100_cpu / 1e6,
         f100_08 / 1e6
     ));
 
@@ -178,45 +214,57 @@ pub fn run(args: BenchArgs) -> Result<()> {
     PEAK.store(heap_before, Ordering::Relaxed);
     let rss_reset = speed::reset_peak_resident();
     let rss_before = speed::resident_mib();
-    let f1000 = forward_rate(&engine, 1000, args.forward_steps, 1.0, args.repeats)?;
+    let (f1000, f1000_cpu) = forward_rate(&engine, 1000, args.forward_steps, 1.0, args.repeats)?;
     let heap_peak_mib = (PEAK.load(Ordering::Relaxed) - heap_before) as f64 / (1024.0 * 1024.0);
     let rss_peak = if rss_reset { speed::peak_resident_mib() } else { None };
-    let f1000_08 = forward_rate(&engine, 1000, args.forward_steps, 0.8, args.repeats)?;
-    let fma_share = f1000 * macs / measured_peak;
-    let fma_share_theoretical = f1000 * macs / theoretical;
+    let (f1000_08, _) = forward_rate(&engine, 1000, args.forward_steps, 0.8, args.repeats)?;
+    let share_cpu = f1000_cpu * macs / core_peak;
+    let share_wall = f1000 * macs / theoretical;
     say(format!(
-        "forward 1000x1000: {:.2} M cell-updates/s (fire rate 1), {:.2} M/s (fire rate 0.8); {:.1} G multiply-adds/s = {:.0} % of the measured FMA peak, {:.0} % of the theoretical",
+        "forward 1000x1000: {:.2} M cell-updates/s wall ({:.2} M per core-second of CPU time) at fire rate 1; {:.2} M/s wall at fire rate 0.8",
         f1000 / 1e6,
-        f1000_08 / 1e6,
-        f1000 * macs / 1e9,
-        fma_share * 100.0,
-        fma_share_theoretical * 100.0
+        f1000_cpu / 1e6,
+        f1000_08 / 1e6
     ));
     say(format!(
-        "forward 1000x1000 memory: {heap_peak_mib:.1} MiB heap at peak (states in and out, 2 x 57 MiB, plus tiles); peak resident {} (before: {})",
+        "FMA share (1000x1000, {macs} MLP multiply-adds per update): {:.0} % of one core's peak per core-second of CPU time ({:.1} of {:.1} G/s); {:.0} % of the machine's peak ({:.1} G/s) in wall time",
+        share_cpu * 100.0,
+        f1000_cpu * macs / 1e9,
+        core_peak / 1e9,
+        share_wall * 100.0,
+        theoretical / 1e9
+    ));
+    say(format!(
+        "forward 1000x1000 memory: {heap_peak_mib:.1} MiB heap at peak (the run's states and the engine's second buffer, 2 x 57 MiB, plus the bench's copy of the start, 57 MiB, and tiles); peak resident {} (before: {})",
         rss_peak.map_or("n/a".into(), |m| format!("{m:.1} MiB")),
         rss_before.map_or("n/a".into(), |m| format!("{m:.1} MiB"))
     ));
     if args.json {
         let v = json!({
             "train_step_ms": train_step_ms,
-            "train_5000_s": train_5000_s,
+            "train_5000_s": full.map(|f| f.0),
             "forward_100_cell_updates_per_s": f100,
             "forward_1000_cell_updates_per_s": f1000,
             "forward_1000_peak_mib": heap_peak_mib,
+            "train_step_cpu_ms": train_step_cpu_ms,
+            "train_5000_cpu_s": full.map(|f| f.1),
+            "train_mean_nca_steps": mean_nca,
+            "forward_100_cell_updates_per_cpu_s": f100_cpu,
+            "forward_1000_cell_updates_per_cpu_s": f1000_cpu,
             "forward_100_cell_updates_per_s_fire_0_8": f100_08,
             "forward_1000_cell_updates_per_s_fire_0_8": f1000_08,
             "forward_1000_peak_resident_mib": rss_peak,
-            "forward_1000_fma_share_of_measured_peak": fma_share,
-            "forward_1000_fma_share_of_theoretical_peak": fma_share_theoretical,
+            "forward_1000_fma_share_of_core_peak_cpu_time": share_cpu,
+            "forward_1000_fma_share_of_peak_wall_time": share_wall,
+            "fma_peak_per_s": theoretical,
+            "fma_cores": cores,
             "multiply_adds_per_cell_update": macs,
-            "train_mean_nca_steps": mean_nca,
             "clock_ghz": ghz,
-            "fma_per_s_one_thread": fma1,
-            "fma_per_s_all_threads": fma_all,
+            "fma_per_s_one_thread_cpu_time": fma1,
+            "fma_per_s_all_threads_cpu_time": fma_all_cpu,
+            "fma_per_s_all_threads_wall_time": fma_all_wall,
             "fma_units_per_core": fma_units,
             "hardware_threads": threads,
-            "theoretical_peak_fma_per_s": theoretical,
             "backend": engine.backend().name(),
         });
         println!("{v}");

@@ -144,14 +144,29 @@ unsafe fn micro<const MR: usize, const NV: usize>(
     }
     for l in 0..k {
         let bp = b.add(l * ldb);
-        let mut av = [_mm512_setzero_ps(); MR];
-        for (r, x) in av.iter_mut().enumerate() {
-            *x = _mm512_set1_ps(*a.add(r * lda + l));
-        }
-        for v in 0..NV {
-            let bv = _mm512_loadu_ps(bp.add(v * LANES));
+        // Hold the smaller operand set in registers (MR broadcasts or NV vectors of B) so
+        // that it and the MR x NV accumulators fit the 32 zmm registers without spilling.
+        if MR <= NV {
+            let mut av = [_mm512_setzero_ps(); MR];
+            for (r, x) in av.iter_mut().enumerate() {
+                *x = _mm512_set1_ps(*a.add(r * lda + l));
+            }
+            for v in 0..NV {
+                let bv = _mm512_loadu_ps(bp.add(v * LANES));
+                for r in 0..MR {
+                    acc[r][v] = _mm512_fmadd_ps(av[r], bv, acc[r][v]);
+                }
+            }
+        } else {
+            let mut bv = [_mm512_setzero_ps(); NV];
+            for (v, x) in bv.iter_mut().enumerate() {
+                *x = _mm512_loadu_ps(bp.add(v * LANES));
+            }
             for r in 0..MR {
-                acc[r][v] = _mm512_fmadd_ps(av[r], bv, acc[r][v]);
+                let av = _mm512_set1_ps(*a.add(r * lda + l));
+                for v in 0..NV {
+                    acc[r][v] = _mm512_fmadd_ps(av, bv[v], acc[r][v]);
+                }
             }
         }
     }
@@ -259,14 +274,28 @@ unsafe fn micro_tn<const PR: usize, const NV: usize>(
     for i in 0..m {
         let bp = b.add(i * ldb);
         let ap = a.add(i * lda);
-        let mut av = [_mm512_setzero_ps(); PR];
-        for (r, x) in av.iter_mut().enumerate() {
-            *x = _mm512_set1_ps(*ap.add(r));
-        }
-        for v in 0..NV {
-            let bv = _mm512_loadu_ps(bp.add(v * LANES));
+        // As in `micro`: keep the smaller operand set in registers.
+        if PR <= NV {
+            let mut av = [_mm512_setzero_ps(); PR];
+            for (r, x) in av.iter_mut().enumerate() {
+                *x = _mm512_set1_ps(*ap.add(r));
+            }
+            for v in 0..NV {
+                let bv = _mm512_loadu_ps(bp.add(v * LANES));
+                for r in 0..PR {
+                    acc[r][v] = _mm512_fmadd_ps(av[r], bv, acc[r][v]);
+                }
+            }
+        } else {
+            let mut bv = [_mm512_setzero_ps(); NV];
+            for (v, x) in bv.iter_mut().enumerate() {
+                *x = _mm512_loadu_ps(bp.add(v * LANES));
+            }
             for r in 0..PR {
-                acc[r][v] = _mm512_fmadd_ps(av[r], bv, acc[r][v]);
+                let av = _mm512_set1_ps(*ap.add(r));
+                for v in 0..NV {
+                    acc[r][v] = _mm512_fmadd_ps(av, bv[v], acc[r][v]);
+                }
             }
         }
     }
@@ -329,39 +358,76 @@ impl CellWalker {
     }
 }
 
+/// One filter's non-zero taps: (row offset, column offset, weight), at most 9.
+struct FilterTaps {
+    n: usize,
+    dy: [isize; 9],
+    dx: [isize; 9],
+    w: [f32; 9],
+    /// Element offset of each tap in the state buffer.
+    off: [isize; 9],
+}
+
+impl FilterTaps {
+    fn new(taps: &[Tap<f32>], f: usize, cols: isize, c: isize) -> Self {
+        let mut t = FilterTaps { n: 0, dy: [0; 9], dx: [0; 9], w: [0.0; 9], off: [0; 9] };
+        for tap in taps.iter().filter(|tap| tap.k[f] != 0.0) {
+            t.dy[t.n] = tap.dy;
+            t.dx[t.n] = tap.dx;
+            t.w[t.n] = tap.k[f];
+            t.off[t.n] = (tap.dy * cols + tap.dx) * c;
+            t.n += 1;
+        }
+        t
+    }
+
+    /// `Σ w · state[cell + offset]` over the taps (interior cell: no bounds checks).
+    #[inline(always)]
+    unsafe fn interior(&self, base: *const f32, mask: __mmask16) -> __m512 {
+        let mut acc = _mm512_setzero_ps();
+        for j in 0..self.n {
+            let s = _mm512_maskz_loadu_ps(mask, base.offset(self.off[j]));
+            acc = _mm512_fmadd_ps(_mm512_set1_ps(self.w[j]), s, acc);
+        }
+        acc
+    }
+
+    /// The same for a cell at (`r`, `q`) near the edge: taps off the board are skipped.
+    #[inline(always)]
+    unsafe fn edge(&self, base: *const f32, mask: __mmask16, r: isize, q: isize, rows: isize, cols: isize) -> __m512 {
+        let mut acc = _mm512_setzero_ps();
+        for j in 0..self.n {
+            let (rr, qq) = (r + self.dy[j], q + self.dx[j]);
+            if rr < 0 || qq < 0 || rr >= rows || qq >= cols {
+                continue;
+            }
+            let s = _mm512_maskz_loadu_ps(mask, base.offset(self.off[j]));
+            acc = _mm512_fmadd_ps(_mm512_set1_ps(self.w[j]), s, acc);
+        }
+        acc
+    }
+}
+
 #[target_feature(enable = "avx512f")]
 unsafe fn perceive_avx512(geo: &Geo, taps: &[Tap<f32>], state: *const f32, cells: &[u32], p: *mut f32, kp: usize) {
     let c = geo.c;
     let mask: __mmask16 = ((1u32 << c) - 1) as __mmask16;
     let (rows, cols) = (geo.rows as isize, geo.cols as isize);
-    let offsets: Vec<isize> = taps.iter().map(|t| (t.dy * cols + t.dx) * c as isize).collect();
+    let filters = [0, 1, 2].map(|f| FilterTaps::new(taps, f, cols, c as isize));
     let mut walk = CellWalker::new(geo);
     for (i, &g) in cells.iter().enumerate() {
         let (r, q) = walk.at(g as usize);
         let (r, q) = (r as isize, q as isize);
-        let interior = r > 0 && q > 0 && r + 1 < rows && q + 1 < cols;
         let base = state.offset(g as isize * c as isize);
-        let mut fid = _mm512_setzero_ps();
-        let mut fx = _mm512_setzero_ps();
-        let mut fy = _mm512_setzero_ps();
-        for (t, &off) in taps.iter().zip(&offsets) {
-            if !interior {
-                let (rr, qq) = (r + t.dy, q + t.dx);
-                if rr < 0 || qq < 0 || rr >= rows || qq >= cols {
-                    continue;
-                }
-            }
-            let s = _mm512_maskz_loadu_ps(mask, base.offset(off));
-            if t.k[0] != 0.0 {
-                fid = _mm512_fmadd_ps(_mm512_set1_ps(t.k[0]), s, fid);
-            }
-            if t.k[1] != 0.0 {
-                fx = _mm512_fmadd_ps(_mm512_set1_ps(t.k[1]), s, fx);
-            }
-            if t.k[2] != 0.0 {
-                fy = _mm512_fmadd_ps(_mm512_set1_ps(t.k[2]), s, fy);
-            }
-        }
+        let [fid, fx, fy] = if r > 0 && q > 0 && r + 1 < rows && q + 1 < cols {
+            [filters[0].interior(base, mask), filters[1].interior(base, mask), filters[2].interior(base, mask)]
+        } else {
+            [
+                filters[0].edge(base, mask, r, q, rows, cols),
+                filters[1].edge(base, mask, r, q, rows, cols),
+                filters[2].edge(base, mask, r, q, rows, cols),
+            ]
+        };
         let row = p.add(i * kp);
         // Zero the padding first (the rows' last vector), then the three filter runs.
         _mm512_storeu_ps(row.add(kp - LANES), _mm512_setzero_ps());
@@ -371,49 +437,90 @@ unsafe fn perceive_avx512(geo: &Geo, taps: &[Tap<f32>], state: *const f32, cells
     }
 }
 
-/// See [`portable::scatter`]; needs `C <= 16` (else the portable kernel runs).
-pub(crate) fn scatter(geo: &Geo, taps: &[Tap<f32>], cells: &[u32], dp: &[f32], kp: usize, g: &mut [f32]) {
+/// See [`portable::gather_adjoint`]; needs `C <= 16` (else the portable kernel runs).
+pub(crate) fn gather_adjoint(geo: &Geo, taps: &[Tap<f32>], slot: &[u32], dp: &[f32], kp: usize, g: &mut [f32]) {
     let c = geo.c;
     if !has_avx512() || c > LANES || kp < 3 * c {
-        return portable::scatter(geo, taps, cells, dp, kp, g);
+        return portable::gather_adjoint(geo, taps, slot, dp, kp, g);
     }
     let n = g.len() / c;
-    assert!(cells.iter().all(|&x| (x as usize) < n), "scatter: cell out of range");
-    assert!(dp.len() >= cells.len() * kp, "scatter: dP too short");
-    // SAFETY: feature present; neighbours are checked to be on the board, so inside `g`.
-    unsafe { scatter_avx512(geo, taps, cells, dp.as_ptr(), kp, g.as_mut_ptr()) }
+    assert!(slot.len() >= n, "gather_adjoint: slot map too short");
+    let rows = slot[..n].iter().filter(|&&i| i != u32::MAX).map(|&i| i as usize + 1).max().unwrap_or(0);
+    assert!(dp.len() >= rows * kp, "gather_adjoint: dP too short");
+    // SAFETY: feature present; sources are checked to be on the board and their rows in `dp`.
+    unsafe { gather_adjoint_avx512(geo, taps, slot, dp.as_ptr(), kp, g.as_mut_ptr(), n) }
 }
 
 #[target_feature(enable = "avx512f")]
-unsafe fn scatter_avx512(geo: &Geo, taps: &[Tap<f32>], cells: &[u32], dp: *const f32, kp: usize, g: *mut f32) {
+unsafe fn gather_adjoint_avx512(
+    geo: &Geo,
+    taps: &[Tap<f32>],
+    slot: &[u32],
+    dp: *const f32,
+    kp: usize,
+    g: *mut f32,
+    n: usize,
+) {
     let c = geo.c;
     let mask: __mmask16 = ((1u32 << c) - 1) as __mmask16;
     let (rows, cols) = (geo.rows as isize, geo.cols as isize);
     let mut walk = CellWalker::new(geo);
-    for (i, &cell) in cells.iter().enumerate() {
-        let (r, q) = walk.at(cell as usize);
+    for m in 0..n {
+        let (r, q) = walk.at(m);
         let (r, q) = (r as isize, q as isize);
-        let row = dp.add(i * kp);
-        let did = _mm512_maskz_loadu_ps(mask, row);
-        let dx_ = _mm512_maskz_loadu_ps(mask, row.add(c));
-        let dy_ = _mm512_maskz_loadu_ps(mask, row.add(2 * c));
+        let at = g.add(m * c);
+        // Three accumulators (one per filter) keep the dependency chains short.
+        let mut acc = [_mm512_maskz_loadu_ps(mask, at), _mm512_setzero_ps(), _mm512_setzero_ps()];
         for t in taps {
-            let (rr, qq) = (r + t.dy, q + t.dx);
+            let (rr, qq) = (r - t.dy, q - t.dx);
             if rr < 0 || qq < 0 || rr >= rows || qq >= cols {
                 continue;
             }
-            let at = g.offset((cell as isize + t.dy * cols + t.dx) * c as isize);
-            let mut v = _mm512_maskz_loadu_ps(mask, at);
-            if t.k[0] != 0.0 {
-                v = _mm512_fmadd_ps(_mm512_set1_ps(t.k[0]), did, v);
+            let i = *slot.get_unchecked((m as isize - t.dy * cols - t.dx) as usize);
+            if i == u32::MAX {
+                continue;
             }
-            if t.k[1] != 0.0 {
-                v = _mm512_fmadd_ps(_mm512_set1_ps(t.k[1]), dx_, v);
+            let row = dp.add(i as usize * kp);
+            for f in 0..3 {
+                if t.k[f] != 0.0 {
+                    let v = _mm512_maskz_loadu_ps(mask, row.add(f * c));
+                    acc[f] = _mm512_fmadd_ps(_mm512_set1_ps(t.k[f]), v, acc[f]);
+                }
             }
-            if t.k[2] != 0.0 {
-                v = _mm512_fmadd_ps(_mm512_set1_ps(t.k[2]), dy_, v);
-            }
-            _mm512_mask_storeu_ps(at, mask, v);
         }
+        _mm512_mask_storeu_ps(at, mask, _mm512_add_ps(acc[0], _mm512_add_ps(acc[1], acc[2])));
+    }
+}
+
+/// See [`portable::col_sum_acc`]; `n` must be a multiple of 16 (else the portable kernel runs).
+pub(crate) fn col_sum_acc(m: usize, n: usize, a: &[f32], lda: usize, out: &mut [f32]) {
+    if m == 0 {
+        return;
+    }
+    if !has_avx512() || n % LANES != 0 {
+        return portable::col_sum_acc(m, n, a, lda, out);
+    }
+    assert!(a.len() >= (m - 1) * lda + n && lda >= n && out.len() >= n, "col_sum_acc: bounds");
+    // SAFETY: feature present, bounds checked.
+    unsafe { col_sum_avx512(m, n, a.as_ptr(), lda, out.as_mut_ptr()) }
+}
+
+#[target_feature(enable = "avx512f")]
+unsafe fn col_sum_avx512(m: usize, n: usize, a: *const f32, lda: usize, out: *mut f32) {
+    let mut col = 0;
+    while col < n {
+        let nv = ((n - col) / LANES).min(8);
+        let mut acc = [_mm512_setzero_ps(); 8];
+        for i in 0..m {
+            let row = a.add(i * lda + col);
+            for (v, x) in acc.iter_mut().enumerate().take(nv) {
+                *x = _mm512_add_ps(*x, _mm512_loadu_ps(row.add(v * LANES)));
+            }
+        }
+        for (v, x) in acc.iter().enumerate().take(nv) {
+            let o = out.add(col + v * LANES);
+            _mm512_storeu_ps(o, _mm512_add_ps(_mm512_loadu_ps(o), *x));
+        }
+        col += nv * LANES;
     }
 }

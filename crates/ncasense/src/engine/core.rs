@@ -17,6 +17,9 @@ use crate::model::{NcaConfig, NcaModel};
 /// Cells per tile of the inference forward (a multiple of the micro-kernels' row blocks).
 pub(crate) const TILE: usize = 96;
 
+/// Firing cells per step from which the forward step runs on several threads.
+pub(crate) const PARALLEL_MIN_CELLS: usize = 16 * 1024;
+
 /// Which cells fire on one step.
 #[derive(Clone, Copy, Debug)]
 pub(crate) enum FireStep<'a> {
@@ -48,7 +51,7 @@ pub(crate) struct StepRecord<T: Copy + Default> {
 
 /// The generic engine: configuration, packed weights, perception taps, kernel backend.
 #[derive(Clone, Debug)]
-pub(crate) struct Core<T: Copy + Default> {
+pub(crate) struct Core<T: Copy + Default + Send + Sync> {
     pub config: NcaConfig,
     pub dims: Dims,
     pub taps: Vec<Tap<T>>,
@@ -120,16 +123,48 @@ impl<T: Ops> Core<T> {
 
     /// One forward step of the listed cells: `next = cur` and the firing cells get their
     /// residual. Tiles of [`TILE`] cells keep the perception and hidden activations in cache.
+    /// Boards of at least [`PARALLEL_MIN_CELLS`] firing cells are split into bands of whole
+    /// cells run on rayon's threads (each band writes only its own cells, so the result does
+    /// not depend on the thread count).
     pub(crate) fn step(&self, geo: &Geo, cur: &[T], next: &mut [T], fired: &[u32], scratch: &mut Scratch<T>) {
+        let threads = rayon::current_num_threads();
+        if fired.len() < PARALLEL_MIN_CELLS || threads < 2 {
+            return self.step_band(geo, cur, next, 0, fired, scratch);
+        }
+        let c = self.dims.c;
+        let n = cur.len() / c;
+        let bands = threads * 4;
+        let per = n.div_ceil(bands);
+        use rayon::prelude::*;
+        next.par_chunks_mut(per * c).enumerate().for_each(|(b, band)| {
+            let (lo, hi) = ((b * per) as u32, ((b * per + band.len() / c) as u32));
+            let from = fired.partition_point(|&g| g < lo);
+            let to = fired.partition_point(|&g| g < hi);
+            let mut scratch = Scratch::default();
+            self.step_band(geo, cur, band, lo as usize, &fired[from..to], &mut scratch);
+        });
+    }
+
+    /// [`Core::step`] for the cells `first..first + band.len() / C` (whose next states are
+    /// `band`); `fired` lists the firing cells among them.
+    fn step_band(&self, geo: &Geo, cur: &[T], band: &mut [T], first: usize, fired: &[u32], scratch: &mut Scratch<T>) {
         let d = &self.dims;
-        next.copy_from_slice(cur);
+        let c = d.c;
+        let own = &cur[first * c..first * c + band.len()];
         scratch.p.resize(TILE * d.kp);
         scratch.h.resize(TILE * d.hu);
         scratch.d.resize(TILE * d.up);
+        // Copy the state tile by tile, just before the tile's residuals are added, so the
+        // rows are in cache when they are updated.
+        let mut copied = 0usize;
         for cells in fired.chunks(TILE) {
+            let end = (*cells.last().expect("chunks are not empty") as usize + 1 - first) * c;
+            band[copied..end].copy_from_slice(&own[copied..end]);
+            copied = end;
             self.mlp(geo, cur, cells, &mut scratch.p, &mut scratch.h, &mut scratch.d);
-            self.apply(next, cells, &scratch.d);
+            self.apply(band, first, cells, &scratch.d);
         }
+        band[copied..].copy_from_slice(&own[copied..]);
     }
 
     /// One forward step that keeps what the backward pass needs in `rec` (`rec.fired` must be
@@ -149,7 +184,7 @@ impl<T: Ops> Core<T> {
         rec.h.resize(m * dims.hu);
         d.resize(m * dims.up);
         self.mlp(geo, cur, &rec.fired, &mut rec.p, &mut rec.h, d);
-        self.apply(next, &rec.fired, d);
+        self.apply(next, 0, &rec.fired, d);
     }
 
     /// Perception and both layers for the listed cells: `p`, `h`, `d` rows per cell.
@@ -163,11 +198,12 @@ impl<T: Ops> Core<T> {
         T::gemm(be, m, dims.up, dims.hu, h, dims.hu, &w.w2t, dims.up, d, dims.up, Epilogue::Bias(&w.b2));
     }
 
-    /// Add the residual rows `d` to the listed cells of `next`.
-    fn apply(&self, next: &mut [T], cells: &[u32], d: &[T]) {
+    /// Add the residual rows `d` to the listed cells of `next`, whose first cell is `first`.
+    fn apply(&self, next: &mut [T], first: usize, cells: &[u32], d: &[T]) {
         let (c, up) = (self.dims.c, self.dims.up);
         for (i, &g) in cells.iter().enumerate() {
-            let s = &mut next[g as usize * c..(g as usize + 1) * c];
+            let g = g as usize - first;
+            let s = &mut next[g * c..(g + 1) * c];
             for (o, &t) in self.targets.iter().enumerate() {
                 s[t] += d[i * up + o];
             }

@@ -12,7 +12,7 @@ use rand::Rng;
 use super::core::{Core, FireStep, StepRecord};
 use super::ops::Ops;
 use super::packed::{AlignedBuf, GradBuffers};
-use super::portable::{col_sum_acc, Epilogue};
+use super::portable::Epilogue;
 use super::real::Real;
 use super::{Fire, LossKind};
 
@@ -20,7 +20,10 @@ use super::{Fire, LossKind};
 #[derive(Clone, Debug)]
 pub(crate) struct Workspace<T: Copy + Default> {
     records: Vec<StepRecord<T>>,
+    cur: Vec<T>,
     next: Vec<T>,
+    /// Per cell: its row in the step's records, or `u32::MAX` when it did not fire.
+    slot: Vec<u32>,
     /// The estimate (first two channels) of every frame, `[steps][cells][2]`.
     est: Vec<T>,
     g: Vec<T>,
@@ -39,7 +42,9 @@ impl<T: Ops> Workspace<T> {
     pub(crate) fn new(core: &Core<T>) -> Self {
         Workspace {
             records: Vec::new(),
+            cur: Vec::new(),
             next: Vec::new(),
+            slot: Vec::new(),
             est: Vec::new(),
             g: Vec::new(),
             gprev: Vec::new(),
@@ -112,6 +117,8 @@ impl<T: Ops> Core<T> {
             ws.records.resize_with(steps, StepRecord::default);
         }
         ws.est.resize(steps * n * 2, T::ZERO);
+        ws.cur.clear();
+        ws.cur.extend_from_slice(states);
         ws.next.resize(states.len(), T::ZERO);
         for t in 0..steps {
             let step_fire = match fire {
@@ -120,16 +127,17 @@ impl<T: Ops> Core<T> {
             };
             let rec = &mut ws.records[t];
             let mut fired = std::mem::take(&mut rec.fired);
-            self.fired_cells(states, step_fire, alive, rng, &mut fired);
+            self.fired_cells(&ws.cur, step_fire, alive, rng, &mut fired);
             rec.fired = fired;
-            self.step_recorded(&geo, states, &mut ws.next, rec, &mut ws.d);
-            states.copy_from_slice(&ws.next);
+            self.step_recorded(&geo, &ws.cur, &mut ws.next, rec, &mut ws.d);
+            std::mem::swap(&mut ws.cur, &mut ws.next);
             let est = &mut ws.est[t * n * 2..(t + 1) * n * 2];
-            for g in 0..n {
-                est[2 * g] = states[g * c];
-                est[2 * g + 1] = states[g * c + 1];
+            for (e, s) in est.chunks_exact_mut(2).zip(ws.cur.chunks_exact(c)) {
+                e[0] = s[0];
+                e[1] = s[1];
             }
         }
+        states.copy_from_slice(&ws.cur);
 
         // Loss of every frame and its direct gradient on that frame's estimate.
         let mut per_sample = vec![0.0f64; batch];
@@ -180,7 +188,17 @@ impl<T: Ops> Core<T> {
         }
         for t in (0..steps).rev() {
             let rec = &ws.records[t];
-            self.backward_step(&geo, rec, &ws.g, &mut ws.gprev, &mut ws.d, &mut ws.dz, &mut ws.dp, &mut ws.grads);
+            self.backward_step(
+                &geo,
+                rec,
+                &ws.g,
+                &mut ws.gprev,
+                &mut ws.slot,
+                &mut ws.d,
+                &mut ws.dz,
+                &mut ws.dp,
+                &mut ws.grads,
+            );
             if let Some(a) = alive {
                 zero_dead(&mut ws.gprev, a, c);
             }
@@ -201,6 +219,7 @@ impl<T: Ops> Core<T> {
         rec: &StepRecord<T>,
         g: &[T],
         gprev: &mut [T],
+        slot: &mut Vec<u32>,
         d: &mut AlignedBuf<T>,
         dz: &mut AlignedBuf<T>,
         dp: &mut AlignedBuf<T>,
@@ -232,10 +251,15 @@ impl<T: Ops> Core<T> {
         // weight gradients
         T::gemm_tn_acc(be, m, uw, hu, d, up, &rec.h, hu, &mut grads.w2, hu);
         T::gemm_tn_acc(be, m, hu, kp, dz, hu, &rec.p, kp, &mut grads.w1, kp);
-        col_sum_acc(m, up, d, up, &mut grads.b2);
-        col_sum_acc(m, hu, dz, hu, &mut grads.b1);
+        T::col_sum_acc(be, m, up, d, up, &mut grads.b2);
+        T::col_sum_acc(be, m, hu, dz, hu, &mut grads.b1);
         // through the perception
-        T::scatter(be, geo, &self.taps, &rec.fired, dp, kp, gprev);
+        slot.clear();
+        slot.resize(g.len() / c, u32::MAX);
+        for (i, &cell) in rec.fired.iter().enumerate() {
+            slot[cell as usize] = i as u32;
+        }
+        T::gather_adjoint(be, geo, &self.taps, slot, dp, kp, gprev);
     }
 }
 

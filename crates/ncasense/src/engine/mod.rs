@@ -42,7 +42,7 @@ use ncasense_agent::RuleError;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use self::core::Core;
+use self::core::{Core, FireStep};
 use self::grad::Workspace;
 use crate::model::{NcaConfig, NcaModel};
 
@@ -329,11 +329,12 @@ impl Engine {
         Ok(())
     }
 
-    /// Multiply-adds of one cell update (perception and both layers), as
-    /// [`ncasense_agent::UpdateRule::multiply_adds`] counts them (7,296 for the paper).
-    pub fn multiply_adds_per_update(&self) -> usize {
+    /// Multiply-adds of one cell update in the MLP (`3C * hidden + hidden * update_width`:
+    /// 7,296 for the paper). The fixed perception adds about `taps * 3C` more (405 for
+    /// Chebyshev), which [`ncasense_agent::UpdateRule::multiply_adds`] includes.
+    pub fn mlp_multiply_adds(&self) -> usize {
         let d = &self.core.dims;
-        self.core.taps.len() * d.pw + d.hu * d.pw + d.uw * d.hu
+        d.hu * d.pw + d.uw * d.hu
     }
 
     /// Initial states of a batch (SPEC §3): the estimate and constants get the cell's position
@@ -383,24 +384,41 @@ impl Engine {
         rng: &mut R,
     ) -> Result<ForwardOutput, EngineError> {
         self.check_run(shape, states, steps, options.fire, options.alive)?;
-        let mut sim = Simulation::new(self, shape, states.to_vec())?;
-        sim.set_alive(options.alive.map(|a| a.to_vec()))?;
-        let mut out = ForwardOutput::default();
+        let core = &self.core;
+        let geo = core.geo(shape.rows, shape.cols);
         let n = shape.cells();
+        if let Some(a) = options.alive {
+            grad::zero_dead(states, a, core.dims.c);
+        }
+        // The caller's buffer and one more, used in turn: memory is two states, not more.
+        let mut other = vec![0.0f32; states.len()];
+        let mut scratch = core::Scratch::default();
+        let mut fired = Vec::new();
+        let mut out = ForwardOutput::default();
+        let mut in_other = false;
         for t in 0..steps {
             let fire = match options.fire {
-                Fire::Rate(r) => Fire::Rate(r),
-                Fire::Masks(m) => Fire::Masks(&m[t * n..(t + 1) * n]),
+                Fire::Rate(r) => FireStep::Rate(r),
+                Fire::Masks(m) => FireStep::Mask(&m[t * n..(t + 1) * n]),
             };
-            sim.step(fire, rng)?;
+            let (cur, next): (&[f32], &mut [f32]) =
+                if in_other { (&other, &mut *states) } else { (&*states, &mut other) };
+            core.fired_cells(cur, fire, options.alive, rng, &mut fired);
+            core.step(&geo, cur, next, &fired, &mut scratch);
+            in_other = !in_other;
+            let now: &[f32] = if in_other { &other } else { states };
             if options.record_frames {
-                out.frames.extend_from_slice(sim.states());
+                out.frames.extend_from_slice(now);
             }
             if options.record_means {
-                out.means.extend(sim.mean_estimates());
+                let mut means = Vec::new();
+                core.mean_estimates(&geo, now, options.alive, &mut means);
+                out.means.extend(means);
             }
         }
-        states.copy_from_slice(sim.states());
+        if in_other {
+            states.copy_from_slice(&other);
+        }
         Ok(out)
     }
 

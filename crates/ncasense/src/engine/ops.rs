@@ -39,8 +39,10 @@ pub(crate) trait Ops: Real {
     );
     /// See [`portable::perceive`].
     fn perceive(be: Backend, geo: &Geo, taps: &[Tap<Self>], state: &[Self], cells: &[u32], p: &mut [Self], kp: usize);
-    /// See [`portable::scatter`].
-    fn scatter(be: Backend, geo: &Geo, taps: &[Tap<Self>], cells: &[u32], dp: &[Self], kp: usize, g: &mut [Self]);
+    /// See [`portable::col_sum_acc`].
+    fn col_sum_acc(be: Backend, m: usize, n: usize, a: &[Self], lda: usize, out: &mut [Self]);
+    /// See [`portable::gather_adjoint`].
+    fn gather_adjoint(be: Backend, geo: &Geo, taps: &[Tap<Self>], slot: &[u32], dp: &[Self], kp: usize, g: &mut [Self]);
 }
 
 impl Ops for f64 {
@@ -76,8 +78,11 @@ impl Ops for f64 {
     fn perceive(_: Backend, geo: &Geo, taps: &[Tap<f64>], state: &[f64], cells: &[u32], p: &mut [f64], kp: usize) {
         portable::perceive(geo, taps, state, cells, p, kp)
     }
-    fn scatter(_: Backend, geo: &Geo, taps: &[Tap<f64>], cells: &[u32], dp: &[f64], kp: usize, g: &mut [f64]) {
-        portable::scatter(geo, taps, cells, dp, kp, g)
+    fn col_sum_acc(_: Backend, m: usize, n: usize, a: &[f64], lda: usize, out: &mut [f64]) {
+        portable::col_sum_acc(m, n, a, lda, out)
+    }
+    fn gather_adjoint(_: Backend, geo: &Geo, taps: &[Tap<f64>], slot: &[u32], dp: &[f64], kp: usize, g: &mut [f64]) {
+        portable::gather_adjoint(geo, taps, slot, dp, kp, g)
     }
 }
 
@@ -126,11 +131,18 @@ impl Ops for f32 {
             _ => portable::perceive(geo, taps, state, cells, p, kp),
         }
     }
-    fn scatter(be: Backend, geo: &Geo, taps: &[Tap<f32>], cells: &[u32], dp: &[f32], kp: usize, g: &mut [f32]) {
+    fn col_sum_acc(be: Backend, m: usize, n: usize, a: &[f32], lda: usize, out: &mut [f32]) {
         match be {
             #[cfg(target_arch = "x86_64")]
-            Backend::Avx512 => super::avx512::scatter(geo, taps, cells, dp, kp, g),
-            _ => portable::scatter(geo, taps, cells, dp, kp, g),
+            Backend::Avx512 => super::avx512::col_sum_acc(m, n, a, lda, out),
+            _ => portable::col_sum_acc(m, n, a, lda, out),
+        }
+    }
+    fn gather_adjoint(be: Backend, geo: &Geo, taps: &[Tap<f32>], slot: &[u32], dp: &[f32], kp: usize, g: &mut [f32]) {
+        match be {
+            #[cfg(target_arch = "x86_64")]
+            Backend::Avx512 => super::avx512::gather_adjoint(geo, taps, slot, dp, kp, g),
+            _ => portable::gather_adjoint(geo, taps, slot, dp, kp, g),
         }
     }
 }

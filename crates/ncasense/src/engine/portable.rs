@@ -160,15 +160,22 @@ pub(crate) fn perceive<T: Real>(geo: &Geo, taps: &[Tap<T>], state: &[T], cells: 
     }
 }
 
-/// The adjoint of [`perceive`]: `g[neighbour][ch] += Σ_f K_f · dp[i][f * C + ch]` for every
-/// listed cell `i` and tap on the board.
-pub(crate) fn scatter<T: Real>(geo: &Geo, taps: &[Tap<T>], cells: &[u32], dp: &[T], kp: usize, g: &mut [T]) {
+/// The adjoint of [`perceive`], in gather form: for every cell `m` and tap `t` whose source
+/// cell `m - offset(t)` fired (`slot[source]` is its row in `dp`, `u32::MAX` if it did not),
+/// `g[m][ch] += Σ_f K_f(t) · dp[slot][f * C + ch]`. Each cell's adjoint is read and written
+/// once.
+pub(crate) fn gather_adjoint<T: Real>(geo: &Geo, taps: &[Tap<T>], slot: &[u32], dp: &[T], kp: usize, g: &mut [T]) {
     let c = geo.c;
-    for (i, &cell) in cells.iter().enumerate() {
-        let row = &dp[i * kp..i * kp + 3 * c];
+    let n = g.len() / c;
+    for m in 0..n {
         for tap in taps {
-            let Some(nb) = geo.neighbour(cell as usize, tap.dy, tap.dx) else { continue };
-            let out = &mut g[nb * c..(nb + 1) * c];
+            let Some(src) = geo.neighbour(m, -tap.dy, -tap.dx) else { continue };
+            let i = slot[src];
+            if i == u32::MAX {
+                continue;
+            }
+            let row = &dp[i as usize * kp..i as usize * kp + 3 * c];
+            let out = &mut g[m * c..(m + 1) * c];
             for (f, &kf) in tap.k.iter().enumerate() {
                 if kf == T::ZERO {
                     continue;

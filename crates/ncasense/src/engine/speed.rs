@@ -56,16 +56,26 @@ pub fn fma_rate_one_thread(iterations: usize) -> f64 {
     f64::NAN
 }
 
-/// Total multiply-adds per second of `threads` threads running [`fma_rate_one_thread`] at once.
-pub fn fma_rate_threads(threads: usize, iterations: usize) -> f64 {
+/// `threads` threads running the FMA chains at once: (total multiply-adds per wall second,
+/// sum over the threads of multiply-adds per second of each thread's own CPU time). When the
+/// threads share one physical core (hyper-threads), the second figure is about one thread's
+/// rate; on separate cores it is `threads` times it.
+pub fn fma_rate_threads(threads: usize, iterations: usize) -> (f64, f64) {
     let t = Instant::now();
     let handles: Vec<_> = (0..threads.max(1))
-        .map(|_| std::thread::spawn(move || std::hint::black_box(fma_rate_one_thread(iterations))))
+        .map(|_| {
+            std::thread::spawn(move || {
+                let c0 = thread_cpu_seconds();
+                std::hint::black_box(fma_rate_one_thread(iterations));
+                match (c0, thread_cpu_seconds()) {
+                    (Some(a), Some(b)) if b > a => (iterations * 24 * 16) as f64 / (b - a),
+                    _ => f64::NAN,
+                }
+            })
+        })
         .collect();
-    for h in handles {
-        let _ = h.join();
-    }
-    (threads.max(1) * iterations * 24 * 16) as f64 / t.elapsed().as_secs_f64()
+    let cpu_sum: f64 = handles.into_iter().map(|h| h.join().unwrap_or(f64::NAN)).sum();
+    ((threads.max(1) * iterations * 24 * 16) as f64 / t.elapsed().as_secs_f64(), cpu_sum)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -108,10 +118,37 @@ pub fn reset_peak_resident() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
-/// This thread's CPU time in seconds (Linux `/proc/thread-self/schedstat`, nanoseconds;
-/// `None` elsewhere). Timing with it leaves out the time other processes held the core.
+/// This thread's CPU time in seconds (`CLOCK_THREAD_CPUTIME_ID`, nanosecond resolution;
+/// `None` where the clock is missing). Timing with it leaves out the time other processes held
+/// the core (though not a hyper-thread sibling's share of it).
 pub fn thread_cpu_seconds() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let ns: f64 = s.split_whitespace().next()?.parse().ok()?;
-    Some(ns / 1e9)
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+        // SAFETY: a valid pointer to a timespec.
+        let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        if rc == 0 {
+            return Some(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9);
+        }
+        None
+    }
+    #[cfg(not(unix))]
+    None
+}
+
+/// This process's CPU time in seconds, all threads (`CLOCK_PROCESS_CPUTIME_ID`; `None` where
+/// missing). Divided into work done, it gives a rate per core-second.
+pub fn process_cpu_seconds() -> Option<f64> {
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+        // SAFETY: a valid pointer to a timespec.
+        let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+        if rc == 0 {
+            return Some(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9);
+        }
+        None
+    }
+    #[cfg(not(unix))]
+    None
 }

@@ -203,3 +203,24 @@ fn bad_input_is_refused() {
     assert!(engine.forward(shape, &mut s, 1, &ForwardOptions::rate(1.5), &mut rng).is_err());
     assert!(engine.forward(BoardShape::new(1, 0, 4), &mut [], 1, &ForwardOptions::rate(1.0), &mut rng).is_err());
 }
+
+#[test]
+fn threads_do_not_change_the_result_on_large_boards() {
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let model = NcaModel::random(NcaConfig::paper_absolute(), 0.1, &mut rng);
+    let engine = Engine::new(&model).unwrap();
+    let shape = BoardShape::new(1, 150, 120);
+    assert!(shape.cells() >= super::core::PARALLEL_MIN_CELLS);
+    let start = random_states(&engine, shape, &mut rng);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let mut s = start.clone();
+        pool.install(|| {
+            engine.forward(shape, &mut s, 2, &ForwardOptions::rate(0.8), &mut ChaCha8Rng::seed_from_u64(2)).unwrap()
+        });
+        s
+    };
+    let one = run(1);
+    assert_eq!(one, run(3));
+    assert_ne!(one, start);
+}

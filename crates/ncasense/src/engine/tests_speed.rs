@@ -83,3 +83,48 @@ fn kernel_timings() {
         );
     }
 }
+
+#[test]
+#[ignore]
+fn training_kernel_timings() {
+    use super::packed::AlignedBuf;
+    let be = Backend::detect();
+    let (m, hu, pw, kp, up, uw) = (128, 128, 45, 48, 16, 12);
+    let fill = |n: usize, s: f32| {
+        let mut b = AlignedBuf::<f32>::zeros(n);
+        for (i, v) in b.iter_mut().enumerate() {
+            *v = ((i * 7) % 13) as f32 * s - 0.3;
+        }
+        b
+    };
+    let p = fill(m * kp, 0.05);
+    let h = fill(m * hu, 0.05);
+    let w1 = fill(hu * kp, 0.01);
+    let w2 = fill(uw * hu, 0.01);
+    let d = fill(m * up, 0.01);
+    let mut dz = fill(m * hu, 0.0);
+    let mut dp = fill(m * kp, 0.0);
+    let mut gw1 = fill(hu * kp, 0.0);
+    let mut gw2 = fill(uw * hu, 0.0);
+    let reps = 5000;
+    for round in 0..2 {
+        let peak = (5_000_000 * 24 * 16) as f64
+            / time(1, || {
+                std::hint::black_box(super::speed::fma_rate_one_thread(5_000_000));
+            });
+        let a = time(reps, || {
+            f32::gemm(be, m, hu, uw, &d, up, &w2, hu, &mut dz, hu, Epilogue::ReluMask { h: &h, ldh: hu })
+        });
+        let b = time(reps, || f32::gemm(be, m, kp, hu, &dz, hu, &w1, kp, &mut dp, kp, Epilogue::Plain));
+        let c = time(reps, || f32::gemm_tn_acc(be, m, uw, hu, &d, up, &h, hu, &mut gw2, hu));
+        let e = time(reps, || f32::gemm_tn_acc(be, m, hu, kp, &dz, hu, &p, kp, &mut gw1, kp));
+        let g = |ns: f64, macs: usize| (m * macs) as f64 / ns;
+        println!(
+            "round {round}: peak {peak:.0} G/s; dZ {:.0} G/s ({a:.0} ns); dP {:.0} G/s ({b:.0} ns); dW2 {:.0} G/s ({c:.0} ns); dW1 {:.0} G/s ({e:.0} ns)",
+            g(a, hu * uw),
+            g(b, kp * hu),
+            g(c, uw * hu),
+            g(e, hu * kp)
+        );
+    }
+}
