@@ -6,6 +6,9 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod train;
+mod board;
+mod data;
+mod vision;
 
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
 #[derive(Parser)]
@@ -23,6 +26,14 @@ enum Command {
     Train(train::TrainArgs),
     /// Measure the engine's speed (training step, whole training, forward) and memory.
     Bench(bench::BenchArgs),
+    /// The sensor board twin: simulate, calibrate, characterize.
+    #[command(subcommand)]
+    Board(board::BoardCommand),
+    /// Data sets: generate, import the kit, split, threshold, stats.
+    #[command(subcommand)]
+    Data(data::DataCommand),
+    /// Camera ground truth: locate an object in a photo, label placement folders, render test photos.
+    Vision(vision::VisionArgs),
 }
 
 fn main() -> Result<()> {
@@ -33,6 +44,9 @@ fn main() -> Result<()> {
         }
         Command::Train(args) => train::run(args)?,
         Command::Bench(args) => bench::run(args)?,
+        Command::Board(cmd) => board::run(cmd)?,
+        Command::Data(cmd) => data::run(cmd)?,
+        Command::Vision(args) => vision::run(args)?,
     }
     Ok(())
 }
