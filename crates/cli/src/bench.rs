@@ -107,16 +107,21 @@ fn timed<T>(f: impl FnOnce() -> T) -> (T, f64, f64) {
 
 /// Cell updates per second of `repeats` forward runs of `steps` steps on one `size x size`
 /// board: (median by wall clock, median per core-second of the process's CPU time).
-fn forward_rate(engine: &Engine, size: usize, steps: usize, fire: f32, repeats: usize) -> Result<(f64, f64)> {
+fn forward_rate(
+    engine: &Engine,
+    start: &[f32],
+    size: usize,
+    steps: usize,
+    fire: f32,
+    repeats: usize,
+) -> Result<(f64, f64)> {
     let shape = BoardShape::new(1, size, size);
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let readings: Vec<f32> = (0..size * size).map(|i| ((i * 7919) % 101) as f32 / 100.0).collect();
-    let start = engine.initial_states(shape, &readings)?;
     let mut walls = Vec::new();
     let mut cpus = Vec::new();
-    let mut s = start.clone();
+    let mut s = start.to_vec();
     for _ in 0..repeats.max(1) {
-        s.copy_from_slice(&start);
+        s.copy_from_slice(start);
         let (r, wall, cpu) = timed(|| engine.forward(shape, &mut s, steps, &ForwardOptions::rate(fire), &mut rng));
         r?;
         walls.push(wall);
@@ -133,18 +138,21 @@ pub fn run(args: BenchArgs) -> Result<()> {
             eprintln!("{s}");
         }
     };
-    // The machine, timed by this thread's CPU time (other processes' share left out).
-    let (adds, _, add_cpu) = timed(|| speed::clock_ghz(1_000_000_000));
-    let _ = adds;
-    let ghz = 1.0 / add_cpu; // 1e9 dependent adds, one per cycle
-    let fma_iters = 10_000_000usize;
-    let mut fma_cpu: Vec<f64> = (0..3)
+    // The machine, timed by CPU time; the best of several runs (other processes only ever
+    // slow a run down, so the fastest is the least disturbed).
+    let ghz = (0..3)
+        .map(|_| {
+            let (_, _, cpu) = timed(|| speed::clock_ghz(500_000_000));
+            0.5 / cpu // 5e8 dependent adds, one per cycle
+        })
+        .fold(0.0f64, f64::max);
+    let fma_iters = 5_000_000usize;
+    let fma1 = (0..5)
         .map(|_| {
             let (_, _, cpu) = timed(|| speed::fma_rate_one_thread(fma_iters));
             (fma_iters * 24 * 16) as f64 / cpu
         })
-        .collect();
-    let fma1 = median(&mut fma_cpu);
+        .fold(0.0f64, f64::max);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let (fma_all_wall, fma_all_cpu) = speed::fma_rate_threads(threads, fma_iters);
     let fma_units = (fma1 / 16.0 / (ghz * 1e9)).round().max(1.0);
@@ -153,7 +161,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let core_peak = fma_units * 16.0 * ghz * 1e9;
     let theoretical = cores * core_peak;
     say(format!(
-        "machine: {threads} hardware threads; clock {ghz:.2} GHz (1e9 dependent adds in CPU time); 512-bit FMA on one thread: {:.1} G multiply-adds/s = {fma_units} FMA units x 16 lanes x clock; {threads} threads at once: {:.1} G/s together ({:.1} G/s of wall time) = {cores} core(s) of FMA units; peak {cores} x {fma_units} x 16 x {ghz:.2} GHz = {:.1} G multiply-adds/s",
+        "machine: {threads} hardware threads; clock {ghz:.2} GHz (dependent adds per CPU second); 512-bit FMA on one thread: {:.1} G multiply-adds/s = {fma_units} FMA units x 16 lanes x clock; {threads} threads at once: {:.1} G/s together ({:.1} G/s of wall time) = {cores} core(s) of FMA units; peak {cores} x {fma_units} x 16 x {ghz:.2} GHz = {:.1} G multiply-adds/s",
         fma1 / 1e9,
         fma_all_cpu / 1e9,
         fma_all_wall / 1e9,
@@ -201,8 +209,13 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let model = NcaModel::random(NcaConfig::paper_absolute(), 0.05, &mut ChaCha8Rng::seed_from_u64(3));
     let engine = Engine::new(&model)?;
     let macs = engine.mlp_multiply_adds() as f64;
-    let (f100, f100_cpu) = forward_rate(&engine, 100, 20, 1.0, args.repeats.max(5))?;
-    let (f100_08, _) = forward_rate(&engine, 100, 20, 0.8, args.repeats.max(5))?;
+    let start_states = |size: usize| {
+        let readings: Vec<f32> = (0..size * size).map(|i| ((i * 7919) % 101) as f32 / 100.0).collect();
+        engine.initial_states(BoardShape::new(1, size, size), &readings)
+    };
+    let start100 = start_states(100)?;
+    let (f100, f100_cpu) = forward_rate(&engine, &start100, 100, 20, 1.0, args.repeats.max(5))?;
+    let (f100_08, _) = forward_rate(&engine, &start100, 100, 20, 0.8, args.repeats.max(5))?;
     say(format!(
         "forward 100x100: {:.2} M cell-updates/s wall ({:.2} M per core-second of CPU time) at fire rate 1; {:.2} M/s wall at fire rate 0.8",
         f100 / 1e6,
@@ -210,14 +223,15 @@ pub fn run(args: BenchArgs) -> Result<()> {
         f100_08 / 1e6
     ));
 
+    let start1000 = start_states(1000)?;
     let heap_before = CURRENT.load(Ordering::Relaxed);
     PEAK.store(heap_before, Ordering::Relaxed);
     let rss_reset = speed::reset_peak_resident();
     let rss_before = speed::resident_mib();
-    let (f1000, f1000_cpu) = forward_rate(&engine, 1000, args.forward_steps, 1.0, args.repeats)?;
+    let (f1000, f1000_cpu) = forward_rate(&engine, &start1000, 1000, args.forward_steps, 1.0, args.repeats)?;
     let heap_peak_mib = (PEAK.load(Ordering::Relaxed) - heap_before) as f64 / (1024.0 * 1024.0);
     let rss_peak = if rss_reset { speed::peak_resident_mib() } else { None };
-    let (f1000_08, _) = forward_rate(&engine, 1000, args.forward_steps, 0.8, args.repeats)?;
+    let (f1000_08, _) = forward_rate(&engine, &start1000, 1000, args.forward_steps, 0.8, args.repeats)?;
     let share_cpu = f1000_cpu * macs / core_peak;
     let share_wall = f1000 * macs / theoretical;
     say(format!(
@@ -235,7 +249,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         theoretical / 1e9
     ));
     say(format!(
-        "forward 1000x1000 memory: {heap_peak_mib:.1} MiB heap at peak (the run's states and the engine's second buffer, 2 x 57 MiB, plus the bench's copy of the start, 57 MiB, and tiles); peak resident {} (before: {})",
+        "forward 1000x1000 memory: {heap_peak_mib:.1} MiB heap at peak (the run's states and the engine's second buffer, 2 x 57 MiB, plus tiles); peak resident {} of the whole process (before the run: {}, holding the 57 MiB start state)",
         rss_peak.map_or("n/a".into(), |m| format!("{m:.1} MiB")),
         rss_before.map_or("n/a".into(), |m| format!("{m:.1} MiB"))
     ));

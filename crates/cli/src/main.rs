@@ -5,9 +5,9 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod bench;
-mod train;
 mod board;
 mod data;
+mod train;
 mod vision;
 
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.

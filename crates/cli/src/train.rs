@@ -42,12 +42,19 @@ pub enum NeighbourhoodArg {
 /// Arguments of `ncasense train`.
 #[derive(Args, Debug)]
 pub struct TrainArgs {
-    /// Training data: a JSON file `{"rows", "cols", "readings": [...], "targets": [[x, y], ...]}`
-    /// (readings row-major per sample; targets in mm for absolute, tiles for relative). Without
-    /// it: built-in data (absolute: the synthetic disc-press stand-in; relative: random
+    /// Training data: a data-set folder (`ncasense data generate|import|split`: dataset.json +
+    /// samples.csv), or a JSON file `{"rows", "cols", "readings": [...], "targets": [[x, y],
+    /// ...]}` (readings row-major per sample; targets in mm for absolute, tiles for relative).
+    /// Without it: built-in data (absolute: the synthetic disc-press stand-in; relative: random
     /// tetrominoes on 8 x 8).
     #[arg(long)]
     pub data: Option<PathBuf>,
+    /// Which readings of a data-set folder to train on: calibrated or uncalibrated.
+    #[arg(long, default_value = "calibrated")]
+    pub readings: String,
+    /// Set readings of a data-set folder below this value to 0 (the kit's 25 g / 40 g copies).
+    #[arg(long)]
+    pub threshold: Option<f32>,
     /// Model variant.
     #[arg(long, value_enum, default_value = "absolute")]
     pub variant: VariantArg,
@@ -111,7 +118,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
     }
     config.steps = StepRange { min: args.min_steps, max: args.max_steps };
     let data = match &args.data {
-        Some(path) => read_data(path)?,
+        Some(path) => read_data(path, &args.readings, args.threshold)?,
         None => match args.variant {
             VariantArg::Absolute => {
                 disc_press(&DiscPressConfig { samples: args.samples, seed: args.seed, ..Default::default() })
@@ -152,6 +159,12 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let secs = curve.points.last().map_or(0.0, |p| p.elapsed_s);
     let model = trainer.into_model();
     write_model_json(&model, &args.out)?;
+    let (err, centre_err) = evaluate(&model, &data, args.seed)?;
+    eprintln!(
+        "mean distance of the agents' mean estimate from the true centre on {} training samples: {err:.3} (guessing the board centre: {centre_err:.3}) {}",
+        data.len().min(1000),
+        if model.config.variant == ncasense_agent::Variant::Absolute { "mm" } else { "tiles" }
+    );
     let csv = args.loss_curve.clone().unwrap_or_else(|| with_suffix(&args.out, ".loss.csv"));
     curve.write_csv(&csv).with_context(|| format!("writing {}", csv.display()))?;
     let json = csv.with_extension("json");
@@ -167,14 +180,42 @@ pub fn run(args: TrainArgs) -> Result<()> {
     Ok(())
 }
 
+/// Mean distance between the agents' mean estimate and the target over (at most 1000 of) the
+/// samples, after a run of the model's mean step count at its fire rate; and the same for the
+/// constant guess "board centre".
+fn evaluate(model: &NcaModel, data: &TrainingData, seed: u64) -> Result<(f32, f32)> {
+    use rand::SeedableRng;
+    let engine = ncasense::engine::Engine::new(model)?;
+    let n = data.len().min(1000);
+    let shape = ncasense::engine::BoardShape::new(n, data.rows, data.cols);
+    let mut states = engine.initial_states(shape, &data.readings[..n * data.cells()])?;
+    let steps = (model.config.steps.min + model.config.steps.max) / 2;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+    let opts = ncasense::engine::ForwardOptions::rate(model.config.fire_rate);
+    engine.forward(shape, &mut states, steps, &opts, &mut rng)?;
+    let means = engine.mean_estimates(shape, &states, None)?;
+    let dist = |a: [f32; 2], b: [f32; 2]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+    let err = (0..n).map(|i| dist(means[i], data.targets[i])).sum::<f32>() / n as f32;
+    let centre = (0..n).map(|i| dist([0.0, 0.0], data.targets[i])).sum::<f32>() / n as f32;
+    Ok((err, centre))
+}
+
 fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
     let mut s = path.as_os_str().to_owned();
     s.push(suffix);
     PathBuf::from(s)
 }
 
-/// Read a training data set from JSON.
-fn read_data(path: &Path) -> Result<TrainingData> {
+/// Read training data: a data-set folder or a JSON file.
+fn read_data(path: &Path, readings: &str, threshold: Option<f32>) -> Result<TrainingData> {
+    if path.is_dir() {
+        let kind: ncasense::dataset::ReadingKind =
+            readings.parse().map_err(|e: String| anyhow::anyhow!("--readings {readings:?}: {e}"))?;
+        let set = ncasense::dataset::Dataset::load(path)?;
+        let data = TrainingData::from(set.training_arrays(kind, threshold));
+        data.validate().with_context(|| format!("{}", path.display()))?;
+        return Ok(data);
+    }
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let data: TrainingData =
         serde_json::from_str(&text).with_context(|| format!("{}: not a training data JSON file", path.display()))?;
@@ -193,4 +234,50 @@ pub fn write_model_json(model: &NcaModel, path: &Path) -> Result<()> {
         "b2": model.b2,
     });
     std::fs::write(path, serde_json::to_string(&value)?).with_context(|| format!("writing {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Wrap {
+        #[command(flatten)]
+        args: TrainArgs,
+    }
+
+    #[test]
+    fn train_writes_model_and_curves() {
+        let dir = std::env::temp_dir().join(format!("ncasense-train-cli-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("m.json");
+        let w = Wrap::parse_from([
+            "x",
+            "--steps",
+            "3",
+            "--pool",
+            "20",
+            "--samples",
+            "20",
+            "--min-steps",
+            "2",
+            "--max-steps",
+            "4",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        run(w.args).unwrap();
+        let model: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        assert_eq!(model["w1"].as_array().unwrap().len(), 128 * 45);
+        let csv = std::fs::read_to_string(dir.join("m.json.loss.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 4);
+        assert!(dir.join("m.json.loss.json").exists());
+        let bad =
+            Wrap::parse_from(["x", "--steps", "1", "--data", dir.join("missing.json").to_str().unwrap(), "--quiet"]);
+        let e = run(bad.args).unwrap_err();
+        assert!(format!("{e:#}").contains("missing.json"), "{e:#}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

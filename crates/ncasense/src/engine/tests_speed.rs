@@ -47,7 +47,7 @@ fn kernel_timings() {
     let tp = taps::<f32>(ncasense_agent::Neighbourhood::Chebyshev);
     let mut pp = vec![0.0f32; m * kp];
     let (mut pa, mut w1a, mut ha, mut w2a, mut da) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let (p, w1t, mut h, w2t, mut d): (&[f32], &[f32], &mut [f32], &[f32], &mut [f32]) = if align {
+    let (p, w1t, h, w2t, d): (&[f32], &[f32], &mut [f32], &[f32], &mut [f32]) = if align {
         let x = aligned(&mut pa, p.len());
         x.copy_from_slice(&p);
         let y = aligned(&mut w1a, w1t.len());
@@ -89,7 +89,7 @@ fn kernel_timings() {
 fn training_kernel_timings() {
     use super::packed::AlignedBuf;
     let be = Backend::detect();
-    let (m, hu, pw, kp, up, uw) = (128, 128, 45, 48, 16, 12);
+    let (m, hu, kp, up, uw) = (128, 128, 48, 16, 12);
     let fill = |n: usize, s: f32| {
         let mut b = AlignedBuf::<f32>::zeros(n);
         for (i, v) in b.iter_mut().enumerate() {

@@ -131,6 +131,14 @@ impl TrainingData {
     }
 }
 
+impl From<crate::dataset::TrainingArrays> for TrainingData {
+    /// The data set module's arrays (readings in the kit's units, centres in mm), field for
+    /// field; call [`TrainingData::validate`] before use.
+    fn from(a: crate::dataset::TrainingArrays) -> Self {
+        TrainingData { rows: a.rows, cols: a.cols, readings: a.readings, targets: a.targets }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
