@@ -117,6 +117,12 @@ pub fn run(args: TrainArgs) -> Result<()> {
         bail!("--min-steps {} --max-steps {}: need 1 <= min <= max", args.min_steps, args.max_steps);
     }
     config.steps = StepRange { min: args.min_steps, max: args.max_steps };
+    if args.out.extension().is_some_and(|e| e == "safetensors") {
+        bail!(
+            "--out {}: safetensors output needs ncasense::model::io, which is not in this build yet; give a .json path (the model is written as JSON)",
+            args.out.display()
+        );
+    }
     let data = match &args.data {
         Some(path) => read_data(path, &args.readings, args.threshold)?,
         None => match args.variant {

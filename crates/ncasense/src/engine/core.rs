@@ -17,8 +17,9 @@ use crate::model::{NcaConfig, NcaModel};
 /// Cells per tile of the inference forward (a multiple of the micro-kernels' row blocks).
 pub(crate) const TILE: usize = 96;
 
-/// Firing cells per step from which the forward step runs on several threads.
-pub(crate) const PARALLEL_MIN_CELLS: usize = 16 * 1024;
+/// Firing cells per step from which the forward step runs on rayon's threads (below it, one
+/// thread: the split costs more than it gives on small boards).
+pub const PARALLEL_MIN_CELLS: usize = 16 * 1024;
 
 /// Which cells fire on one step.
 #[derive(Clone, Copy, Debug)]

@@ -46,6 +46,7 @@ use self::core::{Core, FireStep};
 use self::grad::Workspace;
 use crate::model::{NcaConfig, NcaModel};
 
+pub use self::core::PARALLEL_MIN_CELLS;
 pub use self::simulation::Simulation;
 
 /// Which kernels the engine runs.
