@@ -147,7 +147,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         })
         .fold(0.0f64, f64::max);
     let fma_iters = 5_000_000usize;
-    let fma1 = (0..5)
+    let fma1 = (0..9)
         .map(|_| {
             let (_, _, cpu) = timed(|| speed::fma_rate_one_thread(fma_iters));
             (fma_iters * 24 * 16) as f64 / cpu
@@ -232,10 +232,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let heap_peak_mib = (PEAK.load(Ordering::Relaxed) - heap_before) as f64 / (1024.0 * 1024.0);
     let rss_peak = if rss_reset { speed::peak_resident_mib() } else { None };
     let (f1000_08, _) = forward_rate(&engine, &start1000, 1000, args.forward_steps, 0.8, args.repeats)?;
-    // The same on one thread, to show what the threads give.
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
-    let (f1000_one, _) =
-        one.install(|| forward_rate(&engine, &start1000, 1000, args.forward_steps, 1.0, args.repeats))?;
+    // The same with the forward split over rayon's threads, to show what they give.
+    let mut parallel = engine.clone();
+    parallel.set_parallel(true);
+    let (f1000_par, _) = forward_rate(&parallel, &start1000, 1000, args.forward_steps, 1.0, args.repeats)?;
     let share_cpu = f1000_cpu * macs / core_peak;
     let share_wall = f1000 * macs / theoretical;
     say(format!(
@@ -245,10 +245,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
         f1000_08 / 1e6
     ));
     say(format!(
-        "forward 1000x1000 on one thread: {:.2} M cell-updates/s wall ({threads} threads: {:.2} M/s); boards under {} firing cells run on one thread",
-        f1000_one / 1e6,
-        f1000 / 1e6,
-        ncasense::engine::PARALLEL_MIN_CELLS
+        "forward 1000x1000 on rayon's {} threads (Engine::set_parallel): {:.2} M cell-updates/s wall (one thread, the default: {:.2} M/s)",
+        rayon::current_num_threads(),
+        f1000_par / 1e6,
+        f1000 / 1e6
     ));
     say(format!(
         "FMA share (1000x1000, {macs} MLP multiply-adds per update): {:.0} % of one core's peak per core-second of CPU time ({:.1} of {:.1} G/s); {:.0} % of the machine's peak ({:.1} G/s) in wall time",
@@ -277,7 +277,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             "forward_1000_cell_updates_per_cpu_s": f1000_cpu,
             "forward_100_cell_updates_per_s_fire_0_8": f100_08,
             "forward_1000_cell_updates_per_s_fire_0_8": f1000_08,
-            "forward_1000_cell_updates_per_s_one_thread": f1000_one,
+            "forward_1000_cell_updates_per_s_parallel": f1000_par,
             "forward_1000_peak_resident_mib": rss_peak,
             "forward_1000_fma_share_of_core_peak_cpu_time": share_cpu,
             "forward_1000_fma_share_of_peak_wall_time": share_wall,

@@ -62,6 +62,8 @@ pub(crate) struct Core<T: Copy + Default + Send + Sync> {
     pub targets: Vec<usize>,
     /// The first sensor channel (contact test of the relative variant).
     pub sensor: usize,
+    /// Run large forward steps on rayon's threads.
+    pub parallel: bool,
 }
 
 impl<T: Ops> Core<T> {
@@ -76,6 +78,7 @@ impl<T: Ops> Core<T> {
             backend,
             targets: (0..layout.update_width()).map(|k| layout.update_target(k)).collect(),
             sensor: layout.sensor_range().start,
+            parallel: false,
         }
     }
 
@@ -124,12 +127,12 @@ impl<T: Ops> Core<T> {
 
     /// One forward step of the listed cells: `next = cur` and the firing cells get their
     /// residual. Tiles of [`TILE`] cells keep the perception and hidden activations in cache.
-    /// Boards of at least [`PARALLEL_MIN_CELLS`] firing cells are split into bands of whole
-    /// cells run on rayon's threads (each band writes only its own cells, so the result does
-    /// not depend on the thread count).
+    /// With `parallel` set, steps of at least [`PARALLEL_MIN_CELLS`] firing cells are split
+    /// into bands of whole cells run on rayon's threads (each band writes only its own cells,
+    /// so the result does not depend on the thread count).
     pub(crate) fn step(&self, geo: &Geo, cur: &[T], next: &mut [T], fired: &[u32], scratch: &mut Scratch<T>) {
         let threads = rayon::current_num_threads();
-        if fired.len() < PARALLEL_MIN_CELLS || threads < 2 {
+        if !self.parallel || fired.len() < PARALLEL_MIN_CELLS || threads < 2 {
             return self.step_band(geo, cur, next, 0, fired, scratch);
         }
         let c = self.dims.c;

@@ -305,6 +305,20 @@ impl Engine {
         Ok(Engine { core: Core::new(model, backend) })
     }
 
+    /// Run forward steps of at least [`PARALLEL_MIN_CELLS`] firing cells on rayon's threads
+    /// (bands of whole cells; bit-identical results for any thread count). Off by default: on
+    /// the 2-vCPU development machine two threads were measured no faster than one (the two
+    /// vCPUs share the FMA throughput of about one core); turn it on where cores are real.
+    /// The training pass always runs on one thread (its batches are tiny).
+    pub fn set_parallel(&mut self, on: bool) {
+        self.core.parallel = on;
+    }
+
+    /// Whether large forward steps run on several threads (see [`Engine::set_parallel`]).
+    pub fn parallel(&self) -> bool {
+        self.core.parallel
+    }
+
     /// The backend in use.
     pub fn backend(&self) -> Backend {
         self.core.backend

@@ -208,7 +208,8 @@ fn bad_input_is_refused() {
 fn threads_do_not_change_the_result_on_large_boards() {
     let mut rng = ChaCha8Rng::seed_from_u64(8);
     let model = NcaModel::random(NcaConfig::paper_absolute(), 0.1, &mut rng);
-    let engine = Engine::new(&model).unwrap();
+    let mut engine = Engine::new(&model).unwrap();
+    engine.set_parallel(true);
     let shape = BoardShape::new(1, 150, 120);
     assert!(shape.cells() >= super::core::PARALLEL_MIN_CELLS);
     let start = random_states(&engine, shape, &mut rng);
