@@ -4,9 +4,11 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod board;
 mod data;
 mod infer;
+mod train;
 mod vision;
 
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
@@ -23,6 +25,10 @@ enum Command {
     Config,
     /// Run a weight file on board readings (one per line) and print the estimates as JSON.
     Infer(infer::InferArgs),
+    /// Train an NCA with the pool trainer of the paper.
+    Train(train::TrainArgs),
+    /// Measure the engine's speed (training step, whole training, forward) and memory.
+    Bench(bench::BenchArgs),
     /// The sensor board twin: simulate, calibrate, characterize.
     #[command(subcommand)]
     Board(board::BoardCommand),
@@ -40,6 +46,8 @@ fn main() -> Result<()> {
             println!("{}", serde_json::to_string_pretty(&ncasense::model::NcaConfig::paper_absolute())?);
         }
         Command::Infer(args) => infer::run(args)?,
+        Command::Train(args) => train::run(args)?,
+        Command::Bench(args) => bench::run(args)?,
         Command::Board(cmd) => board::run(cmd)?,
         Command::Data(cmd) => data::run(cmd)?,
         Command::Vision(args) => vision::run(args)?,
