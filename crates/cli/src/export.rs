@@ -137,6 +137,14 @@ fn board_of(data: &Dataset, config: &NcaConfig, path: &Path) -> Result<(usize, u
     if data.samples.is_empty() {
         bail!("{}: the data set has no samples", path.display());
     }
+    let pitch = data.info.geometry.pitch;
+    if config.variant == ncasense::agent::Variant::Absolute && (pitch - f64::from(config.pitch)).abs() > 1e-6 {
+        bail!(
+            "{}: the board's pitch is {pitch} mm but the model's is {} mm; the model's positions would not match",
+            path.display(),
+            config.pitch
+        );
+    }
     Ok((rows, cols))
 }
 
@@ -238,7 +246,8 @@ pub fn footprint_report(config: &NcaConfig, what: &str) -> String {
         config.neighbourhood.name(),
         config.variant.name()
     );
-    let rows: [(&str, fn(&Footprint) -> String); 11] = [
+    type Row = (&'static str, fn(&Footprint) -> String);
+    let rows: [Row; 11] = [
         ("flash: weights, biases, scales", |x| bytes(x.flash_bytes)),
         ("RAM per agent (C reference)", |x| bytes(x.ram_bytes())),
         ("  own state", |x| bytes(x.state_bytes)),
