@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod board;
 mod data;
+mod infer;
 mod train;
 mod vision;
 
@@ -26,6 +27,8 @@ enum Command {
     Train(train::TrainArgs),
     /// Measure the engine's speed (training step, whole training, forward) and memory.
     Bench(bench::BenchArgs),
+    /// Run a weight file on board readings (one per line) and print the estimates as JSON.
+    Infer(infer::InferArgs),
     /// The sensor board twin: simulate, calibrate, characterize.
     #[command(subcommand)]
     Board(board::BoardCommand),
@@ -44,6 +47,7 @@ fn main() -> Result<()> {
         }
         Command::Train(args) => train::run(args)?,
         Command::Bench(args) => bench::run(args)?,
+        Command::Infer(args) => infer::run(args)?,
         Command::Board(cmd) => board::run(cmd)?,
         Command::Data(cmd) => data::run(cmd)?,
         Command::Vision(args) => vision::run(args)?,

@@ -64,8 +64,9 @@ pub struct TrainArgs {
     /// Seed of every random choice.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Where to write the model (JSON with the configuration and the PyTorch-ordered weights).
-    #[arg(long, default_value = "model.json")]
+    /// Where to write the model: safetensors with the PyTorch names and self-describing
+    /// metadata (SPEC §6); a path ending in `.json` gets JSON (configuration and weights).
+    #[arg(long, default_value = "model.safetensors")]
     pub out: PathBuf,
     /// Where to write the loss curve as CSV (a JSON copy is written beside it); default:
     /// `<out>.loss.csv`.
@@ -117,12 +118,6 @@ pub fn run(args: TrainArgs) -> Result<()> {
         bail!("--min-steps {} --max-steps {}: need 1 <= min <= max", args.min_steps, args.max_steps);
     }
     config.steps = StepRange { min: args.min_steps, max: args.max_steps };
-    if args.out.extension().is_some_and(|e| e == "safetensors") {
-        bail!(
-            "--out {}: safetensors output needs ncasense::model::io, which is not in this build yet; give a .json path (the model is written as JSON)",
-            args.out.display()
-        );
-    }
     let data = match &args.data {
         Some(path) => read_data(path, &args.readings, args.threshold)?,
         None => match args.variant {
@@ -162,9 +157,17 @@ pub fn run(args: TrainArgs) -> Result<()> {
     })?;
     bar.finish();
     let curve = trainer.curve().clone();
+    let trainer_config = &trainer.config().clone();
     let secs = curve.points.last().map_or(0.0, |p| p.elapsed_s);
     let model = trainer.into_model();
-    write_model_json(&model, &args.out)?;
+    if args.out.extension().is_some_and(|e| e == "json") {
+        write_model_json(&model, &args.out)?;
+    } else {
+        let mut extra = std::collections::BTreeMap::new();
+        extra.insert("ncasense_training".to_string(), serde_json::to_string(trainer_config)?);
+        ncasense::model::io::save_with_metadata(&model, &args.out, &extra)
+            .with_context(|| format!("writing {}", args.out.display()))?;
+    }
     let (err, centre_err) = evaluate(&model, &data, args.seed)?;
     eprintln!(
         "mean distance of the agents' mean estimate from the true centre on {} training samples: {err:.3} (guessing the board centre: {centre_err:.3}) {}",
@@ -230,7 +233,6 @@ fn read_data(path: &Path, readings: &str, threshold: Option<f32>) -> Result<Trai
 }
 
 /// Save a model as JSON (`{"config": ..., "w1": [...], "b1", "w2", "b2"}`, PyTorch order).
-/// A stop-gap until safetensors files (`ncasense::model::io`) are available.
 pub fn write_model_json(model: &NcaModel, path: &Path) -> Result<()> {
     let value = serde_json::json!({
         "config": model.config,
@@ -258,6 +260,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("ncasense-train-cli-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let out = dir.join("m.json");
+        let st = dir.join("m.safetensors");
         let w = Wrap::parse_from([
             "x",
             "--steps",
@@ -277,6 +280,25 @@ mod tests {
         run(w.args).unwrap();
         let model: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
         assert_eq!(model["w1"].as_array().unwrap().len(), 128 * 45);
+        let w = Wrap::parse_from([
+            "x",
+            "--steps",
+            "2",
+            "--pool",
+            "20",
+            "--samples",
+            "20",
+            "--min-steps",
+            "2",
+            "--max-steps",
+            "4",
+            "--quiet",
+            "--out",
+            st.to_str().unwrap(),
+        ]);
+        run(w.args).unwrap();
+        let back = ncasense::model::io::load(&st, &Default::default()).unwrap().model;
+        assert_eq!(back.w1.len(), 128 * 45);
         let csv = std::fs::read_to_string(dir.join("m.json.loss.csv")).unwrap();
         assert_eq!(csv.lines().count(), 4);
         assert!(dir.join("m.json.loss.json").exists());
