@@ -30,6 +30,15 @@ pub enum LossArg {
     Distance,
 }
 
+/// Built-in absolute training data.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum BuiltinArg {
+    /// The board twin's quick data set (all 9 objects of the paper), split by placement.
+    Twin,
+    /// A disc pressed at random centres, reading = overlap area x pressure.
+    Disc,
+}
+
 /// The neighbourhood.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum NeighbourhoodArg {
@@ -45,10 +54,18 @@ pub struct TrainArgs {
     /// Training data: a data-set folder (`ncasense data generate|import|split`: dataset.json +
     /// samples.csv), or a JSON file `{"rows", "cols", "readings": [...], "targets": [[x, y],
     /// ...]}` (readings row-major per sample; targets in mm for absolute, tiles for relative).
-    /// Without it: built-in data (absolute: the synthetic disc-press stand-in; relative: random
-    /// tetrominoes on 8 x 8).
+    /// Without it: built-in data (absolute: the board twin's quick data set, split 50/50 by
+    /// placement, evaluated on the test half; relative: random tetrominoes on 8 x 8).
     #[arg(long)]
     pub data: Option<PathBuf>,
+    /// A data-set folder to evaluate on after training (default: the training data, or the
+    /// test half of the built-in twin data).
+    #[arg(long)]
+    pub test: Option<PathBuf>,
+    /// Built-in absolute data when `--data` is not given: the board twin (default) or the
+    /// simple disc-press stand-in.
+    #[arg(long, value_enum, default_value = "twin")]
+    pub builtin: BuiltinArg,
     /// Which readings of a data-set folder to train on: calibrated or uncalibrated.
     #[arg(long, default_value = "calibrated")]
     pub readings: String,
@@ -118,9 +135,16 @@ pub fn run(args: TrainArgs) -> Result<()> {
         bail!("--min-steps {} --max-steps {}: need 1 <= min <= max", args.min_steps, args.max_steps);
     }
     config.steps = StepRange { min: args.min_steps, max: args.max_steps };
+    let mut held_out: Option<(TrainingData, String)> = None;
     let data = match &args.data {
         Some(path) => read_data(path, &args.readings, args.threshold)?,
         None => match args.variant {
+            VariantArg::Absolute if matches!(args.builtin, BuiltinArg::Twin) => {
+                let (train, test) = twin_split(&args.readings, args.threshold, args.seed)?;
+                held_out =
+                    Some((test, "test samples of the twin's quick data set (placements unseen in training)".into()));
+                train
+            }
             VariantArg::Absolute => {
                 disc_press(&DiscPressConfig { samples: args.samples, seed: args.seed, ..Default::default() })
             }
@@ -168,10 +192,17 @@ pub fn run(args: TrainArgs) -> Result<()> {
         ncasense::model::io::save_with_metadata(&model, &args.out, &extra)
             .with_context(|| format!("writing {}", args.out.display()))?;
     }
-    let (err, centre_err) = evaluate(&model, &data, args.seed)?;
+    if let Some(path) = &args.test {
+        held_out = Some((read_data(path, &args.readings, args.threshold)?, format!("samples of {}", path.display())));
+    }
+    let (eval_data, what) = match &held_out {
+        Some((d, what)) => (d, what.as_str()),
+        None => (&data, "training samples"),
+    };
+    let (err, centre_err) = evaluate(&model, eval_data, args.seed)?;
     eprintln!(
-        "mean distance of the agents' mean estimate from the true centre on {} training samples: {err:.3} (guessing the board centre: {centre_err:.3}) {}",
-        data.len().min(1000),
+        "mean distance of the agents' mean estimate from the true centre on {} {what}: {err:.3} (guessing the board centre: {centre_err:.3}) {}",
+        eval_data.len().min(1000),
         if model.config.variant == ncasense_agent::Variant::Absolute { "mm" } else { "tiles" }
     );
     let csv = args.loss_curve.clone().unwrap_or_else(|| with_suffix(&args.out, ".loss.csv"));
@@ -207,6 +238,20 @@ fn evaluate(model: &NcaModel, data: &TrainingData, seed: u64) -> Result<(f32, f3
     let err = (0..n).map(|i| dist(means[i], data.targets[i])).sum::<f32>() / n as f32;
     let centre = (0..n).map(|i| dist([0.0, 0.0], data.targets[i])).sum::<f32>() / n as f32;
     Ok((err, centre))
+}
+
+/// The board twin's quick data set (`ncasense data generate --quick`), split 50/50 by placement:
+/// (train, test).
+fn twin_split(readings: &str, threshold: Option<f32>, seed: u64) -> Result<(TrainingData, TrainingData)> {
+    let kind: ncasense::dataset::ReadingKind =
+        readings.parse().map_err(|e: String| anyhow::anyhow!("--readings {readings:?}: {e}"))?;
+    let generated = ncasense::dataset::generate(&ncasense::dataset::GenerateOptions::quick(seed))?;
+    let (train, test) = generated.dataset.split_by_placement(0.5, seed)?;
+    let train = TrainingData::from(train.training_arrays(kind, threshold));
+    let test = TrainingData::from(test.training_arrays(kind, threshold));
+    train.validate()?;
+    test.validate()?;
+    Ok((train, test))
 }
 
 fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
