@@ -137,6 +137,20 @@ fn other_board_sizes_and_the_relative_model() {
 }
 
 #[test]
+fn a_200x200_board_runs_on_the_engine() {
+    let model = kit("Calibrated.safetensors");
+    let (rows, cols) = (200usize, 200usize);
+    let r: Vec<f64> = (0..rows * cols).map(|i| ((i * 37) % 180) as f64).collect();
+    let (rs, cs) = (rows.to_string(), cols.to_string());
+    let args = ["--model", model.to_str().unwrap(), "--rows", &rs, "--cols", &cs, "--steps", "3", "--seed", "4"];
+    let v = ok_json(&infer(&args, &line(&r)));
+    let agents = v["agents"].as_array().unwrap();
+    assert_eq!(agents.len(), rows * cols);
+    assert!(numbers(&v["agents"]).iter().all(|x| x.is_finite()));
+    assert_eq!(numbers(&v["mean"]).len(), 2);
+}
+
+#[test]
 fn bad_readings_name_the_line() {
     let model = kit("Calibrated.safetensors");
     let m = model.to_str().unwrap();

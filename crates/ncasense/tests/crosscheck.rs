@@ -3,7 +3,8 @@
 //! nothing taken from this crate) and, for the reference kit's own models, by PyTorch itself
 //! (`tools/crosscheck_torch.py`). Each case's weight file is loaded through `model::io`, run
 //! with the case's fire masks, and every stored frame, every agent's estimate and the mean are
-//! compared.
+//! compared, both for the batched engine (`Inference::run_masked`) and for the cell-by-cell
+//! reference (`Inference::run_masked_reference`, i.e. `ncasense_agent::step_board`).
 
 use std::path::{Path, PathBuf};
 
@@ -11,6 +12,15 @@ use ncasense::model::inference::Inference;
 use ncasense::model::io::{load, LoadOptions, LoadedModel};
 use ncasense::model::NcaModel;
 use serde_json::Value;
+
+/// Which implementation of the steps is checked.
+#[derive(Clone, Copy, Debug)]
+enum Steps {
+    /// The batched engine (`Inference::run_masked`).
+    Engine,
+    /// The cell-by-cell reference `step_board`.
+    StepBoard,
+}
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests").join("fixtures")
@@ -44,27 +54,38 @@ fn check(fixture: &str, model_dir: &Path, tolerance: f64) -> f64 {
         let fires: Vec<Vec<bool>> =
             case["fires"].as_array().unwrap().iter().map(|f| floats(f).iter().map(|&v| v != 0.0).collect()).collect();
         let inf = Inference::new(&model, rows, cols).unwrap_or_else(|e| panic!("{name}: {e}"));
-        for frame in case["frames"].as_array().unwrap() {
-            let steps = frame["step"].as_u64().unwrap() as usize;
-            let state = inf.run_masked(&reading, steps, |t, r, c| fires[t][r * cols + c]).unwrap();
-            let err = worst(&state, &floats(&frame["state"]));
-            assert!(err <= tolerance, "{fixture} {name}: step {steps} differs by {err:e} (tolerance {tolerance:e})");
-            overall = overall.max(err);
-        }
-        let steps = case["steps"].as_u64().unwrap() as usize;
-        let state = inf.run_masked(&reading, steps, |t, r, c| fires[t][r * cols + c]).unwrap();
-        let est = inf.estimate(&state, steps);
-        let agents: Vec<f32> = est.agents.iter().flatten().copied().collect();
-        let expected: Vec<f64> = case["agents"].as_array().unwrap().iter().flat_map(floats).collect();
-        let err = worst(&agents, &expected);
-        assert!(err <= tolerance, "{fixture} {name}: agents differ by {err:e}");
-        match (&case["mean"], est.mean) {
-            (Value::Null, None) => {}
-            (m, Some(mean)) if !m.is_null() => {
-                let err = worst(&mean, &floats(m));
-                assert!(err <= tolerance, "{fixture} {name}: mean differs by {err:e}");
+        for steps_by in [Steps::Engine, Steps::StepBoard] {
+            let run = |steps: usize| {
+                let mask = |t: usize, r: usize, c: usize| fires[t][r * cols + c];
+                match steps_by {
+                    Steps::Engine => inf.run_masked(&reading, steps, mask),
+                    Steps::StepBoard => inf.run_masked_reference(&reading, steps, mask),
+                }
+                .unwrap()
+            };
+            for frame in case["frames"].as_array().unwrap() {
+                let steps = frame["step"].as_u64().unwrap() as usize;
+                let err = worst(&run(steps), &floats(&frame["state"]));
+                assert!(
+                    err <= tolerance,
+                    "{fixture} {name} ({steps_by:?}): step {steps} differs by {err:e} (tolerance {tolerance:e})"
+                );
+                overall = overall.max(err);
             }
-            (m, mean) => panic!("{fixture} {name}: mean {mean:?}, expected {m}"),
+            let steps = case["steps"].as_u64().unwrap() as usize;
+            let est = inf.estimate(&run(steps), steps);
+            let agents: Vec<f32> = est.agents.iter().flatten().copied().collect();
+            let expected: Vec<f64> = case["agents"].as_array().unwrap().iter().flat_map(floats).collect();
+            let err = worst(&agents, &expected);
+            assert!(err <= tolerance, "{fixture} {name} ({steps_by:?}): agents differ by {err:e}");
+            match (&case["mean"], est.mean) {
+                (Value::Null, None) => {}
+                (m, Some(mean)) if !m.is_null() => {
+                    let err = worst(&mean, &floats(m));
+                    assert!(err <= tolerance, "{fixture} {name} ({steps_by:?}): mean differs by {err:e}");
+                }
+                (m, mean) => panic!("{fixture} {name} ({steps_by:?}): mean {mean:?}, expected {m}"),
+            }
         }
     }
     overall

@@ -19,6 +19,11 @@
 //! training; then for each step each cell, row-major, fires when a uniform `f32` in `[0, 1)` is
 //! below the fire rate. With a fire rate of 1 no numbers are drawn and every cell fires, so
 //! with fixed steps the result is deterministic whatever the seed.
+//!
+//! The steps run on the batched [`Engine`](crate::engine::Engine) (fused tiles, AVX-512 where
+//! the CPU has it), fed the fire masks drawn as above, so large boards (1000x1000) run fast;
+//! [`Inference::run_masked_reference`] runs the same steps through the cell-by-cell
+//! [`ncasense_agent::step_board`], the reference the engine is tested against.
 
 use ncasense_agent::{cell_position, initial_state, step_board, RuleError, UpdateRule, Variant};
 use rand::{Rng, SeedableRng};
@@ -26,6 +31,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use super::NcaModel;
+use crate::engine::{BoardShape, Engine, EngineError, Fire};
 
 /// Why a model cannot run on a board or a reading.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -68,6 +74,9 @@ pub enum InferenceError {
     /// The weights do not form a rule.
     #[error("{0}")]
     Rule(String),
+    /// The batched engine refused the run.
+    #[error("engine: {0}")]
+    Engine(String),
     /// A reading has the wrong number of values.
     #[error("reading {reading}: {found} values, the {rows}x{cols} board needs {expected}")]
     ReadingLength {
@@ -105,6 +114,12 @@ pub enum InferenceError {
     },
 }
 
+impl From<EngineError> for InferenceError {
+    fn from(e: EngineError) -> Self {
+        InferenceError::Engine(e.to_string())
+    }
+}
+
 impl From<RuleError> for InferenceError {
     fn from(e: RuleError) -> Self {
         InferenceError::Rule(e.to_string())
@@ -140,6 +155,7 @@ pub struct BoardEstimate {
 pub struct Inference<'m> {
     model: &'m NcaModel,
     rule: UpdateRule<'m>,
+    engine: Engine,
     rows: usize,
     cols: usize,
 }
@@ -167,7 +183,8 @@ impl<'m> Inference<'m> {
             _ => {}
         }
         let rule = model.rule()?;
-        Ok(Inference { model, rule, rows, cols })
+        let engine = Engine::new(model)?;
+        Ok(Inference { model, rule, engine, rows, cols })
     }
 
     /// Board rows.
@@ -217,9 +234,35 @@ impl<'m> Inference<'m> {
         Ok(())
     }
 
-    /// Run `steps` steps from the initial state of `reading`; cell (`row`, `col`) fires on step
-    /// `t` (0-based) when `fires(t, row, col)`. Returns the final state.
+    /// Run `steps` steps from the initial state of `reading` on the batched engine; cell
+    /// (`row`, `col`) fires on step `t` (0-based) when `fires(t, row, col)`, asked once per cell
+    /// and step, row-major within a step. Returns the final state.
     pub fn run_masked(
+        &self,
+        reading: &[f32],
+        steps: usize,
+        mut fires: impl FnMut(usize, usize, usize) -> bool,
+    ) -> Result<Vec<f32>, InferenceError> {
+        self.check_reading(0, reading)?;
+        let shape = BoardShape::new(1, self.rows, self.cols);
+        let mut sim = self.engine.simulation(shape, self.initial_state_unchecked(reading))?;
+        let mut mask = vec![false; self.rows * self.cols];
+        // Masks are given, so the engine draws nothing from this generator.
+        let mut unused = ChaCha8Rng::seed_from_u64(0);
+        for t in 0..steps {
+            for row in 0..self.rows {
+                for col in 0..self.cols {
+                    mask[row * self.cols + col] = fires(t, row, col);
+                }
+            }
+            sim.step(Fire::Masks(&mask), &mut unused)?;
+        }
+        Ok(sim.into_states())
+    }
+
+    /// [`Inference::run_masked`] through the slow cell-by-cell reference
+    /// [`ncasense_agent::step_board`] (same masks, same order of `fires` calls): for tests.
+    pub fn run_masked_reference(
         &self,
         reading: &[f32],
         steps: usize,
@@ -360,6 +403,32 @@ mod tests {
         assert_eq!(e.mean, Some([-0.5, -0.5]), "only the contact cell (0, 0) counts");
         let s = inf.run_masked(&[0.0; 4], 3, |_, _, _| true).unwrap();
         assert_eq!(inf.estimate(&s, 3).mean, None);
+    }
+
+    #[test]
+    fn engine_path_matches_step_board_on_random_models() {
+        for config in [NcaConfig::paper_absolute(), NcaConfig::paper_relative()] {
+            let m = model(config);
+            let (rows, cols) = (5, 7);
+            let inf = Inference::new(&m, rows, cols).unwrap();
+            let reading: Vec<f32> =
+                (0..rows * cols).map(|i| if i % 3 == 0 { 0.0 } else { (i * 7 % 50) as f32 }).collect();
+            let fires = |t: usize, r: usize, c: usize| (t * 5 + r * 3 + c) % 4 != 0;
+            for steps in [1, 2, 6] {
+                let engine = inf.run_masked(&reading, steps, fires).unwrap();
+                let reference = inf.run_masked_reference(&reading, steps, fires).unwrap();
+                assert_eq!(engine.len(), reference.len());
+                let worst =
+                    engine.iter().zip(&reference).map(|(a, b)| (a - b).abs() / b.abs().max(1.0)).fold(0.0f32, f32::max);
+                assert!(
+                    worst <= 1e-5,
+                    "{:?} step {steps}: engine and step_board differ by {worst:e}",
+                    m.config.variant
+                );
+                let initial = inf.initial_state(&reading).unwrap();
+                assert_ne!(engine, initial, "the steps changed the state");
+            }
+        }
     }
 
     #[test]
