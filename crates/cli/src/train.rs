@@ -30,6 +30,15 @@ pub enum LossArg {
     Distance,
 }
 
+/// Built-in absolute training data.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum BuiltinArg {
+    /// The board twin's quick data set (all 9 objects of the paper), split by placement.
+    Twin,
+    /// A disc pressed at random centres, reading = overlap area x pressure.
+    Disc,
+}
+
 /// The neighbourhood.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum NeighbourhoodArg {
@@ -45,10 +54,18 @@ pub struct TrainArgs {
     /// Training data: a data-set folder (`ncasense data generate|import|split`: dataset.json +
     /// samples.csv), or a JSON file `{"rows", "cols", "readings": [...], "targets": [[x, y],
     /// ...]}` (readings row-major per sample; targets in mm for absolute, tiles for relative).
-    /// Without it: built-in data (absolute: the synthetic disc-press stand-in; relative: random
-    /// tetrominoes on 8 x 8).
+    /// Without it: built-in data (absolute: the board twin's quick data set, split 50/50 by
+    /// placement, evaluated on the test half; relative: random tetrominoes on 8 x 8).
     #[arg(long)]
     pub data: Option<PathBuf>,
+    /// A data-set folder to evaluate on after training (default: the training data, or the
+    /// test half of the built-in twin data).
+    #[arg(long)]
+    pub test: Option<PathBuf>,
+    /// Built-in absolute data when `--data` is not given: the board twin (default) or the
+    /// simple disc-press stand-in.
+    #[arg(long, value_enum, default_value = "twin")]
+    pub builtin: BuiltinArg,
     /// Which readings of a data-set folder to train on: calibrated or uncalibrated.
     #[arg(long, default_value = "calibrated")]
     pub readings: String,
@@ -64,8 +81,9 @@ pub struct TrainArgs {
     /// Seed of every random choice.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Where to write the model (JSON with the configuration and the PyTorch-ordered weights).
-    #[arg(long, default_value = "model.json")]
+    /// Where to write the model: safetensors with the PyTorch names and self-describing
+    /// metadata (SPEC §6); a path ending in `.json` gets JSON (configuration and weights).
+    #[arg(long, default_value = "model.safetensors")]
     pub out: PathBuf,
     /// Where to write the loss curve as CSV (a JSON copy is written beside it); default:
     /// `<out>.loss.csv`.
@@ -117,15 +135,16 @@ pub fn run(args: TrainArgs) -> Result<()> {
         bail!("--min-steps {} --max-steps {}: need 1 <= min <= max", args.min_steps, args.max_steps);
     }
     config.steps = StepRange { min: args.min_steps, max: args.max_steps };
-    if args.out.extension().is_some_and(|e| e == "safetensors") {
-        bail!(
-            "--out {}: safetensors output needs ncasense::model::io, which is not in this build yet; give a .json path (the model is written as JSON)",
-            args.out.display()
-        );
-    }
+    let mut held_out: Option<(TrainingData, String)> = None;
     let data = match &args.data {
         Some(path) => read_data(path, &args.readings, args.threshold)?,
         None => match args.variant {
+            VariantArg::Absolute if matches!(args.builtin, BuiltinArg::Twin) => {
+                let (train, test) = twin_split(&args.readings, args.threshold, args.seed)?;
+                held_out =
+                    Some((test, "test samples of the twin's quick data set (placements unseen in training)".into()));
+                train
+            }
             VariantArg::Absolute => {
                 disc_press(&DiscPressConfig { samples: args.samples, seed: args.seed, ..Default::default() })
             }
@@ -162,13 +181,28 @@ pub fn run(args: TrainArgs) -> Result<()> {
     })?;
     bar.finish();
     let curve = trainer.curve().clone();
+    let trainer_config = &trainer.config().clone();
     let secs = curve.points.last().map_or(0.0, |p| p.elapsed_s);
     let model = trainer.into_model();
-    write_model_json(&model, &args.out)?;
-    let (err, centre_err) = evaluate(&model, &data, args.seed)?;
+    if args.out.extension().is_some_and(|e| e == "json") {
+        write_model_json(&model, &args.out)?;
+    } else {
+        let mut extra = std::collections::BTreeMap::new();
+        extra.insert("ncasense_training".to_string(), serde_json::to_string(trainer_config)?);
+        ncasense::model::io::save_with_metadata(&model, &args.out, &extra)
+            .with_context(|| format!("writing {}", args.out.display()))?;
+    }
+    if let Some(path) = &args.test {
+        held_out = Some((read_data(path, &args.readings, args.threshold)?, format!("samples of {}", path.display())));
+    }
+    let (eval_data, what) = match &held_out {
+        Some((d, what)) => (d, what.as_str()),
+        None => (&data, "training samples"),
+    };
+    let (err, centre_err) = evaluate(&model, eval_data, args.seed)?;
     eprintln!(
-        "mean distance of the agents' mean estimate from the true centre on {} training samples: {err:.3} (guessing the board centre: {centre_err:.3}) {}",
-        data.len().min(1000),
+        "mean distance of the agents' mean estimate from the true centre on {} {what}: {err:.3} (guessing the board centre: {centre_err:.3}) {}",
+        eval_data.len().min(1000),
         if model.config.variant == ncasense_agent::Variant::Absolute { "mm" } else { "tiles" }
     );
     let csv = args.loss_curve.clone().unwrap_or_else(|| with_suffix(&args.out, ".loss.csv"));
@@ -206,6 +240,20 @@ fn evaluate(model: &NcaModel, data: &TrainingData, seed: u64) -> Result<(f32, f3
     Ok((err, centre))
 }
 
+/// The board twin's quick data set (`ncasense data generate --quick`), split 50/50 by placement:
+/// (train, test).
+fn twin_split(readings: &str, threshold: Option<f32>, seed: u64) -> Result<(TrainingData, TrainingData)> {
+    let kind: ncasense::dataset::ReadingKind =
+        readings.parse().map_err(|e: String| anyhow::anyhow!("--readings {readings:?}: {e}"))?;
+    let generated = ncasense::dataset::generate(&ncasense::dataset::GenerateOptions::quick(seed))?;
+    let (train, test) = generated.dataset.split_by_placement(0.5, seed)?;
+    let train = TrainingData::from(train.training_arrays(kind, threshold));
+    let test = TrainingData::from(test.training_arrays(kind, threshold));
+    train.validate()?;
+    test.validate()?;
+    Ok((train, test))
+}
+
 fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
     let mut s = path.as_os_str().to_owned();
     s.push(suffix);
@@ -230,7 +278,6 @@ fn read_data(path: &Path, readings: &str, threshold: Option<f32>) -> Result<Trai
 }
 
 /// Save a model as JSON (`{"config": ..., "w1": [...], "b1", "w2", "b2"}`, PyTorch order).
-/// A stop-gap until safetensors files (`ncasense::model::io`) are available.
 pub fn write_model_json(model: &NcaModel, path: &Path) -> Result<()> {
     let value = serde_json::json!({
         "config": model.config,
@@ -258,6 +305,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("ncasense-train-cli-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let out = dir.join("m.json");
+        let st = dir.join("m.safetensors");
         let w = Wrap::parse_from([
             "x",
             "--steps",
@@ -277,6 +325,25 @@ mod tests {
         run(w.args).unwrap();
         let model: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
         assert_eq!(model["w1"].as_array().unwrap().len(), 128 * 45);
+        let w = Wrap::parse_from([
+            "x",
+            "--steps",
+            "2",
+            "--pool",
+            "20",
+            "--samples",
+            "20",
+            "--min-steps",
+            "2",
+            "--max-steps",
+            "4",
+            "--quiet",
+            "--out",
+            st.to_str().unwrap(),
+        ]);
+        run(w.args).unwrap();
+        let back = ncasense::model::io::load(&st, &Default::default()).unwrap().model;
+        assert_eq!(back.w1.len(), 128 * 45);
         let csv = std::fs::read_to_string(dir.join("m.json.loss.csv")).unwrap();
         assert_eq!(csv.lines().count(), 4);
         assert!(dir.join("m.json.loss.json").exists());
