@@ -4,4 +4,13 @@
 //! the centralized CNN are measured by the same code: accuracy on test samples, fault and noise
 //! tolerance, scalability across board sizes, and convergence over the NCA's steps.
 
+pub mod faults;
+pub mod predictor;
+pub mod protocols;
+pub mod scalability;
 pub mod stats;
+
+pub use faults::{FaultKind, NoiseKind};
+pub use predictor::{NcaPredictor, Predictor};
+pub use protocols::{Accuracy, ConvergencePoint, Curve, CurvePoint, ExperimentError, SampleSet};
+pub use scalability::{ContactSample, ScaleMode, ScalePoint, ScaleSettings};

@@ -182,7 +182,7 @@ pub fn student_t_two_sided_p(t: f64, df: f64) -> f64 {
 /// (`NaN` outside), by the continued fraction of Numerical Recipes (modified Lentz), using
 /// the symmetry `I_x(a, b) = 1 - I_{1-x}(b, a)` where that converges faster.
 pub fn regularized_incomplete_beta(a: f64, b: f64, x: f64) -> f64 {
-    if !(a > 0.0 && b > 0.0) || !(0.0..=1.0).contains(&x) {
+    if !(a > 0.0 && b > 0.0 && (0.0..=1.0).contains(&x)) {
         return f64::NAN;
     }
     if x == 0.0 || x == 1.0 {
