@@ -124,15 +124,11 @@ impl Plot for FramePlot<'_> {
             .map_err(e)?;
         // Legend and colour scale in the side panel.
         let font = ("sans-serif", 13).into_font();
-        let rows: [(&str, Box<dyn Fn((i32, i32)) -> DynElement<'static, DB, (i32, i32)>>); 3] = [
-            ("agents", Box::new(move |p| Circle::new(p, 4, orange.filled()).into_dyn())),
-            ("mean", Box::new(move |p| Circle::new(p, 6, green.filled()).into_dyn())),
-            ("truth", Box::new(move |p| Cross::new(p, 6, blue.stroke_width(3)).into_dyn())),
-        ];
-        for (i, (label, marker)) in rows.iter().enumerate() {
-            let y = 30 + 24 * i as i32;
-            side.draw(&marker((12, y))).map_err(e)?;
-            side.draw(&Text::new(*label, (26, y - 7), font.clone())).map_err(e)?;
+        side.draw(&Circle::new((12, 30), 4, orange.filled())).map_err(e)?;
+        side.draw(&Circle::new((12, 54), 6, green.filled())).map_err(e)?;
+        side.draw(&Cross::new((12, 78), 6, blue.stroke_width(3))).map_err(e)?;
+        for (i, label) in ["agents", "mean", "truth"].iter().enumerate() {
+            side.draw(&Text::new(*label, (26, 23 + 24 * i as i32), font.clone())).map_err(e)?;
         }
         side.draw(&Text::new("reading", (6, 112), font.clone())).map_err(e)?;
         let (_, sh) = side.dim_in_pixel();
