@@ -125,7 +125,9 @@ impl<'m> NcaPredictor<'m> {
             for i in 0..n {
                 let fires = rng.gen::<f32>() < fire_rate;
                 let at = i * c;
-                if !fires || !is_alive(i) {
+                // A cell that does not fire, is dead, or (relative variant) is not in contact
+                // keeps its state; skipping the gather for those is exact.
+                if !fires || !is_alive(i) || !rule.is_active(&state[at..at + c]) {
                     next[at..at + c].copy_from_slice(&state[at..at + c]);
                     continue;
                 }
