@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 mod board;
 mod data;
+mod infer;
 mod vision;
 
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
@@ -20,6 +21,8 @@ struct Cli {
 enum Command {
     /// Print the model configuration of the paper as JSON.
     Config,
+    /// Run a weight file on board readings (one per line) and print the estimates as JSON.
+    Infer(infer::InferArgs),
     /// The sensor board twin: simulate, calibrate, characterize.
     #[command(subcommand)]
     Board(board::BoardCommand),
@@ -36,6 +39,7 @@ fn main() -> Result<()> {
         Command::Config => {
             println!("{}", serde_json::to_string_pretty(&ncasense::model::NcaConfig::paper_absolute())?);
         }
+        Command::Infer(args) => infer::run(args)?,
         Command::Board(cmd) => board::run(cmd)?,
         Command::Data(cmd) => data::run(cmd)?,
         Command::Vision(args) => vision::run(args)?,

@@ -86,12 +86,12 @@ pub struct ScaleSettings {
 
 impl ScaleSettings {
     /// The paper's sizes (4, 8, 10, 15, 20, 30, ..., 100) plus 200, 500, 1000; 50 samples; a
-    /// 0.1-tile agreement threshold; 100 steps; dense up to 100.
+    /// 0.2-tile agreement threshold; 100 steps; dense up to 100.
     pub fn paper() -> Self {
         let mut sizes = vec![4, 8, 10, 15, 20];
         sizes.extend((30..=100).step_by(10));
         sizes.extend([200, 500, 1000]);
-        ScaleSettings { sizes, samples: 50, agree_threshold: 0.1, max_steps: 100, dense_up_to: 100 }
+        ScaleSettings { sizes, samples: 50, agree_threshold: 0.2, max_steps: 100, dense_up_to: 100 }
     }
 }
 

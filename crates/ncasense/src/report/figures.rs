@@ -69,6 +69,8 @@ pub fn render_rgb<P: Plot>(plot: &P, size: (u32, u32)) -> Result<Vec<u8>, String
 
 /// Write `plot` as `<stem>.png` and `<stem>.svg`.
 pub fn save<P: Plot>(plot: &P, stem: &Path, size: (u32, u32)) -> Result<FigureFiles, ReportError> {
+    // Both backends measure text with the registered font (the SVG one to lay it out).
+    ensure_font();
     let png_path = stem.with_extension("png");
     let svg_path = stem.with_extension("svg");
     let fail = |path: &Path, message: String| ReportError::Draw { path: path.display().to_string(), message };

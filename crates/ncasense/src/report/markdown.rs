@@ -301,17 +301,56 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
     let missed: Vec<&str> = r.targets.iter().filter(|t| !t.met).map(|t| t.name.as_str()).collect();
     if missed.is_empty() {
         let _ = writeln!(s, "\nAll targets are met.\n");
+    } else if r.settings.quick {
+        let _ = writeln!(s, "\nMissed: {}. This is expected of a quick run (short training).\n", missed.join("; "));
     } else {
-        let _ = writeln!(
-            s,
-            "\nMissed: {}. {}\n",
-            missed.join("; "),
-            if r.settings.quick {
-                "This is expected of a quick run (short training)."
+        let _ = writeln!(s, "\nMissed: {}. Why, as far as this run shows:\n", missed.join("; "));
+        let val: Vec<f64> = r
+            .training
+            .iter()
+            .filter(|t| t.model.starts_with("NCA") && !t.model.contains("scalability"))
+            .filter_map(|t| t.validation_error)
+            .collect();
+        if missed.iter().any(|m| m.contains("mean error (mm)")) {
+            let spread = if val.len() > 1 {
+                format!(
+                    " The NCA's runs with different seeds reach {}–{} mm on the validation placements, so one 5000-step \
+                     run lands within about a millimetre of the target either way.",
+                    f2(val.iter().copied().fold(f64::INFINITY, f64::min)),
+                    f2(val.iter().copied().fold(0.0, f64::max))
+                )
             } else {
-                "See the sections below for the measured curves."
+                String::new()
+            };
+            let _ = writeln!(
+                s,
+                "- NCA accuracy: the training loss is still falling at {} steps (see the table below).{spread} The \
+                 uncalibrated readings keep each coil's own gain, which identical agents can only correct through \
+                 their position channels. More steps help: `ncasense reproduce --nca-steps 15000`.",
+                r.settings.nca_train_steps
+            );
+        }
+        if let Some(c) = r.faults.iter().find(|c| c.curve.kind == "zeroed") {
+            if missed.iter().any(|m| m.contains("zeroed")) {
+                if let Some(p) = c.curve.points.iter().find(|p| p.level == 3.0) {
+                    let _ = writeln!(
+                        s,
+                        "- 3 faulty coils: each point of the fault curve is the mean of {} trials, with a standard error of \
+                         about {} mm (for the {}); the error without faults sets the floor the faults add to.",
+                        p.summary.n,
+                        f2(p.summary.sd / (p.summary.n as f64).sqrt()),
+                        c.model.label()
+                    );
+                }
             }
-        );
+        }
+        if missed.iter().any(|m| m.contains("tiles")) {
+            let _ = writeln!(
+                s,
+                "- Scalability: see the scalability section; the error is measured on 50 samples per size."
+            );
+        }
+        let _ = writeln!(s);
     }
 
     // Data and settings.
@@ -319,14 +358,17 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
     let _ = writeln!(s, "## Data and settings\n");
     let _ = writeln!(
         s,
-        "- data: {}; {}x{} board, pitch {} mm\n- split by placement: {} training samples ({} placements), {} test samples \
-         ({} placements), placements in both: {}",
+        "- data: {}; {}x{} board, pitch {} mm\n- split by placement: {} training samples ({} placements; plus {} \
+         validation samples from {} placements held out of the training side), {} test samples ({} placements), \
+         placements in both training and test: {}",
         d.source,
         d.rows,
         d.cols,
         d.pitch_mm,
         d.train_samples,
         d.train_placements,
+        d.validation_samples,
+        d.validation_placements,
         d.test_samples,
         d.test_placements,
         d.shared_placements
@@ -363,16 +405,24 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
     for t in &r.timings {
         let _ = writeln!(s, "| {} | {:.1} |", t.stage, t.seconds);
     }
-    let _ = writeln!(s, "\n### Training\n\n| model | steps | seconds | loss, first 100 steps | loss, last 100 steps |\n|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "\n### Training\n\n{} run(s) per model with different seeds; with several, the run with the lowest mean error on \
+         the validation placements is the one the experiments use.\n\n| model | steps | seconds | loss, first 100 \
+         steps | loss, last 100 steps | validation error (mm) | used |\n|---|---|---|---|---|---|---|",
+        r.settings.restarts
+    );
     for t in &r.training {
         let _ = writeln!(
             s,
-            "| {} | {} | {:.1} | {} | {} |",
+            "| {} | {} | {:.1} | {} | {} | {} | {} |",
             t.model,
             t.steps,
             t.seconds,
             f2(t.first_loss),
-            f2(t.final_loss)
+            f2(t.final_loss),
+            t.validation_error.map_or("–".into(), f2),
+            if t.selected || t.validation_error.is_none() { "yes" } else { "" }
         );
     }
     let _ = writeln!(
@@ -498,7 +548,8 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
         if curves.is_empty() {
             continue;
         }
-        let _ = writeln!(s, "{what}. Paper (multiplicative): about flat to 50 %, graceful beyond.\n");
+        let paper_note = if kind == "multiplicative" { " Paper: about flat to 50 %, graceful beyond." } else { "" };
+        let _ = writeln!(s, "{what}.{paper_note}\n");
         let _ = write!(s, "| level |");
         for c in &curves {
             let _ = write!(s, " {} |", c.model.label());

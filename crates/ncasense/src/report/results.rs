@@ -1,4 +1,5 @@
-//! All numbers of a reproduction run in one serialisable value (written as `results.json`),
+//! All numbers of a reproduction run in one serialisable value (written as `results.json`;
+//! a value that is not a number, such as the sd of a single value, is written as `null`),
 //! and the paper's published numbers they are set beside (SPEC §5).
 
 use serde::{Deserialize, Serialize};
@@ -129,8 +130,12 @@ pub struct DataSummary {
     pub cols: usize,
     /// Board pitch, mm.
     pub pitch_mm: f64,
-    /// Training samples.
+    /// Training samples (without the validation placements).
     pub train_samples: usize,
+    /// Validation samples (placements held out of the training split to choose among runs).
+    pub validation_samples: usize,
+    /// Validation placements.
+    pub validation_placements: usize,
     /// Test samples.
     pub test_samples: usize,
     /// Training placements.
@@ -144,6 +149,8 @@ pub struct DataSummary {
     pub reading_scale: Vec<(DataKind, f64)>,
     /// Units of the readings per data kind.
     pub units: Vec<(DataKind, String)>,
+    /// What the readings were divided by before any model saw them (1 = as recorded).
+    pub input_divisor: Vec<(DataKind, f64)>,
 }
 
 /// One training run.
@@ -159,6 +166,10 @@ pub struct TrainingSummary {
     pub first_loss: f64,
     /// Mean loss of the last 100 steps.
     pub final_loss: f64,
+    /// Mean error on the validation placements (when several runs were compared).
+    pub validation_error: Option<f64>,
+    /// Whether this run is the model the experiments use.
+    pub selected: bool,
 }
 
 /// A model's accuracy.
@@ -256,6 +267,14 @@ pub struct ReproduceSettings {
     pub placements_scale: f64,
     /// Data set generation: samples per placement (50).
     pub samples_per_placement: usize,
+    /// Rescale each data kind's readings so that its training split's reading scale (95th
+    /// percentile of the non-zero readings) becomes this value, before training and testing:
+    /// one constant per kind, a change of unit, not a per-coil calibration (`None`: the
+    /// readings as recorded, as in the paper).
+    pub reading_scale_target: Option<f32>,
+    /// Training runs per model (different seeds); with more than one, a tenth of the training
+    /// placements is held out and the run with the lowest validation error is kept.
+    pub restarts: usize,
 }
 
 /// Every number of a reproduction run.
