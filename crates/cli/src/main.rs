@@ -4,9 +4,12 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod board;
 mod data;
 mod infer;
+mod reproduce;
+mod train;
 mod vision;
 
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
@@ -23,6 +26,10 @@ enum Command {
     Config,
     /// Run a weight file on board readings (one per line) and print the estimates as JSON.
     Infer(infer::InferArgs),
+    /// Train an NCA with the pool trainer of the paper.
+    Train(train::TrainArgs),
+    /// Measure the engine's speed (training step, whole training, forward) and memory.
+    Bench(bench::BenchArgs),
     /// The sensor board twin: simulate, calibrate, characterize.
     #[command(subcommand)]
     Board(board::BoardCommand),
@@ -31,6 +38,8 @@ enum Command {
     Data(data::DataCommand),
     /// Camera ground truth: locate an object in a photo, label placement folders, render test photos.
     Vision(vision::VisionArgs),
+    /// Run the paper's whole evaluation on the board twin's data and write the report.
+    Reproduce(reproduce::ReproduceArgs),
 }
 
 fn main() -> Result<()> {
@@ -40,9 +49,12 @@ fn main() -> Result<()> {
             println!("{}", serde_json::to_string_pretty(&ncasense::model::NcaConfig::paper_absolute())?);
         }
         Command::Infer(args) => infer::run(args)?,
+        Command::Train(args) => train::run(args)?,
+        Command::Bench(args) => bench::run(args)?,
         Command::Board(cmd) => board::run(cmd)?,
         Command::Data(cmd) => data::run(cmd)?,
         Command::Vision(args) => vision::run(args)?,
+        Command::Reproduce(args) => reproduce::run(args)?,
     }
     Ok(())
 }

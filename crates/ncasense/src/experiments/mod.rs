@@ -4,12 +4,15 @@
 //! the centralized CNN are measured by the same code: accuracy on test samples, fault and noise
 //! tolerance, scalability across board sizes, and convergence over the NCA's steps.
 
+pub mod engine_predictor;
 pub mod faults;
 pub mod predictor;
 pub mod protocols;
+pub mod reproduce;
 pub mod scalability;
 pub mod stats;
 
+pub use engine_predictor::EngineNca;
 pub use faults::{FaultKind, NoiseKind};
 pub use predictor::{NcaPredictor, Predictor};
 pub use protocols::{Accuracy, ConvergencePoint, Curve, CurvePoint, ExperimentError, SampleSet};

@@ -401,6 +401,11 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
         st.drift_fraction,
         st.agree_threshold
     );
+    let _ = writeln!(
+        s,
+        "- the trained models the experiments used are written beside this page by `ncasense reproduce`, in \
+         `models/` (safetensors with the PyTorch names of SPEC §6)"
+    );
     let _ = writeln!(s, "\n| stage | seconds |\n|---|---|");
     for t in &r.timings {
         let _ = writeln!(s, "| {} | {:.1} |", t.stage, t.seconds);
