@@ -15,7 +15,7 @@ use super::engine_predictor::EngineNca;
 use super::faults::{FaultKind, NoiseKind};
 use super::predictor::{NcaPredictor, Predictor};
 use super::protocols::{self, all_fault_counts, pick_samples, ExperimentError, SampleSet};
-use super::scalability::{scalability, ContactSample, ScaleSettings};
+use super::scalability::{run_contact_sample, scalability, ContactSample, ScaleMode, ScaleSettings};
 use super::stats::{self, mann_whitney_u, welch_t};
 use crate::baseline::{cnn_train_step_ms, train_cnn, CnnConfig, CnnModel, CnnTrainSettings};
 use crate::dataset::{generate, Dataset, GenerateOptions, ReadingKind};
@@ -453,15 +453,43 @@ pub fn reproduce(settings: &ReproduceSettings, progress: &mut dyn Progress) -> R
     }
     let scale_data =
         scalability_data(&ScalabilityConfig { seed: stage_seed(seed, 40), ..ScalabilityConfig::default() });
-    let (scale_model, s) = train_nca(
-        "NCA scalability (8x8 tetrominoes)",
-        NcaConfig::paper_relative(),
-        &scale_data,
-        settings.scale_train_steps,
-        stage_seed(seed, 41),
-        &mut stage,
-    )?;
-    training.push(s);
+    // The scalability model: the same restarts, chosen on fresh 8x8 tetrominoes.
+    let mut best: Option<(NcaModel, f64, usize)> = None;
+    for r in 0..settings.restarts {
+        let name = if settings.restarts > 1 {
+            format!("NCA scalability (8x8 tetrominoes, run {})", r + 1)
+        } else {
+            "NCA scalability (8x8 tetrominoes)".to_string()
+        };
+        let run_seed = stage_seed(seed, 41 + 100 * r as u64);
+        let (m, mut s) = train_nca(
+            &name,
+            NcaConfig::paper_relative(),
+            &scale_data,
+            settings.scale_train_steps,
+            run_seed,
+            &mut stage,
+        )?;
+        if settings.restarts > 1 {
+            let mut vr = ChaCha8Rng::seed_from_u64(stage_seed(seed, 42));
+            let errs: Vec<f64> = (0..200)
+                .map(|_| {
+                    let sample = tetromino_on_board(8, &mut vr);
+                    let t = m.config.steps.sample(&mut vr);
+                    run_contact_sample(&m, &sample, ScaleMode::Window, t, t, settings.agree_threshold, &mut vr).error
+                })
+                .collect();
+            s.validation_error = Some(stats::mean(&errs));
+        }
+        let score = s.validation_error.unwrap_or(0.0);
+        training.push(s);
+        if best.as_ref().is_none_or(|b| score < b.1) {
+            best = Some((m, score, training.len() - 1));
+        }
+    }
+    let (scale_model, _, at) =
+        best.ok_or_else(|| ReproduceError::Setting("restarts = 0; accepted: 1 or more".into()))?;
+    training[at].selected = true;
 
     // Predictors, in ModelId::all() order.
     let engines: Vec<EngineNca<'_>> =
@@ -672,8 +700,8 @@ mod tests {
         assert_eq!(r.data.shared_placements, 0, "no placement in both splits");
         assert!(r.data.train_samples > 0 && r.data.test_samples > 0);
         assert!(r.data.validation_samples > 0, "restarts hold out validation placements");
-        assert_eq!(r.training.len(), 2 * 2 + 2 * 2 + 1, "two runs of each of the four models, one scalability run");
-        assert_eq!(r.training.iter().filter(|t| t.selected).count(), 4, "one run kept per model");
+        assert_eq!(r.training.len(), 2 * 5, "two runs of each of the four models and of the scalability model");
+        assert_eq!(r.training.iter().filter(|t| t.selected).count(), 5, "one run kept per model");
         assert_eq!(r.accuracy.len(), 4);
         assert!(r.accuracy.iter().all(|a| a.accuracy.errors.len() == settings.accuracy_samples));
         assert!(r.accuracy.iter().all(|a| a.accuracy.summary.mean.is_finite()));

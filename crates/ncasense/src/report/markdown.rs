@@ -426,7 +426,11 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
             t.seconds,
             f2(t.first_loss),
             f2(t.final_loss),
-            t.validation_error.map_or("–".into(), f2),
+            t.validation_error.map_or("–".into(), |v| if t.model.contains("scalability") {
+                format!("{v:.3} tiles")
+            } else {
+                f2(v)
+            }),
             if t.selected || t.validation_error.is_none() { "yes" } else { "" }
         );
     }
