@@ -9,6 +9,7 @@ mod board;
 mod data;
 mod export;
 mod infer;
+mod reproduce;
 mod train;
 mod vision;
 
@@ -42,6 +43,8 @@ enum Command {
     Int8Report(export::Int8ReportArgs),
     /// Camera ground truth: locate an object in a photo, label placement folders, render test photos.
     Vision(vision::VisionArgs),
+    /// Run the paper's whole evaluation on the board twin's data and write the report.
+    Reproduce(reproduce::ReproduceArgs),
 }
 
 fn main() -> Result<()> {
@@ -58,6 +61,7 @@ fn main() -> Result<()> {
         Command::Export(args) => export::run_export(args)?,
         Command::Int8Report(args) => export::run_int8_report(args)?,
         Command::Vision(args) => vision::run(args)?,
+        Command::Reproduce(args) => reproduce::run(args)?,
     }
     Ok(())
 }

@@ -1,1 +1,19 @@
-//! The paper's experimental protocols and their statistics (being built).
+//! The paper's experimental protocols (SPEC §5) and their statistics.
+//!
+//! Every protocol works on any model through a small `Predictor` trait, so the NCA and
+//! the centralized CNN are measured by the same code: accuracy on test samples, fault and noise
+//! tolerance, scalability across board sizes, and convergence over the NCA's steps.
+
+pub mod engine_predictor;
+pub mod faults;
+pub mod predictor;
+pub mod protocols;
+pub mod reproduce;
+pub mod scalability;
+pub mod stats;
+
+pub use engine_predictor::EngineNca;
+pub use faults::{FaultKind, NoiseKind};
+pub use predictor::{NcaPredictor, Predictor};
+pub use protocols::{Accuracy, ConvergencePoint, Curve, CurvePoint, ExperimentError, SampleSet};
+pub use scalability::{ContactSample, ScaleMode, ScalePoint, ScaleSettings};
