@@ -550,7 +550,7 @@ mod tests {
 
     #[test]
     fn status_bits() {
-        let s = Status(0b10_1_0_0_0_0_0_0_1_00_1_0_0_1);
+        let s = Status(0xA049); // ERR_CHAN 2, ERR_UR, DRDY, UNREADCONV0 and 3
         assert_eq!(s.error_channel(), Channel::Ch2);
         assert!(s.under_range() && !s.over_range() && s.data_ready());
         assert!(s.unread_conversion(Channel::Ch0) && s.unread_conversion(Channel::Ch3));
