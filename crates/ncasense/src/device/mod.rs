@@ -1,1 +1,18 @@
-//! The hardware link: wire protocol, serial port, simulated board, live sensing (being built).
+//! The hardware link between the sensor board and the host: the wire protocol the board's
+//! micro-controller speaks, its streaming decoder, and (in later submodules) the serial port,
+//! the simulated board and live sensing.
+//!
+//! - [`protocol`]: frames (sequence, time stamp, 16 LDC1614 data words), their COBS-stuffed
+//!   binary form with a CRC-32, and the CSV line form; specified for firmware authors in
+//!   `docs/wire-protocol.md`;
+//! - [`decoder`]: push bytes, pull frames, with counts of CRC failures, malformed blocks,
+//!   resyncs and sequence gaps;
+//! - [`cobs`] and [`crc`]: the byte stuffing and the checksum.
+
+pub mod cobs;
+pub mod crc;
+pub mod decoder;
+pub mod protocol;
+
+pub use decoder::{DecoderStats, FrameDecoder, WireMode};
+pub use protocol::{encode_csv_line, encode_frame, Frame, FrameError, BOARD_CHANNELS};

@@ -1,0 +1,138 @@
+//! Consistent Overhead Byte Stuffing (Cheshire and Baker, 1999): rewrites a packet so that it
+//! contains no zero byte, at a cost of at most one byte per 254, so that 0x00 can delimit
+//! packets on a byte stream and a receiver resynchronises at the next 0x00 after any error.
+//!
+//! Encoding: the packet is cut at each zero byte (and after each run of 254 non-zero bytes);
+//! each block is written as one *code* byte (the block's length plus one, 0x01..=0xFF)
+//! followed by the block's non-zero bytes. A code of 0xFF means "254 bytes, no zero follows";
+//! any other code means "these bytes, then a zero", except for the last block, whose implied
+//! zero is dropped.
+
+/// COBS-encode `data` and append the result to `out` (no delimiter is written).
+pub fn encode_into(data: &[u8], out: &mut Vec<u8>) {
+    let mut code_at = out.len();
+    out.push(0); // placeholder for the first code byte
+    let mut code: u8 = 1;
+    for &byte in data {
+        if byte == 0 {
+            out[code_at] = code;
+            code_at = out.len();
+            out.push(0);
+            code = 1;
+        } else {
+            out.push(byte);
+            code += 1;
+            if code == 0xFF {
+                out[code_at] = code;
+                code_at = out.len();
+                out.push(0);
+                code = 1;
+            }
+        }
+    }
+    out[code_at] = code;
+}
+
+/// COBS-encode `data` into a new vector.
+pub fn encode(data: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(max_encoded_len(data.len()));
+    encode_into(data, &mut out);
+    out
+}
+
+/// The longest encoding of a packet of `len` bytes (without delimiter).
+pub fn max_encoded_len(len: usize) -> usize {
+    len + len / 254 + 1
+}
+
+/// Why a byte string is not a COBS encoding.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum CobsError {
+    /// A zero byte inside the encoded block (zeros only delimit).
+    #[error("COBS block holds a zero byte at offset {0}")]
+    ZeroByte(usize),
+    /// A code byte points past the end of the block.
+    #[error("COBS code at offset {at} announces {announced} bytes but only {left} remain")]
+    Truncated {
+        /// Offset of the code byte.
+        at: usize,
+        /// Bytes the code announces.
+        announced: usize,
+        /// Bytes left in the block.
+        left: usize,
+    },
+    /// An empty block (two delimiters in a row are not a packet).
+    #[error("empty COBS block")]
+    Empty,
+}
+
+/// Decode one COBS block (the bytes between two 0x00 delimiters) into `out` (cleared first).
+pub fn decode_into(encoded: &[u8], out: &mut Vec<u8>) -> Result<(), CobsError> {
+    out.clear();
+    if encoded.is_empty() {
+        return Err(CobsError::Empty);
+    }
+    let mut at = 0;
+    while at < encoded.len() {
+        let code = encoded[at];
+        if code == 0 {
+            return Err(CobsError::ZeroByte(at));
+        }
+        let run = code as usize - 1;
+        let left = encoded.len() - at - 1;
+        if run > left {
+            return Err(CobsError::Truncated { at, announced: run, left });
+        }
+        let block = &encoded[at + 1..at + 1 + run];
+        if let Some(z) = block.iter().position(|&b| b == 0) {
+            return Err(CobsError::ZeroByte(at + 1 + z));
+        }
+        out.extend_from_slice(block);
+        at += 1 + run;
+        if code != 0xFF && at < encoded.len() {
+            out.push(0);
+        }
+    }
+    Ok(())
+}
+
+/// Decode one COBS block into a new vector.
+pub fn decode(encoded: &[u8]) -> Result<Vec<u8>, CobsError> {
+    let mut out = Vec::with_capacity(encoded.len());
+    decode_into(encoded, &mut out)?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn examples_of_the_paper() {
+        assert_eq!(encode(&[0x00]), [0x01, 0x01]);
+        assert_eq!(encode(&[0x00, 0x00]), [0x01, 0x01, 0x01]);
+        assert_eq!(encode(&[0x11, 0x22, 0x00, 0x33]), [0x03, 0x11, 0x22, 0x02, 0x33]);
+        assert_eq!(encode(&[0x11, 0x22, 0x33, 0x44]), [0x05, 0x11, 0x22, 0x33, 0x44]);
+        assert_eq!(encode(&[0x11, 0x00, 0x00, 0x00]), [0x02, 0x11, 0x01, 0x01, 0x01]);
+        assert_eq!(encode(&[]), [0x01]);
+    }
+
+    #[test]
+    fn long_runs_split_at_254() {
+        let data: Vec<u8> = (0..600).map(|i| (i % 255 + 1) as u8).collect();
+        let enc = encode(&data);
+        assert!(!enc.contains(&0));
+        assert_eq!(enc[0], 0xFF);
+        assert!(enc.len() <= max_encoded_len(data.len()));
+        assert_eq!(decode(&enc).unwrap(), data);
+        let exact: Vec<u8> = vec![7; 254];
+        assert_eq!(decode(&encode(&exact)).unwrap(), exact);
+    }
+
+    #[test]
+    fn malformed_blocks() {
+        assert_eq!(decode(&[]), Err(CobsError::Empty));
+        assert_eq!(decode(&[0x05, 0x11]), Err(CobsError::Truncated { at: 0, announced: 4, left: 1 }));
+        assert_eq!(decode(&[0x03, 0x00, 0x11]), Err(CobsError::ZeroByte(1)));
+    }
+}
