@@ -7,12 +7,18 @@
 //!   `docs/wire-protocol.md`;
 //! - [`decoder`]: push bytes, pull frames, with counts of CRC failures, malformed blocks,
 //!   resyncs and sequence gaps;
+//! - [`source`], [`motion`], [`simulator`]: the simulated board: a [`source::ReadingSource`]
+//!   scanned while a script or a random walk moves the object, framed and sent with optional
+//!   faults and wire damage;
 //! - [`cobs`] and [`crc`]: the byte stuffing and the checksum.
 
 pub mod cobs;
 pub mod crc;
 pub mod decoder;
+pub mod motion;
 pub mod protocol;
+pub mod simulator;
+pub mod source;
 
 pub use decoder::{DecoderStats, FrameDecoder, WireMode};
 pub use protocol::{encode_csv_line, encode_frame, Frame, FrameError, BOARD_CHANNELS};
