@@ -10,13 +10,20 @@
 //! - [`source`], [`motion`], [`simulator`]: the simulated board: a [`source::ReadingSource`]
 //!   scanned while a script or a random walk moves the object, framed and sent with optional
 //!   faults and wire damage;
+//! - [`link`]: serial ports and pseudo-terminals, read on a thread that survives unplugging;
+//! - [`live`]: frames to model readings (baseline, calibration, faults) and the agents run
+//!   continuously;
+//! - [`record`]: frames written to disk as they arrive;
 //! - [`cobs`] and [`crc`]: the byte stuffing and the checksum.
 
 pub mod cobs;
 pub mod crc;
 pub mod decoder;
+pub mod link;
+pub mod live;
 pub mod motion;
 pub mod protocol;
+pub mod record;
 pub mod simulator;
 pub mod source;
 

@@ -1,0 +1,312 @@
+//! Live sensing: turning frames into the readings a model was trained on, and running the
+//! agents continuously, their state carried from frame to frame.
+//!
+//! [`ReadingPipeline`] follows the data-set conventions of [`crate::board`]: a reading starts
+//! as the baseline-relative code `baseline - code` (positive under load; the baseline is the
+//! mean of the first frames, taken with the board empty), then is either divided by a fixed
+//! number of codes per unit (*uncalibrated*) or mapped through each coil's fitted curve to
+//! grams (*calibrated*). A channel whose frame carries error flags reads 0, the paper's model of
+//! a faulty sensor, and is counted.
+//!
+//! [`AgentSwarm`] holds the board of agents: each frame writes the readings into the sensor
+//! channel and runs a settable number of asynchronous steps of the update rule; estimates and
+//! hidden state carry over.
+
+use ldc1614::ChannelReading;
+use ncasense_agent::{cell_position, initial_state, step_board, RuleError, Variant};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::model::NcaModel;
+
+/// Maps one coil's baseline-relative code to grams.
+pub trait CoilCurve {
+    /// Grams on coil `coil` for a baseline-relative code `delta`.
+    fn grams(&self, coil: usize, delta: f64) -> f64;
+    /// Coils the curve covers.
+    fn coils(&self) -> usize;
+}
+
+/// How a baseline-relative code becomes a reading.
+pub enum ReadingScale {
+    /// `(baseline - code) / codes_per_unit`.
+    Uncalibrated {
+        /// Codes per unit of reading (the twin's data sets use 256).
+        codes_per_unit: f64,
+    },
+    /// Through each coil's curve, in grams.
+    Calibrated(Box<dyn CoilCurve + Send>),
+}
+
+/// From frames to model readings; see the module docs.
+pub struct ReadingPipeline {
+    channels: usize,
+    scale: ReadingScale,
+    threshold: Option<f64>,
+    baseline_frames: usize,
+    sum: Vec<f64>,
+    seen: usize,
+    baseline: Option<Vec<f64>>,
+    flagged: u64,
+}
+
+/// The outcome of one frame through the pipeline.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Processed {
+    /// Still averaging the baseline: `seen` of `needed` frames.
+    Baseline {
+        /// Frames averaged so far.
+        seen: usize,
+        /// Frames needed.
+        needed: usize,
+    },
+    /// Readings for the agents, row-major, and which channels were flagged.
+    Readings(Vec<f32>, Vec<bool>),
+}
+
+impl ReadingPipeline {
+    /// A pipeline for `channels` channels that averages `baseline_frames` frames (at least 1)
+    /// before producing readings; readings below `threshold` are set to 0.
+    pub fn new(channels: usize, scale: ReadingScale, baseline_frames: usize, threshold: Option<f64>) -> Self {
+        ReadingPipeline {
+            channels,
+            scale,
+            threshold,
+            baseline_frames: baseline_frames.max(1),
+            sum: vec![0.0; channels],
+            seen: 0,
+            baseline: None,
+            flagged: 0,
+        }
+    }
+
+    /// Start a new baseline (the board must be empty for the next frames).
+    pub fn rezero(&mut self) {
+        self.sum.iter_mut().for_each(|s| *s = 0.0);
+        self.seen = 0;
+        self.baseline = None;
+    }
+
+    /// The baseline in use, once taken.
+    pub fn baseline(&self) -> Option<&[f64]> {
+        self.baseline.as_deref()
+    }
+
+    /// Channel readings with error flags so far.
+    pub fn flagged(&self) -> u64 {
+        self.flagged
+    }
+
+    /// Process one frame's channels (`channels` long; the caller checks the count).
+    pub fn process(&mut self, readings: &[ChannelReading]) -> Processed {
+        let flags: Vec<bool> = readings.iter().map(|r| !r.flags.is_empty()).collect();
+        self.flagged += flags.iter().filter(|&&f| f).count() as u64;
+        let Some(baseline) = &self.baseline else {
+            // Flagged channels do not enter the baseline; a coil flagged throughout keeps 0.
+            for (k, r) in readings.iter().enumerate().take(self.channels) {
+                if !flags[k] {
+                    self.sum[k] += r.code as f64;
+                }
+            }
+            self.seen += 1;
+            if self.seen >= self.baseline_frames {
+                self.baseline = Some(self.sum.iter().map(|s| s / self.seen as f64).collect());
+            }
+            return Processed::Baseline { seen: self.seen, needed: self.baseline_frames };
+        };
+        let out = (0..self.channels)
+            .map(|k| {
+                if flags[k] {
+                    return 0.0;
+                }
+                let delta = baseline[k] - readings[k].code as f64;
+                let v = match &self.scale {
+                    ReadingScale::Uncalibrated { codes_per_unit } => delta / codes_per_unit,
+                    ReadingScale::Calibrated(curve) => curve.grams(k, delta),
+                };
+                match self.threshold {
+                    Some(t) if v < t => 0.0,
+                    _ => v as f32,
+                }
+            })
+            .collect();
+        Processed::Readings(out, flags)
+    }
+}
+
+/// A board of agents running one model, stepped a few times per frame.
+pub struct AgentSwarm {
+    model: NcaModel,
+    rows: usize,
+    cols: usize,
+    state: Vec<f32>,
+    next: Vec<f32>,
+    rng: ChaCha8Rng,
+    steps: u64,
+}
+
+/// Why a swarm cannot be built.
+#[derive(Debug, thiserror::Error)]
+pub enum SwarmError {
+    /// The model's weights do not fit its configuration.
+    #[error("model does not fit its configuration: {0:?}")]
+    Rule(RuleError),
+    /// Live sensing places agents in board millimetres.
+    #[error("live sensing needs an absolute-variant model (estimate in board mm); this one is relative")]
+    RelativeModel,
+    /// The model reads more than one sensor channel per cell.
+    #[error("the model has {0} sensor channels per cell; live sensing feeds 1")]
+    SensorChannels(usize),
+}
+
+impl AgentSwarm {
+    /// A `rows x cols` board running `model`, agents at their initial state; `seed` drives the
+    /// asynchronous fire mask.
+    pub fn new(model: NcaModel, rows: usize, cols: usize, seed: u64) -> Result<Self, SwarmError> {
+        model.rule().map_err(SwarmError::Rule)?;
+        if model.config.variant != Variant::Absolute {
+            return Err(SwarmError::RelativeModel);
+        }
+        if model.config.layout.sensor != 1 {
+            return Err(SwarmError::SensorChannels(model.config.layout.sensor));
+        }
+        let c = model.config.layout.channels();
+        let mut swarm = AgentSwarm {
+            model,
+            rows,
+            cols,
+            state: vec![0.0; rows * cols * c],
+            next: vec![0.0; rows * cols * c],
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            steps: 0,
+        };
+        swarm.reset(&vec![0.0; rows * cols]);
+        Ok(swarm)
+    }
+
+    /// Every agent back to its initial state with these readings.
+    pub fn reset(&mut self, readings: &[f32]) {
+        let layout = self.model.config.layout;
+        let c = layout.channels();
+        for k in 0..self.rows * self.cols {
+            let pos = cell_position(self.rows, self.cols, self.model.config.pitch, k / self.cols, k % self.cols);
+            let r = [readings.get(k).copied().unwrap_or(0.0)];
+            initial_state(&layout, Variant::Absolute, pos, &r, &mut self.state[k * c..(k + 1) * c]);
+        }
+    }
+
+    /// Write the readings into each agent's sensor channel (row-major; missing ones read 0).
+    pub fn set_readings(&mut self, readings: &[f32]) {
+        let c = self.model.config.layout.channels();
+        let v = self.model.config.layout.sensor_range().start;
+        for k in 0..self.rows * self.cols {
+            self.state[k * c + v] = readings.get(k).copied().unwrap_or(0.0);
+        }
+    }
+
+    /// Run `k` asynchronous steps (each cell fires with the model's fire rate).
+    pub fn step(&mut self, k: usize) {
+        let rule = self.model.rule().expect("checked at construction");
+        let rate = self.model.config.fire_rate as f64;
+        for _ in 0..k {
+            let rng = &mut self.rng;
+            step_board(
+                &rule,
+                self.rows,
+                self.cols,
+                &self.state,
+                |_, _| rng.gen_bool(rate.clamp(0.0, 1.0)),
+                &mut self.next,
+            );
+            std::mem::swap(&mut self.state, &mut self.next);
+            self.steps += 1;
+        }
+    }
+
+    /// Each agent's estimate (x, y), row-major.
+    pub fn estimates(&self) -> Vec<[f32; 2]> {
+        let c = self.model.config.layout.channels();
+        let e = self.model.config.layout.estimate_range().start;
+        (0..self.rows * self.cols).map(|k| [self.state[k * c + e], self.state[k * c + e + 1]]).collect()
+    }
+
+    /// The mean of all agents' estimates: the board's answer.
+    pub fn mean_estimate(&self) -> [f32; 2] {
+        let est = self.estimates();
+        let n = est.len() as f32;
+        let (sx, sy) = est.iter().fold((0.0, 0.0), |(a, b), e| (a + e[0], b + e[1]));
+        [sx / n, sy / n]
+    }
+
+    /// Steps run so far.
+    pub fn steps_done(&self) -> u64 {
+        self.steps
+    }
+
+    /// The model.
+    pub fn model(&self) -> &NcaModel {
+        &self.model
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::NcaConfig;
+    use ldc1614::ErrorFlags;
+
+    fn reading(code: u32) -> ChannelReading {
+        ChannelReading { code, flags: ErrorFlags::NONE }
+    }
+
+    struct Doubling;
+    impl CoilCurve for Doubling {
+        fn grams(&self, coil: usize, delta: f64) -> f64 {
+            2.0 * delta + coil as f64
+        }
+        fn coils(&self) -> usize {
+            2
+        }
+    }
+
+    #[test]
+    fn baseline_then_scaled_readings_with_flags_zeroed() {
+        let mut p = ReadingPipeline::new(2, ReadingScale::Uncalibrated { codes_per_unit: 10.0 }, 2, None);
+        assert_eq!(p.process(&[reading(1000), reading(2000)]), Processed::Baseline { seen: 1, needed: 2 });
+        p.process(&[reading(1010), reading(2010)]);
+        assert_eq!(p.baseline(), Some(&[1005.0, 2005.0][..]));
+        assert_eq!(p.process(&[reading(905), reading(2005)]), Processed::Readings(vec![10.0, 0.0], vec![false, false]));
+        let flagged = ChannelReading { code: 5, flags: ErrorFlags::WATCHDOG };
+        assert_eq!(p.process(&[flagged, reading(1905)]), Processed::Readings(vec![0.0, 10.0], vec![true, false]));
+        assert_eq!(p.flagged(), 1);
+        p.rezero();
+        assert!(p.baseline().is_none());
+
+        let mut p = ReadingPipeline::new(2, ReadingScale::Calibrated(Box::new(Doubling)), 1, Some(25.0));
+        p.process(&[reading(100), reading(100)]);
+        assert_eq!(p.process(&[reading(90), reading(80)]), Processed::Readings(vec![0.0, 41.0], vec![false, false]));
+    }
+
+    #[test]
+    fn swarm_carries_state_and_matches_the_reference_rule() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.1, &mut rng);
+        let mut swarm = AgentSwarm::new(model.clone(), 4, 4, 1).unwrap();
+        assert_eq!(swarm.estimates()[0], [-56.25, -56.25]);
+        assert_eq!(swarm.mean_estimate(), [0.0, 0.0]);
+        let readings: Vec<f32> = (0..16).map(|k| k as f32).collect();
+        swarm.set_readings(&readings);
+        swarm.step(3);
+        let after3 = swarm.estimates();
+        assert_ne!(after3[5], [-18.75, -18.75]);
+        assert_eq!(swarm.steps_done(), 3);
+        // The same model and seed stepped 3 times in one go equal 1 + 2 steps: state carries.
+        let mut other = AgentSwarm::new(model, 4, 4, 1).unwrap();
+        other.set_readings(&readings);
+        other.step(1);
+        other.step(2);
+        assert_eq!(other.estimates(), after3);
+        let relative = NcaModel::new(NcaConfig::paper_relative(), &mut rng);
+        assert!(matches!(AgentSwarm::new(relative, 4, 4, 1), Err(SwarmError::RelativeModel)));
+    }
+}

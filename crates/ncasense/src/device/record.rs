@@ -1,0 +1,189 @@
+//! Recording live frames to disk as they arrive, flushed after every frame so that killing the
+//! process loses at most the frame being written.
+//!
+//! A recording is a folder holding `recording.json` (what was recorded: port, channel count,
+//! reading scale, baseline once taken, start time) and `frames.csv`, one row per frame:
+//!
+//! `seq,timestamp_us,host_ms,raw_0..raw_{n-1},reading_0..reading_{n-1},mean_x_mm,mean_y_mm,flags`
+//!
+//! `raw_k` are the 28-bit codes, `reading_k` what the agents were given (empty while the
+//! baseline is being taken), `mean_*` the agents' mean estimate (empty likewise), and `flags`
+//! the LDC1614 error flags as `coil:hex` pairs joined by `;` (empty when every coil is clean),
+//! the convention of the project's data-set format.
+
+use std::fmt::Write as _;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use super::protocol::Frame;
+
+/// Name of the side-car file.
+pub const INFO_FILE: &str = "recording.json";
+/// Name of the frames file.
+pub const FRAMES_FILE: &str = "frames.csv";
+
+/// Why a recording could not be written.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {source}")]
+pub struct RecordError {
+    /// The file.
+    pub path: PathBuf,
+    /// The system's error.
+    pub source: std::io::Error,
+}
+
+/// What the side-car says about a recording.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RecordingInfo {
+    /// Format version (1).
+    pub version: u32,
+    /// Where the frames came from.
+    pub source: String,
+    /// Channels per frame.
+    pub channels: usize,
+    /// How readings were made from codes (human-readable).
+    pub reading_scale: String,
+    /// Seconds since the Unix epoch at the start.
+    pub started_unix_s: f64,
+    /// The baseline (mean idle code per coil), once taken.
+    pub baseline: Option<Vec<f64>>,
+}
+
+/// An open recording.
+pub struct Recorder {
+    dir: PathBuf,
+    info: RecordingInfo,
+    frames: BufWriter<File>,
+    written: u64,
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RecordError + '_ {
+    move |source| RecordError { path: path.to_path_buf(), source }
+}
+
+impl Recorder {
+    /// Create `dir` (and parents) and start a recording there. An existing `frames.csv` is
+    /// refused rather than overwritten.
+    pub fn create(dir: &Path, info: RecordingInfo) -> Result<Self, RecordError> {
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        let path = dir.join(FRAMES_FILE);
+        let file = std::fs::OpenOptions::new().write(true).create_new(true).open(&path).map_err(io_err(&path))?;
+        let mut frames = BufWriter::new(file);
+        let mut header = String::from("seq,timestamp_us,host_ms");
+        for prefix in ["raw", "reading"] {
+            for k in 0..info.channels {
+                let _ = write!(header, ",{prefix}_{k}");
+            }
+        }
+        header.push_str(",mean_x_mm,mean_y_mm,flags\n");
+        frames.write_all(header.as_bytes()).and_then(|_| frames.flush()).map_err(io_err(&path))?;
+        let rec = Recorder { dir: dir.to_path_buf(), info, frames, written: 0 };
+        rec.write_info()?;
+        Ok(rec)
+    }
+
+    fn write_info(&self) -> Result<(), RecordError> {
+        let path = self.dir.join(INFO_FILE);
+        let text = serde_json::to_string_pretty(&self.info).expect("plain data serialises");
+        std::fs::write(&path, text + "\n").map_err(io_err(&path))
+    }
+
+    /// Record the baseline in the side-car.
+    pub fn set_baseline(&mut self, baseline: &[f64]) -> Result<(), RecordError> {
+        self.info.baseline = Some(baseline.to_vec());
+        self.write_info()
+    }
+
+    /// Append one frame and flush it to the file.
+    pub fn write(
+        &mut self,
+        frame: &Frame,
+        host_ms: u64,
+        readings: Option<&[f32]>,
+        mean: Option<[f32; 2]>,
+    ) -> Result<(), RecordError> {
+        let n = self.info.channels;
+        let mut line = format!("{},{},{}", frame.sequence, frame.timestamp_us, host_ms);
+        for k in 0..n {
+            let _ = write!(line, ",{}", frame.channels.get(k).map(|r| r.code).unwrap_or(0));
+        }
+        for k in 0..n {
+            line.push(',');
+            if let Some(v) = readings.and_then(|r| r.get(k)) {
+                let _ = write!(line, "{v}");
+            }
+        }
+        match mean {
+            Some([x, y]) => {
+                let _ = write!(line, ",{x},{y},");
+            }
+            None => line.push_str(",,,"),
+        }
+        let flags: Vec<String> = frame
+            .channels
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| !r.flags.is_empty())
+            .map(|(k, r)| format!("{k}:{:x}", r.flags.bits()))
+            .collect();
+        line.push_str(&flags.join(";"));
+        line.push('\n');
+        let path = self.dir.join(FRAMES_FILE);
+        self.frames.write_all(line.as_bytes()).and_then(|_| self.frames.flush()).map_err(io_err(&path))?;
+        self.written += 1;
+        Ok(())
+    }
+
+    /// Frames written.
+    pub fn frames_written(&self) -> u64 {
+        self.written
+    }
+
+    /// The folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ldc1614::{ChannelReading, ErrorFlags};
+
+    #[test]
+    fn frames_are_on_disk_after_each_write() {
+        let dir = std::env::temp_dir().join(format!("ncasense-record-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let info = RecordingInfo {
+            version: 1,
+            source: "test".into(),
+            channels: 2,
+            reading_scale: "uncalibrated".into(),
+            started_unix_s: 0.0,
+            baseline: None,
+        };
+        let mut rec = Recorder::create(&dir, info.clone()).unwrap();
+        let frame = |seq| Frame {
+            sequence: seq,
+            timestamp_us: seq * 50_000,
+            channels: vec![
+                ChannelReading { code: 100, flags: ErrorFlags::NONE },
+                ChannelReading { code: 7, flags: ErrorFlags::WATCHDOG },
+            ],
+        };
+        rec.write(&frame(0), 12, None, None).unwrap();
+        rec.set_baseline(&[100.0, 0.0]).unwrap();
+        rec.write(&frame(1), 62, Some(&[1.5, 0.0]), Some([2.0, -3.0])).unwrap();
+        // Read back while the recorder is still open: nothing is held in a buffer.
+        let text = std::fs::read_to_string(dir.join(FRAMES_FILE)).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], "seq,timestamp_us,host_ms,raw_0,raw_1,reading_0,reading_1,mean_x_mm,mean_y_mm,flags");
+        assert_eq!(lines[1], "0,0,12,100,7,,,,,1:2");
+        assert_eq!(lines[2], "1,50000,62,100,7,1.5,0,2,-3,1:2");
+        let side: RecordingInfo = serde_json::from_str(&std::fs::read_to_string(dir.join(INFO_FILE)).unwrap()).unwrap();
+        assert_eq!(side.baseline, Some(vec![100.0, 0.0]));
+        assert!(Recorder::create(&dir, info).is_err(), "an existing recording is not overwritten");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
