@@ -4,6 +4,10 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod device;
+mod live;
+mod live_view;
+
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
 #[derive(Parser)]
 #[command(name = "ncasense", version, about)]
@@ -16,6 +20,11 @@ struct Cli {
 enum Command {
     /// Print the model configuration of the paper as JSON.
     Config,
+    /// The hardware link: simulated board, serial ports, captured streams.
+    #[command(subcommand)]
+    Device(device::DeviceCommand),
+    /// Live sensing from a board or the simulator: readings, agents, estimates.
+    Live(live::LiveArgs),
 }
 
 fn main() -> Result<()> {
@@ -24,6 +33,8 @@ fn main() -> Result<()> {
         Command::Config => {
             println!("{}", serde_json::to_string_pretty(&ncasense::model::NcaConfig::paper_absolute())?);
         }
+        Command::Device(command) => device::run(command)?,
+        Command::Live(args) => live::run(args)?,
     }
     Ok(())
 }

@@ -1,0 +1,248 @@
+//! `ncasense device ...`: the simulated board, port listing and decoding of captured streams.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand, ValueEnum};
+use ncasense::device::link::{available_ports, PtySender};
+use ncasense::device::motion::{Motion, MotionScript, RandomWalk};
+use ncasense::device::simulator::{Impairments, Simulator, WireForm};
+use ncasense::device::source::{OverlapModel, ReadingSource};
+use ncasense::device::{FrameDecoder, WireMode};
+
+/// Hardware link commands.
+#[derive(Subcommand)]
+pub enum DeviceCommand {
+    /// Stream frames from a simulated board over a pseudo-terminal (prints its path first).
+    Simulate(SimulateArgs),
+    /// List the serial ports the system knows.
+    Ports,
+    /// Decode a captured byte stream (a file) and print its frames and error counts.
+    Decode(DecodeArgs),
+}
+
+/// The wire form on the command line.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum WireArg {
+    /// Detect from the first good frame (receivers only).
+    Auto,
+    /// COBS-stuffed binary frames with CRC-32.
+    Binary,
+    /// One CSV line per frame.
+    Csv,
+}
+
+impl WireArg {
+    /// The decoder mode.
+    pub fn mode(self) -> WireMode {
+        match self {
+            WireArg::Auto => WireMode::Auto,
+            WireArg::Binary => WireMode::Binary,
+            WireArg::Csv => WireMode::Csv,
+        }
+    }
+}
+
+/// Options of `device simulate`.
+#[derive(Args)]
+pub struct SimulateArgs {
+    /// A JSON list of placements over time (see the `device::motion` docs); without it the
+    /// object of --walk wanders at random.
+    #[arg(long)]
+    script: Option<PathBuf>,
+    /// Start the script over after its last entry.
+    #[arg(long = "loop")]
+    looped: bool,
+    /// The object of the random walk (catalogue name).
+    #[arg(long, default_value = "A")]
+    walk: String,
+    /// Typical speed of the random walk, mm/s.
+    #[arg(long, default_value_t = 30.0)]
+    walk_speed: f64,
+    /// Frames per second.
+    #[arg(long, default_value_t = 20.0)]
+    rate: f64,
+    /// Stop after this many frames (default: run until stopped).
+    #[arg(long)]
+    frames: Option<u64>,
+    /// Wire form to send.
+    #[arg(long, value_enum, default_value_t = WireArg::Binary)]
+    wire: WireArg,
+    /// Standard deviation of the sample noise, in codes.
+    #[arg(long, default_value_t = 40.0)]
+    noise: f64,
+    /// Coils that are dead (code 0, watchdog flag), comma-separated row-major indices.
+    #[arg(long, value_delimiter = ',')]
+    dead_coils: Vec<usize>,
+    /// Chance per channel and frame of a spurious error flag.
+    #[arg(long, default_value_t = 0.0)]
+    flag_rate: f64,
+    /// Chance per frame of flipped bits on the wire.
+    #[arg(long, default_value_t = 0.0)]
+    corrupt_rate: f64,
+    /// Chance per frame of random bytes injected before it.
+    #[arg(long, default_value_t = 0.0)]
+    garbage_rate: f64,
+    /// Chance per frame that it is not sent (the sequence number still advances).
+    #[arg(long, default_value_t = 0.0)]
+    drop_rate: f64,
+    /// Seed of the board's spread, the noise, the walk and the impairments.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Print the true placement of each frame as one JSON line on stdout.
+    #[arg(long)]
+    truth: bool,
+    /// Write the stream to this file as fast as possible instead of a pseudo-terminal.
+    #[arg(long)]
+    to_file: Option<PathBuf>,
+}
+
+/// Options of `device decode`.
+#[derive(Args)]
+pub struct DecodeArgs {
+    /// The captured bytes.
+    file: PathBuf,
+    /// Wire form.
+    #[arg(long, value_enum, default_value_t = WireArg::Auto)]
+    wire: WireArg,
+    /// Print every frame as a JSON line (otherwise only the counts).
+    #[arg(long)]
+    frames: bool,
+}
+
+/// Run a device subcommand.
+pub fn run(command: DeviceCommand) -> Result<()> {
+    match command {
+        DeviceCommand::Simulate(args) => simulate(args),
+        DeviceCommand::Ports => {
+            let ports = available_ports();
+            if ports.is_empty() {
+                eprintln!("no serial ports found (a pseudo-terminal from `device simulate` is not listed)");
+            }
+            for p in ports {
+                println!("{p}");
+            }
+            Ok(())
+        }
+        DeviceCommand::Decode(args) => decode(args),
+    }
+}
+
+fn simulate(args: SimulateArgs) -> Result<()> {
+    if !(args.rate > 0.0 && args.rate <= 1000.0) {
+        bail!("--rate {}: accepted range is 0 < rate <= 1000 frames per second", args.rate);
+    }
+    if !(args.noise >= 0.0 && args.noise.is_finite()) {
+        bail!("--noise {}: must be a finite number of codes >= 0", args.noise);
+    }
+    let source = OverlapModel::paper(args.seed, args.noise);
+    let impairments = Impairments {
+        dead_coils: args.dead_coils.clone(),
+        flag_rate: args.flag_rate,
+        corrupt_rate: args.corrupt_rate,
+        garbage_rate: args.garbage_rate,
+        drop_rate: args.drop_rate,
+    };
+    impairments.validate(source.channels()).map_err(anyhow::Error::msg)?;
+    let motion = match &args.script {
+        Some(path) => Motion::Script(MotionScript::load(path, |n| source.knows_object(n))?.looped(args.looped)),
+        None => {
+            if !source.knows_object(&args.walk) {
+                bail!("--walk {:?}: unknown object; accepted: A B H J L S T Z X O I", args.walk);
+            }
+            Motion::Walk(RandomWalk::new(&args.walk, args.walk_speed, 45.0, args.seed))
+        }
+    };
+    let wire = match args.wire {
+        WireArg::Binary => WireForm::Binary,
+        WireArg::Csv => WireForm::Csv,
+        WireArg::Auto => bail!("--wire auto is for receivers; a sender writes binary or csv"),
+    };
+    let mut sim = Simulator::new(source, motion, args.rate, wire, impairments, args.seed);
+    let stdout = std::io::stdout();
+    if let Some(path) = &args.to_file {
+        let Some(frames) = args.frames else { bail!("--to-file needs --frames N") };
+        let mut file = std::io::BufWriter::new(
+            std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?,
+        );
+        for _ in 0..frames {
+            let tick = sim.tick();
+            file.write_all(&tick.bytes).with_context(|| format!("writing {}", path.display()))?;
+            if args.truth {
+                print_truth(&mut stdout.lock(), &tick)?;
+            }
+        }
+        file.flush().with_context(|| format!("writing {}", path.display()))?;
+        return Ok(());
+    }
+    let mut pty = PtySender::open()?;
+    {
+        let mut out = stdout.lock();
+        writeln!(out, "{}", pty.path())?;
+        out.flush()?;
+    }
+    eprintln!("simulated board on {} at {} Hz; stop with Ctrl-C", pty.path(), args.rate);
+    let period = Duration::from_secs_f64(1.0 / args.rate);
+    let start = Instant::now();
+    let mut unread = 0u64;
+    let mut sent = 0u64;
+    while args.frames.map_or(true, |n| sent < n) {
+        let tick = sim.tick();
+        if !pty.send(&tick.bytes).context("writing to the pseudo-terminal")? {
+            unread += 1;
+            if unread == 1 || unread % 100 == 0 {
+                eprintln!("nobody is reading {} ({unread} frames discarded so far)", pty.path());
+            }
+        }
+        if args.truth {
+            print_truth(&mut stdout.lock(), &tick)?;
+        }
+        sent += 1;
+        let due = start + period.mul_f64(sent as f64);
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+    }
+    // Give a reader a moment to drain the last frames before the terminal disappears.
+    std::thread::sleep(Duration::from_millis(200));
+    Ok(())
+}
+
+fn print_truth(out: &mut impl Write, tick: &ncasense::device::simulator::Tick) -> Result<()> {
+    let line = serde_json::json!({
+        "seq": tick.frame.sequence,
+        "timestamp_us": tick.frame.timestamp_us,
+        "sent": !tick.bytes.is_empty(),
+        "damaged": tick.damaged,
+        "object": tick.truth,
+    });
+    writeln!(out, "{line}")?;
+    out.flush()?;
+    Ok(())
+}
+
+fn decode(args: DecodeArgs) -> Result<()> {
+    let bytes = std::fs::read(&args.file).with_context(|| format!("cannot read {}", args.file.display()))?;
+    let mut decoder = FrameDecoder::new(args.wire.mode());
+    let frames = decoder.decode(&bytes);
+    let stdout = std::io::stdout();
+    let mut out = stdout.lock();
+    if args.frames {
+        for f in &frames {
+            let codes: Vec<u32> = f.channels.iter().map(|r| r.code).collect();
+            let flags: Vec<u8> = f.channels.iter().map(|r| r.flags.bits()).collect();
+            let line =
+                serde_json::json!({"seq": f.sequence, "timestamp_us": f.timestamp_us, "codes": codes, "flags": flags});
+            writeln!(out, "{line}")?;
+        }
+    }
+    let stats = decoder.stats();
+    let mode = decoder.detected_mode().map(|m| m.name()).unwrap_or("undetected");
+    writeln!(out, "{}", serde_json::json!({"file": args.file.display().to_string(), "wire": mode, "stats": stats}))?;
+    if let Some(e) = decoder.last_error() {
+        eprintln!("last rejected block: {e}");
+    }
+    Ok(())
+}
