@@ -4,6 +4,7 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod vision;
 mod device;
 mod live;
 mod live_view;
@@ -20,6 +21,8 @@ struct Cli {
 enum Command {
     /// Print the model configuration of the paper as JSON.
     Config,
+    /// Camera ground truth: locate an object in a photo, label placement folders, render test photos.
+    Vision(vision::VisionArgs),
     /// The hardware link: simulated board, serial ports, captured streams.
     #[command(subcommand)]
     Device(device::DeviceCommand),
@@ -33,6 +36,7 @@ fn main() -> Result<()> {
         Command::Config => {
             println!("{}", serde_json::to_string_pretty(&ncasense::model::NcaConfig::paper_absolute())?);
         }
+        Command::Vision(args) => vision::run(args)?,
         Command::Device(command) => device::run(command)?,
         Command::Live(args) => live::run(args)?,
     }
