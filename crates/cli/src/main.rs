@@ -4,10 +4,10 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-mod vision;
 mod device;
 mod live;
 mod live_view;
+mod vision;
 
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
 #[derive(Parser)]

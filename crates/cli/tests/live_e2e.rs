@@ -1,0 +1,254 @@
+//! End to end through the binary: the simulated board streams over a pseudo-terminal and
+//! `ncasense live --json` reads it; a captured stream with corrupted frames is replayed from a
+//! file.
+
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+const BIN: &str = env!("CARGO_BIN_EXE_ncasense");
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ncasense-e2e-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+struct Killed(Child);
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn cell_centre(k: usize) -> [f64; 2] {
+    [-56.25 + (k % 4) as f64 * 37.5, -56.25 + (k / 4) as f64 * 37.5]
+}
+
+/// Where the readings put the load: the reading-weighted mean of the coil centres.
+fn reading_centroid(readings: &[f64]) -> Option<[f64; 2]> {
+    let total: f64 = readings.iter().map(|r| r.max(0.0)).sum();
+    if total <= 0.0 {
+        return None;
+    }
+    let mut c = [0.0; 2];
+    for (k, r) in readings.iter().enumerate() {
+        let p = cell_centre(k);
+        c[0] += r.max(0.0) * p[0] / total;
+        c[1] += r.max(0.0) * p[1] / total;
+    }
+    Some(c)
+}
+
+#[test]
+fn simulator_and_live_json_through_a_pty() {
+    let dir = temp_dir("pty");
+    let script = dir.join("script.json");
+    // 40 Hz: empty for 1 s (the baseline), then A on the upper right, then B on the lower left.
+    std::fs::write(
+        &script,
+        r#"[{"t": 0, "object": null},
+            {"t": 1.0, "object": "A", "x": 30, "y": 25},
+            {"t": 2.25, "object": "B", "x": -25, "y": -20, "angle_deg": 10}]"#,
+    )
+    .unwrap();
+    let mut sim = Killed(
+        Command::new(BIN)
+            .args(["device", "simulate", "--rate", "40", "--frames", "140", "--noise", "20", "--seed", "3", "--truth"])
+            .arg("--script")
+            .arg(&script)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let mut sim_out = BufReader::new(sim.0.stdout.take().unwrap());
+    let mut port = String::new();
+    sim_out.read_line(&mut port).unwrap();
+    let port = port.trim().to_string();
+    assert!(port.starts_with("/dev/"), "first line is the pty path: {port:?}");
+    let record = dir.join("rec");
+    let mut live = Killed(
+        Command::new(BIN)
+            .args(["live", "--json", "--baseline-frames", "10", "--steps-per-frame", "2", "--port", &port])
+            .arg("--record")
+            .arg(&record)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    // Drain live's output while it runs (a full pipe would stall it).
+    let live_out = live.0.stdout.take().unwrap();
+    let out_reader = std::thread::spawn(move || {
+        BufReader::new(live_out).lines().map(|l| serde_json::from_str::<Value>(&l.unwrap()).unwrap()).collect()
+    });
+    let live_err = live.0.stderr.take().unwrap();
+    let err_reader =
+        std::thread::spawn(move || BufReader::new(live_err).lines().map(|l| l.unwrap() + "\n").collect::<String>());
+    // The simulator's truth lines, seq -> object.
+    let truth_reader = std::thread::spawn(move || {
+        let mut truth = std::collections::HashMap::new();
+        for line in sim_out.lines() {
+            let v: Value = serde_json::from_str(&line.unwrap()).unwrap();
+            truth.insert(v["seq"].as_u64().unwrap(), v["object"].clone());
+        }
+        truth
+    });
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while sim.0.try_wait().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "the simulator did not finish");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let truth = truth_reader.join().unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    live.0.kill().unwrap();
+    let lines: Vec<Value> = out_reader.join().unwrap();
+    let stderr = err_reader.join().unwrap();
+
+    // Frames arrive, in order, without loss or damage.
+    assert!(
+        lines.len() >= 110,
+        "only {} frames from seq {:?}; live said: {stderr}",
+        lines.len(),
+        lines.first().map(|l| l["seq"].clone())
+    );
+    let seqs: Vec<u64> = lines.iter().map(|l| l["seq"].as_u64().unwrap()).collect();
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "{seqs:?}");
+    let last = lines.last().unwrap();
+    assert_eq!(last["stats"]["crc_errors"], 0);
+    assert_eq!(last["dropped"], 0);
+    let fps = last["fps"].as_f64().unwrap();
+    assert!((30.0..50.0).contains(&fps), "frame rate {fps}");
+    assert!(stderr.contains("vanished") || stderr.contains("cannot open"), "the end of the simulator is reported");
+
+    // The readings follow the script.
+    let (mut empty, mut checked_a, mut checked_b) = (0, 0, 0);
+    for l in &lines {
+        let Some(readings) = l["readings"].as_array() else { continue };
+        let readings: Vec<f64> = readings.iter().map(|v| v.as_f64().unwrap()).collect();
+        let seq = l["seq"].as_u64().unwrap();
+        // Skip the frame where the scene changes (the change may fall inside it).
+        let (now, before) = (&truth[&seq], truth.get(&(seq.wrapping_sub(1))).unwrap_or(&Value::Null));
+        if now != before {
+            continue;
+        }
+        let max = readings.iter().cloned().fold(f64::MIN, f64::max);
+        if now.is_null() {
+            assert!(max < 5.0, "seq {seq}: empty board reads {max}");
+            empty += 1;
+            continue;
+        }
+        let (x, y) = (now["x"].as_f64().unwrap(), now["y"].as_f64().unwrap());
+        let c = reading_centroid(&readings).expect("a loaded board has positive readings");
+        let err = ((c[0] - x).powi(2) + (c[1] - y).powi(2)).sqrt();
+        assert!(err < 15.0, "seq {seq}: readings centre {c:?} vs object at ({x}, {y})");
+        assert!(max > 50.0, "seq {seq}: loaded board reads only {max}");
+        let heaviest = (0..16).max_by(|&a, &b| readings[a].total_cmp(&readings[b])).unwrap();
+        let nearest = (0..16)
+            .min_by(|&a, &b| {
+                let d = |k: usize| (cell_centre(k)[0] - x).powi(2) + (cell_centre(k)[1] - y).powi(2);
+                d(a).total_cmp(&d(b))
+            })
+            .unwrap();
+        assert_eq!(heaviest, nearest, "seq {seq}");
+        if now["object"] == "A" {
+            checked_a += 1;
+        } else {
+            checked_b += 1;
+        }
+    }
+    assert!(empty >= 5 && checked_a >= 30 && checked_b >= 30, "{empty} {checked_a} {checked_b}");
+
+    // The agents run: estimates change from frame to frame once readings flow.
+    let live_frames: Vec<&Value> = lines.iter().filter(|l| l["phase"] == "live").collect();
+    let moved = live_frames.windows(2).filter(|w| w[0]["estimates"] != w[1]["estimates"]).count();
+    assert!(moved + 1 >= live_frames.len(), "agent state must advance every frame");
+
+    // Every frame was recorded, flushed.
+    let csv = std::fs::read_to_string(record.join("frames.csv")).unwrap();
+    assert_eq!(csv.lines().count(), lines.len() + 1, "header plus one row per frame");
+    let info: Value = serde_json::from_str(&std::fs::read_to_string(record.join("recording.json")).unwrap()).unwrap();
+    assert_eq!(info["baseline"].as_array().map(|b| b.len()), Some(16));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn replayed_capture_with_corrupted_frames_yields_every_good_frame() {
+    let dir = temp_dir("replay");
+    let capture = dir.join("capture.bin");
+    let sim = Command::new(BIN)
+        .args([
+            "device",
+            "simulate",
+            "--walk",
+            "L",
+            "--frames",
+            "200",
+            "--corrupt-rate",
+            "0.1",
+            "--garbage-rate",
+            "0.05",
+        ])
+        .args(["--seed", "11", "--truth", "--to-file"])
+        .arg(&capture)
+        .output()
+        .unwrap();
+    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
+    let truth: Vec<Value> =
+        String::from_utf8_lossy(&sim.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(truth.len(), 200);
+    let corrupted: Vec<u64> =
+        truth.iter().filter(|t| t["damaged"] == true).map(|t| t["seq"].as_u64().unwrap()).collect();
+    assert!(corrupted.len() > 10, "{}", corrupted.len());
+
+    let live =
+        Command::new(BIN).args(["live", "--json", "--baseline-frames", "1", "--port"]).arg(&capture).output().unwrap();
+    assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
+    let lines: Vec<Value> =
+        String::from_utf8_lossy(&live.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let got: Vec<u64> = lines.iter().map(|l| l["seq"].as_u64().unwrap()).collect();
+    // A frame that only had garbage before it arrives intact; a bit-flipped one never does.
+    let flipped: Vec<u64> = truth
+        .iter()
+        .filter(|t| t["damaged"] == true)
+        .map(|t| t["seq"].as_u64().unwrap())
+        .filter(|s| !got.contains(s))
+        .collect();
+    for t in &truth {
+        let seq = t["seq"].as_u64().unwrap();
+        if t["damaged"] == false {
+            assert!(got.contains(&seq), "good frame {seq} lost");
+        }
+    }
+    assert!(!flipped.is_empty());
+    let stats = &lines.last().unwrap()["stats"];
+    assert!(stats["crc_errors"].as_u64().unwrap() + stats["malformed"].as_u64().unwrap() >= flipped.len() as u64);
+
+    let decode = Command::new(BIN).args(["device", "decode"]).arg(&capture).output().unwrap();
+    let summary: Value = serde_json::from_str(String::from_utf8_lossy(&decode.stdout).lines().last().unwrap()).unwrap();
+    assert_eq!(summary["wire"], "binary");
+    assert_eq!(summary["stats"]["frames"].as_u64().unwrap(), got.len() as u64);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_options_are_refused_with_the_accepted_range() {
+    let out = Command::new(BIN).args(["device", "simulate", "--drop-rate", "2"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("drop rate 2: accepted range is 0..=1"));
+    let out = Command::new(BIN).args(["device", "simulate", "--walk", "Q"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown object"));
+    let dir = temp_dir("badscript");
+    let script = dir.join("s.json");
+    std::fs::write(&script, r#"[{"t": 1, "object": "A", "x": "left"}]"#).unwrap();
+    let out = Command::new(BIN).args(["device", "simulate", "--script"]).arg(&script).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("s.json: line 1"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
