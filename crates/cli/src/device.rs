@@ -152,7 +152,7 @@ fn simulate(args: SimulateArgs) -> Result<()> {
             if !source.knows_object(&args.walk) {
                 bail!("--walk {:?}: unknown object; accepted: A B H J L S T Z X O I", args.walk);
             }
-            Motion::Walk(RandomWalk::new(&args.walk, args.walk_speed, 45.0, args.seed))
+            Motion::Walk(Box::new(RandomWalk::new(&args.walk, args.walk_speed, 45.0, args.seed)))
         }
     };
     let wire = match args.wire {
@@ -187,12 +187,15 @@ fn simulate(args: SimulateArgs) -> Result<()> {
     let period = Duration::from_secs_f64(1.0 / args.rate);
     let start = Instant::now();
     let mut unread = 0u64;
+    let mut next_note = 1u64;
     let mut sent = 0u64;
-    while args.frames.map_or(true, |n| sent < n) {
+    let limit = args.frames.unwrap_or(u64::MAX);
+    while sent < limit {
         let tick = sim.tick();
         if !pty.send(&tick.bytes).context("writing to the pseudo-terminal")? {
             unread += 1;
-            if unread == 1 || unread % 100 == 0 {
+            if unread >= next_note {
+                next_note = next_note.saturating_mul(10);
                 eprintln!("nobody is reading {} ({unread} frames discarded so far)", pty.path());
             }
         }

@@ -206,7 +206,7 @@ pub enum Motion {
     /// Follow a script.
     Script(MotionScript),
     /// Wander at random.
-    Walk(RandomWalk),
+    Walk(Box<RandomWalk>),
 }
 
 impl Motion {

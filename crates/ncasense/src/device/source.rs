@@ -178,13 +178,13 @@ impl OverlapModel {
             *load = mass * hits as f64 * cell_area / face.area();
         }
         let mut spread = direct.clone();
-        for k in 0..n {
+        for (k, &load) in direct.iter().enumerate() {
             let (row, col) = (k / self.cols, k % self.cols);
             let neighbours = [(0, 1), (0, -1), (1, 0), (-1, 0)];
             for (dr, dc) in neighbours {
                 let (r, c) = (row as i64 + dr, col as i64 + dc);
                 if r >= 0 && c >= 0 && (r as usize) < self.rows && (c as usize) < self.cols {
-                    spread[r as usize * self.cols + c as usize] += Self::CROSSTALK * direct[k];
+                    spread[r as usize * self.cols + c as usize] += Self::CROSSTALK * load;
                 }
             }
         }
