@@ -226,6 +226,11 @@ impl LiveSession {
         self.swarm.reset(&[0.0; BOARD_CHANNELS]);
     }
 
+    /// Where frames are recorded and how many so far.
+    pub fn recording(&self) -> Option<(String, u64)> {
+        self.recorder.as_ref().map(|r| (r.dir().display().to_string(), r.frames_written()))
+    }
+
     /// Restart the agents from their initial state.
     pub fn reset_agents(&mut self) {
         self.swarm.reset(&[0.0; BOARD_CHANNELS]);

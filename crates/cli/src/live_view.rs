@@ -210,6 +210,9 @@ fn draw_stats(f: &mut Frame, area: Rect, session: &LiveSession, report: Option<&
         Line::from(format!("flagged rdg  {:8}", session.pipeline.flagged())),
         Line::from(format!("NCA steps    {:8}", session.swarm.steps_done())),
     ];
+    if let Some((dir, n)) = session.recording() {
+        lines.push(Line::from(format!("recording    {n:8} -> {dir}")));
+    }
     if let Some(r) = report {
         lines.push(Line::from(""));
         lines.push(Line::from(format!("seq {} at {:.2} s", r.seq, r.timestamp_us as f64 / 1e6)));
@@ -225,4 +228,54 @@ fn draw_stats(f: &mut Frame, area: Rect, session: &LiveSession, report: Option<&
         .block(Block::default().borders(Borders::ALL).title("link"))
         .wrap(ratatui::widgets::Wrap { trim: true });
     f.render_widget(p, area);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::device::WireArg;
+    use ldc1614::ChannelReading;
+    use ncasense::device::protocol::{encode_frame, Frame as WireFrame};
+    use ratatui::backend::TestBackend;
+    use ratatui::Terminal;
+
+    fn args() -> LiveArgs {
+        LiveArgs {
+            port: "/dev/null".into(),
+            baud: 115_200,
+            model: None,
+            calibration: None,
+            codes_per_unit: 256.0,
+            threshold: None,
+            steps_per_frame: 1,
+            baseline_frames: 1,
+            wire: WireArg::Auto,
+            json: false,
+            record: None,
+            frames: None,
+            seed: 1,
+        }
+    }
+
+    #[test]
+    fn the_view_shows_readings_estimates_and_link_health() {
+        let mut session = LiveSession::new(&args()).unwrap();
+        let mut bytes = Vec::new();
+        for seq in [0u32, 1, 3] {
+            let channels = (0..16)
+                .map(|k| ChannelReading::from_word(if seq > 0 && k == 6 { 25_000_000 - 25_600 } else { 25_000_000 }))
+                .collect();
+            encode_frame(&WireFrame { sequence: seq, timestamp_us: seq * 50_000, channels }, &mut bytes).unwrap();
+        }
+        let reports = session.on_bytes(&bytes).unwrap();
+        assert_eq!(reports.len(), 3);
+        assert_eq!(reports[2].readings.as_ref().unwrap()[6], 100.0);
+        let mut terminal = Terminal::new(TestBackend::new(120, 30)).unwrap();
+        terminal.draw(|f| draw(f, &session, reports.last())).unwrap();
+        let text: String = terminal.backend().buffer().content().iter().map(|c| c.symbol()).collect();
+        assert!(text.contains("100.0"), "coil 6 reading in the heatmap");
+        assert!(text.contains("dropped             1"), "one frame missing by sequence");
+        assert!(text.contains("estimates: mean ("));
+        assert!(text.contains("seq 3 at 0.15 s"));
+    }
 }
