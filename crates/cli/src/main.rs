@@ -4,6 +4,8 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod board;
+mod data;
 mod device;
 mod live;
 mod live_view;
@@ -21,6 +23,12 @@ struct Cli {
 enum Command {
     /// Print the model configuration of the paper as JSON.
     Config,
+    /// The sensor board twin: simulate, calibrate, characterize.
+    #[command(subcommand)]
+    Board(board::BoardCommand),
+    /// Data sets: generate, import the kit, split, threshold, stats.
+    #[command(subcommand)]
+    Data(data::DataCommand),
     /// Camera ground truth: locate an object in a photo, label placement folders, render test photos.
     Vision(vision::VisionArgs),
     /// The hardware link: simulated board, serial ports, captured streams.
@@ -36,6 +44,8 @@ fn main() -> Result<()> {
         Command::Config => {
             println!("{}", serde_json::to_string_pretty(&ncasense::model::NcaConfig::paper_absolute())?);
         }
+        Command::Board(cmd) => board::run(cmd)?,
+        Command::Data(cmd) => data::run(cmd)?,
         Command::Vision(args) => vision::run(args)?,
         Command::Device(command) => device::run(command)?,
         Command::Live(args) => live::run(args)?,
