@@ -10,6 +10,9 @@ use ncasense::device::link::{available_ports, PtySender};
 use ncasense::device::motion::{Motion, MotionScript, RandomWalk};
 use ncasense::device::simulator::{Impairments, Simulator, WireForm};
 use ncasense::device::source::{OverlapModel, ReadingSource};
+use ncasense::device::twin_source::TwinSource;
+
+use crate::board::TwinArgs;
 use ncasense::device::{FrameDecoder, WireMode};
 
 /// Hardware link commands.
@@ -45,9 +48,26 @@ impl WireArg {
     }
 }
 
+/// Which board model produces the simulated readings.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum SourceArg {
+    /// The physics twin of `ncasense board` (the data sets' model).
+    Twin,
+    /// The small stand-in overlap model of `device::source` (faster, simpler).
+    Overlap,
+}
+
 /// Options of `device simulate`.
 #[derive(Args)]
 pub struct SimulateArgs {
+    /// Board model.
+    #[arg(long, value_enum, default_value_t = SourceArg::Twin)]
+    source: SourceArg,
+    #[command(flatten)]
+    twin: TwinArgs,
+    /// JSON file of extra objects the script or walk may name (twin source).
+    #[arg(long)]
+    objects: Option<PathBuf>,
     /// A JSON list of placements over time (see the `device::motion` docs); without it the
     /// object of --walk wanders at random.
     #[arg(long)]
@@ -70,9 +90,10 @@ pub struct SimulateArgs {
     /// Wire form to send.
     #[arg(long, value_enum, default_value_t = WireArg::Binary)]
     wire: WireArg,
-    /// Standard deviation of the sample noise, in codes.
-    #[arg(long, default_value_t = 40.0)]
-    noise: f64,
+    /// Standard deviation of the sample noise, in codes (default: the twin's parameters; 40
+    /// for the overlap model).
+    #[arg(long)]
+    noise: Option<f64>,
     /// Coils that are dead (code 0, watchdog flag), comma-separated row-major indices.
     #[arg(long, value_delimiter = ',')]
     dead_coils: Vec<usize>,
@@ -134,10 +155,37 @@ fn simulate(args: SimulateArgs) -> Result<()> {
     if !(args.rate > 0.0 && args.rate <= 1000.0) {
         bail!("--rate {}: accepted range is 0 < rate <= 1000 frames per second", args.rate);
     }
-    if !(args.noise >= 0.0 && args.noise.is_finite()) {
-        bail!("--noise {}: must be a finite number of codes >= 0", args.noise);
+    if let Some(noise) = args.noise {
+        if !(noise >= 0.0 && noise.is_finite()) {
+            bail!("--noise {noise}: must be a finite number of codes >= 0");
+        }
     }
-    let source = OverlapModel::paper(args.seed, args.noise);
+    match args.source {
+        SourceArg::Overlap => {
+            if !args.twin.faults.is_empty() || args.objects.is_some() {
+                bail!("--fault and --objects need --source twin (use --dead-coils with the overlap model)");
+            }
+            let source = OverlapModel::paper(args.seed, args.noise.unwrap_or(40.0));
+            stream(source, &args)
+        }
+        SourceArg::Twin => {
+            let mut params = args.twin.parameters()?;
+            if let Some(noise) = args.noise {
+                params.noise_codes = noise;
+            }
+            params.sample_rate_hz = args.rate;
+            let twin = ncasense::board::BoardTwin::new(args.twin.geometry(), params, args.twin.twin_seed)?
+                .with_faults(args.twin.fault_specs()?)?;
+            let extra = match &args.objects {
+                Some(p) => ncasense::board::ObjectShape::from_json_file(p)?,
+                None => Vec::new(),
+            };
+            stream(TwinSource::new(&twin, extra, args.seed), &args)
+        }
+    }
+}
+
+fn stream<S: ReadingSource>(source: S, args: &SimulateArgs) -> Result<()> {
     let impairments = Impairments {
         dead_coils: args.dead_coils.clone(),
         flag_rate: args.flag_rate,
@@ -150,7 +198,7 @@ fn simulate(args: SimulateArgs) -> Result<()> {
         Some(path) => Motion::Script(MotionScript::load(path, |n| source.knows_object(n))?.looped(args.looped)),
         None => {
             if !source.knows_object(&args.walk) {
-                bail!("--walk {:?}: unknown object; accepted: A B H J L S T Z X O I", args.walk);
+                bail!("--walk {:?}: unknown object; accepted: the catalogue (A B H J L S T Z X O I ...) or --objects", args.walk);
             }
             Motion::Walk(Box::new(RandomWalk::new(&args.walk, args.walk_speed, 45.0, args.seed)))
         }

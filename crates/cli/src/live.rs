@@ -251,10 +251,19 @@ fn load_model(args: &LiveArgs) -> Result<(NcaModel, String)> {
 
 fn load_scale(args: &LiveArgs) -> Result<(ReadingScale, String)> {
     match &args.calibration {
-        Some(path) => bail!(
-            "--calibration {}: reading calibration files needs ncasense::board, which this build lacks",
-            path.display()
-        ),
+        Some(path) => {
+            let cal = ncasense::board::Calibration::load(path)?;
+            if cal.coils.len() != BOARD_CHANNELS {
+                bail!(
+                    "--calibration {}: {} x {} coils; live sensing reads the 4 x 4 board",
+                    path.display(),
+                    cal.rows,
+                    cal.cols
+                );
+            }
+            let name = format!("calibrated (g) by {}", path.display());
+            Ok((ReadingScale::Calibrated(Box::new(cal)), name))
+        }
         None => Ok((
             ReadingScale::Uncalibrated { codes_per_unit: args.codes_per_unit },
             format!("uncalibrated: (baseline - code) / {}", args.codes_per_unit),

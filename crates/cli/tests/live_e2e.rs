@@ -30,17 +30,19 @@ fn cell_centre(k: usize) -> [f64; 2] {
     [-56.25 + (k % 4) as f64 * 37.5, -56.25 + (k / 4) as f64 * 37.5]
 }
 
-/// Where the readings put the load: the reading-weighted mean of the coil centres.
+/// Where the readings put the load: the reading-weighted mean of the centres of the coils
+/// reading above the noise.
 fn reading_centroid(readings: &[f64]) -> Option<[f64; 2]> {
-    let total: f64 = readings.iter().map(|r| r.max(0.0)).sum();
+    let w = |r: f64| if r > 2.0 { r } else { 0.0 };
+    let total: f64 = readings.iter().map(|&r| w(r)).sum();
     if total <= 0.0 {
         return None;
     }
     let mut c = [0.0; 2];
     for (k, r) in readings.iter().enumerate() {
         let p = cell_centre(k);
-        c[0] += r.max(0.0) * p[0] / total;
-        c[1] += r.max(0.0) * p[1] / total;
+        c[0] += w(*r) * p[0] / total;
+        c[1] += w(*r) * p[1] / total;
     }
     Some(c)
 }
@@ -59,7 +61,7 @@ fn simulator_and_live_json_through_a_pty() {
     .unwrap();
     let mut sim = Killed(
         Command::new(BIN)
-            .args(["device", "simulate", "--rate", "40", "--frames", "140", "--noise", "20", "--seed", "3", "--truth"])
+            .args(["device", "simulate", "--rate", "40", "--frames", "140", "--seed", "3", "--truth"])
             .arg("--script")
             .arg(&script)
             .stdout(Stdio::piped())
@@ -140,7 +142,7 @@ fn simulator_and_live_json_through_a_pty() {
         }
         let max = readings.iter().cloned().fold(f64::MIN, f64::max);
         if now.is_null() {
-            assert!(max < 5.0, "seq {seq}: empty board reads {max}");
+            assert!(max < 3.0, "seq {seq}: empty board reads {max}");
             empty += 1;
             continue;
         }
@@ -148,7 +150,7 @@ fn simulator_and_live_json_through_a_pty() {
         let c = reading_centroid(&readings).expect("a loaded board has positive readings");
         let err = ((c[0] - x).powi(2) + (c[1] - y).powi(2)).sqrt();
         assert!(err < 15.0, "seq {seq}: readings centre {c:?} vs object at ({x}, {y})");
-        assert!(max > 50.0, "seq {seq}: loaded board reads only {max}");
+        assert!(max > 10.0, "seq {seq}: loaded board reads only {max}");
         let heaviest = (0..16).max_by(|&a, &b| readings[a].total_cmp(&readings[b])).unwrap();
         let nearest = (0..16)
             .min_by(|&a, &b| {
@@ -250,5 +252,48 @@ fn bad_options_are_refused_with_the_accepted_range() {
     let out = Command::new(BIN).args(["device", "simulate", "--script"]).arg(&script).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("s.json: line 1"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn calibrated_readings_weigh_the_object() {
+    let dir = temp_dir("cal");
+    let cal = dir.join("calibration.json");
+    let out = Command::new(BIN).args(["board", "calibrate", "--out"]).arg(&cal).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let script = dir.join("script.json");
+    std::fs::write(
+        &script,
+        r#"[{"t": 0, "object": null}, {"t": 1, "object": "A", "x": 10, "y": -5}, {"t": 2, "object": "B", "x": 0, "y": 0}]"#,
+    )
+    .unwrap();
+    let capture = dir.join("capture.bin");
+    let out = Command::new(BIN)
+        .args(["device", "simulate", "--frames", "60", "--rate", "20", "--to-file"])
+        .arg(&capture)
+        .arg("--script")
+        .arg(&script)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let live = Command::new(BIN)
+        .args(["live", "--json", "--baseline-frames", "10", "--calibration"])
+        .arg(&cal)
+        .arg("--port")
+        .arg(&capture)
+        .output()
+        .unwrap();
+    assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
+    let lines: Vec<Value> =
+        String::from_utf8_lossy(&live.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 60);
+    // Coils cover (30 / 37.5)^2 = 64 % of the surface: a face spanning several coils puts
+    // about that share of its weight on them (crosstalk adds a little).
+    for (seq, mass) in [(15, 0.0), (35, 150.0), (55, 500.0)] {
+        let r: Vec<f64> = lines[seq]["readings"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let total: f64 = r.iter().sum();
+        let expected = 0.64 * mass;
+        assert!((total - expected).abs() < 0.2 * expected + 25.0, "frame {seq}: {total} g for {expected} g");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

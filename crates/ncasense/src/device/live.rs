@@ -27,6 +27,15 @@ pub trait CoilCurve {
     fn coils(&self) -> usize;
 }
 
+impl CoilCurve for crate::board::Calibration {
+    fn grams(&self, coil: usize, delta: f64) -> f64 {
+        crate::board::Calibration::grams(self, coil, delta)
+    }
+    fn coils(&self) -> usize {
+        self.coils.len()
+    }
+}
+
 /// How a baseline-relative code becomes a reading.
 pub enum ReadingScale {
     /// `(baseline - code) / codes_per_unit`.

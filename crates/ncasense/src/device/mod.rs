@@ -9,7 +9,8 @@
 //!   resyncs and sequence gaps;
 //! - [`source`], [`motion`], [`simulator`]: the simulated board: a [`source::ReadingSource`]
 //!   scanned while a script or a random walk moves the object, framed and sent with optional
-//!   faults and wire damage;
+//!   faults and wire damage; [`twin_source::TwinSource`] scans the board twin of
+//!   [`crate::board`];
 //! - [`link`]: serial ports and pseudo-terminals, read on a thread that survives unplugging;
 //! - [`live`]: frames to model readings (baseline, calibration, faults) and the agents run
 //!   continuously;
@@ -26,6 +27,7 @@ pub mod protocol;
 pub mod record;
 pub mod simulator;
 pub mod source;
+pub mod twin_source;
 
 pub use decoder::{DecoderStats, FrameDecoder, WireMode};
 pub use protocol::{encode_csv_line, encode_frame, Frame, FrameError, BOARD_CHANNELS};
