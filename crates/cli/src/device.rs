@@ -198,7 +198,10 @@ fn stream<S: ReadingSource>(source: S, args: &SimulateArgs) -> Result<()> {
         Some(path) => Motion::Script(MotionScript::load(path, |n| source.knows_object(n))?.looped(args.looped)),
         None => {
             if !source.knows_object(&args.walk) {
-                bail!("--walk {:?}: unknown object; accepted: the catalogue (A B H J L S T Z X O I ...) or --objects", args.walk);
+                bail!(
+                    "--walk {:?}: unknown object; accepted: the catalogue (A B H J L S T Z X O I ...) or --objects",
+                    args.walk
+                );
             }
             Motion::Walk(Box::new(RandomWalk::new(&args.walk, args.walk_speed, 45.0, args.seed)))
         }

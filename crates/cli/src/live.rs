@@ -12,8 +12,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use ncasense::device::link::{spawn_reader, LinkEvent};
-use ncasense::device::live::{AgentSwarm, Processed, ReadingPipeline, ReadingScale};
-use ncasense::device::record::{Recorder, RecordingInfo};
+use ncasense::device::live::{AgentSwarm, CoilCurve, Processed, ReadingPipeline};
+use ncasense::device::record::{DatasetRecorder, PlacementLabel, Recorder, RecordingInfo};
 use ncasense::device::{DecoderStats, Frame, FrameDecoder, BOARD_CHANNELS};
 use ncasense::model::{NcaConfig, NcaModel};
 use rand::SeedableRng;
@@ -56,9 +56,18 @@ pub struct LiveArgs {
     /// One JSON line per frame on stdout instead of the terminal view.
     #[arg(long)]
     pub json: bool,
-    /// Record every frame into this folder (flushed per frame).
+    /// Record every frame into this folder (flushed per frame): `frames.csv` and
+    /// `recording.json`; with --label also a data set in `dataset/`.
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// What lies on the board, `OBJECT@X,Y[,DEG]` (mm, board frame; e.g. from `ncasense vision
+    /// locate`): the recording is then also written as a one-placement data set (needs
+    /// --record and --calibration).
+    #[arg(long)]
+    pub label: Option<String>,
+    /// Frames after the baseline left out of the data set (time to put the object down).
+    #[arg(long, default_value_t = 0)]
+    pub settle_frames: u64,
     /// Stop after this many frames (default: run until stopped).
     #[arg(long)]
     pub frames: Option<u64>,
@@ -101,6 +110,9 @@ pub struct LiveSession {
     pub(crate) swarm: AgentSwarm,
     steps_per_frame: usize,
     recorder: Option<Recorder>,
+    dataset: Option<DatasetRecorder>,
+    settle_frames: u64,
+    live_frames: u64,
     baseline_recorded: bool,
     arrivals: VecDeque<Instant>,
     started: Instant,
@@ -123,9 +135,38 @@ impl LiveSession {
             bail!("--codes-per-unit {}: must be a finite number > 0", args.codes_per_unit);
         }
         let (model, model_name) = load_model(args)?;
-        let (scale, scale_name) = load_scale(args)?;
+        let (curve, scale_name) = load_curve(args)?;
         let swarm = AgentSwarm::new(model, 4, 4, args.seed)?;
-        let pipeline = ReadingPipeline::new(BOARD_CHANNELS, scale, args.baseline_frames, args.threshold);
+        let pipeline =
+            ReadingPipeline::new(BOARD_CHANNELS, args.codes_per_unit, curve, args.baseline_frames, args.threshold);
+        let dataset = match &args.label {
+            None => None,
+            Some(text) => {
+                let label = PlacementLabel::parse(text).map_err(anyhow::Error::msg)?;
+                let (Some(dir), true) = (&args.record, pipeline.is_calibrated()) else {
+                    bail!("--label needs --record DIR and --calibration FILE (a data set holds both reading kinds)");
+                };
+                let object = match ncasense::board::objects::catalogue_object(&label.object) {
+                    Some(o) => {
+                        ncasense::dataset::ObjectInfo { name: o.name, mass_g: Some(o.mass_g), face: Some(o.face) }
+                    }
+                    None => ncasense::dataset::ObjectInfo { name: label.object.clone(), mass_g: None, face: None },
+                };
+                let note = format!("recorded live from {} by ncasense live", args.port);
+                let unit = format!(
+                    "LDC1614 codes relative to the baseline at the start (baseline - code), divided by {}",
+                    args.codes_per_unit
+                );
+                Some(DatasetRecorder::create(
+                    &dir.join("dataset"),
+                    ncasense::board::BoardGeometry::PAPER,
+                    &label,
+                    object,
+                    note,
+                    unit,
+                )?)
+            }
+        };
         let recorder = match &args.record {
             None => None,
             Some(dir) => {
@@ -149,6 +190,9 @@ impl LiveSession {
             swarm,
             steps_per_frame: args.steps_per_frame,
             recorder,
+            dataset,
+            settle_frames: args.settle_frames,
+            live_frames: 0,
             baseline_recorded: false,
             arrivals: VecDeque::new(),
             started: Instant::now(),
@@ -186,10 +230,16 @@ impl LiveSession {
         };
         let (phase, readings) = match self.pipeline.process(&frame.channels) {
             Processed::Baseline { .. } => ("baseline", None),
-            Processed::Readings(r, _) => {
-                self.swarm.set_readings(&r);
+            Processed::Readings(r) => {
+                self.swarm.set_readings(&r.agents);
                 self.swarm.step(self.steps_per_frame);
-                ("live", Some(r))
+                self.live_frames += 1;
+                if let (Some(ds), Some(cal)) = (&mut self.dataset, &r.calibrated) {
+                    if self.live_frames > self.settle_frames {
+                        ds.write(frame, &r.uncalibrated, cal)?;
+                    }
+                }
+                ("live", Some(r.agents))
             }
         };
         let mean = self.swarm.mean_estimate();
@@ -223,12 +273,14 @@ impl LiveSession {
     pub fn rezero(&mut self) {
         self.pipeline.rezero();
         self.baseline_recorded = false;
+        self.live_frames = 0;
         self.swarm.reset(&[0.0; BOARD_CHANNELS]);
     }
 
-    /// Where frames are recorded and how many so far.
-    pub fn recording(&self) -> Option<(String, u64)> {
-        self.recorder.as_ref().map(|r| (r.dir().display().to_string(), r.frames_written()))
+    /// Where frames are recorded, how many so far, and how many data-set samples.
+    pub fn recording(&self) -> Option<(String, u64, Option<u32>)> {
+        let samples = self.dataset.as_ref().map(|d| d.samples_written());
+        self.recorder.as_ref().map(|r| (r.dir().display().to_string(), r.frames_written(), samples))
     }
 
     /// Restart the agents from their initial state.
@@ -249,7 +301,7 @@ fn load_model(args: &LiveArgs) -> Result<(NcaModel, String)> {
     }
 }
 
-fn load_scale(args: &LiveArgs) -> Result<(ReadingScale, String)> {
+fn load_curve(args: &LiveArgs) -> Result<(Option<Box<dyn CoilCurve + Send>>, String)> {
     match &args.calibration {
         Some(path) => {
             let cal = ncasense::board::Calibration::load(path)?;
@@ -261,13 +313,9 @@ fn load_scale(args: &LiveArgs) -> Result<(ReadingScale, String)> {
                     cal.cols
                 );
             }
-            let name = format!("calibrated (g) by {}", path.display());
-            Ok((ReadingScale::Calibrated(Box::new(cal)), name))
+            Ok((Some(Box::new(cal)), format!("calibrated (g) by {}", path.display())))
         }
-        None => Ok((
-            ReadingScale::Uncalibrated { codes_per_unit: args.codes_per_unit },
-            format!("uncalibrated: (baseline - code) / {}", args.codes_per_unit),
-        )),
+        None => Ok((None, format!("uncalibrated: (baseline - code) / {}", args.codes_per_unit))),
     }
 }
 

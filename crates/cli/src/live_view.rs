@@ -210,8 +210,11 @@ fn draw_stats(f: &mut Frame, area: Rect, session: &LiveSession, report: Option<&
         Line::from(format!("flagged rdg  {:8}", session.pipeline.flagged())),
         Line::from(format!("NCA steps    {:8}", session.swarm.steps_done())),
     ];
-    if let Some((dir, n)) = session.recording() {
+    if let Some((dir, n, samples)) = session.recording() {
         lines.push(Line::from(format!("recording    {n:8} -> {dir}")));
+        if let Some(s) = samples {
+            lines.push(Line::from(format!("data set     {s:8} samples")));
+        }
     }
     if let Some(r) = report {
         lines.push(Line::from(""));
@@ -252,6 +255,8 @@ mod tests {
             wire: WireArg::Auto,
             json: false,
             record: None,
+            label: None,
+            settle_frames: 0,
             frames: None,
             seed: 1,
         }

@@ -295,5 +295,29 @@ fn calibrated_readings_weigh_the_object() {
         let expected = 0.64 * mass;
         assert!((total - expected).abs() < 0.2 * expected + 25.0, "frame {seq}: {total} g for {expected} g");
     }
+
+    // A labelled recording is a data set the rest of the project reads: 50 live frames after
+    // the 10 baseline frames, the first 30 left out while B is put down.
+    let rec = dir.join("rec");
+    let out = Command::new(BIN)
+        .args(["live", "--json", "--baseline-frames", "10", "--settle-frames", "30", "--label", "B@0,0"])
+        .arg("--calibration")
+        .arg(&cal)
+        .arg("--record")
+        .arg(&rec)
+        .arg("--port")
+        .arg(&capture)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stats =
+        Command::new(BIN).args(["data", "stats", "--json", "--data"]).arg(rec.join("dataset")).output().unwrap();
+    assert!(stats.status.success(), "{}", String::from_utf8_lossy(&stats.stderr));
+    let stats: Value = serde_json::from_slice(&stats.stdout).unwrap();
+    assert_eq!(stats["samples"], 20);
+    assert_eq!(stats["per_object"][0]["object"], "B");
+    assert!(stats["calibrated"]["max"].as_f64().unwrap() > 50.0, "{stats}");
+    let out = Command::new(BIN).args(["live", "--json", "--label", "B@0,0", "--port"]).arg(&capture).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--label needs --record DIR and --calibration FILE"));
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -10,6 +10,9 @@
 //! baseline is being taken), `mean_*` the agents' mean estimate (empty likewise), and `flags`
 //! the LDC1614 error flags as `coil:hex` pairs joined by `;` (empty when every coil is clean),
 //! the convention of the project's data-set format.
+//!
+//! A recording labelled with what lies on the board ([`PlacementLabel`]) can also be written
+//! as a data set in the project's format ([`DatasetRecorder`]), ready for training.
 
 use std::fmt::Write as _;
 use std::fs::File;
@@ -146,10 +149,176 @@ impl Recorder {
     }
 }
 
+/// What lies on the board during a labelled recording: one placement of the data set.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlacementLabel {
+    /// Object name.
+    pub object: String,
+    /// True centre x, mm (board frame), e.g. from `ncasense vision locate`.
+    pub x_mm: f32,
+    /// True centre y, mm.
+    pub y_mm: f32,
+    /// Rotation, degrees, when known.
+    pub rotation_deg: Option<f32>,
+}
+
+impl PlacementLabel {
+    /// Parse `OBJECT@X,Y` or `OBJECT@X,Y,DEG`.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let (object, at) = text.split_once('@').ok_or_else(|| format!("label {text:?}: expected OBJECT@X,Y[,DEG]"))?;
+        let nums: Vec<&str> = at.split(',').collect();
+        let num = |s: &str| -> Result<f32, String> {
+            s.trim().parse::<f32>().ok().filter(|v| v.is_finite() && v.abs() <= 1e4).ok_or_else(|| {
+                format!("label {text:?}: {s:?} is not a position in -10000..=10000 mm (or a rotation in degrees)")
+            })
+        };
+        if object.is_empty() || !(2..=3).contains(&nums.len()) {
+            return Err(format!("label {text:?}: expected OBJECT@X,Y[,DEG]"));
+        }
+        Ok(PlacementLabel {
+            object: object.to_string(),
+            x_mm: num(nums[0])?,
+            y_mm: num(nums[1])?,
+            rotation_deg: nums.get(2).map(|s| num(s)).transpose()?,
+        })
+    }
+}
+
+/// A labelled recording written in the project's data-set format (`crate::dataset`, see
+/// `docs/dataset-format.md`): one placement, one sample row per frame, appended and flushed
+/// as the frames arrive, so `Dataset::load` reads whatever was recorded up to a kill.
+pub struct DatasetRecorder {
+    dir: PathBuf,
+    samples: BufWriter<File>,
+    object: String,
+    centre: [f32; 2],
+    channels: usize,
+    written: u32,
+}
+
+impl DatasetRecorder {
+    /// Create the data set folder `dir` (refusing an existing one) with its side-car.
+    /// `object` describes the labelled object (mass and face when known), `note` where the
+    /// frames came from, `uncalibrated_unit` what the uncalibrated readings are.
+    pub fn create(
+        dir: &Path,
+        geometry: crate::board::BoardGeometry,
+        label: &PlacementLabel,
+        object: crate::dataset::ObjectInfo,
+        note: String,
+        uncalibrated_unit: String,
+    ) -> Result<Self, RecordError> {
+        use crate::dataset::format::{FORMAT_VERSION, INFO_FILE, SAMPLES_FILE};
+        use crate::dataset::{DatasetInfo, DatasetSource, PlacementInfo};
+        let info = DatasetInfo {
+            format_version: FORMAT_VERSION,
+            geometry,
+            source: DatasetSource::Derived { note: note.clone() },
+            objects: vec![object],
+            placements: vec![PlacementInfo {
+                id: 0,
+                object: label.object.clone(),
+                x_mm: label.x_mm,
+                y_mm: label.y_mm,
+                rotation_deg: label.rotation_deg,
+                source: Some(note),
+                parent_id: None,
+            }],
+            calibrated_unit: "g".into(),
+            uncalibrated_unit,
+            threshold: None,
+            notes: vec!["recorded live; placement centre as labelled by the operator".into()],
+        };
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        let info_path = dir.join(INFO_FILE);
+        let text = serde_json::to_string_pretty(&info).expect("plain data serialises");
+        let path = dir.join(SAMPLES_FILE);
+        let file = std::fs::OpenOptions::new().write(true).create_new(true).open(&path).map_err(io_err(&path))?;
+        std::fs::write(&info_path, text).map_err(io_err(&info_path))?;
+        let n = geometry.coils();
+        let mut header = String::from("object,placement,sample,x_mm,y_mm");
+        for prefix in ["raw", "unc", "cal"] {
+            for k in 0..n {
+                let _ = write!(header, ",{prefix}_{k}");
+            }
+        }
+        header.push_str(",flags\n");
+        let mut samples = BufWriter::new(file);
+        samples.write_all(header.as_bytes()).and_then(|_| samples.flush()).map_err(io_err(&path))?;
+        Ok(DatasetRecorder {
+            dir: dir.to_path_buf(),
+            samples,
+            object: label.object.clone(),
+            centre: [label.x_mm, label.y_mm],
+            channels: n,
+            written: 0,
+        })
+    }
+
+    /// Append one sample and flush it.
+    pub fn write(&mut self, frame: &Frame, uncalibrated: &[f32], calibrated: &[f32]) -> Result<(), RecordError> {
+        let n = self.channels;
+        let mut line = format!("{},0,{},{},{}", self.object, self.written, self.centre[0], self.centre[1]);
+        for k in 0..n {
+            let _ = write!(line, ",{}", frame.channels.get(k).map(|r| r.code).unwrap_or(0));
+        }
+        for v in uncalibrated.iter().chain(calibrated).take(2 * n) {
+            let _ = write!(line, ",{v}");
+        }
+        line.push(',');
+        let flags: Vec<u8> = (0..n).map(|k| frame.channels.get(k).map(|r| r.flags.bits()).unwrap_or(0)).collect();
+        line.push_str(&crate::dataset::format::encode_flags(&flags));
+        line.push('\n');
+        let path = self.dir.join(crate::dataset::format::SAMPLES_FILE);
+        self.samples.write_all(line.as_bytes()).and_then(|_| self.samples.flush()).map_err(io_err(&path))?;
+        self.written += 1;
+        Ok(())
+    }
+
+    /// Samples written.
+    pub fn samples_written(&self) -> u32 {
+        self.written
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use ldc1614::{ChannelReading, ErrorFlags};
+
+    #[test]
+    fn labelled_recording_loads_as_a_data_set() {
+        let dir = std::env::temp_dir().join(format!("ncasense-dsrec-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let geometry = crate::board::BoardGeometry { rows: 1, cols: 2, ..crate::board::BoardGeometry::PAPER };
+        let label = PlacementLabel::parse("T@12.5,-3,90").unwrap();
+        assert_eq!(label.rotation_deg, Some(90.0));
+        let object = crate::dataset::ObjectInfo { name: "T".into(), mass_g: Some(72.0), face: None };
+        let mut rec =
+            DatasetRecorder::create(&dir, geometry, &label, object.clone(), "test".into(), "codes/256".into()).unwrap();
+        let frame = Frame {
+            sequence: 9,
+            timestamp_us: 0,
+            channels: vec![
+                ChannelReading { code: 25_000_000, flags: ErrorFlags::NONE },
+                ChannelReading { code: 0, flags: ErrorFlags::WATCHDOG },
+            ],
+        };
+        rec.write(&frame, &[1.5, 0.0], &[30.25, 0.0]).unwrap();
+        rec.write(&frame, &[1.5, 0.0], &[30.25, 0.0]).unwrap();
+        let d = crate::dataset::Dataset::load(&dir).unwrap();
+        assert_eq!(d.samples.len(), 2);
+        assert_eq!(d.samples[1].index, 1);
+        assert_eq!(d.samples[0].centre, [12.5, -3.0]);
+        assert_eq!(d.samples[0].raw, Some(vec![25_000_000, 0]));
+        assert_eq!(d.samples[0].calibrated, vec![30.25, 0.0]);
+        assert_eq!(d.samples[0].flags, vec![0, 2]);
+        assert!(DatasetRecorder::create(&dir, geometry, &label, object, "t".into(), "u".into()).is_err());
+        for bad in ["T", "T@1", "@1,2", "T@1,x", "T@1,2,3,4", "T@1e9,0"] {
+            assert!(PlacementLabel::parse(bad).is_err(), "{bad}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn frames_are_on_disk_after_each_write() {
