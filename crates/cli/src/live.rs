@@ -292,7 +292,15 @@ impl LiveSession {
 fn load_model(args: &LiveArgs) -> Result<(NcaModel, String)> {
     match &args.model {
         Some(path) => {
-            bail!("--model {}: reading weight files needs ncasense::model::io, which this build lacks", path.display())
+            let loaded = ncasense::model::io::load(path, &ncasense::model::io::LoadOptions::default())?;
+            if !loaded.info.defaulted.is_empty() {
+                eprintln!(
+                    "{}: the file does not state {}; using the paper's values",
+                    path.display(),
+                    loaded.info.defaulted.join(", ")
+                );
+            }
+            Ok((loaded.model, path.display().to_string()))
         }
         None => {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);

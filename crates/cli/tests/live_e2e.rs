@@ -321,3 +321,50 @@ fn calibrated_readings_weigh_the_object() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--label needs --record DIR and --calibration FILE"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_saved_model_runs_live_exactly_as_the_agent_rule_does() {
+    use ncasense::device::live::AgentSwarm;
+    use ncasense::model::{NcaConfig, NcaModel};
+    use rand::SeedableRng;
+
+    let dir = temp_dir("model");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+    let model = NcaModel::random(NcaConfig::paper_absolute(), 0.05, &mut rng);
+    let path = dir.join("model.safetensors");
+    ncasense::model::io::save(&model, &path).unwrap();
+    let capture = dir.join("capture.bin");
+    let out = Command::new(BIN)
+        .args(["device", "simulate", "--walk", "T", "--frames", "30", "--seed", "4", "--to-file"])
+        .arg(&capture)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let live = Command::new(BIN)
+        .args(["live", "--json", "--baseline-frames", "5", "--steps-per-frame", "3", "--seed", "9", "--model"])
+        .arg(&path)
+        .arg("--port")
+        .arg(&capture)
+        .output()
+        .unwrap();
+    assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
+    let lines: Vec<Value> =
+        String::from_utf8_lossy(&live.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 30);
+    // Replay the readings live printed through the agent rule with the same fire-mask seed.
+    let mut swarm = AgentSwarm::new(model, 4, 4, 9).unwrap();
+    let f32s = |v: &Value| -> Vec<f32> { v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap() as f32).collect() };
+    let mut compared = 0;
+    for l in &lines {
+        let Some(readings) = l["readings"].as_array() else { continue };
+        let readings: Vec<f32> = readings.iter().map(|x| x.as_f64().unwrap() as f32).collect();
+        swarm.set_readings(&readings);
+        swarm.step(3);
+        let printed: Vec<f32> = l["estimates"].as_array().unwrap().iter().flat_map(f32s).collect();
+        let expected: Vec<f32> = swarm.estimates().into_iter().flatten().collect();
+        assert_eq!(printed, expected, "seq {}", l["seq"]);
+        compared += 1;
+    }
+    assert_eq!(compared, 25);
+    let _ = std::fs::remove_dir_all(&dir);
+}
