@@ -368,3 +368,30 @@ fn a_saved_model_runs_live_exactly_as_the_agent_rule_does() {
     assert_eq!(compared, 25);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn csv_lines_are_detected_and_read_like_binary_frames() {
+    let dir = temp_dir("csv");
+    let capture = dir.join("capture.csv");
+    let out = Command::new(BIN)
+        .args(["device", "simulate", "--wire", "csv", "--walk", "S", "--frames", "25", "--seed", "2", "--to-file"])
+        .arg(&capture)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(&capture).unwrap();
+    assert_eq!(text.lines().count(), 25);
+    assert!(text.lines().all(|l| l.split(',').count() == 18), "seq, timestamp and 16 words per line");
+    let live = Command::new(BIN).args(["live", "--json", "--baseline-frames", "5", "--port"]).arg(&capture).output();
+    let live = live.unwrap();
+    let lines: Vec<Value> =
+        String::from_utf8_lossy(&live.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 25);
+    let first: Vec<u64> = text.lines().next().unwrap().split(',').skip(2).map(|v| v.parse().unwrap()).collect();
+    let codes: Vec<u64> = lines[0]["codes"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    assert_eq!(codes, first);
+    let decode = Command::new(BIN).args(["device", "decode"]).arg(&capture).output().unwrap();
+    let summary: Value = serde_json::from_slice(&decode.stdout).unwrap();
+    assert_eq!(summary["wire"], "csv");
+    let _ = std::fs::remove_dir_all(&dir);
+}
