@@ -395,3 +395,83 @@ fn csv_lines_are_detected_and_read_like_binary_frames() {
     assert_eq!(summary["wire"], "csv");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A model trained briefly on the twin's data set, run live on the simulated board: the
+/// agents' mean estimate must end up nearer each scripted object than the board centre is,
+/// and follow the object when it moves.
+#[test]
+fn a_trained_model_follows_the_scripted_object() {
+    use ncasense::dataset::{Dataset, ReadingKind};
+    use ncasense::model::NcaConfig;
+    use ncasense::train::{PoolTrainer, TrainConfig, TrainingData};
+
+    let dir = temp_dir("trained");
+    let (data_dir, cal) = (dir.join("data"), dir.join("calibration.json"));
+    let out = Command::new(BIN)
+        .args(["data", "generate", "--quick", "--seed", "0", "--out"])
+        .arg(&data_dir)
+        .arg("--calibration-out")
+        .arg(&cal)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let set = Dataset::load(&data_dir).unwrap();
+    let data = TrainingData::from(set.training_arrays(ReadingKind::Calibrated, None));
+    let train = TrainConfig { steps: 500, pool_size: 200, seed: 1, ..TrainConfig::default() };
+    let mut trainer = PoolTrainer::new(NcaConfig::paper_absolute(), train, &data).unwrap();
+    trainer.run(|_| {}).unwrap();
+    let model = dir.join("model.safetensors");
+    ncasense::model::io::save(&trainer.into_model(), &model).unwrap();
+
+    // The same twin (seed 0) as the data set, so the calibration fits it.
+    let script = dir.join("script.json");
+    let spots = [("A", 35.0, 30.0), ("H", -35.0, -30.0), ("B", 30.0, -30.0), ("T", -30.0, 35.0)];
+    let mut entries = vec![r#"{"t": 0, "object": null}"#.to_string()];
+    for (i, (o, x, y)) in spots.iter().enumerate() {
+        entries.push(format!(r#"{{"t": {}, "object": "{o}", "x": {x}, "y": {y}}}"#, 1.0 + 2.0 * i as f64));
+    }
+    std::fs::write(&script, format!("[{}]", entries.join(","))).unwrap();
+    let capture = dir.join("capture.bin");
+    let out = Command::new(BIN)
+        .args(["device", "simulate", "--twin-seed", "0", "--frames", "180", "--to-file"])
+        .arg(&capture)
+        .arg("--script")
+        .arg(&script)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let live = Command::new(BIN)
+        .args(["live", "--json", "--baseline-frames", "15", "--steps-per-frame", "2", "--model"])
+        .arg(&model)
+        .arg("--calibration")
+        .arg(&cal)
+        .arg("--port")
+        .arg(&capture)
+        .output()
+        .unwrap();
+    assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
+    let lines: Vec<Value> =
+        String::from_utf8_lossy(&live.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 180);
+    let mean_at = |seq: usize| {
+        let m = lines[seq]["mean"].as_array().unwrap();
+        [m[0].as_f64().unwrap(), m[1].as_f64().unwrap()]
+    };
+    let dist = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    let mut report = Vec::new();
+    let mut failures = 0;
+    for (i, (o, x, y)) in spots.iter().enumerate() {
+        // The last second of each 2 s placement (frames at 20 Hz).
+        let start = 20 + 40 * i + 20;
+        let errs: Vec<f64> = (start..start + 20).map(|s| dist(mean_at(s), [*x, *y])).collect();
+        let err = errs.iter().sum::<f64>() / errs.len() as f64;
+        let centre = dist([0.0, 0.0], [*x, *y]);
+        report.push(format!("{o} at ({x}, {y}): mean estimate {err:.1} mm away (board centre {centre:.1})"));
+        if err >= 0.75 * centre {
+            failures += 1;
+        }
+    }
+    eprintln!("{report:#?}");
+    assert_eq!(failures, 0, "{report:#?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
