@@ -19,7 +19,7 @@ use ncasense::device::{FrameDecoder, WireMode};
 #[derive(Subcommand)]
 pub enum DeviceCommand {
     /// Stream frames from a simulated board over a pseudo-terminal (prints its path first).
-    Simulate(SimulateArgs),
+    Simulate(Box<SimulateArgs>),
     /// List the serial ports the system knows.
     Ports,
     /// Decode a captured byte stream (a file) and print its frames and error counts.
@@ -136,7 +136,7 @@ pub struct DecodeArgs {
 /// Run a device subcommand.
 pub fn run(command: DeviceCommand) -> Result<()> {
     match command {
-        DeviceCommand::Simulate(args) => simulate(args),
+        DeviceCommand::Simulate(args) => simulate(*args),
         DeviceCommand::Ports => {
             let ports = available_ports();
             if ports.is_empty() {
