@@ -8,15 +8,16 @@
 //! grams (*calibrated*). A channel whose frame carries error flags reads 0, the paper's model of
 //! a faulty sensor, and is counted.
 //!
-//! [`AgentSwarm`] holds the board of agents: each frame writes the readings into the sensor
-//! channel and runs a settable number of asynchronous steps of the update rule; estimates and
-//! hidden state carry over.
+//! [`AgentSwarm`] holds the board of agents on the batched [`Engine`]: each frame writes the
+//! readings into the sensor channel and runs a settable number of asynchronous steps of the
+//! update rule; estimates and hidden state carry over.
 
 use ldc1614::ChannelReading;
-use ncasense_agent::{cell_position, initial_state, step_board, RuleError, Variant};
-use rand::{Rng, SeedableRng};
+use ncasense_agent::{RuleError, Variant};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use crate::engine::{BoardShape, Engine, EngineError, ForwardOptions};
 use crate::model::NcaModel;
 
 /// Maps one coil's baseline-relative code to grams.
@@ -164,23 +165,26 @@ impl ReadingPipeline {
     }
 }
 
-/// A board of agents running one model, stepped a few times per frame.
+/// A board of agents running one model on the batched [`Engine`], stepped a few times per
+/// frame; the state lives between frames.
 pub struct AgentSwarm {
     model: NcaModel,
-    rows: usize,
-    cols: usize,
+    engine: Engine,
+    shape: BoardShape,
     state: Vec<f32>,
-    next: Vec<f32>,
     rng: ChaCha8Rng,
     steps: u64,
 }
 
-/// Why a swarm cannot be built.
+/// Why a swarm cannot be built or run.
 #[derive(Debug, thiserror::Error)]
 pub enum SwarmError {
     /// The model's weights do not fit its configuration.
     #[error("model does not fit its configuration: {0:?}")]
     Rule(RuleError),
+    /// The engine refused the model or the board.
+    #[error("engine: {0}")]
+    Engine(#[from] EngineError),
     /// Live sensing places agents in board millimetres.
     #[error("live sensing needs an absolute-variant model (estimate in board mm); this one is relative")]
     RelativeModel,
@@ -200,72 +204,51 @@ impl AgentSwarm {
         if model.config.layout.sensor != 1 {
             return Err(SwarmError::SensorChannels(model.config.layout.sensor));
         }
-        let c = model.config.layout.channels();
-        let mut swarm = AgentSwarm {
-            model,
-            rows,
-            cols,
-            state: vec![0.0; rows * cols * c],
-            next: vec![0.0; rows * cols * c],
-            rng: ChaCha8Rng::seed_from_u64(seed),
-            steps: 0,
-        };
-        swarm.reset(&vec![0.0; rows * cols]);
-        Ok(swarm)
+        let engine = Engine::new(&model)?;
+        let shape = BoardShape::new(1, rows, cols);
+        let state = engine.initial_states(shape, &vec![0.0; rows * cols])?;
+        Ok(AgentSwarm { model, engine, shape, state, rng: ChaCha8Rng::seed_from_u64(seed), steps: 0 })
     }
 
-    /// Every agent back to its initial state with these readings.
+    /// Every agent back to its initial state with these readings (missing ones read 0).
     pub fn reset(&mut self, readings: &[f32]) {
-        let layout = self.model.config.layout;
-        let c = layout.channels();
-        for k in 0..self.rows * self.cols {
-            let pos = cell_position(self.rows, self.cols, self.model.config.pitch, k / self.cols, k % self.cols);
-            let r = [readings.get(k).copied().unwrap_or(0.0)];
-            initial_state(&layout, Variant::Absolute, pos, &r, &mut self.state[k * c..(k + 1) * c]);
-        }
+        let n = self.shape.board_cells();
+        let r: Vec<f32> = (0..n).map(|k| readings.get(k).copied().filter(|v| v.is_finite()).unwrap_or(0.0)).collect();
+        self.state = self.engine.initial_states(self.shape, &r).expect("shape and readings checked");
     }
 
-    /// Write the readings into each agent's sensor channel (row-major; missing ones read 0).
+    /// Write the readings into each agent's sensor channel (row-major; missing or non-finite
+    /// ones read 0).
     pub fn set_readings(&mut self, readings: &[f32]) {
         let c = self.model.config.layout.channels();
         let v = self.model.config.layout.sensor_range().start;
-        for k in 0..self.rows * self.cols {
-            self.state[k * c + v] = readings.get(k).copied().unwrap_or(0.0);
+        for k in 0..self.shape.board_cells() {
+            self.state[k * c + v] = readings.get(k).copied().filter(|x| x.is_finite()).unwrap_or(0.0);
         }
     }
 
     /// Run `k` asynchronous steps (each cell fires with the model's fire rate).
     pub fn step(&mut self, k: usize) {
-        let rule = self.model.rule().expect("checked at construction");
-        let rate = self.model.config.fire_rate as f64;
-        for _ in 0..k {
-            let rng = &mut self.rng;
-            step_board(
-                &rule,
-                self.rows,
-                self.cols,
-                &self.state,
-                |_, _| rng.gen_bool(rate.clamp(0.0, 1.0)),
-                &mut self.next,
-            );
-            std::mem::swap(&mut self.state, &mut self.next);
-            self.steps += 1;
-        }
+        let opts = ForwardOptions::rate(self.model.config.fire_rate.clamp(0.0, 1.0));
+        self.engine
+            .forward(self.shape, &mut self.state, k, &opts, &mut self.rng)
+            .expect("shape, state and fire rate checked at construction");
+        self.steps += k as u64;
     }
 
     /// Each agent's estimate (x, y), row-major.
     pub fn estimates(&self) -> Vec<[f32; 2]> {
-        let c = self.model.config.layout.channels();
-        let e = self.model.config.layout.estimate_range().start;
-        (0..self.rows * self.cols).map(|k| [self.state[k * c + e], self.state[k * c + e + 1]]).collect()
+        self.engine.agent_estimates(self.shape, &self.state).expect("shape checked")
     }
 
     /// The mean of all agents' estimates: the board's answer.
     pub fn mean_estimate(&self) -> [f32; 2] {
-        let est = self.estimates();
-        let n = est.len() as f32;
-        let (sx, sy) = est.iter().fold((0.0, 0.0), |(a, b), e| (a + e[0], b + e[1]));
-        [sx / n, sy / n]
+        self.engine.mean_estimates(self.shape, &self.state, None).expect("shape checked")[0]
+    }
+
+    /// The agents' full state, `[rows][cols][channels]`.
+    pub fn state(&self) -> &[f32] {
+        &self.state
     }
 
     /// Steps run so far.
@@ -327,6 +310,13 @@ mod tests {
         assert_eq!(r.calibrated, Some(vec![20.0, 41.0]));
     }
 
+    fn model_with_rate(rate: f32) -> NcaModel {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let mut m = NcaModel::random(NcaConfig::paper_absolute(), 0.1, &mut rng);
+        m.config.fire_rate = rate;
+        m
+    }
+
     #[test]
     fn swarm_carries_state_and_matches_the_reference_rule() {
         let mut rng = ChaCha8Rng::seed_from_u64(4);
@@ -346,6 +336,32 @@ mod tests {
         other.step(1);
         other.step(2);
         assert_eq!(other.estimates(), after3);
+        // With every cell firing the engine must match the agent crate's reference rule.
+        let sure = model_with_rate(1.0);
+        let mut swarm = AgentSwarm::new(sure.clone(), 4, 4, 1).unwrap();
+        swarm.set_readings(&readings);
+        swarm.step(4);
+        let rule = sure.rule().unwrap();
+        let c = sure.config.layout.channels();
+        let mut state = vec![0.0; 16 * c];
+        for k in 0..16 {
+            let pos = ncasense_agent::cell_position(4, 4, 37.5, k / 4, k % 4);
+            ncasense_agent::initial_state(
+                &sure.config.layout,
+                Variant::Absolute,
+                pos,
+                &[readings[k]],
+                &mut state[k * c..(k + 1) * c],
+            );
+        }
+        let mut next = state.clone();
+        for _ in 0..4 {
+            ncasense_agent::step_board(&rule, 4, 4, &state, |_, _| true, &mut next);
+            std::mem::swap(&mut state, &mut next);
+        }
+        for (a, b) in swarm.state().iter().zip(&state) {
+            assert!((a - b).abs() <= 1e-4 * (1.0 + b.abs()), "{a} vs {b}");
+        }
         let relative = NcaModel::new(NcaConfig::paper_relative(), &mut rng);
         assert!(matches!(AgentSwarm::new(relative, 4, 4, 1), Err(SwarmError::RelativeModel)));
     }
