@@ -26,6 +26,8 @@ pub struct TwinSource<'a> {
     session: TwinSession<'a>,
     shapes: Vec<ObjectShape>,
     last: Option<PlacedObject>,
+    // The unseated loads of `last` (a placement held still is not recomputed).
+    last_loads: Vec<f64>,
     seating: Vec<f64>,
     peaks: Vec<f64>,
 }
@@ -40,6 +42,7 @@ impl<'a> TwinSource<'a> {
             session: twin.session(seed),
             shapes: extra,
             last: None,
+            last_loads: Vec::new(),
             seating: vec![1.0; n],
             peaks: vec![0.0; n],
         }
@@ -52,7 +55,12 @@ impl<'a> TwinSource<'a> {
     /// Each coil's load (N) for `object` with its current seating, updating the seating when
     /// the object was put down somewhere new.
     fn seated_loads(&mut self, object: &PlacedObject, shape: &ObjectShape) -> Vec<f64> {
-        let loads = self.twin.coil_loads(shape, &Placement::new(object.x, object.y, object.angle_deg));
+        let loads = if self.last.as_ref() == Some(object) && !self.last_loads.is_empty() {
+            self.last_loads.clone()
+        } else {
+            self.twin.coil_loads(shape, &Placement::new(object.x, object.y, object.angle_deg))
+        };
+        self.last_loads.clone_from(&loads);
         let slid = self.last.as_ref().is_some_and(|l| {
             l.object == object.object
                 && (l.x - object.x).hypot(l.y - object.y) < SLIDE_MM
