@@ -52,6 +52,16 @@ impl<'a> TwinSource<'a> {
         self.shapes.iter().find(|s| s.name == name).cloned().or_else(|| catalogue_object(name))
     }
 
+    /// The shape named `name`, kept once looked up (building catalogue shapes is not free).
+    fn cached_shape(&mut self, name: &str) -> Option<ObjectShape> {
+        if let Some(s) = self.shapes.iter().find(|s| s.name == name) {
+            return Some(s.clone());
+        }
+        let s = catalogue_object(name)?;
+        self.shapes.push(s.clone());
+        Some(s)
+    }
+
     /// Each coil's load (N) for `object` with its current seating, updating the seating when
     /// the object was put down somewhere new.
     fn seated_loads(&mut self, object: &PlacedObject, shape: &ObjectShape) -> Vec<f64> {
@@ -85,7 +95,7 @@ impl ReadingSource for TwinSource<'_> {
 
     fn scan(&mut self, object: Option<&PlacedObject>) -> Vec<ChannelReading> {
         let n = self.channels();
-        let loads = match object.and_then(|o| self.shape(&o.object).map(|s| (o, s))) {
+        let loads = match object.and_then(|o| self.cached_shape(&o.object).map(|s| (o, s))) {
             Some((o, shape)) => self.seated_loads(o, &shape),
             None => {
                 self.peaks.iter_mut().for_each(|p| *p = 0.0);
