@@ -7,8 +7,11 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod board;
 mod data;
+mod device;
 mod export;
 mod infer;
+mod live;
+mod live_view;
 mod reproduce;
 mod train;
 mod vision;
@@ -45,6 +48,11 @@ enum Command {
     Vision(vision::VisionArgs),
     /// Run the paper's whole evaluation on the board twin's data and write the report.
     Reproduce(reproduce::ReproduceArgs),
+    /// The hardware link: simulated board, serial ports, captured streams.
+    #[command(subcommand)]
+    Device(device::DeviceCommand),
+    /// Live sensing from a board or the simulator: readings, agents, estimates.
+    Live(live::LiveArgs),
 }
 
 fn main() -> Result<()> {
@@ -62,6 +70,8 @@ fn main() -> Result<()> {
         Command::Int8Report(args) => export::run_int8_report(args)?,
         Command::Vision(args) => vision::run(args)?,
         Command::Reproduce(args) => reproduce::run(args)?,
+        Command::Device(command) => device::run(command)?,
+        Command::Live(args) => live::run(args)?,
     }
     Ok(())
 }
