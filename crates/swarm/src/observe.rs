@@ -1,0 +1,146 @@
+//! What an onlooker sees of a swarm: the agents' mean estimate, how far the agents disagree
+//! (spread), how many speak, and the error against a known centre, over time.
+//!
+//! The estimate follows the engine's convention: absolute variant, the mean of every counted
+//! agent's `E`; relative variant, the mean over counted contact agents (first sensor channel
+//! `> 0`) of the cell's position in the board frame plus `E`.
+
+use std::time::Duration;
+
+use ncasense_agent::Variant;
+
+use crate::message::CellId;
+use crate::node::BoardSpec;
+
+/// The board-level estimate of the agents counted.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoardEstimate {
+    /// Mean of the agents' estimates (board frame, the model's units).
+    pub mean: [f32; 2],
+    /// Root-mean-square distance of the agents' estimates from the mean.
+    pub spread: f32,
+    /// Agents counted.
+    pub agents: usize,
+}
+
+/// One agent's own estimate of the centre in the board frame, or `None` when it does not
+/// count (a relative-variant agent without contact).
+pub fn agent_estimate(board: &BoardSpec, cell: CellId, state: &[f32]) -> Option<[f32; 2]> {
+    let l = board.layout;
+    let e = &state[l.estimate_range()];
+    let e = [e[0], e.get(1).copied().unwrap_or(0.0)];
+    match board.variant {
+        Variant::Absolute => Some(e),
+        Variant::Relative => {
+            if state[l.sensor_range().start] > 0.0 {
+                let p = board.position(cell);
+                Some([p[0] + e[0], p[1] + e[1]])
+            } else {
+                None
+            }
+        }
+    }
+}
+
+/// The estimate of the agents in `states` (each its cell and state); `None` when none counts.
+pub fn board_estimate<'a>(
+    board: &BoardSpec,
+    states: impl IntoIterator<Item = (CellId, &'a [f32])>,
+) -> Option<BoardEstimate> {
+    let points: Vec<[f32; 2]> = states.into_iter().filter_map(|(c, s)| agent_estimate(board, c, s)).collect();
+    if points.is_empty() {
+        return None;
+    }
+    let n = points.len() as f64;
+    let mx = points.iter().map(|p| p[0] as f64).sum::<f64>() / n;
+    let my = points.iter().map(|p| p[1] as f64).sum::<f64>() / n;
+    let var = points.iter().map(|p| (p[0] as f64 - mx).powi(2) + (p[1] as f64 - my).powi(2)).sum::<f64>() / n;
+    Some(BoardEstimate { mean: [mx as f32, my as f32], spread: var.sqrt() as f32, agents: points.len() })
+}
+
+/// Euclidean distance between two points.
+pub fn distance(a: [f32; 2], b: [f32; 2]) -> f32 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// One row of a run's report.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observation {
+    /// Time since the start of the run.
+    pub at: Duration,
+    /// The estimate of the agents that are alive and have spoken recently (`None`: none).
+    pub estimate: Option<BoardEstimate>,
+    /// Distance of the mean estimate from the true centre, when the centre is known.
+    pub error: Option<f32>,
+    /// Agents publishing (alive, not frozen).
+    pub publishing: usize,
+}
+
+impl Observation {
+    /// Build from an estimate and an optional true centre.
+    pub fn new(at: Duration, estimate: Option<BoardEstimate>, truth: Option<[f32; 2]>, publishing: usize) -> Self {
+        let error = match (estimate, truth) {
+            (Some(e), Some(t)) => Some(distance(e.mean, t)),
+            _ => None,
+        };
+        Observation { at, estimate, error, publishing }
+    }
+
+    /// One JSON object on one line (`null` where unknown).
+    pub fn to_json_line(&self) -> String {
+        let num = |v: Option<f32>| v.map_or("null".to_string(), |v| format!("{v:.4}"));
+        let (mx, my, sp, n) = match self.estimate {
+            Some(e) => (Some(e.mean[0]), Some(e.mean[1]), Some(e.spread), e.agents),
+            None => (None, None, None, 0),
+        };
+        format!(
+            "{{\"t\":{:.3},\"mean_x\":{},\"mean_y\":{},\"spread\":{},\"agents\":{},\"publishing\":{},\"error\":{}}}",
+            self.at.as_secs_f64(),
+            num(mx),
+            num(my),
+            num(sp),
+            n,
+            self.publishing,
+            num(self.error)
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ncasense_agent::StateLayout;
+
+    #[test]
+    fn absolute_and_relative_estimates() {
+        let abs = BoardSpec {
+            rows: 2,
+            cols: 2,
+            pitch: 10.0,
+            layout: StateLayout::PAPER_ABSOLUTE,
+            variant: Variant::Absolute,
+        };
+        let mut s1 = [0.0f32; 15];
+        let mut s2 = [0.0f32; 15];
+        s1[..2].copy_from_slice(&[1.0, 2.0]);
+        s2[..2].copy_from_slice(&[3.0, 2.0]);
+        let e = board_estimate(&abs, [(CellId::new(0, 0), &s1[..]), (CellId::new(1, 1), &s2[..])]).unwrap();
+        assert_eq!(e.mean, [2.0, 2.0]);
+        assert!((e.spread - 1.0).abs() < 1e-6);
+        assert_eq!(e.agents, 2);
+        let rel = BoardSpec { variant: Variant::Relative, layout: StateLayout::PAPER_RELATIVE, pitch: 1.0, ..abs };
+        let mut touching = [0.0f32; 13];
+        touching[..3].copy_from_slice(&[0.25, -0.5, 1.0]);
+        let free = [0.0f32; 13];
+        // Cell (1, 0) of a 2x2 board sits at x = -0.5, y = 0.5.
+        let e = board_estimate(&rel, [(CellId::new(1, 0), &touching[..]), (CellId::new(0, 0), &free[..])]).unwrap();
+        assert_eq!(e.mean, [-0.25, 0.0]);
+        assert_eq!(e.agents, 1);
+        assert!(board_estimate(&rel, [(CellId::new(0, 0), &free[..])]).is_none());
+        let o = Observation::new(Duration::from_millis(1500), Some(e), Some([0.75, 0.0]), 3);
+        assert_eq!(o.error, Some(1.0));
+        let line = o.to_json_line();
+        assert!(line.starts_with("{\"t\":1.500,\"mean_x\":-0.2500"), "{line}");
+        assert!(line.ends_with("\"publishing\":3,\"error\":1.0000}"), "{line}");
+    }
+}

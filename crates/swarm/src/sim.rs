@@ -1,0 +1,125 @@
+//! Virtual-time runs: the same nodes, clocks, mailboxes, wire encoding and faults as the
+//! real-time runtime, driven by one event queue on a simulated clock, so a run is exact,
+//! reproducible from its seed and as fast as the arithmetic allows (a 1,024-agent board for a
+//! simulated minute takes seconds). Messages are encoded and decoded on every publication, as on
+//! a real network; delivery is instantaneous unless the fault plan adds delay.
+//!
+//! [`synchronous_reference`] is the paper's simulation of asynchrony (one board-wide step with a
+//! random fire mask, [`ncasense_agent::step_board`]) that a decentralized run is compared with.
+
+use std::time::Duration;
+
+use ncasense::model::NcaModel;
+use ncasense_agent::{initial_state, step_board, MAX_CHANNELS};
+use rand::Rng;
+
+use crate::fault::Liveness;
+use crate::group::{GroupConfig, GroupStats, NodeGroup};
+use crate::message::{CellId, StateMessage};
+use crate::observe::Observation;
+use crate::sensor::SensorFeed;
+use crate::view::BoardView;
+use crate::SwarmError;
+
+/// A simulated run.
+#[derive(Clone, Debug)]
+pub struct SimConfig {
+    /// Board, clocks, timeout, faults and seed.
+    pub group: GroupConfig,
+    /// Simulated length of the run.
+    pub duration: Duration,
+    /// Interval between observations (zero: only the final one).
+    pub report_every: Duration,
+}
+
+/// What a simulated run produced.
+#[derive(Clone, Debug)]
+pub struct SimReport {
+    /// Observations at every `report_every` and at the end.
+    pub observations: Vec<Observation>,
+    /// Counters.
+    pub stats: GroupStats,
+    /// Every node's final state and liveness, row-major.
+    pub nodes: Vec<(CellId, Vec<f32>, Liveness)>,
+}
+
+impl SimReport {
+    /// The last observation.
+    pub fn last(&self) -> &Observation {
+        self.observations.last().expect("a simulation always ends with an observation")
+    }
+}
+
+/// Run a whole board in virtual time.
+pub fn simulate(model: &NcaModel, feed: &dyn SensorFeed, config: &SimConfig) -> Result<SimReport, SwarmError> {
+    let g = &config.group;
+    crate::check_run(model, &g.board, &g.clock, &g.faults)?;
+    let rule = model.rule()?;
+    let cells: Vec<CellId> = g.board.all_cells().collect();
+    let mut group = NodeGroup::new(g, &cells, feed, Duration::ZERO);
+    let view = BoardView::new(g.board);
+    let mut observations = Vec::new();
+    let mut next_report = if config.report_every.is_zero() { config.duration } else { config.report_every };
+    let mut out: Vec<Vec<u8>> = Vec::new();
+    let mut buf = [0u8; crate::message::MAX_FRAME_BYTES];
+    loop {
+        let next_event = group.next_event_at().unwrap_or(Duration::MAX);
+        if next_report <= next_event || next_event > config.duration {
+            let at = next_report.min(config.duration);
+            let (est, publishing) = view.estimate(at, g.timeout);
+            observations.push(Observation::new(at, est, feed.truth(at), publishing));
+            if at >= config.duration {
+                break;
+            }
+            next_report = (next_report + config.report_every).min(config.duration);
+            continue;
+        }
+        let t = next_event;
+        group.run_due(t, &rule, feed, &mut |m: &StateMessage| {
+            let n = m.encode_into(&mut buf);
+            out.push(buf[..n].to_vec());
+            view.record(m, t);
+            true
+        });
+        for f in out.drain(..) {
+            group.on_frame(&f, t);
+        }
+    }
+    let nodes = group.nodes().map(|(c, s, l)| (c, s.to_vec(), l)).collect();
+    Ok(SimReport { observations, stats: group.stats(), nodes })
+}
+
+/// The paper's synchronous simulation: from the initial states with the readings of `feed`
+/// at time zero, `steps` board-wide steps, each cell firing with probability `fire_rate`
+/// (a fresh mask every step). Returns the final states, row-major `[rows][cols][channels]`.
+pub fn synchronous_reference<R: Rng + ?Sized>(
+    model: &NcaModel,
+    board: &crate::node::BoardSpec,
+    feed: &dyn SensorFeed,
+    steps: usize,
+    fire_rate: f64,
+    rng: &mut R,
+) -> Result<Vec<f32>, SwarmError> {
+    let rule = model.rule()?;
+    let c = board.layout.channels();
+    let (rows, cols) = (board.rows as usize, board.cols as usize);
+    let mut state = vec![0.0f32; rows * cols * c];
+    let mut reading = [0.0f32; MAX_CHANNELS];
+    for cell in board.all_cells() {
+        feed.reading(cell, Duration::ZERO, &mut reading[..board.layout.sensor]);
+        let at = board.index(cell) * c;
+        initial_state(
+            &board.layout,
+            board.variant,
+            board.position(cell),
+            &reading[..board.layout.sensor],
+            &mut state[at..at + c],
+        );
+    }
+    let mut next = state.clone();
+    for _ in 0..steps {
+        step_board(&rule, rows, cols, &state, |_, _| rng.gen::<f64>() < fire_rate, &mut next);
+        std::mem::swap(&mut state, &mut next);
+    }
+    Ok(state)
+}

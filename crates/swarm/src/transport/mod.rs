@@ -1,0 +1,88 @@
+//! How agents' messages travel. A [`Transport`] is one endpoint serving a group of agents (one
+//! agent per process, or many driven by one thread): it publishes their encoded states and
+//! hands over the frames their neighbours published. Two implementations: in-process channels
+//! ([`inproc`], for tests and large simulated boards) and zenoh ([`zenoh`], behind the cargo
+//! feature `zenoh`), where cell (r, c) publishes on `ncasense/<board>/cell/<r>/<c>/state`.
+//!
+//! A transport carries bytes only; faults (drops, delays) are applied by the runtime on the
+//! receiving side, so every transport gets the same fault model.
+
+use std::time::Instant;
+
+use crate::message::CellId;
+
+pub mod inproc;
+#[cfg(feature = "zenoh")]
+pub mod zenoh;
+
+/// A transport failure.
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    /// The other side of the channel is gone (the network was torn down).
+    #[error("transport closed")]
+    Closed,
+    /// A zenoh session, publisher or subscriber failed.
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    /// A setting of the transport is unusable.
+    #[error("transport configuration: {0}")]
+    Config(String),
+}
+
+/// One endpoint of the swarm's network, serving a group of agents.
+pub trait Transport: Send {
+    /// Publish the encoded state `frame` of the local agent at `from`.
+    fn publish(&mut self, from: CellId, frame: &[u8]) -> Result<(), TransportError>;
+
+    /// Wait until at most `deadline` for frames published by the local agents' neighbours and
+    /// hand each to `sink`; return as soon as at least one frame arrived or the deadline passed.
+    /// Returns the number of frames handed over. Frames from other cells may be handed over
+    /// too; the receiver filters them.
+    fn poll(&mut self, deadline: Instant, sink: &mut dyn FnMut(&[u8])) -> Result<usize, TransportError>;
+}
+
+/// The zenoh key expression of a cell's state: `ncasense/<board>/cell/<row>/<col>/state`.
+pub fn state_key(board: &str, cell: CellId) -> String {
+    format!("ncasense/{board}/cell/{}/{}/state", cell.row, cell.col)
+}
+
+/// Parse a key written by [`state_key`] back into the board name and cell.
+pub fn parse_state_key(key: &str) -> Option<(&str, CellId)> {
+    let rest = key.strip_prefix("ncasense/")?;
+    let mut parts = rest.rsplitn(5, '/');
+    let state = parts.next()?;
+    let col = parts.next()?.parse().ok()?;
+    let row = parts.next()?.parse().ok()?;
+    let cell = parts.next()?;
+    let board = parts.next()?;
+    (state == "state" && cell == "cell" && !board.is_empty()).then_some((board, CellId::new(row, col)))
+}
+
+/// A board name usable inside a key expression: non-empty ASCII letters, digits, `-` and `_`.
+pub fn check_board_name(name: &str) -> Result<(), TransportError> {
+    if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+        return Err(TransportError::Config(format!(
+            "board name {name:?}; accepted: 1 or more ASCII letters, digits, '-' or '_'"
+        )));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_round_trip() {
+        let k = state_key("lab-1", CellId::new(3, 12));
+        assert_eq!(k, "ncasense/lab-1/cell/3/12/state");
+        assert_eq!(parse_state_key(&k), Some(("lab-1", CellId::new(3, 12))));
+        assert_eq!(parse_state_key("ncasense/b/cell/x/1/state"), None);
+        assert_eq!(parse_state_key("other/b/cell/1/1/state"), None);
+        assert_eq!(parse_state_key("ncasense/b/cell/1/1/hello"), None);
+        assert!(check_board_name("lab_1-a").is_ok());
+        assert!(check_board_name("a/b").is_err());
+        assert!(check_board_name("*").is_err());
+        assert!(check_board_name("").is_err());
+    }
+}

@@ -1,0 +1,82 @@
+//! An onlooker's picture of the board: the latest state each agent published and when. The
+//! runtime's workers, the simulator, or a zenoh subscriber in another process fill it; the
+//! report reads the estimate of the agents heard from within the timeout (so dead and frozen
+//! agents drop out by themselves, as they would for any listener).
+
+use std::sync::Mutex;
+use std::time::Duration;
+
+use crate::message::{CellId, StateMessage};
+use crate::node::BoardSpec;
+use crate::observe::{board_estimate, BoardEstimate};
+
+/// Latest published state of every cell of a board.
+#[derive(Debug)]
+pub struct BoardView {
+    board: BoardSpec,
+    latest: Mutex<Vec<Option<(StateMessage, Duration)>>>,
+}
+
+impl BoardView {
+    /// An empty view of `board`.
+    pub fn new(board: BoardSpec) -> Self {
+        BoardView { board, latest: Mutex::new(vec![None; board.cells()]) }
+    }
+
+    /// The board.
+    pub fn board(&self) -> &BoardSpec {
+        &self.board
+    }
+
+    /// Record `msg` as heard at `at`; messages from cells off the board or with another
+    /// channel count are ignored (returns false).
+    pub fn record(&self, msg: &StateMessage, at: Duration) -> bool {
+        if !self.board.contains(msg.cell) || msg.state().len() != self.board.layout.channels() {
+            return false;
+        }
+        let i = self.board.index(msg.cell);
+        let mut l = self.latest.lock().unwrap_or_else(|e| e.into_inner());
+        l[i] = Some((*msg, at));
+        true
+    }
+
+    /// The cells heard from within `timeout` of `now`, with their latest states.
+    pub fn fresh(&self, now: Duration, timeout: Duration) -> Vec<(CellId, Vec<f32>)> {
+        let l = self.latest.lock().unwrap_or_else(|e| e.into_inner());
+        l.iter()
+            .flatten()
+            .filter(|(_, t)| now.saturating_sub(*t) <= timeout)
+            .map(|(m, _)| (m.cell, m.state().to_vec()))
+            .collect()
+    }
+
+    /// The estimate of the agents heard from within `timeout`, and how many those are.
+    pub fn estimate(&self, now: Duration, timeout: Duration) -> (Option<BoardEstimate>, usize) {
+        let fresh = self.fresh(now, timeout);
+        let est = board_estimate(&self.board, fresh.iter().map(|(c, s)| (*c, &s[..])));
+        (est, fresh.len())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ncasense_agent::{StateLayout, Variant};
+
+    #[test]
+    fn silent_agents_drop_out() {
+        let board =
+            BoardSpec { rows: 1, cols: 2, pitch: 1.0, layout: StateLayout::PAPER_ABSOLUTE, variant: Variant::Absolute };
+        let v = BoardView::new(board);
+        let mut s = [0.0f32; 15];
+        s[0] = 4.0;
+        assert!(v.record(&StateMessage::new(CellId::new(0, 0), 1, 0, 0, &s), Duration::from_millis(0)));
+        s[0] = 8.0;
+        assert!(v.record(&StateMessage::new(CellId::new(0, 1), 1, 0, 0, &s), Duration::from_millis(90)));
+        assert!(!v.record(&StateMessage::new(CellId::new(1, 1), 1, 0, 0, &s), Duration::ZERO));
+        let (e, n) = v.estimate(Duration::from_millis(100), Duration::from_millis(200));
+        assert_eq!((e.unwrap().mean[0], n), (6.0, 2));
+        let (e, n) = v.estimate(Duration::from_millis(150), Duration::from_millis(100));
+        assert_eq!((e.unwrap().mean[0], n), (8.0, 1));
+    }
+}
