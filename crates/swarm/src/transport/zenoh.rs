@@ -11,8 +11,9 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::{Config, Session, Wait};
 
 use super::{check_board_name, state_key, Transport, TransportError};
-use crate::message::CellId;
+use crate::message::{CellId, StateMessage};
 use crate::node::BoardSpec;
+use crate::view::BoardView;
 
 /// How a group's zenoh session finds the others.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -138,17 +139,14 @@ impl Transport for ZenohEndpoint {
     }
 }
 
-/// Listen and connect lists for a full mesh of `groups` sessions on loopback TCP ports
-/// `base_port + k`: group `k` listens on its port and connects to every lower-numbered group.
-pub fn loopback_mesh(board: &str, base_port: u16, groups: usize) -> Result<Vec<ZenohOptions>, TransportError> {
-    if base_port as usize + groups > u16::MAX as usize + 1 || base_port == 0 {
-        return Err(TransportError::Config(format!(
-            "ports {base_port}..{} do not fit in 1..=65535",
-            base_port as usize + groups
-        )));
+/// Listen and connect lists for a full mesh of sessions on loopback TCP: session `k` listens on
+/// `tcp/127.0.0.1:<ports[k]>` and connects to every lower-numbered session.
+pub fn loopback_mesh(board: &str, ports: &[u16]) -> Result<Vec<ZenohOptions>, TransportError> {
+    if let Some(p) = ports.iter().find(|&&p| p == 0) {
+        return Err(TransportError::Config(format!("port {p}; accepted range is 1..=65535")));
     }
-    let ep = |k: usize| format!("tcp/127.0.0.1:{}", base_port as usize + k);
-    Ok((0..groups)
+    let ep = |k: usize| format!("tcp/127.0.0.1:{}", ports[k]);
+    Ok((0..ports.len())
         .map(|k| ZenohOptions {
             board: board.to_string(),
             listen: vec![ep(k)],
@@ -156,4 +154,100 @@ pub fn loopback_mesh(board: &str, base_port: u16, groups: usize) -> Result<Vec<Z
             multicast_scouting: false,
         })
         .collect())
+}
+
+/// `n` TCP ports on 127.0.0.1 that were free a moment ago (bound to port 0 and released).
+pub fn free_loopback_ports(n: usize) -> Result<Vec<u16>, TransportError> {
+    let listeners: Vec<std::net::TcpListener> = (0..n)
+        .map(|_| std::net::TcpListener::bind("127.0.0.1:0"))
+        .collect::<Result<_, _>>()
+        .map_err(|e| TransportError::Config(format!("cannot bind a loopback port: {e}")))?;
+    listeners
+        .iter()
+        .map(|l| l.local_addr().map(|a| a.port()))
+        .collect::<Result<_, _>>()
+        .map_err(|e| TransportError::Config(format!("cannot read a loopback port: {e}")))
+}
+
+/// Open one zenoh endpoint per group (in order, so each group's `connect` targets already
+/// listen), ready for [`crate::Swarm::start`].
+pub fn open_groups(
+    board: &BoardSpec,
+    groups: Vec<Vec<CellId>>,
+    options: &[ZenohOptions],
+) -> Result<Vec<(Vec<CellId>, Box<dyn Transport>)>, TransportError> {
+    if groups.len() != options.len() {
+        return Err(TransportError::Config(format!(
+            "{} groups but {} sets of zenoh options",
+            groups.len(),
+            options.len()
+        )));
+    }
+    let mut out: Vec<(Vec<CellId>, Box<dyn Transport>)> = Vec::with_capacity(groups.len());
+    for (cells, o) in groups.into_iter().zip(options) {
+        let ep = ZenohEndpoint::open(board, &cells, o)?;
+        out.push((cells, Box::new(ep)));
+    }
+    Ok(out)
+}
+
+/// A listener that is not an agent: it subscribes to every cell of a board
+/// (`ncasense/<board>/cell/*/*/state`) and keeps the latest state of each in a [`BoardView`],
+/// on its own clock (time since it opened). `ncasense swarm watch` and multi-process runs report
+/// from it.
+pub struct ZenohWatcher {
+    view: std::sync::Arc<BoardView>,
+    start: Instant,
+    frames: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    decode_errors: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    _subscriber: Subscriber<()>,
+    _session: Session,
+}
+
+impl ZenohWatcher {
+    /// Open a session with `options` and subscribe to every state of the board.
+    pub fn open(board: &BoardSpec, options: &ZenohOptions) -> Result<Self, TransportError> {
+        use std::sync::atomic::{AtomicU64, Ordering};
+        use std::sync::Arc;
+        check_board_name(&options.board)?;
+        let z = |e: zenoh::Error| TransportError::Zenoh(e.to_string());
+        let session = zenoh::open(options.config()?).wait().map_err(z)?;
+        let view = Arc::new(BoardView::new(*board));
+        let start = Instant::now();
+        let frames = Arc::new(AtomicU64::new(0));
+        let decode_errors = Arc::new(AtomicU64::new(0));
+        let (v, f, d) = (view.clone(), frames.clone(), decode_errors.clone());
+        let subscriber = session
+            .declare_subscriber(format!("ncasense/{}/cell/*/*/state", options.board))
+            .callback(move |sample| {
+                f.fetch_add(1, Ordering::Relaxed);
+                match StateMessage::decode(&sample.payload().to_bytes()) {
+                    Ok(m) => {
+                        v.record(&m, start.elapsed());
+                    }
+                    Err(_) => {
+                        d.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+            })
+            .wait()
+            .map_err(z)?;
+        Ok(ZenohWatcher { view, start, frames, decode_errors, _subscriber: subscriber, _session: session })
+    }
+
+    /// The latest states heard.
+    pub fn view(&self) -> &BoardView {
+        &self.view
+    }
+
+    /// Time since the watcher opened.
+    pub fn elapsed(&self) -> std::time::Duration {
+        self.start.elapsed()
+    }
+
+    /// Frames received and frames that failed to decode.
+    pub fn counts(&self) -> (u64, u64) {
+        use std::sync::atomic::Ordering;
+        (self.frames.load(Ordering::Relaxed), self.decode_errors.load(Ordering::Relaxed))
+    }
 }
