@@ -4,6 +4,8 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod board;
+mod data;
 mod vision;
 
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
@@ -18,6 +20,12 @@ struct Cli {
 enum Command {
     /// Print the model configuration of the paper as JSON.
     Config,
+    /// The sensor board twin: simulate, calibrate, characterize.
+    #[command(subcommand)]
+    Board(board::BoardCommand),
+    /// Data sets: generate, import the kit, split, threshold, stats.
+    #[command(subcommand)]
+    Data(data::DataCommand),
     /// Camera ground truth: locate an object in a photo, label placement folders, render test photos.
     Vision(vision::VisionArgs),
 }
@@ -28,6 +36,8 @@ fn main() -> Result<()> {
         Command::Config => {
             println!("{}", serde_json::to_string_pretty(&ncasense::model::NcaConfig::paper_absolute())?);
         }
+        Command::Board(cmd) => board::run(cmd)?,
+        Command::Data(cmd) => data::run(cmd)?,
         Command::Vision(args) => vision::run(args)?,
     }
     Ok(())
