@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 mod board;
 mod data;
+mod swarm;
 mod vision;
 
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
@@ -28,6 +29,8 @@ enum Command {
     Data(data::DataCommand),
     /// Camera ground truth: locate an object in a photo, label placement folders, render test photos.
     Vision(vision::VisionArgs),
+    /// Truly decentralized runs: every agent a node with its own clock (in-process or zenoh).
+    Swarm(swarm::SwarmArgs),
 }
 
 fn main() -> Result<()> {
@@ -39,6 +42,7 @@ fn main() -> Result<()> {
         Command::Board(cmd) => board::run(cmd)?,
         Command::Data(cmd) => data::run(cmd)?,
         Command::Vision(args) => vision::run(args)?,
+        Command::Swarm(args) => swarm::run(args)?,
     }
     Ok(())
 }

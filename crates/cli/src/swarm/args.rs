@@ -1,0 +1,285 @@
+//! Arguments of `ncasense swarm`, and their conversion into the swarm library's settings.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
+use ncasense_swarm::{CellId, ClockSpec, FaultKind, FaultPlan, LinkFaults};
+
+/// How the agents of `swarm run` talk.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum TransportKind {
+    /// Threads in this process with channels between them (real time).
+    Inproc,
+    /// zenoh sessions on loopback TCP, in this process or one process per group (real time).
+    Zenoh,
+    /// Virtual time: exact and reproducible, as fast as the arithmetic allows.
+    Sim,
+}
+
+/// Settings every swarm command shares: the model, the board, the clocks, the readings.
+#[derive(Args, Clone, Debug)]
+pub struct CommonArgs {
+    /// Weight file (safetensors, PyTorch names; see `ncasense::model::io`).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Board rows.
+    #[arg(long, default_value_t = 4)]
+    pub rows: usize,
+    /// Board columns.
+    #[arg(long, default_value_t = 4)]
+    pub cols: usize,
+    /// Readings: one board reading per line (rows*cols numbers, row-major; `#` comments), the
+    /// format of `ncasense infer`. Several lines are shown one after the other, each for
+    /// `--hold` seconds. Without it every reading is 0.
+    #[arg(long)]
+    pub readings: Option<PathBuf>,
+    /// Seconds each reading line is held (default: the run's duration split evenly).
+    #[arg(long)]
+    pub hold: Option<f64>,
+    /// True centre `X,Y` (board frame, the model's units), one for all readings or one per
+    /// reading line, to report the error over time.
+    #[arg(long = "truth", value_parser = parse_point, allow_hyphen_values = true)]
+    pub truth: Vec<[f32; 2]>,
+    /// Nominal ticks per second of every agent's own clock.
+    #[arg(long, default_value_t = 20.0)]
+    pub rate: f64,
+    /// Tick jitter, a fraction of the period in [0, 1).
+    #[arg(long, default_value_t = 0.2)]
+    pub jitter: f64,
+    /// Clock drift between agents, a fraction of the period in [0, 1).
+    #[arg(long, default_value_t = 0.05)]
+    pub drift: f64,
+    /// Probability that a tick applies the update, in (0, 1] (default: the model's).
+    #[arg(long)]
+    pub fire_rate: Option<f64>,
+    /// A neighbour silent for longer than this many milliseconds counts as absent (default:
+    /// 5 periods plus twice the injected delay and jitter).
+    #[arg(long)]
+    pub timeout_ms: Option<f64>,
+    /// Seed of every random choice (clock phases, fire draws, faults).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// Faults to inject.
+#[derive(Args, Clone, Debug, Default)]
+pub struct FaultArgs {
+    /// Kill this many agents, chosen at random (seeded), at `--kill-at`.
+    #[arg(long, default_value_t = 0)]
+    pub kill: usize,
+    /// Kill this agent (`ROW:COL`) at `--kill-at`; repeatable.
+    #[arg(long = "kill-cell", value_parser = parse_cell)]
+    pub kill_cells: Vec<CellId>,
+    /// Seconds into the run at which the kills happen (default: half the duration).
+    #[arg(long)]
+    pub kill_at: Option<f64>,
+    /// Probability that a message is lost on a link, in [0, 1].
+    #[arg(long, default_value_t = 0.0)]
+    pub drop: f64,
+    /// Milliseconds of delay added to every delivery.
+    #[arg(long, default_value_t = 0.0)]
+    pub delay: f64,
+    /// Extra delay per delivery, uniform in [0, this many milliseconds].
+    #[arg(long, default_value_t = 0.0)]
+    pub delay_jitter: f64,
+    /// Freeze an agent: `ROW:COL@START+LENGTH` in seconds (it stops ticking and publishing,
+    /// then resumes); repeatable.
+    #[arg(long = "freeze", value_parser = parse_freeze)]
+    pub freezes: Vec<(CellId, f64, f64)>,
+    /// Restart an agent from its initial state: `ROW:COL@TIME` in seconds (brings a killed
+    /// agent back); repeatable.
+    #[arg(long = "restart", value_parser = parse_restart)]
+    pub restarts: Vec<(CellId, f64)>,
+}
+
+fn secs(what: &str, s: f64) -> Result<Duration> {
+    if !(s.is_finite() && s >= 0.0 && s < 1e9) {
+        bail!("{what} {s}; accepted range is 0..1e9 seconds");
+    }
+    Ok(Duration::from_secs_f64(s))
+}
+
+fn millis(what: &str, ms: f64) -> Result<Duration> {
+    secs(what, ms / 1000.0).with_context(|| format!("{what} is given in milliseconds"))
+}
+
+impl CommonArgs {
+    /// The clock settings; `model_fire_rate` is used when `--fire-rate` is not given.
+    pub fn clock(&self, model_fire_rate: f32) -> Result<ClockSpec> {
+        let spec = ClockSpec {
+            rate_hz: self.rate,
+            jitter: self.jitter,
+            drift: self.drift,
+            fire_rate: self.fire_rate.unwrap_or(model_fire_rate as f64),
+        };
+        spec.check().context("--rate, --jitter, --drift or --fire-rate")?;
+        Ok(spec)
+    }
+
+    /// The neighbour timeout.
+    pub fn timeout(&self, clock: &ClockSpec, link: &LinkFaults) -> Result<Duration> {
+        match self.timeout_ms {
+            Some(ms) if ms > 0.0 => millis("--timeout-ms", ms),
+            Some(ms) => bail!("--timeout-ms {ms}; accepted range is > 0"),
+            None => Ok(clock.period() * 5 + (link.delay + link.jitter) * 2),
+        }
+    }
+}
+
+impl FaultArgs {
+    /// The link faults alone.
+    pub fn link(&self) -> Result<LinkFaults> {
+        if !(0.0..=1.0).contains(&self.drop) {
+            bail!("--drop {}; accepted range is [0, 1]", self.drop);
+        }
+        Ok(LinkFaults {
+            drop: self.drop,
+            delay: millis("--delay", self.delay)?,
+            jitter: millis("--delay-jitter", self.delay_jitter)?,
+        })
+    }
+
+    /// The whole plan for a `rows x cols` board and a run of `duration`; random kills are
+    /// drawn with `rng`. Returns the plan and the cells it kills.
+    pub fn plan<R: rand::Rng>(
+        &self,
+        board: &ncasense_swarm::BoardSpec,
+        duration: Duration,
+        rng: &mut R,
+    ) -> Result<(FaultPlan, Vec<CellId>)> {
+        let mut plan = FaultPlan { link: self.link()?, ..FaultPlan::none() };
+        let kill_at = match self.kill_at {
+            Some(s) => secs("--kill-at", s)?,
+            None => duration / 2,
+        };
+        let mut killed = plan.kill_random(board, self.kill, kill_at, rng).context("--kill")?;
+        for &c in &self.kill_cells {
+            if !killed.contains(&c) {
+                plan.events.push(ncasense_swarm::FaultEvent { at: kill_at, cell: c, kind: FaultKind::Kill });
+                killed.push(c);
+            }
+        }
+        for &(cell, from, length) in &self.freezes {
+            plan.freeze(cell, secs("--freeze start", from)?, secs("--freeze length", length)?);
+        }
+        for &(cell, at) in &self.restarts {
+            plan.events.push(ncasense_swarm::FaultEvent {
+                at: secs("--restart time", at)?,
+                cell,
+                kind: FaultKind::Restart,
+            });
+        }
+        plan.check(board).context("fault options")?;
+        Ok((plan, killed))
+    }
+
+    /// Command-line arguments (`--drop`, `--delay`, `--delay-jitter`, `--event ...`) that
+    /// reproduce `plan` in a child `swarm agent` process: explicit cells, times in seconds.
+    pub fn to_child_args(plan: &FaultPlan) -> Vec<String> {
+        let l = plan.link;
+        let mut out = vec![
+            "--drop".to_string(),
+            l.drop.to_string(),
+            "--delay".to_string(),
+            (l.delay.as_secs_f64() * 1000.0).to_string(),
+            "--delay-jitter".to_string(),
+            (l.jitter.as_secs_f64() * 1000.0).to_string(),
+        ];
+        for e in &plan.events {
+            let kind = match e.kind {
+                FaultKind::Kill => "kill",
+                FaultKind::Freeze => "freeze",
+                FaultKind::Thaw => "thaw",
+                FaultKind::Restart => "restart",
+            };
+            out.push("--event".to_string());
+            out.push(format!("{kind}:{}:{}@{}", e.cell.row, e.cell.col, e.at.as_secs_f64()));
+        }
+        out
+    }
+}
+
+/// Parse `ROW:COL`.
+pub fn parse_cell(s: &str) -> Result<CellId, String> {
+    let (r, c) = s.split_once(':').ok_or_else(|| format!("cell {s:?}; expected ROW:COL, e.g. 2:3"))?;
+    let r: u16 = r.trim().parse().map_err(|_| format!("cell {s:?}: row {r:?} is not a number in 0..=65535"))?;
+    let c: u16 = c.trim().parse().map_err(|_| format!("cell {s:?}: column {c:?} is not a number in 0..=65535"))?;
+    Ok(CellId::new(r, c))
+}
+
+/// Parse a comma-separated list of `ROW:COL`.
+pub fn parse_cells(s: &str) -> Result<Vec<CellId>, String> {
+    s.split(',').filter(|p| !p.trim().is_empty()).map(parse_cell).collect()
+}
+
+fn parse_time(s: &str, what: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|_| format!("{what} {s:?} is not a number of seconds"))?;
+    if !(v.is_finite() && v >= 0.0) {
+        return Err(format!("{what} {s:?}; accepted range is >= 0 seconds"));
+    }
+    Ok(v)
+}
+
+/// Parse `ROW:COL@START+LENGTH`.
+pub fn parse_freeze(s: &str) -> Result<(CellId, f64, f64), String> {
+    let (cell, when) = s.split_once('@').ok_or_else(|| format!("freeze {s:?}; expected ROW:COL@START+LENGTH"))?;
+    let (start, len) = when.split_once('+').ok_or_else(|| format!("freeze {s:?}; expected ROW:COL@START+LENGTH"))?;
+    Ok((parse_cell(cell)?, parse_time(start, "freeze start")?, parse_time(len, "freeze length")?))
+}
+
+/// Parse `ROW:COL@TIME`.
+pub fn parse_restart(s: &str) -> Result<(CellId, f64), String> {
+    let (cell, at) = s.split_once('@').ok_or_else(|| format!("restart {s:?}; expected ROW:COL@TIME"))?;
+    Ok((parse_cell(cell)?, parse_time(at, "restart time")?))
+}
+
+/// Parse `KIND:ROW:COL@TIME` (kind: kill, freeze, thaw, restart).
+pub fn parse_event(s: &str) -> Result<(FaultKind, CellId, f64), String> {
+    let (kind, rest) = s.split_once(':').ok_or_else(|| format!("event {s:?}; expected KIND:ROW:COL@TIME"))?;
+    let kind = match kind {
+        "kill" => FaultKind::Kill,
+        "freeze" => FaultKind::Freeze,
+        "thaw" => FaultKind::Thaw,
+        "restart" => FaultKind::Restart,
+        other => return Err(format!("event kind {other:?}; accepted: kill, freeze, thaw, restart")),
+    };
+    let (cell, at) = parse_restart(rest).map_err(|e| format!("event {s:?}: {e}"))?;
+    Ok((kind, cell, at))
+}
+
+/// Parse `X,Y`.
+pub fn parse_point(s: &str) -> Result<[f32; 2], String> {
+    let (x, y) = s.split_once(',').ok_or_else(|| format!("point {s:?}; expected X,Y"))?;
+    let p = |v: &str| -> Result<f32, String> {
+        let f: f32 = v.trim().parse().map_err(|_| format!("point {s:?}: {v:?} is not a number"))?;
+        if f.is_finite() {
+            Ok(f)
+        } else {
+            Err(format!("point {s:?}: {v:?} is not finite"))
+        }
+    };
+    Ok([p(x)?, p(y)?])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parsers_accept_and_name_errors() {
+        assert_eq!(parse_cell("2:3"), Ok(CellId::new(2, 3)));
+        assert!(parse_cell("2").unwrap_err().contains("ROW:COL"));
+        assert!(parse_cell("a:3").unwrap_err().contains("row"));
+        assert_eq!(parse_cells("0:0, 1:2").unwrap(), vec![CellId::new(0, 0), CellId::new(1, 2)]);
+        assert_eq!(parse_freeze("1:1@2+0.5"), Ok((CellId::new(1, 1), 2.0, 0.5)));
+        assert!(parse_freeze("1:1@2").is_err());
+        assert_eq!(parse_restart("0:3@1.5"), Ok((CellId::new(0, 3), 1.5)));
+        assert!(parse_restart("0:3@-1").is_err());
+        assert_eq!(parse_event("thaw:1:2@3"), Ok((FaultKind::Thaw, CellId::new(1, 2), 3.0)));
+        assert!(parse_event("melt:1:2@3").unwrap_err().contains("accepted"));
+        assert_eq!(parse_point("-1.5, 2"), Ok([-1.5, 2.0]));
+        assert!(parse_point("1").is_err());
+    }
+}

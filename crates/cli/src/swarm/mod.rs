@@ -1,0 +1,469 @@
+//! `ncasense swarm`: truly decentralized runs, every agent a node with its own clock.
+//!
+//! - `swarm run` starts a whole board (threads in this process, zenoh sessions in this process
+//!   or one child process per group, or virtual time) and prints the agents' mean estimate,
+//!   their spread and, with `--truth`, the error over time; `--json` prints JSON lines.
+//! - `swarm agent` starts one agent node (or a group) over zenoh, for one process per machine or
+//!   per micro-controller gateway.
+//! - `swarm watch` listens to a board's zenoh traffic and prints the same report.
+
+mod args;
+#[cfg(feature = "zenoh")]
+mod processes;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use ncasense::model::io::{self, LoadOptions};
+use ncasense::model::readings::read_readings;
+use ncasense::model::NcaModel;
+use ncasense_swarm::{
+    simulate, BoardSpec, CellId, Frame, FrameSchedule, GroupConfig, Observation, RunStats, SimConfig, Swarm,
+};
+use rand::SeedableRng;
+
+pub use args::{CommonArgs, FaultArgs, TransportKind};
+
+/// Arguments of `ncasense swarm`.
+#[derive(Args, Debug)]
+pub struct SwarmArgs {
+    #[command(subcommand)]
+    command: SwarmCommand,
+}
+
+#[derive(Subcommand, Debug)]
+enum SwarmCommand {
+    /// Run a whole board of agents; print the mean estimate, spread and error over time.
+    Run(RunArgs),
+    /// Run one agent node, or a group of nodes, over zenoh (feature `zenoh`).
+    Agent(AgentArgs),
+    /// Listen to a board's zenoh traffic and print the agents' mean estimate (feature `zenoh`).
+    Watch(WatchArgs),
+}
+
+/// Arguments of `ncasense swarm run`.
+#[derive(Args, Debug)]
+struct RunArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    #[command(flatten)]
+    faults: FaultArgs,
+    /// How the agents talk.
+    #[arg(long, value_enum, default_value_t = TransportKind::Inproc)]
+    transport: TransportKind,
+    /// Seconds to run (virtual seconds for `sim`).
+    #[arg(long, default_value_t = 5.0)]
+    duration: f64,
+    /// Seconds between two report lines.
+    #[arg(long, default_value_t = 0.5)]
+    every: f64,
+    /// Worker threads for `inproc` (default: the available cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Agents per zenoh session (and per process with `--processes`).
+    #[arg(long, default_value_t = 1)]
+    group_size: usize,
+    /// zenoh: start one child process (`ncasense swarm agent`) per group.
+    #[arg(long)]
+    processes: bool,
+    /// Board name in the zenoh keys `ncasense/<board>/cell/<row>/<col>/state`.
+    #[arg(long, default_value = "board")]
+    board: String,
+    /// zenoh: first loopback TCP port (group k listens on port + k; default: free ports).
+    #[arg(long)]
+    port_base: Option<u16>,
+    /// Print JSON lines instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Arguments of `ncasense swarm agent`.
+#[derive(Args, Debug)]
+struct AgentArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    #[command(flatten)]
+    faults: FaultArgs,
+    /// The agent's row.
+    #[arg(long, required_unless_present = "cells", requires = "col")]
+    row: Option<u16>,
+    /// The agent's column.
+    #[arg(long, requires = "row")]
+    col: Option<u16>,
+    /// A group of agents instead of one: `ROW:COL,ROW:COL,...`.
+    #[arg(long, value_parser = args::parse_cells, conflicts_with_all = ["row", "col"])]
+    cells: Option<Vec<CellId>>,
+    /// zenoh endpoint to listen on, e.g. `tcp/127.0.0.1:7447` (repeatable; default: an
+    /// ephemeral loopback port).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// zenoh endpoint of another agent or group to connect to (repeatable).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// Enable zenoh's UDP multicast scouting (off by default).
+    #[arg(long)]
+    multicast: bool,
+    /// Board name in the zenoh keys.
+    #[arg(long, default_value = "board")]
+    board: String,
+    /// Seconds to run (0: until interrupted).
+    #[arg(long, default_value_t = 0.0)]
+    duration: f64,
+    /// Seconds between two status lines (0: none).
+    #[arg(long, default_value_t = 1.0)]
+    every: f64,
+    /// A fault for this node's agents: `KIND:ROW:COL@SECONDS`, kind kill, freeze, thaw or
+    /// restart (repeatable).
+    #[arg(long = "event", value_parser = args::parse_event)]
+    events: Vec<(ncasense_swarm::FaultKind, CellId, f64)>,
+    /// Print JSON lines instead of text (the last line is the run's summary).
+    #[arg(long)]
+    json: bool,
+}
+
+/// Arguments of `ncasense swarm watch`.
+#[derive(Args, Debug)]
+struct WatchArgs {
+    /// Weight file (for the state layout and variant of the board's agents).
+    #[arg(long)]
+    model: std::path::PathBuf,
+    /// Board rows.
+    #[arg(long, default_value_t = 4)]
+    rows: usize,
+    /// Board columns.
+    #[arg(long, default_value_t = 4)]
+    cols: usize,
+    /// zenoh endpoints of the agents to connect to (repeatable).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// zenoh endpoint to listen on (default: an ephemeral loopback port).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// Enable zenoh's UDP multicast scouting.
+    #[arg(long)]
+    multicast: bool,
+    /// Board name in the zenoh keys.
+    #[arg(long, default_value = "board")]
+    board: String,
+    /// Seconds to watch (0: until interrupted).
+    #[arg(long, default_value_t = 0.0)]
+    duration: f64,
+    /// Seconds between two report lines.
+    #[arg(long, default_value_t = 0.5)]
+    every: f64,
+    /// An agent silent for longer than this many milliseconds is left out.
+    #[arg(long, default_value_t = 500.0)]
+    timeout_ms: f64,
+    /// True centre `X,Y`, to report the error.
+    #[arg(long, value_parser = args::parse_point, allow_hyphen_values = true)]
+    truth: Option<[f32; 2]>,
+    /// Print JSON lines instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Run `ncasense swarm ...`.
+pub fn run(args: SwarmArgs) -> Result<()> {
+    match args.command {
+        SwarmCommand::Run(a) => run_board(a),
+        SwarmCommand::Agent(a) => run_agent(a),
+        SwarmCommand::Watch(a) => run_watch(a),
+    }
+}
+
+fn load_model(path: &std::path::Path) -> Result<NcaModel> {
+    Ok(io::load(path, &LoadOptions::default()).with_context(|| format!("loading model {}", path.display()))?.model)
+}
+
+fn seconds(what: &str, s: f64) -> Result<Duration> {
+    if !(s.is_finite() && s >= 0.0 && s < 1e9) {
+        bail!("{what} {s}; accepted range is 0..1e9 seconds");
+    }
+    Ok(Duration::from_secs_f64(s))
+}
+
+/// The readings feed of `common` over a run of `duration`.
+fn feed(common: &CommonArgs, board: &BoardSpec, duration: Duration) -> Result<FrameSchedule> {
+    let cells = board.cells();
+    let sensor = board.layout.sensor;
+    let lines: Vec<Vec<f32>> = match &common.readings {
+        Some(path) => {
+            if sensor != 1 {
+                bail!("--readings holds one number per cell, but the model has {sensor} sensor channels");
+            }
+            read_readings(path, cells)
+                .with_context(|| format!("reading {}", path.display()))?
+                .into_iter()
+                .map(|l| l.values)
+                .collect()
+        }
+        None => vec![vec![0.0; cells * sensor]],
+    };
+    let truth = &common.truth;
+    if !(truth.is_empty() || truth.len() == 1 || truth.len() == lines.len()) {
+        bail!("{} --truth values for {} reading lines; give none, one, or one per line", truth.len(), lines.len());
+    }
+    let hold = match common.hold {
+        Some(s) if s > 0.0 => seconds("--hold", s)?,
+        Some(s) => bail!("--hold {s}; accepted range is > 0 seconds"),
+        None => duration / lines.len().max(1) as u32,
+    };
+    let n = lines.len();
+    let frames = lines
+        .into_iter()
+        .enumerate()
+        .map(|(k, readings)| Frame { readings, truth: truth.get(if truth.len() == n { k } else { 0 }).copied() })
+        .collect();
+    Ok(FrameSchedule::new(board.rows, board.cols, sensor, hold, frames)?)
+}
+
+/// Print one observation as text or JSON.
+pub(crate) fn print_observation(o: &Observation, total: usize, json: bool) {
+    if json {
+        println!("{}", o.to_json_line());
+        return;
+    }
+    let t = o.at.as_secs_f64();
+    match o.estimate {
+        Some(e) => {
+            let err = o.error.map_or(String::new(), |v| format!("  error {v:8.3}"));
+            println!(
+                "t {t:7.2} s  mean ({:9.3}, {:9.3})  spread {:8.3}  agents {:>4}/{total}{err}",
+                e.mean[0], e.mean[1], e.spread, e.agents
+            );
+        }
+        None => println!("t {t:7.2} s  no agent heard from  ({} publishing)", o.publishing),
+    }
+}
+
+/// Print a run's counters and resource use.
+pub(crate) fn print_stats(s: &RunStats, json: bool) {
+    let g = &s.stats;
+    let cpu = s.cpu_per_agent();
+    if json {
+        let num = |v: Option<f64>| v.map_or("null".to_string(), |v| format!("{v:.6}"));
+        println!(
+            "{{\"summary\":{{\"agents\":{},\"wall_s\":{:.3},\"ticks\":{},\"updates\":{},\"published\":{},\
+             \"publish_errors\":{},\"frames\":{},\"decode_errors\":{},\"delivered\":{},\"dropped\":{},\"refused\":{},\
+             \"to_dead\":{},\"restarts\":{},\"messages_per_agent_s\":{:.3},\"deliveries_per_agent_s\":{:.3},\
+             \"cpu_per_agent\":{},\"worker_cpu_per_agent\":{}}}}}",
+            g.agents,
+            s.wall.as_secs_f64(),
+            g.ticks,
+            g.updates,
+            g.published,
+            g.publish_errors,
+            g.frames,
+            g.decode_errors,
+            g.delivered,
+            g.dropped,
+            g.refused,
+            g.to_dead,
+            g.restarts,
+            s.messages_per_agent_per_second(),
+            s.deliveries_per_agent_per_second(),
+            num(cpu),
+            num(s.worker_cpu_per_agent())
+        );
+        return;
+    }
+    println!(
+        "agents {}  wall {:.2} s  ticks {} (updates {})  published {} ({:.1}/agent/s)  delivered {} ({:.1}/agent/s)",
+        g.agents,
+        s.wall.as_secs_f64(),
+        g.ticks,
+        g.updates,
+        g.published,
+        s.messages_per_agent_per_second(),
+        g.delivered,
+        s.deliveries_per_agent_per_second()
+    );
+    println!(
+        "frames {}  decode errors {}  dropped {}  refused {}  to dead agents {}  restarts {}  publish errors {}",
+        g.frames, g.decode_errors, g.dropped, g.refused, g.to_dead, g.restarts, g.publish_errors
+    );
+    if let Some(c) = cpu {
+        println!(
+            "CPU per agent {:.4} % of a core (process){}",
+            c * 100.0,
+            s.worker_cpu_per_agent().map_or(String::new(), |w| format!(", {:.4} % in the agents' threads", w * 100.0))
+        );
+    }
+}
+
+fn run_board(a: RunArgs) -> Result<()> {
+    let model = load_model(&a.common.model)?;
+    let board = BoardSpec::for_model(&model, a.common.rows, a.common.cols)?;
+    let duration = seconds("--duration", a.duration)?;
+    let every = seconds("--every", a.every)?;
+    let clock = a.common.clock(model.config.fire_rate)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.common.seed ^ 0x5eed_fa17);
+    let (faults, killed) = a.faults.plan(&board, duration, &mut rng)?;
+    let timeout = a.common.timeout(&clock, &faults.link)?;
+    let feed = feed(&a.common, &board, duration)?;
+    let config = GroupConfig { board, clock, timeout, faults, seed: a.common.seed };
+    if !killed.is_empty() && !a.json {
+        let list: Vec<String> = killed.iter().map(|c| format!("{}:{}", c.row, c.col)).collect();
+        println!("killing {} agents: {}", killed.len(), list.join(" "));
+    }
+    let total = board.cells();
+    match a.transport {
+        TransportKind::Sim => {
+            let report = simulate(&model, &feed, &SimConfig { group: config, duration, report_every: every })?;
+            for o in &report.observations {
+                print_observation(o, total, a.json);
+            }
+            let stats = RunStats { stats: report.stats, wall: duration, process_cpu: None, worker_cpu: None };
+            print_stats(&stats, a.json);
+        }
+        TransportKind::Inproc => {
+            let threads = a
+                .threads
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
+                .clamp(1, total);
+            let swarm = Swarm::start_inproc(Arc::new(model), Arc::new(feed), config, threads)?;
+            swarm.watch(duration, every, |o| print_observation(o, total, a.json));
+            print_stats(&swarm.stop()?, a.json);
+        }
+        TransportKind::Zenoh => run_zenoh(&a, model, feed, config, duration, every)?,
+    }
+    Ok(())
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn run_zenoh(_: &RunArgs, _: NcaModel, _: FrameSchedule, _: GroupConfig, _: Duration, _: Duration) -> Result<()> {
+    bail!("this ncasense was built without the zenoh transport; rebuild with `--features zenoh`")
+}
+
+#[cfg(feature = "zenoh")]
+fn run_zenoh(
+    a: &RunArgs,
+    model: NcaModel,
+    feed: FrameSchedule,
+    config: GroupConfig,
+    duration: Duration,
+    every: Duration,
+) -> Result<()> {
+    use ncasense_swarm::runtime::split_cells;
+    use ncasense_swarm::transport::zenoh::{free_loopback_ports, loopback_mesh, open_groups};
+    if a.group_size == 0 {
+        bail!("--group-size 0; accepted range is >= 1");
+    }
+    let board = config.board;
+    let cells: Vec<CellId> = board.all_cells().collect();
+    let groups = split_cells(&cells, cells.len().div_ceil(a.group_size));
+    // One port per group, plus one for the watcher of a multi-process run.
+    let n_ports = groups.len() + usize::from(a.processes);
+    let ports: Vec<u16> = match a.port_base {
+        Some(p) => (0..n_ports)
+            .map(|k| u16::try_from(p as usize + k).ok().filter(|&q| q != 0))
+            .collect::<Option<_>>()
+            .with_context(|| format!("--port-base {p}: {n_ports} ports do not fit below 65536"))?,
+        None => free_loopback_ports(n_ports)?,
+    };
+    if a.processes {
+        return processes::run(a, &model, &config, groups, &ports, duration, every);
+    }
+    let options = loopback_mesh(&a.board, &ports)?;
+    let total = board.cells();
+    let transports = open_groups(&board, groups, &options)?;
+    let swarm = Swarm::start(Arc::new(model), Arc::new(feed), config, transports)?;
+    swarm.watch(duration, every, |o| print_observation(o, total, a.json));
+    print_stats(&swarm.stop()?, a.json);
+    Ok(())
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn run_agent(_: AgentArgs) -> Result<()> {
+    bail!("this ncasense was built without the zenoh transport; rebuild with `--features zenoh`")
+}
+
+#[cfg(feature = "zenoh")]
+fn run_agent(a: AgentArgs) -> Result<()> {
+    use ncasense_swarm::transport::zenoh::{ZenohEndpoint, ZenohOptions};
+    use ncasense_swarm::{FaultEvent, Transport};
+    let model = load_model(&a.common.model)?;
+    let board = BoardSpec::for_model(&model, a.common.rows, a.common.cols)?;
+    let cells = match (&a.cells, a.row, a.col) {
+        (Some(c), _, _) if !c.is_empty() => c.clone(),
+        (_, Some(r), Some(c)) => vec![CellId::new(r, c)],
+        _ => bail!("give --row and --col, or a non-empty --cells list"),
+    };
+    let duration = seconds("--duration", a.duration)?;
+    let clock = a.common.clock(model.config.fire_rate)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.common.seed ^ 0x5eed_fa17);
+    let horizon = if duration.is_zero() { Duration::from_secs(3600) } else { duration };
+    let (mut faults, _) = a.faults.plan(&board, horizon, &mut rng)?;
+    for &(kind, cell, at) in &a.events {
+        faults.events.push(FaultEvent { at: seconds("--event time", at)?, cell, kind });
+    }
+    faults.check(&board).context("--event")?;
+    let timeout = a.common.timeout(&clock, &faults.link)?;
+    let feed = feed(&a.common, &board, horizon)?;
+    let options = ZenohOptions {
+        board: a.board.clone(),
+        listen: a.listen.clone(),
+        connect: a.connect.clone(),
+        multicast_scouting: a.multicast,
+    };
+    let endpoint = ZenohEndpoint::open(&board, &cells, &options)?;
+    let config = GroupConfig { board, clock, timeout, faults, seed: a.common.seed };
+    let transports = vec![(cells.clone(), Box::new(endpoint) as Box<dyn Transport>)];
+    let swarm = Swarm::start(Arc::new(model), Arc::new(feed), config, transports)?;
+    let every = seconds("--every", a.every)?;
+    let total = cells.len();
+    if duration.is_zero() {
+        loop {
+            std::thread::sleep(if every.is_zero() { Duration::from_secs(1) } else { every });
+            if !every.is_zero() {
+                print_observation(&swarm.observe(), total, a.json);
+            }
+        }
+    }
+    if every.is_zero() {
+        std::thread::sleep(duration);
+    } else {
+        swarm.watch(duration, every, |o| print_observation(o, total, a.json));
+    }
+    print_stats(&swarm.stop()?, a.json);
+    Ok(())
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn run_watch(_: WatchArgs) -> Result<()> {
+    bail!("this ncasense was built without the zenoh transport; rebuild with `--features zenoh`")
+}
+
+#[cfg(feature = "zenoh")]
+fn run_watch(a: WatchArgs) -> Result<()> {
+    use ncasense_swarm::transport::zenoh::{ZenohOptions, ZenohWatcher};
+    let model = load_model(&a.model)?;
+    let board = BoardSpec::for_model(&model, a.rows, a.cols)?;
+    if !(a.timeout_ms.is_finite() && a.timeout_ms > 0.0) {
+        bail!("--timeout-ms {}; accepted range is > 0", a.timeout_ms);
+    }
+    let timeout = Duration::from_secs_f64(a.timeout_ms / 1000.0);
+    let options =
+        ZenohOptions { board: a.board.clone(), listen: a.listen, connect: a.connect, multicast_scouting: a.multicast };
+    let watcher = ZenohWatcher::open(&board, &options)?;
+    let every = seconds("--every", a.every)?.max(Duration::from_millis(10));
+    let duration = seconds("--duration", a.duration)?;
+    loop {
+        std::thread::sleep(every);
+        let at = watcher.elapsed();
+        let (est, publishing) = watcher.view().estimate(at, timeout);
+        print_observation(&Observation::new(at, est, a.truth, publishing), board.cells(), a.json);
+        if !duration.is_zero() && at >= duration {
+            break;
+        }
+    }
+    let (frames, bad) = watcher.counts();
+    if a.json {
+        println!("{{\"summary\":{{\"frames\":{frames},\"decode_errors\":{bad}}}}}");
+    } else {
+        println!("frames {frames}  decode errors {bad}");
+    }
+    Ok(())
+}

@@ -1,0 +1,229 @@
+//! `swarm run --transport zenoh --processes`: one child process (`ncasense swarm agent`) per
+//! group of agents, all peers of one zenoh mesh on loopback TCP, and a watcher session in this
+//! process that reports the board. A kill of an agent that has a process to itself kills that
+//! process; restarting such an agent starts a fresh process (it rejoins from its initial
+//! state). Other faults are handed to the children as explicit events.
+
+use std::io::Read;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use ncasense::model::NcaModel;
+use ncasense_swarm::transport::zenoh::{loopback_mesh, ZenohOptions, ZenohWatcher};
+use ncasense_swarm::{CellId, FaultKind, FaultPlan, GroupConfig, Observation, SensorFeed};
+
+use super::{feed, print_observation, CommonArgs, FaultArgs, RunArgs};
+
+struct Member {
+    cells: Vec<CellId>,
+    args: Vec<String>,
+    child: Option<Child>,
+    /// Summaries of the finished lives of this group's processes.
+    summaries: Vec<serde_json::Value>,
+}
+
+fn common_args(c: &CommonArgs, seed: u64, timeout: Duration) -> Vec<String> {
+    let mut v = vec![
+        "--model".to_string(),
+        c.model.display().to_string(),
+        "--rows".into(),
+        c.rows.to_string(),
+        "--cols".into(),
+        c.cols.to_string(),
+        "--rate".into(),
+        c.rate.to_string(),
+        "--jitter".into(),
+        c.jitter.to_string(),
+        "--drift".into(),
+        c.drift.to_string(),
+        "--timeout-ms".into(),
+        (timeout.as_secs_f64() * 1000.0).to_string(),
+        "--seed".into(),
+        seed.to_string(),
+    ];
+    if let Some(f) = c.fire_rate {
+        v.extend(["--fire-rate".into(), f.to_string()]);
+    }
+    if let Some(p) = &c.readings {
+        v.extend(["--readings".into(), p.display().to_string()]);
+    }
+    if let Some(h) = c.hold {
+        v.extend(["--hold".into(), h.to_string()]);
+    }
+    for t in &c.truth {
+        v.extend(["--truth".into(), format!("{},{}", t[0], t[1])]);
+    }
+    v
+}
+
+fn spawn(exe: &std::path::Path, args: &[String]) -> Result<Child> {
+    Command::new(exe)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .with_context(|| format!("starting {} {}", exe.display(), args.join(" ")))
+}
+
+fn finish(m: &mut Member, deadline: Instant) {
+    let Some(mut child) = m.child.take() else { return };
+    loop {
+        match child.try_wait() {
+            Ok(Some(_)) => break,
+            Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(20)),
+            _ => {
+                let _ = child.kill();
+                let _ = child.wait();
+                break;
+            }
+        }
+    }
+    let mut out = String::new();
+    if let Some(mut s) = child.stdout.take() {
+        let _ = s.read_to_string(&mut out);
+    }
+    if let Some(line) = out.lines().rev().find(|l| l.starts_with("{\"summary\"")) {
+        if let Ok(v) = serde_json::from_str::<serde_json::Value>(line) {
+            m.summaries.push(v["summary"].clone());
+        }
+    }
+}
+
+/// Run the board as child processes; see the module docs.
+pub(super) fn run(
+    a: &RunArgs,
+    _model: &NcaModel,
+    config: &GroupConfig,
+    groups: Vec<Vec<CellId>>,
+    ports: &[u16],
+    duration: Duration,
+    every: Duration,
+) -> Result<()> {
+    let exe = std::env::current_exe().context("locating the ncasense executable")?;
+    let n = groups.len();
+    let options: Vec<ZenohOptions> = loopback_mesh(&a.board, ports)?;
+    let plan = &config.faults;
+    // Agents alone in their process die with it; every other fault is the child's to apply.
+    let solo_kill = |cells: &[CellId], e: &ncasense_swarm::FaultEvent| cells.len() == 1 && cells[0] == e.cell;
+    let mut process_events: Vec<(Duration, usize, FaultKind)> = Vec::new();
+    let mut members = Vec::with_capacity(n);
+    for (k, cells) in groups.into_iter().enumerate() {
+        let mut own = FaultPlan { link: plan.link, ..FaultPlan::none() };
+        for e in plan.events.iter().filter(|e| cells.contains(&e.cell)) {
+            if cells.len() == 1 && matches!(e.kind, FaultKind::Kill | FaultKind::Restart) {
+                process_events.push((e.at, k, e.kind));
+            } else if !solo_kill(&cells, e) {
+                own.events.push(*e);
+            }
+        }
+        let list: Vec<String> = cells.iter().map(|c| format!("{}:{}", c.row, c.col)).collect();
+        let mut args = vec!["swarm".to_string(), "agent".into(), "--cells".into(), list.join(",")];
+        args.extend(common_args(&a.common, a.common.seed.wrapping_add(k as u64), config.timeout));
+        args.extend(["--board".into(), a.board.clone(), "--duration".into(), duration.as_secs_f64().to_string()]);
+        args.extend(["--every".into(), "0".into(), "--json".into()]);
+        for l in &options[k].listen {
+            args.extend(["--listen".into(), l.clone()]);
+        }
+        for c in &options[k].connect {
+            args.extend(["--connect".into(), c.clone()]);
+        }
+        args.extend(FaultArgs::to_child_args(&own));
+        members.push(Member { cells, args, child: None, summaries: Vec::new() });
+    }
+    process_events.sort_by_key(|e| e.0);
+    for m in members.iter_mut() {
+        m.child = Some(spawn(&exe, &m.args)?);
+    }
+    let watcher = ZenohWatcher::open(&config.board, &options[n]).context("opening the watcher session")?;
+    let feed = feed(&a.common, &config.board, duration)?;
+    let total = config.board.cells();
+    let start = Instant::now();
+    let mut next_report = every.max(Duration::from_millis(10)).min(duration);
+    let mut pending = process_events.into_iter().peekable();
+    loop {
+        let now = start.elapsed();
+        while let Some(&(at, k, kind)) = pending.peek() {
+            if at > now {
+                break;
+            }
+            pending.next();
+            let m = &mut members[k];
+            match kind {
+                FaultKind::Kill => {
+                    if let Some(mut c) = m.child.take() {
+                        let _ = c.kill();
+                        let _ = c.wait();
+                    }
+                }
+                FaultKind::Restart => {
+                    finish(m, Instant::now());
+                    let mut args = m.args.clone();
+                    let left = duration.saturating_sub(now);
+                    if let Some(i) = args.iter().position(|s| s == "--duration") {
+                        args[i + 1] = left.as_secs_f64().to_string();
+                    }
+                    m.child = Some(spawn(&exe, &args)?);
+                }
+                _ => {}
+            }
+        }
+        if now >= next_report {
+            let at = watcher.elapsed();
+            let (est, publishing) = watcher.view().estimate(at, config.timeout);
+            print_observation(&Observation::new(now, est, feed.truth(now), publishing), total, a.json);
+            if next_report >= duration {
+                break;
+            }
+            next_report = (next_report + every.max(Duration::from_millis(10))).min(duration);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let deadline = Instant::now() + Duration::from_secs(10);
+    for m in members.iter_mut() {
+        finish(m, deadline);
+    }
+    let sum = |key: &str| -> f64 { members.iter().flat_map(|m| &m.summaries).filter_map(|s| s[key].as_f64()).sum() };
+    let agents = sum("agents");
+    let cpu_cores: f64 = members
+        .iter()
+        .flat_map(|m| &m.summaries)
+        .filter_map(|s| Some(s["cpu_per_agent"].as_f64()? * s["agents"].as_f64()?))
+        .sum();
+    let msgs: f64 = members
+        .iter()
+        .flat_map(|m| &m.summaries)
+        .filter_map(|s| Some(s["messages_per_agent_s"].as_f64()? * s["agents"].as_f64()?))
+        .sum();
+    let (frames, bad) = watcher.counts();
+    let reported = members.iter().filter(|m| !m.summaries.is_empty()).count();
+    let per_agent = |v: f64| if agents > 0.0 { v / agents } else { 0.0 };
+    if a.json {
+        println!(
+            "{{\"summary\":{{\"processes\":{n},\"processes_reporting\":{reported},\"agents_reporting\":{agents},\
+             \"published\":{},\"delivered\":{},\"dropped\":{},\"decode_errors\":{},\"messages_per_agent_s\":{:.3},\
+             \"cpu_per_agent\":{:.6},\"watcher_frames\":{frames},\"watcher_decode_errors\":{bad}}}}}",
+            sum("published"),
+            sum("delivered"),
+            sum("dropped"),
+            sum("decode_errors"),
+            per_agent(msgs),
+            per_agent(cpu_cores)
+        );
+    } else {
+        println!(
+            "processes {n} ({reported} reported)  agents reporting {agents}  published {}  delivered {}  dropped {}  decode errors {}",
+            sum("published"),
+            sum("delivered"),
+            sum("dropped"),
+            sum("decode_errors")
+        );
+        println!(
+            "messages {:.1}/agent/s  CPU per agent {:.3} % of a core (agent processes)  watcher heard {frames} frames ({bad} bad)",
+            per_agent(msgs),
+            per_agent(cpu_cores) * 100.0
+        );
+    }
+    Ok(())
+}
