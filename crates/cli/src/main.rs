@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 mod board;
 mod data;
 mod swarm;
+mod infer;
 mod vision;
 
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
@@ -27,6 +28,8 @@ enum Command {
     /// Data sets: generate, import the kit, split, threshold, stats.
     #[command(subcommand)]
     Data(data::DataCommand),
+    /// Run a weight file on board readings (one per line) and print the estimates as JSON.
+    Infer(infer::InferArgs),
     /// Camera ground truth: locate an object in a photo, label placement folders, render test photos.
     Vision(vision::VisionArgs),
     /// Truly decentralized runs: every agent a node with its own clock (in-process or zenoh).
@@ -41,6 +44,7 @@ fn main() -> Result<()> {
         }
         Command::Board(cmd) => board::run(cmd)?,
         Command::Data(cmd) => data::run(cmd)?,
+        Command::Infer(args) => infer::run(args)?,
         Command::Vision(args) => vision::run(args)?,
         Command::Swarm(args) => swarm::run(args)?,
     }
