@@ -1,5 +1,5 @@
 //! A 4x4 board over zenoh on loopback TCP in one test process: one zenoh session per agent,
-//! peers in a full mesh, no router. Two agents are killed mid-run; the other 14 keep
+//! each linked to its neighbours' sessions only (the board's own topology), no router. Two agents are killed mid-run; the other 14 keep
 //! publishing and their estimate stays close to the no-fault one.
 #![cfg(feature = "zenoh")]
 
@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use common::{fixed_feed, kit_model, twin_samples};
 use ncasense_swarm::runtime::split_cells;
-use ncasense_swarm::transport::zenoh::{free_loopback_ports, loopback_mesh, open_groups};
+use ncasense_swarm::transport::zenoh::{free_loopback_ports, neighbour_mesh, open_groups};
 use ncasense_swarm::{simulate, BoardSpec, CellId, ClockSpec, FaultKind, FaultPlan, GroupConfig, SimConfig, Swarm};
 
 #[test]
@@ -38,8 +38,10 @@ fn a_4x4_zenoh_board_survives_two_killed_agents() {
     let cells: Vec<CellId> = board.all_cells().collect();
     let groups = split_cells(&cells, 16);
     let ports = free_loopback_ports(16).unwrap();
-    let options = loopback_mesh("test-kill", &ports).unwrap();
+    let options = neighbour_mesh("test-kill", &board, &groups, &ports).unwrap();
+    let opened = std::time::Instant::now();
     let transports = open_groups(&board, groups, &options).unwrap();
+    eprintln!("16 zenoh sessions opened in {:?}", opened.elapsed());
     let config = GroupConfig { board, clock, timeout, faults, seed: 4 };
     let swarm = Swarm::start(Arc::new(model), Arc::new(fixed_feed(s)), config, transports).unwrap();
     let mut before_kill = None;

@@ -175,6 +175,7 @@ impl FaultArgs {
         Ok((plan, killed))
     }
 
+    #[cfg(feature = "zenoh")]
     /// Command-line arguments (`--drop`, `--delay`, `--delay-jitter`, `--event ...`) that
     /// reproduce `plan` in a child `swarm agent` process: explicit cells, times in seconds.
     pub fn to_child_args(plan: &FaultPlan) -> Vec<String> {

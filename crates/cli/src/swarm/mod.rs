@@ -105,6 +105,9 @@ struct AgentArgs {
     /// Enable zenoh's UDP multicast scouting (off by default).
     #[arg(long)]
     multicast: bool,
+    /// Turn zenoh's gossip scouting off: keep only the links given by --connect.
+    #[arg(long)]
+    no_gossip: bool,
     /// Board name in the zenoh keys.
     #[arg(long, default_value = "board")]
     board: String,
@@ -144,6 +147,9 @@ struct WatchArgs {
     /// Enable zenoh's UDP multicast scouting.
     #[arg(long)]
     multicast: bool,
+    /// Turn zenoh's gossip scouting off: keep only the links given by --connect.
+    #[arg(long)]
+    no_gossip: bool,
     /// Board name in the zenoh keys.
     #[arg(long, default_value = "board")]
     board: String,
@@ -347,7 +353,7 @@ fn run_zenoh(
     every: Duration,
 ) -> Result<()> {
     use ncasense_swarm::runtime::split_cells;
-    use ncasense_swarm::transport::zenoh::{free_loopback_ports, loopback_mesh, open_groups};
+    use ncasense_swarm::transport::zenoh::{free_loopback_ports, neighbour_mesh, open_groups};
     if a.group_size == 0 {
         bail!("--group-size 0; accepted range is >= 1");
     }
@@ -363,10 +369,10 @@ fn run_zenoh(
             .with_context(|| format!("--port-base {p}: {n_ports} ports do not fit below 65536"))?,
         None => free_loopback_ports(n_ports)?,
     };
+    let options = neighbour_mesh(&a.board, &board, &groups, &ports)?;
     if a.processes {
-        return processes::run(a, &model, &config, groups, &ports, duration, every);
+        return processes::run(a, &config, groups, &options, duration, every);
     }
-    let options = loopback_mesh(&a.board, &ports)?;
     let total = board.cells();
     let transports = open_groups(&board, groups, &options)?;
     let swarm = Swarm::start(Arc::new(model), Arc::new(feed), config, transports)?;
@@ -407,6 +413,7 @@ fn run_agent(a: AgentArgs) -> Result<()> {
         listen: a.listen.clone(),
         connect: a.connect.clone(),
         multicast_scouting: a.multicast,
+        gossip: !a.no_gossip,
     };
     let endpoint = ZenohEndpoint::open(&board, &cells, &options)?;
     let config = GroupConfig { board, clock, timeout, faults, seed: a.common.seed };
@@ -445,8 +452,13 @@ fn run_watch(a: WatchArgs) -> Result<()> {
         bail!("--timeout-ms {}; accepted range is > 0", a.timeout_ms);
     }
     let timeout = Duration::from_secs_f64(a.timeout_ms / 1000.0);
-    let options =
-        ZenohOptions { board: a.board.clone(), listen: a.listen, connect: a.connect, multicast_scouting: a.multicast };
+    let options = ZenohOptions {
+        board: a.board.clone(),
+        listen: a.listen,
+        connect: a.connect,
+        multicast_scouting: a.multicast,
+        gossip: !a.no_gossip,
+    };
     let watcher = ZenohWatcher::open(&board, &options)?;
     let every = seconds("--every", a.every)?.max(Duration::from_millis(10));
     let duration = seconds("--duration", a.duration)?;

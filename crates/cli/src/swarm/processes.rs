@@ -9,8 +9,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use ncasense::model::NcaModel;
-use ncasense_swarm::transport::zenoh::{loopback_mesh, ZenohOptions, ZenohWatcher};
+use ncasense_swarm::transport::zenoh::{ZenohOptions, ZenohWatcher};
 use ncasense_swarm::{CellId, FaultKind, FaultPlan, GroupConfig, Observation, SensorFeed};
 
 use super::{feed, print_observation, CommonArgs, FaultArgs, RunArgs};
@@ -94,16 +93,14 @@ fn finish(m: &mut Member, deadline: Instant) {
 /// Run the board as child processes; see the module docs.
 pub(super) fn run(
     a: &RunArgs,
-    _model: &NcaModel,
     config: &GroupConfig,
     groups: Vec<Vec<CellId>>,
-    ports: &[u16],
+    options: &[ZenohOptions],
     duration: Duration,
     every: Duration,
 ) -> Result<()> {
     let exe = std::env::current_exe().context("locating the ncasense executable")?;
     let n = groups.len();
-    let options: Vec<ZenohOptions> = loopback_mesh(&a.board, ports)?;
     let plan = &config.faults;
     // Agents alone in their process die with it; every other fault is the child's to apply.
     let solo_kill = |cells: &[CellId], e: &ncasense_swarm::FaultEvent| cells.len() == 1 && cells[0] == e.cell;
@@ -128,6 +125,9 @@ pub(super) fn run(
         }
         for c in &options[k].connect {
             args.extend(["--connect".into(), c.clone()]);
+        }
+        if !options[k].gossip {
+            args.push("--no-gossip".into());
         }
         args.extend(FaultArgs::to_child_args(&own));
         members.push(Member { cells, args, child: None, summaries: Vec::new() });

@@ -26,15 +26,24 @@ pub struct ZenohOptions {
     pub connect: Vec<String>,
     /// Enable UDP multicast scouting (off by default: it is often unavailable in sandboxes).
     pub multicast_scouting: bool,
+    /// Enable gossip scouting: sessions tell each other about the peers they know and connect
+    /// to them (on by default; off keeps the links to the ones configured).
+    pub gossip: bool,
 }
 
 impl ZenohOptions {
     /// Options for `board` with no endpoints yet.
     pub fn new(board: &str) -> Self {
-        ZenohOptions { board: board.to_string(), listen: Vec::new(), connect: Vec::new(), multicast_scouting: false }
+        ZenohOptions {
+            board: board.to_string(),
+            listen: Vec::new(),
+            connect: Vec::new(),
+            multicast_scouting: false,
+            gossip: true,
+        }
     }
 
-    /// The zenoh configuration: peer mode, these endpoints, gossip on, multicast as asked.
+    /// The zenoh configuration: peer mode, these endpoints, gossip and multicast as asked.
     pub fn config(&self) -> Result<Config, TransportError> {
         for e in self.listen.iter().chain(&self.connect) {
             if !e.contains('/') || e.contains('"') {
@@ -47,9 +56,10 @@ impl ZenohOptions {
         let listen = if self.listen.is_empty() { "\"tcp/127.0.0.1:0\"".to_string() } else { list(&self.listen) };
         let json = format!(
             "{{ mode: \"peer\", listen: {{ endpoints: [{listen}] }}, connect: {{ endpoints: [{}] }}, \
-             scouting: {{ multicast: {{ enabled: {} }}, gossip: {{ enabled: true }} }} }}",
+             scouting: {{ delay: 0, multicast: {{ enabled: {} }}, gossip: {{ enabled: {} }} }} }}",
             list(&self.connect),
-            self.multicast_scouting
+            self.multicast_scouting,
+            self.gossip
         );
         Config::from_json5(&json).map_err(|e| TransportError::Config(format!("zenoh configuration: {e}")))
     }
@@ -142,16 +152,67 @@ impl Transport for ZenohEndpoint {
 /// Listen and connect lists for a full mesh of sessions on loopback TCP: session `k` listens on
 /// `tcp/127.0.0.1:<ports[k]>` and connects to every lower-numbered session.
 pub fn loopback_mesh(board: &str, ports: &[u16]) -> Result<Vec<ZenohOptions>, TransportError> {
+    let all: Vec<Vec<usize>> = (0..ports.len()).map(|k| (0..k).collect()).collect();
+    mesh(board, ports, &all, true)
+}
+
+/// Listen and connect lists that link only neighbouring groups, the board's own topology:
+/// group `k` listens on `tcp/127.0.0.1:<ports[k]>` and connects to each lower-numbered group
+/// holding a neighbour of one of its cells; gossip is off, so no other links form. A session
+/// needs no more, since it only ever hears its cells' neighbours. `ports` may hold one extra
+/// port for a watcher, which then connects to every group.
+pub fn neighbour_mesh(
+    board_name: &str,
+    board: &BoardSpec,
+    groups: &[Vec<CellId>],
+    ports: &[u16],
+) -> Result<Vec<ZenohOptions>, TransportError> {
+    if ports.len() != groups.len() && ports.len() != groups.len() + 1 {
+        return Err(TransportError::Config(format!("{} ports for {} groups", ports.len(), groups.len())));
+    }
+    let mut owner = vec![usize::MAX; board.cells()];
+    for (k, cells) in groups.iter().enumerate() {
+        for &c in cells {
+            if board.contains(c) {
+                owner[board.index(c)] = k;
+            }
+        }
+    }
+    let mut links: Vec<Vec<usize>> = groups
+        .iter()
+        .enumerate()
+        .map(|(k, cells)| {
+            let mut to: Vec<usize> = cells
+                .iter()
+                .flat_map(|&c| board.neighbours(c))
+                .map(|n| owner[board.index(n)])
+                .filter(|&j| j < k)
+                .collect();
+            to.sort_unstable();
+            to.dedup();
+            to
+        })
+        .collect();
+    if ports.len() > groups.len() {
+        links.push((0..groups.len()).collect());
+    }
+    mesh(board_name, ports, &links, false)
+}
+
+fn mesh(board: &str, ports: &[u16], links: &[Vec<usize>], gossip: bool) -> Result<Vec<ZenohOptions>, TransportError> {
     if let Some(p) = ports.iter().find(|&&p| p == 0) {
         return Err(TransportError::Config(format!("port {p}; accepted range is 1..=65535")));
     }
     let ep = |k: usize| format!("tcp/127.0.0.1:{}", ports[k]);
-    Ok((0..ports.len())
-        .map(|k| ZenohOptions {
+    Ok(links
+        .iter()
+        .enumerate()
+        .map(|(k, to)| ZenohOptions {
             board: board.to_string(),
             listen: vec![ep(k)],
-            connect: (0..k).map(ep).collect(),
+            connect: to.iter().map(|&j| ep(j)).collect(),
             multicast_scouting: false,
+            gossip,
         })
         .collect())
 }
