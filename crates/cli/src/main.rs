@@ -6,8 +6,8 @@ use clap::{Parser, Subcommand};
 
 mod board;
 mod data;
-mod swarm;
 mod infer;
+mod swarm;
 mod vision;
 
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
@@ -22,14 +22,14 @@ struct Cli {
 enum Command {
     /// Print the model configuration of the paper as JSON.
     Config,
+    /// Run a weight file on board readings (one per line) and print the estimates as JSON.
+    Infer(infer::InferArgs),
     /// The sensor board twin: simulate, calibrate, characterize.
     #[command(subcommand)]
     Board(board::BoardCommand),
     /// Data sets: generate, import the kit, split, threshold, stats.
     #[command(subcommand)]
     Data(data::DataCommand),
-    /// Run a weight file on board readings (one per line) and print the estimates as JSON.
-    Infer(infer::InferArgs),
     /// Camera ground truth: locate an object in a photo, label placement folders, render test photos.
     Vision(vision::VisionArgs),
     /// Truly decentralized runs: every agent a node with its own clock (in-process or zenoh).
@@ -42,9 +42,9 @@ fn main() -> Result<()> {
         Command::Config => {
             println!("{}", serde_json::to_string_pretty(&ncasense::model::NcaConfig::paper_absolute())?);
         }
+        Command::Infer(args) => infer::run(args)?,
         Command::Board(cmd) => board::run(cmd)?,
         Command::Data(cmd) => data::run(cmd)?,
-        Command::Infer(args) => infer::run(args)?,
         Command::Vision(args) => vision::run(args)?,
         Command::Swarm(args) => swarm::run(args)?,
     }
