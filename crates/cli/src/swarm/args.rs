@@ -18,6 +18,16 @@ pub enum TransportKind {
     Sim,
 }
 
+/// Where the agents' readings come from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SensorKind {
+    /// Fixed readings from `--readings` (all zero without it).
+    File,
+    /// The board twin: objects put down at random placements, one after the other, each held
+    /// for `--hold` seconds and sampled at 20 Hz (calibrated grams; `--uncalibrated` for raw).
+    Twin,
+}
+
 /// Settings every swarm command shares: the model, the board, the clocks, the readings.
 #[derive(Args, Clone, Debug)]
 pub struct CommonArgs {
@@ -30,6 +40,25 @@ pub struct CommonArgs {
     /// Board columns.
     #[arg(long, default_value_t = 4)]
     pub cols: usize,
+    /// Source of the readings.
+    #[arg(long, value_enum, default_value_t = SensorKind::File)]
+    pub sensor: SensorKind,
+    /// Twin: objects placed one after the other (default: 4).
+    #[arg(long, default_value_t = 4)]
+    pub placements: usize,
+    /// Twin: put only this catalogue object down (e.g. `A`, `T`; default: the paper's nine in turn).
+    #[arg(long)]
+    pub object: Option<String>,
+    /// Twin: seed of the twin's board, calibration and placements.
+    #[arg(long, default_value_t = 0)]
+    pub twin_seed: u64,
+    /// Twin: use the uncalibrated readings instead of the calibrated grams.
+    #[arg(long)]
+    pub uncalibrated: bool,
+    /// Hand the agent at row r the reading of row rows-1-r: the reference kit's models were
+    /// trained on recordings whose row 0 lies at +y (see the kit fixtures' README).
+    #[arg(long)]
+    pub flip_rows: bool,
     /// Readings: one board reading per line (rows*cols numbers, row-major; `#` comments), the
     /// format of `ncasense infer`. Several lines are shown one after the other, each for
     /// `--hold` seconds. Without it every reading is 0.
@@ -210,9 +239,13 @@ pub fn parse_cell(s: &str) -> Result<CellId, String> {
     Ok(CellId::new(r, c))
 }
 
+/// A comma-separated list of cells, `ROW:COL,ROW:COL,...`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CellList(pub Vec<CellId>);
+
 /// Parse a comma-separated list of `ROW:COL`.
-pub fn parse_cells(s: &str) -> Result<Vec<CellId>, String> {
-    s.split(',').filter(|p| !p.trim().is_empty()).map(parse_cell).collect()
+pub fn parse_cells(s: &str) -> Result<CellList, String> {
+    s.split(',').filter(|p| !p.trim().is_empty()).map(parse_cell).collect::<Result<_, _>>().map(CellList)
 }
 
 fn parse_time(s: &str, what: &str) -> Result<f64, String> {
@@ -273,7 +306,7 @@ mod tests {
         assert_eq!(parse_cell("2:3"), Ok(CellId::new(2, 3)));
         assert!(parse_cell("2").unwrap_err().contains("ROW:COL"));
         assert!(parse_cell("a:3").unwrap_err().contains("row"));
-        assert_eq!(parse_cells("0:0, 1:2").unwrap(), vec![CellId::new(0, 0), CellId::new(1, 2)]);
+        assert_eq!(parse_cells("0:0, 1:2").unwrap().0, vec![CellId::new(0, 0), CellId::new(1, 2)]);
         assert_eq!(parse_freeze("1:1@2+0.5"), Ok((CellId::new(1, 1), 2.0, 0.5)));
         assert!(parse_freeze("1:1@2").is_err());
         assert_eq!(parse_restart("0:3@1.5"), Ok((CellId::new(0, 3), 1.5)));

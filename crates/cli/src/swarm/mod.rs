@@ -24,7 +24,7 @@ use ncasense_swarm::{
 };
 use rand::SeedableRng;
 
-pub use args::{CommonArgs, FaultArgs, TransportKind};
+pub use args::{CommonArgs, FaultArgs, SensorKind, TransportKind};
 
 /// Arguments of `ncasense swarm`.
 #[derive(Args, Debug)]
@@ -94,7 +94,7 @@ struct AgentArgs {
     col: Option<u16>,
     /// A group of agents instead of one: `ROW:COL,ROW:COL,...`.
     #[arg(long, value_parser = args::parse_cells, conflicts_with_all = ["row", "col"])]
-    cells: Option<Vec<CellId>>,
+    cells: Option<args::CellList>,
     /// zenoh endpoint to listen on, e.g. `tcp/127.0.0.1:7447` (repeatable; default: an
     /// ephemeral loopback port).
     #[arg(long)]
@@ -124,6 +124,10 @@ struct AgentArgs {
     /// Print JSON lines instead of text (the last line is the run's summary).
     #[arg(long)]
     json: bool,
+    /// When ready (model loaded, session open), print `{"ready":N}` and wait for a line on
+    /// standard input before starting the clock (used by `swarm run --processes`).
+    #[arg(long)]
+    wait_for_go: bool,
 }
 
 /// Arguments of `ncasense swarm watch`.
@@ -190,38 +194,99 @@ fn seconds(what: &str, s: f64) -> Result<Duration> {
     Ok(Duration::from_secs_f64(s))
 }
 
+/// Rows of `readings` (`rows x cols x sensor`) in reverse order.
+fn flip_rows(readings: &[f32], board: &BoardSpec) -> Vec<f32> {
+    let width = board.cols as usize * board.layout.sensor;
+    readings.chunks(width).rev().flatten().copied().collect()
+}
+
+/// Twin frames: `placements` objects put down one after the other, each sampled at 20 Hz for
+/// `hold`, with the placement's centre as the truth.
+fn twin_frames(common: &CommonArgs, board: &BoardSpec, hold: Duration) -> Result<Vec<Frame>> {
+    use ncasense::board::objects::{catalogue_object, paper_objects};
+    use ncasense::board::BoardGeometry;
+    use ncasense::dataset::{generate, GenerateOptions, ReadingKind};
+    if common.placements == 0 {
+        bail!("--placements 0; accepted range is >= 1");
+    }
+    let mut opts = GenerateOptions::quick(common.twin_seed);
+    opts.geometry = BoardGeometry { rows: board.rows as usize, cols: board.cols as usize, ..BoardGeometry::PAPER };
+    opts.objects = match &common.object {
+        Some(name) => vec![catalogue_object(name).with_context(|| {
+            let names: Vec<String> = paper_objects().into_iter().map(|o| o.name).collect();
+            format!("--object {name:?} is not in the catalogue (the paper's: {})", names.join(", "))
+        })?],
+        None => paper_objects(),
+    };
+    let per = common.placements.div_ceil(opts.objects.len());
+    opts.placements_per_object = Some(per);
+    opts.samples_per_placement = ((hold.as_secs_f64() * 20.0).ceil() as usize).max(1);
+    let g = generate(&opts).context("generating readings with the board twin")?;
+    let kind = if common.uncalibrated { ReadingKind::Uncalibrated } else { ReadingKind::Calibrated };
+    let spp = opts.samples_per_placement;
+    let objects = opts.objects.len();
+    // Placement k of each object in turn: A, B, H, ... then the next round.
+    let order = (0..per).flat_map(|k| (0..objects).map(move |o| o * per + k)).take(common.placements);
+    Ok(order
+        .flat_map(|p| g.dataset.samples[p * spp..(p + 1) * spp].to_vec())
+        .map(|s| Frame { readings: s.readings(kind).to_vec(), truth: Some(s.centre) })
+        .collect())
+}
+
 /// The readings feed of `common` over a run of `duration`.
 fn feed(common: &CommonArgs, board: &BoardSpec, duration: Duration) -> Result<FrameSchedule> {
     let cells = board.cells();
     let sensor = board.layout.sensor;
-    let lines: Vec<Vec<f32>> = match &common.readings {
-        Some(path) => {
-            if sensor != 1 {
-                bail!("--readings holds one number per cell, but the model has {sensor} sensor channels");
-            }
-            read_readings(path, cells)
-                .with_context(|| format!("reading {}", path.display()))?
-                .into_iter()
-                .map(|l| l.values)
-                .collect()
-        }
-        None => vec![vec![0.0; cells * sensor]],
-    };
-    let truth = &common.truth;
-    if !(truth.is_empty() || truth.len() == 1 || truth.len() == lines.len()) {
-        bail!("{} --truth values for {} reading lines; give none, one, or one per line", truth.len(), lines.len());
+    if sensor != 1 {
+        bail!("the readings give one number per cell, but the model has {sensor} sensor channels");
     }
-    let hold = match common.hold {
-        Some(s) if s > 0.0 => seconds("--hold", s)?,
-        Some(s) => bail!("--hold {s}; accepted range is > 0 seconds"),
-        None => duration / lines.len().max(1) as u32,
+    let (mut frames, hold) = match common.sensor {
+        SensorKind::Twin => {
+            if common.readings.is_some() || !common.truth.is_empty() {
+                bail!("--sensor twin makes its own readings and truth; drop --readings and --truth");
+            }
+            let hold = match common.hold {
+                Some(s) if s > 0.0 => seconds("--hold", s)?,
+                Some(s) => bail!("--hold {s}; accepted range is > 0 seconds"),
+                None => duration / common.placements.max(1) as u32,
+            };
+            (twin_frames(common, board, hold)?, Duration::from_millis(50))
+        }
+        SensorKind::File => {
+            let lines: Vec<Vec<f32>> = match &common.readings {
+                Some(path) => read_readings(path, cells)
+                    .with_context(|| format!("reading {}", path.display()))?
+                    .into_iter()
+                    .map(|l| l.values)
+                    .collect(),
+                None => vec![vec![0.0; cells]],
+            };
+            let truth = &common.truth;
+            let n = lines.len();
+            if !(truth.is_empty() || truth.len() == 1 || truth.len() == n) {
+                bail!("{} --truth values for {n} reading lines; give none, one, or one per line", truth.len());
+            }
+            let hold = match common.hold {
+                Some(s) if s > 0.0 => seconds("--hold", s)?,
+                Some(s) => bail!("--hold {s}; accepted range is > 0 seconds"),
+                None => duration / n.max(1) as u32,
+            };
+            let frames = lines
+                .into_iter()
+                .enumerate()
+                .map(|(k, readings)| Frame {
+                    readings,
+                    truth: truth.get(if truth.len() == n { k } else { 0 }).copied(),
+                })
+                .collect();
+            (frames, hold)
+        }
     };
-    let n = lines.len();
-    let frames = lines
-        .into_iter()
-        .enumerate()
-        .map(|(k, readings)| Frame { readings, truth: truth.get(if truth.len() == n { k } else { 0 }).copied() })
-        .collect();
+    if common.flip_rows {
+        for f in frames.iter_mut() {
+            f.readings = flip_rows(&f.readings, board);
+        }
+    }
     Ok(FrameSchedule::new(board.rows, board.cols, sensor, hold, frames)?)
 }
 
@@ -393,7 +458,7 @@ fn run_agent(a: AgentArgs) -> Result<()> {
     let model = load_model(&a.common.model)?;
     let board = BoardSpec::for_model(&model, a.common.rows, a.common.cols)?;
     let cells = match (&a.cells, a.row, a.col) {
-        (Some(c), _, _) if !c.is_empty() => c.clone(),
+        (Some(c), _, _) if !c.0.is_empty() => c.0.clone(),
         (_, Some(r), Some(c)) => vec![CellId::new(r, c)],
         _ => bail!("give --row and --col, or a non-empty --cells list"),
     };
@@ -418,6 +483,13 @@ fn run_agent(a: AgentArgs) -> Result<()> {
     let endpoint = ZenohEndpoint::open(&board, &cells, &options)?;
     let config = GroupConfig { board, clock, timeout, faults, seed: a.common.seed };
     let transports = vec![(cells.clone(), Box::new(endpoint) as Box<dyn Transport>)];
+    if a.wait_for_go {
+        // Everything is loaded and the session is open: say so, then wait for the go line.
+        println!("{{\"ready\":{}}}", cells.len());
+        std::io::Write::flush(&mut std::io::stdout())?;
+        let mut line = String::new();
+        std::io::stdin().read_line(&mut line).context("waiting for the go line on standard input")?;
+    }
     let swarm = Swarm::start(Arc::new(model), Arc::new(feed), config, transports)?;
     let every = seconds("--every", a.every)?;
     let total = cells.len();

@@ -4,8 +4,8 @@
 //! process; restarting such an agent starts a fresh process (it rejoins from its initial
 //! state). Other faults are handed to the children as explicit events.
 
-use std::io::Read;
-use std::process::{Child, Command, Stdio};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
@@ -15,9 +15,9 @@ use ncasense_swarm::{CellId, FaultKind, FaultPlan, GroupConfig, Observation, Sen
 use super::{feed, print_observation, CommonArgs, FaultArgs, RunArgs};
 
 struct Member {
-    cells: Vec<CellId>,
     args: Vec<String>,
     child: Option<Child>,
+    stdout: Option<BufReader<ChildStdout>>,
     /// Summaries of the finished lives of this group's processes.
     summaries: Vec<serde_json::Value>,
 }
@@ -41,6 +41,19 @@ fn common_args(c: &CommonArgs, seed: u64, timeout: Duration) -> Vec<String> {
         "--seed".into(),
         seed.to_string(),
     ];
+    if c.sensor == super::SensorKind::Twin {
+        v.extend(["--sensor".into(), "twin".into(), "--placements".into(), c.placements.to_string()]);
+        v.extend(["--twin-seed".into(), c.twin_seed.to_string()]);
+    }
+    if let Some(o) = &c.object {
+        v.extend(["--object".into(), o.clone()]);
+    }
+    if c.uncalibrated {
+        v.push("--uncalibrated".into());
+    }
+    if c.flip_rows {
+        v.push("--flip-rows".into());
+    }
     if let Some(f) = c.fire_rate {
         v.extend(["--fire-rate".into(), f.to_string()]);
     }
@@ -56,14 +69,44 @@ fn common_args(c: &CommonArgs, seed: u64, timeout: Duration) -> Vec<String> {
     v
 }
 
-fn spawn(exe: &std::path::Path, args: &[String]) -> Result<Child> {
-    Command::new(exe)
-        .args(args)
-        .stdin(Stdio::null())
+/// Start a child; with `wait`, it prepares itself and waits for the go line (see
+/// `--wait-for-go`), otherwise it starts as soon as it is ready.
+fn spawn(exe: &std::path::Path, m: &mut Member, wait: bool) -> Result<()> {
+    let mut child = Command::new(exe)
+        .args(&m.args)
+        .args(wait.then_some("--wait-for-go"))
+        .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
-        .with_context(|| format!("starting {} {}", exe.display(), args.join(" ")))
+        .with_context(|| format!("starting {} {}", exe.display(), m.args.join(" ")))?;
+    m.stdout = child.stdout.take().map(BufReader::new);
+    m.child = Some(child);
+    Ok(())
+}
+
+/// Wait for the child's ready line.
+fn ready(m: &mut Member) -> Result<()> {
+    let mut line = String::new();
+    let out = m.stdout.as_mut().context("child without standard output")?;
+    loop {
+        line.clear();
+        if out.read_line(&mut line)? == 0 {
+            anyhow::bail!("an agent process exited before it was ready: {}", m.args.join(" "));
+        }
+        if line.starts_with("{\"ready\"") {
+            return Ok(());
+        }
+    }
+}
+
+/// Tell a ready child to start.
+fn go(m: &mut Member) -> Result<()> {
+    let child = m.child.as_mut().context("no child to start")?;
+    let stdin = child.stdin.as_mut().context("child without standard input")?;
+    stdin.write_all(b"go\n")?;
+    stdin.flush()?;
+    Ok(())
 }
 
 fn finish(m: &mut Member, deadline: Instant) {
@@ -80,7 +123,7 @@ fn finish(m: &mut Member, deadline: Instant) {
         }
     }
     let mut out = String::new();
-    if let Some(mut s) = child.stdout.take() {
+    if let Some(mut s) = m.stdout.take() {
         let _ = s.read_to_string(&mut out);
     }
     if let Some(line) = out.lines().rev().find(|l| l.starts_with("{\"summary\"")) {
@@ -102,8 +145,8 @@ pub(super) fn run(
     let exe = std::env::current_exe().context("locating the ncasense executable")?;
     let n = groups.len();
     let plan = &config.faults;
-    // Agents alone in their process die with it; every other fault is the child's to apply.
-    let solo_kill = |cells: &[CellId], e: &ncasense_swarm::FaultEvent| cells.len() == 1 && cells[0] == e.cell;
+    // An agent alone in its process dies with it and restarts as a new process; every other
+    // fault is the child's to apply.
     let mut process_events: Vec<(Duration, usize, FaultKind)> = Vec::new();
     let mut members = Vec::with_capacity(n);
     for (k, cells) in groups.into_iter().enumerate() {
@@ -111,7 +154,7 @@ pub(super) fn run(
         for e in plan.events.iter().filter(|e| cells.contains(&e.cell)) {
             if cells.len() == 1 && matches!(e.kind, FaultKind::Kill | FaultKind::Restart) {
                 process_events.push((e.at, k, e.kind));
-            } else if !solo_kill(&cells, e) {
+            } else {
                 own.events.push(*e);
             }
         }
@@ -130,13 +173,21 @@ pub(super) fn run(
             args.push("--no-gossip".into());
         }
         args.extend(FaultArgs::to_child_args(&own));
-        members.push(Member { cells, args, child: None, summaries: Vec::new() });
+        members.push(Member { args, child: None, stdout: None, summaries: Vec::new() });
     }
     process_events.sort_by_key(|e| e.0);
-    for m in members.iter_mut() {
-        m.child = Some(spawn(&exe, &m.args)?);
-    }
+    // Start every process, wait until each is ready (model loaded, session open), then start
+    // them together, so that the fault times of all processes count from the same moment.
     let watcher = ZenohWatcher::open(&config.board, &options[n]).context("opening the watcher session")?;
+    for m in members.iter_mut() {
+        spawn(&exe, m, true)?;
+    }
+    for m in members.iter_mut() {
+        ready(m)?;
+    }
+    for m in members.iter_mut() {
+        go(m)?;
+    }
     let feed = feed(&a.common, &config.board, duration)?;
     let total = config.board.cells();
     let start = Instant::now();
@@ -164,7 +215,9 @@ pub(super) fn run(
                     if let Some(i) = args.iter().position(|s| s == "--duration") {
                         args[i + 1] = left.as_secs_f64().to_string();
                     }
-                    m.child = Some(spawn(&exe, &args)?);
+                    m.args = args;
+                    // The new process boots while the others run, as a real restart would.
+                    spawn(&exe, m, false)?;
                 }
                 _ => {}
             }
@@ -184,7 +237,7 @@ pub(super) fn run(
     for m in members.iter_mut() {
         finish(m, deadline);
     }
-    let sum = |key: &str| -> f64 { members.iter().flat_map(|m| &m.summaries).filter_map(|s| s[key].as_f64()).sum() };
+    let sum = |key: &str| -> u64 { members.iter().flat_map(|m| &m.summaries).filter_map(|s| s[key].as_u64()).sum() };
     let agents = sum("agents");
     let cpu_cores: f64 = members
         .iter()
@@ -198,7 +251,7 @@ pub(super) fn run(
         .sum();
     let (frames, bad) = watcher.counts();
     let reported = members.iter().filter(|m| !m.summaries.is_empty()).count();
-    let per_agent = |v: f64| if agents > 0.0 { v / agents } else { 0.0 };
+    let per_agent = |v: f64| if agents > 0 { v / agents as f64 } else { 0.0 };
     if a.json {
         println!(
             "{{\"summary\":{{\"processes\":{n},\"processes_reporting\":{reported},\"agents_reporting\":{agents},\

@@ -157,19 +157,22 @@ pub fn loopback_mesh(board: &str, ports: &[u16]) -> Result<Vec<ZenohOptions>, Tr
 }
 
 /// Listen and connect lists that link only neighbouring groups, the board's own topology:
-/// group `k` listens on `tcp/127.0.0.1:<ports[k]>` and connects to each lower-numbered group
-/// holding a neighbour of one of its cells; gossip is off, so no other links form. A session
-/// needs no more, since it only ever hears its cells' neighbours. `ports` may hold one extra
-/// port for a watcher, which then connects to every group.
+/// group `k` listens on `tcp/127.0.0.1:<ports[k]>` and connects to every group holding a
+/// neighbour of one of its cells (both ways, so a group that restarts finds its neighbours
+/// again); gossip is off, so no other links form. A session needs no more, since it only ever
+/// hears its cells' neighbours. `ports` may hold one extra port for a watcher: every group then
+/// connects to it too, and it only listens.
 pub fn neighbour_mesh(
     board_name: &str,
     board: &BoardSpec,
     groups: &[Vec<CellId>],
     ports: &[u16],
 ) -> Result<Vec<ZenohOptions>, TransportError> {
-    if ports.len() != groups.len() && ports.len() != groups.len() + 1 {
-        return Err(TransportError::Config(format!("{} ports for {} groups", ports.len(), groups.len())));
-    }
+    let watcher = match ports.len().checked_sub(groups.len()) {
+        Some(0) => false,
+        Some(1) => true,
+        _ => return Err(TransportError::Config(format!("{} ports for {} groups", ports.len(), groups.len()))),
+    };
     let mut owner = vec![usize::MAX; board.cells()];
     for (k, cells) in groups.iter().enumerate() {
         for &c in cells {
@@ -186,15 +189,18 @@ pub fn neighbour_mesh(
                 .iter()
                 .flat_map(|&c| board.neighbours(c))
                 .map(|n| owner[board.index(n)])
-                .filter(|&j| j < k)
+                .filter(|&j| j != k && j != usize::MAX)
                 .collect();
             to.sort_unstable();
             to.dedup();
+            if watcher {
+                to.push(groups.len());
+            }
             to
         })
         .collect();
-    if ports.len() > groups.len() {
-        links.push((0..groups.len()).collect());
+    if watcher {
+        links.push(Vec::new());
     }
     mesh(board_name, ports, &links, false)
 }
