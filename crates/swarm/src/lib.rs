@@ -39,7 +39,7 @@ pub use observe::{board_estimate, BoardEstimate, Observation};
 pub use runtime::{RunStats, Swarm};
 pub use sensor::{FeedError, Frame, FrameSchedule, LatestFrame, SensorFeed};
 pub use sim::{simulate, synchronous_reference, SimConfig, SimReport};
-pub use transport::{Transport, TransportError};
+pub use transport::{Transport, TransportError, TransportGroup};
 pub use view::BoardView;
 
 use ncasense::model::NcaModel;

@@ -17,7 +17,7 @@ use crate::message::{CellId, StateMessage, MAX_FRAME_BYTES};
 use crate::observe::Observation;
 use crate::sensor::SensorFeed;
 use crate::transport::inproc::inproc_network;
-use crate::transport::{Transport, TransportError};
+use crate::transport::{Transport, TransportError, TransportGroup};
 use crate::view::BoardView;
 use crate::SwarmError;
 
@@ -82,7 +82,7 @@ impl Swarm {
         model: Arc<NcaModel>,
         feed: Arc<dyn SensorFeed>,
         config: GroupConfig,
-        groups: Vec<(Vec<CellId>, Box<dyn Transport>)>,
+        groups: Vec<TransportGroup>,
     ) -> Result<Swarm, SwarmError> {
         crate::check_run(&model, &config.board, &config.clock, &config.faults)?;
         model.rule()?;

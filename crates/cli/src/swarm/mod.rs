@@ -188,7 +188,7 @@ fn load_model(path: &std::path::Path) -> Result<NcaModel> {
 }
 
 fn seconds(what: &str, s: f64) -> Result<Duration> {
-    if !(s.is_finite() && s >= 0.0 && s < 1e9) {
+    if !(0.0..1e9).contains(&s) {
         bail!("{what} {s}; accepted range is 0..1e9 seconds");
     }
     Ok(Duration::from_secs_f64(s))

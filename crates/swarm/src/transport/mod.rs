@@ -41,6 +41,9 @@ pub trait Transport: Send {
     fn poll(&mut self, deadline: Instant, sink: &mut dyn FnMut(&[u8])) -> Result<usize, TransportError>;
 }
 
+/// A group of agents with the transport endpoint that serves them.
+pub type TransportGroup = (Vec<CellId>, Box<dyn Transport>);
+
 /// The zenoh key expression of a cell's state: `ncasense/<board>/cell/<row>/<col>/state`.
 pub fn state_key(board: &str, cell: CellId) -> String {
     format!("ncasense/{board}/cell/{}/{}/state", cell.row, cell.col)

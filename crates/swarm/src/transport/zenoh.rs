@@ -10,7 +10,7 @@ use std::time::Instant;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::{Config, Session, Wait};
 
-use super::{check_board_name, state_key, Transport, TransportError};
+use super::{check_board_name, state_key, Transport, TransportError, TransportGroup};
 use crate::message::{CellId, StateMessage};
 use crate::node::BoardSpec;
 use crate::view::BoardView;
@@ -242,7 +242,7 @@ pub fn open_groups(
     board: &BoardSpec,
     groups: Vec<Vec<CellId>>,
     options: &[ZenohOptions],
-) -> Result<Vec<(Vec<CellId>, Box<dyn Transport>)>, TransportError> {
+) -> Result<Vec<TransportGroup>, TransportError> {
     if groups.len() != options.len() {
         return Err(TransportError::Config(format!(
             "{} groups but {} sets of zenoh options",
@@ -250,7 +250,7 @@ pub fn open_groups(
             options.len()
         )));
     }
-    let mut out: Vec<(Vec<CellId>, Box<dyn Transport>)> = Vec::with_capacity(groups.len());
+    let mut out: Vec<TransportGroup> = Vec::with_capacity(groups.len());
     for (cells, o) in groups.into_iter().zip(options) {
         let ep = ZenohEndpoint::open(board, &cells, o)?;
         out.push((cells, Box::new(ep)));
