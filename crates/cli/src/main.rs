@@ -13,6 +13,7 @@ mod infer;
 mod live;
 mod live_view;
 mod reproduce;
+mod swarm;
 mod train;
 mod vision;
 
@@ -53,6 +54,8 @@ enum Command {
     Device(device::DeviceCommand),
     /// Live sensing from a board or the simulator: readings, agents, estimates.
     Live(live::LiveArgs),
+    /// Truly decentralized runs: every agent a node with its own clock (in-process or zenoh).
+    Swarm(swarm::SwarmArgs),
 }
 
 fn main() -> Result<()> {
@@ -72,6 +75,7 @@ fn main() -> Result<()> {
         Command::Reproduce(args) => reproduce::run(args)?,
         Command::Device(command) => device::run(command)?,
         Command::Live(args) => live::run(args)?,
+        Command::Swarm(args) => swarm::run(args)?,
     }
     Ok(())
 }
