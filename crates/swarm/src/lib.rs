@@ -13,6 +13,8 @@
 //! channels, or zenoh with the cargo feature `zenoh`), or in virtual time ([`sim`]) for exact,
 //! reproducible experiments on large boards. Faults ([`fault`]) — agents killed, frozen or
 //! restarted, messages dropped or delayed — are the same plain data for both drivers.
+//! Readings come from a [`SensorFeed`]: fixed frames, the board twin, or a live board on a
+//! serial port ([`port`]).
 #![deny(missing_docs)]
 
 pub mod clock;
@@ -23,6 +25,7 @@ pub mod mailbox;
 pub mod message;
 pub mod node;
 pub mod observe;
+pub mod port;
 pub mod runtime;
 pub mod sensor;
 pub mod sim;
@@ -36,8 +39,9 @@ pub use mailbox::{Mailbox, Receipt};
 pub use message::{CellId, DecodeError, StateMessage, WIRE_VERSION};
 pub use node::{AgentNode, BoardSpec, NodeStats};
 pub use observe::{board_estimate, BoardEstimate, Observation};
+pub use port::{PortError, PortFeed, PortSettings, PortStatus};
 pub use runtime::{RunStats, Swarm};
-pub use sensor::{FeedError, Frame, FrameSchedule, LatestFrame, SensorFeed};
+pub use sensor::{flip_rows, FeedError, Frame, FrameSchedule, LatestFrame, SensorFeed};
 pub use sim::{simulate, synchronous_reference, SimConfig, SimReport};
 pub use transport::{Transport, TransportError, TransportGroup};
 pub use view::BoardView;

@@ -18,14 +18,32 @@ pub enum TransportKind {
     Sim,
 }
 
-/// Where the agents' readings come from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+/// Where the agents' readings come from (`--sensor file|twin|port PATH`).
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub enum SensorKind {
     /// Fixed readings from `--readings` (all zero without it).
     File,
     /// The board twin: objects put down at random placements, one after the other, each held
     /// for `--hold` seconds and sampled at 20 Hz (calibrated grams; `--uncalibrated` for raw).
     Twin,
+    /// A live board: frames from a serial port, a pseudo-terminal (`ncasense device
+    /// simulate`) or a captured stream, turned into readings as `ncasense live` does.
+    Port(String),
+}
+
+impl SensorKind {
+    /// Parse the one or two values of `--sensor`.
+    pub fn parse(values: &[String]) -> Result<SensorKind> {
+        match values {
+            [] => Ok(SensorKind::File),
+            [k] if k == "file" => Ok(SensorKind::File),
+            [k] if k == "twin" => Ok(SensorKind::Twin),
+            [k] if k == "port" => bail!("--sensor port needs the port's path: --sensor port /dev/ttyACM0"),
+            [k, path] if k == "port" => Ok(SensorKind::Port(path.clone())),
+            [k, extra] if k == "file" || k == "twin" => bail!("--sensor {k} takes no path (got {extra:?})"),
+            [k, ..] => bail!("--sensor {k:?}: accepted values are file, twin, port PATH"),
+        }
+    }
 }
 
 /// Settings every swarm command shares: the model, the board, the clocks, the readings.
@@ -40,9 +58,29 @@ pub struct CommonArgs {
     /// Board columns.
     #[arg(long, default_value_t = 4)]
     pub cols: usize,
-    /// Source of the readings.
-    #[arg(long, value_enum, default_value_t = SensorKind::File)]
-    pub sensor: SensorKind,
+    /// Source of the readings: `file` (`--readings`), `twin` (the board twin), or `port PATH`
+    /// (a live board on a serial port, a pseudo-terminal or a captured stream).
+    #[arg(long = "sensor", num_args = 1..=2, value_names = ["KIND", "PATH"], default_value = "file")]
+    pub sensor_values: Vec<String>,
+    /// Port: baud rate (ignored by USB serial and pseudo-terminals).
+    #[arg(long, default_value_t = 115_200)]
+    pub baud: u32,
+    /// Port: wire form of the stream.
+    #[arg(long, value_enum, default_value_t = crate::device::WireArg::Auto)]
+    pub wire: crate::device::WireArg,
+    /// Port: per-coil calibration file (readings are then grams); without it readings are
+    /// (baseline - code) / --codes-per-unit.
+    #[arg(long)]
+    pub calibration: Option<PathBuf>,
+    /// Port: codes per unit of an uncalibrated reading (the data sets use 256).
+    #[arg(long, default_value_t = 256.0)]
+    pub codes_per_unit: f64,
+    /// Port: frames averaged for the baseline at the start (keep the board empty meanwhile).
+    #[arg(long, default_value_t = 20)]
+    pub baseline_frames: usize,
+    /// Port: readings below this are set to 0.
+    #[arg(long)]
+    pub threshold: Option<f64>,
     /// Twin: objects placed one after the other (default: 4).
     #[arg(long, default_value_t = 4)]
     pub placements: usize,
@@ -135,6 +173,11 @@ fn millis(what: &str, ms: f64) -> Result<Duration> {
 }
 
 impl CommonArgs {
+    /// Where the readings come from.
+    pub fn sensor(&self) -> Result<SensorKind> {
+        SensorKind::parse(&self.sensor_values)
+    }
+
     /// The clock settings; `model_fire_rate` is used when `--fire-rate` is not given.
     pub fn clock(&self, model_fire_rate: f32) -> Result<ClockSpec> {
         let spec = ClockSpec {

@@ -20,7 +20,8 @@ use ncasense::model::io::{self, LoadOptions};
 use ncasense::model::readings::read_readings;
 use ncasense::model::NcaModel;
 use ncasense_swarm::{
-    simulate, BoardSpec, CellId, Frame, FrameSchedule, GroupConfig, Observation, RunStats, SimConfig, Swarm,
+    flip_rows, simulate, BoardSpec, CellId, Frame, FrameSchedule, GroupConfig, Observation, PortFeed, PortSettings,
+    RunStats, SensorFeed, SimConfig, Swarm,
 };
 use rand::SeedableRng;
 
@@ -194,12 +195,6 @@ fn seconds(what: &str, s: f64) -> Result<Duration> {
     Ok(Duration::from_secs_f64(s))
 }
 
-/// Rows of `readings` (`rows x cols x sensor`) in reverse order.
-fn flip_rows(readings: &[f32], board: &BoardSpec) -> Vec<f32> {
-    let width = board.cols as usize * board.layout.sensor;
-    readings.chunks(width).rev().flatten().copied().collect()
-}
-
 /// Twin frames: `placements` objects put down one after the other, each sampled at 20 Hz for
 /// `hold`, with the placement's centre as the truth.
 fn twin_frames(common: &CommonArgs, board: &BoardSpec, hold: Duration) -> Result<Vec<Frame>> {
@@ -233,14 +228,75 @@ fn twin_frames(common: &CommonArgs, board: &BoardSpec, hold: Duration) -> Result
         .collect())
 }
 
-/// The readings feed of `common` over a run of `duration`.
+/// The agents' readings: a shared feed, and the live port behind it when there is one (to
+/// report its counters).
+pub(crate) struct Readings {
+    /// What the nodes read.
+    pub feed: Arc<dyn SensorFeed>,
+    /// The port feed, for `--sensor port`.
+    pub port: Option<Arc<PortFeed>>,
+}
+
+impl Readings {
+    /// Print the port's counters, if the readings come from a port.
+    fn report(&self, json: bool) {
+        let Some(p) = &self.port else { return };
+        let s = p.status();
+        if json {
+            println!(
+                "{{\"port\":{{\"frames\":{},\"baseline_frames\":{},\"applied\":{},\"bad_blocks\":{},\"flagged\":{},\"connects\":{}}}}}",
+                s.frames, s.baseline_frames, s.applied, s.bad_blocks, s.flagged, s.connects
+            );
+        } else {
+            println!(
+                "port: {} frames ({} for the baseline, {} applied), {} bad blocks, {} flagged readings, {} connects",
+                s.frames, s.baseline_frames, s.applied, s.bad_blocks, s.flagged, s.connects
+            );
+        }
+    }
+}
+
+/// The readings of `common` over a run of `duration`: a schedule of frames, or a live port.
+pub(crate) fn readings(common: &CommonArgs, board: &BoardSpec, duration: Duration) -> Result<Readings> {
+    if let SensorKind::Port(path) = common.sensor()? {
+        if common.readings.is_some() {
+            bail!("--sensor port reads the board; drop --readings");
+        }
+        if common.truth.len() > 1 {
+            bail!("--sensor port takes at most one --truth (the object's centre for the whole run)");
+        }
+        let curve: Option<Box<dyn ncasense::device::live::CoilCurve + Send>> = match &common.calibration {
+            Some(p) => Some(Box::new(
+                ncasense::board::Calibration::load(p).with_context(|| format!("--calibration {}", p.display()))?,
+            )),
+            None => None,
+        };
+        let settings = PortSettings {
+            path: path.clone(),
+            baud: common.baud,
+            wire: common.wire.mode(),
+            codes_per_unit: common.codes_per_unit,
+            curve,
+            baseline_frames: common.baseline_frames,
+            threshold: common.threshold,
+            flip_rows: common.flip_rows,
+            truth: common.truth.first().copied(),
+        };
+        let port = Arc::new(PortFeed::open(board, settings).with_context(|| format!("--sensor port {path}"))?);
+        return Ok(Readings { feed: port.clone(), port: Some(port) });
+    }
+    Ok(Readings { feed: Arc::new(feed(common, board, duration)?), port: None })
+}
+
+/// The readings feed of `common` over a run of `duration` (file or twin).
 fn feed(common: &CommonArgs, board: &BoardSpec, duration: Duration) -> Result<FrameSchedule> {
     let cells = board.cells();
     let sensor = board.layout.sensor;
     if sensor != 1 {
         bail!("the readings give one number per cell, but the model has {sensor} sensor channels");
     }
-    let (mut frames, hold) = match common.sensor {
+    let (mut frames, hold) = match common.sensor()? {
+        SensorKind::Port(_) => unreachable!("a port is read by `readings`"),
         SensorKind::Twin => {
             if common.readings.is_some() || !common.truth.is_empty() {
                 bail!("--sensor twin makes its own readings and truth; drop --readings and --truth");
@@ -284,7 +340,7 @@ fn feed(common: &CommonArgs, board: &BoardSpec, duration: Duration) -> Result<Fr
     };
     if common.flip_rows {
         for f in frames.iter_mut() {
-            f.readings = flip_rows(&f.readings, board);
+            f.readings = flip_rows(&f.readings, board.cols as usize * sensor);
         }
     }
     Ok(FrameSchedule::new(board.rows, board.cols, sensor, hold, frames)?)
@@ -373,7 +429,14 @@ fn run_board(a: RunArgs) -> Result<()> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.common.seed ^ 0x5eed_fa17);
     let (faults, killed) = a.faults.plan(&board, duration, &mut rng)?;
     let timeout = a.common.timeout(&clock, &faults.link)?;
-    let feed = feed(&a.common, &board, duration)?;
+    let port = matches!(a.common.sensor()?, SensorKind::Port(_));
+    if port && a.transport == TransportKind::Sim {
+        bail!("--sensor port runs in real time: use --transport inproc or zenoh, not sim");
+    }
+    if port && a.processes {
+        bail!("--sensor port with --processes: every child would open the port; drop --processes, or run `ncasense swarm agent --sensor port PATH` on the machine wired to the board");
+    }
+    let readings = readings(&a.common, &board, duration)?;
     let config = GroupConfig { board, clock, timeout, faults, seed: a.common.seed };
     if !killed.is_empty() && !a.json {
         let list: Vec<String> = killed.iter().map(|c| format!("{}:{}", c.row, c.col)).collect();
@@ -382,7 +445,8 @@ fn run_board(a: RunArgs) -> Result<()> {
     let total = board.cells();
     match a.transport {
         TransportKind::Sim => {
-            let report = simulate(&model, &feed, &SimConfig { group: config, duration, report_every: every })?;
+            let sim = SimConfig { group: config, duration, report_every: every };
+            let report = simulate(&model, readings.feed.as_ref(), &sim)?;
             for o in &report.observations {
                 print_observation(o, total, a.json);
             }
@@ -394,17 +458,18 @@ fn run_board(a: RunArgs) -> Result<()> {
                 .threads
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
                 .clamp(1, total);
-            let swarm = Swarm::start_inproc(Arc::new(model), Arc::new(feed), config, threads)?;
+            let swarm = Swarm::start_inproc(Arc::new(model), readings.feed.clone(), config, threads)?;
             swarm.watch(duration, every, |o| print_observation(o, total, a.json));
             print_stats(&swarm.stop()?, a.json);
         }
-        TransportKind::Zenoh => run_zenoh(&a, model, feed, config, duration, every)?,
+        TransportKind::Zenoh => run_zenoh(&a, model, readings.feed.clone(), config, duration, every)?,
     }
+    readings.report(a.json);
     Ok(())
 }
 
 #[cfg(not(feature = "zenoh"))]
-fn run_zenoh(_: &RunArgs, _: NcaModel, _: FrameSchedule, _: GroupConfig, _: Duration, _: Duration) -> Result<()> {
+fn run_zenoh(_: &RunArgs, _: NcaModel, _: Arc<dyn SensorFeed>, _: GroupConfig, _: Duration, _: Duration) -> Result<()> {
     bail!("this ncasense was built without the zenoh transport; rebuild with `--features zenoh`")
 }
 
@@ -412,7 +477,7 @@ fn run_zenoh(_: &RunArgs, _: NcaModel, _: FrameSchedule, _: GroupConfig, _: Dura
 fn run_zenoh(
     a: &RunArgs,
     model: NcaModel,
-    feed: FrameSchedule,
+    feed: Arc<dyn SensorFeed>,
     config: GroupConfig,
     duration: Duration,
     every: Duration,
@@ -440,7 +505,7 @@ fn run_zenoh(
     }
     let total = board.cells();
     let transports = open_groups(&board, groups, &options)?;
-    let swarm = Swarm::start(Arc::new(model), Arc::new(feed), config, transports)?;
+    let swarm = Swarm::start(Arc::new(model), feed, config, transports)?;
     swarm.watch(duration, every, |o| print_observation(o, total, a.json));
     print_stats(&swarm.stop()?, a.json);
     Ok(())
@@ -472,7 +537,7 @@ fn run_agent(a: AgentArgs) -> Result<()> {
     }
     faults.check(&board).context("--event")?;
     let timeout = a.common.timeout(&clock, &faults.link)?;
-    let feed = feed(&a.common, &board, horizon)?;
+    let readings = readings(&a.common, &board, horizon)?;
     let options = ZenohOptions {
         board: a.board.clone(),
         listen: a.listen.clone(),
@@ -490,7 +555,7 @@ fn run_agent(a: AgentArgs) -> Result<()> {
         let mut line = String::new();
         std::io::stdin().read_line(&mut line).context("waiting for the go line on standard input")?;
     }
-    let swarm = Swarm::start(Arc::new(model), Arc::new(feed), config, transports)?;
+    let swarm = Swarm::start(Arc::new(model), readings.feed.clone(), config, transports)?;
     let every = seconds("--every", a.every)?;
     let total = cells.len();
     if duration.is_zero() {
@@ -507,6 +572,7 @@ fn run_agent(a: AgentArgs) -> Result<()> {
         swarm.watch(duration, every, |o| print_observation(o, total, a.json));
     }
     print_stats(&swarm.stop()?, a.json);
+    readings.report(a.json);
     Ok(())
 }
 

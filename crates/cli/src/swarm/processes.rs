@@ -41,7 +41,7 @@ fn common_args(c: &CommonArgs, seed: u64, timeout: Duration) -> Vec<String> {
         "--seed".into(),
         seed.to_string(),
     ];
-    if c.sensor == super::SensorKind::Twin {
+    if c.sensor().ok() == Some(super::SensorKind::Twin) {
         v.extend(["--sensor".into(), "twin".into(), "--placements".into(), c.placements.to_string()]);
         v.extend(["--twin-seed".into(), c.twin_seed.to_string()]);
     }
