@@ -20,6 +20,7 @@
 #![deny(missing_docs)]
 
 pub mod board;
+mod firing;
 pub mod layout;
 pub mod perception;
 pub mod quant;

@@ -202,10 +202,7 @@ impl<'a> QuantizedRule<'a> {
     /// Whether a cell with this state updates when it fires (see
     /// [`UpdateRule::is_active`](crate::UpdateRule::is_active)).
     pub fn is_active(&self, state: &[f32]) -> bool {
-        match self.variant {
-            Variant::Absolute => true,
-            Variant::Relative => state[self.layout.sensor_range().start] > 0.0,
-        }
+        crate::firing::is_active(&self.layout, self.variant, state)
     }
 
     /// The integer activations for a neighbourhood `block`: the int8 perception vector to
@@ -261,17 +258,7 @@ impl<'a> QuantizedRule<'a> {
     /// int8 MLP: `out[..channels]` becomes the centre state of `block` plus the residual on the
     /// estimate and hidden channels.
     pub fn step(&self, block: &[f32], out: &mut [f32]) {
-        let c = self.layout.channels();
-        let centre = &block[4 * c..5 * c];
-        out[..c].copy_from_slice(centre);
-        if !self.is_active(centre) {
-            return;
-        }
-        let mut delta = [0.0f32; MAX_CHANNELS];
-        self.residual(block, &mut delta);
-        for (k, d) in delta[..self.layout.update_width()].iter().enumerate() {
-            out[self.layout.update_target(k)] += d;
-        }
+        crate::firing::fire(&self.layout, self.variant, block, out, |block, delta| self.residual(block, delta));
     }
 
     /// Multiply-adds of one firing: the f32 perception and the two integer layers.

@@ -130,10 +130,7 @@ impl<'a> UpdateRule<'a> {
     /// Whether a cell with this state updates at all when it fires: always for the absolute
     /// variant; only at contact (first sensor channel `> 0`) for the relative one.
     pub fn is_active(&self, state: &[f32]) -> bool {
-        match self.variant {
-            Variant::Absolute => true,
-            Variant::Relative => state[self.layout.sensor_range().start] > 0.0,
-        }
+        crate::firing::is_active(&self.layout, self.variant, state)
     }
 
     /// The first half of the MLP for a neighbourhood `block`: the perception vector goes to
@@ -182,17 +179,7 @@ impl<'a> UpdateRule<'a> {
     /// on the estimate and hidden channels (or the unchanged centre state when the relative
     /// variant's cell is not in contact). `out` must be `channels` long.
     pub fn step(&self, block: &[f32], out: &mut [f32]) {
-        let c = self.layout.channels();
-        let centre = &block[4 * c..5 * c];
-        out[..c].copy_from_slice(centre);
-        if !self.is_active(centre) {
-            return;
-        }
-        let mut delta = [0.0f32; MAX_CHANNELS];
-        self.residual(block, &mut delta);
-        for (k, d) in delta[..self.layout.update_width()].iter().enumerate() {
-            out[self.layout.update_target(k)] += d;
-        }
+        crate::firing::fire(&self.layout, self.variant, block, out, |block, delta| self.residual(block, delta));
     }
 
     /// Number of multiply-adds of one firing (perception plus both layers).
