@@ -2,7 +2,12 @@
 //! ring), drawn by [`super::render`] and used as exact truth (area centroid by the shoelace
 //! formula) in the tests of the vision chain.
 //!
-//! Kept local to the vision module so that it does not depend on the board twin's own geometry.
+//! The kit's polyomino outlines come from the board twin ([`crate::board::objects::outlines`]),
+//! so the camera and the twin draw the same objects; the polygon arithmetic (holes of either
+//! orientation, even-odd inside test) stays local.
+
+use crate::board::objects::{outlines, UNIT_MM};
+use crate::board::polygon::regular_polygon;
 
 /// A flat shape: one outer ring and any number of holes (each a closed vertex list, either
 /// orientation). A point is inside when it is inside the outer ring and inside no hole.
@@ -43,9 +48,7 @@ impl Footprint {
 
     /// A regular hexagon of circumradius `r` mm centred at the origin.
     pub fn hexagon(r: f64) -> Footprint {
-        Footprint::polygon(
-            (0..6).map(|k| (k as f64) * std::f64::consts::FRAC_PI_3).map(|a| [r * a.cos(), r * a.sin()]).collect(),
-        )
+        Footprint::polygon(regular_polygon(6, r, 0.0))
     }
 
     /// A polyomino outline given in unit squares, scaled by `unit` mm.
@@ -54,36 +57,27 @@ impl Footprint {
     }
 
     /// The objects of SPEC §2 by name (A, B, H, J, L, S, T, Z, X, O, I), with 25 mm unit squares.
+    ///
+    /// The polyomino outlines are the board twin's ([`outlines`]), in the same units and vertex
+    /// order but not re-centred: a polyomino's unit-square origin stays at the origin here,
+    /// while the twin's [`ObjectShape`](crate::board::objects::ObjectShape) moves its face's
+    /// centroid there. The disc, square and hexagon are centred on the origin in both.
     pub fn kit_object(name: char) -> Option<Footprint> {
-        let unit = 25.0;
         let outline: &[[f64; 2]] = match name.to_ascii_uppercase() {
             'A' => return Some(Footprint::disc(25.0)),
             'B' => return Some(Footprint::square(72.0)),
             'H' => return Some(Footprint::hexagon(25.0)),
-            'L' => &[[0., 0.], [0., 3.], [1., 3.], [1., 1.], [2., 1.], [2., 0.]],
-            'J' => &[[0., 0.], [0., 1.], [1., 1.], [1., 3.], [2., 3.], [2., 0.]],
-            'S' => &[[0., 0.], [0., 1.], [1., 1.], [1., 2.], [3., 2.], [3., 1.], [2., 1.], [2., 0.]],
-            'Z' => &[[0., 2.], [2., 2.], [2., 1.], [3., 1.], [3., 0.], [1., 0.], [1., 1.], [0., 1.]],
-            'T' => &[[0., 0.], [0., 1.], [1., 1.], [1., 2.], [2., 2.], [2., 1.], [3., 1.], [3., 0.]],
-            'O' => &[[0., 0.], [0., 2.], [2., 2.], [2., 0.]],
-            'I' => &[[0., 0.], [0., 1.], [4., 1.], [4., 0.]],
-            'X' => &[
-                [1., 0.],
-                [2., 0.],
-                [2., 1.],
-                [3., 1.],
-                [3., 2.],
-                [2., 2.],
-                [2., 3.],
-                [1., 3.],
-                [1., 2.],
-                [0., 2.],
-                [0., 1.],
-                [1., 1.],
-            ],
+            'L' => &outlines::L,
+            'J' => &outlines::J,
+            'S' => &outlines::S,
+            'Z' => &outlines::Z,
+            'T' => &outlines::T,
+            'O' => &outlines::O,
+            'I' => &outlines::I,
+            'X' => &outlines::X,
             _ => return None,
         };
-        Some(Footprint::polyomino(outline, unit))
+        Some(Footprint::polyomino(outline, UNIT_MM))
     }
 
     /// The shape rotated by `angle_deg` about the origin, then moved by `offset` mm.
@@ -133,10 +127,7 @@ impl Footprint {
 }
 
 fn circle(c: [f64; 2], r: f64) -> Vec<[f64; 2]> {
-    (0..DISC_VERTICES)
-        .map(|k| std::f64::consts::TAU * k as f64 / DISC_VERTICES as f64)
-        .map(|a| [c[0] + r * a.cos(), c[1] + r * a.sin()])
-        .collect()
+    regular_polygon(DISC_VERTICES, r, 0.0).into_iter().map(|p| [c[0] + p[0], c[1] + p[1]]).collect()
 }
 
 /// Signed area and first moments (already divided: `(A, Mx, My)` with `Mx = A·cx`) of a ring.
@@ -184,6 +175,39 @@ mod tests {
         let (a, _) = Footprint::kit_object('X').unwrap().area_centroid();
         assert!((a - 5.0 * 625.0).abs() < 1e-9);
         assert!(Footprint::kit_object('q').is_none());
+    }
+
+    /// The camera's kit objects are the twin's: same mm units, same vertices in the same order
+    /// once both are oriented and centred the same way, and the same sense of rotation.
+    #[test]
+    fn kit_objects_are_the_board_twins_outlines() {
+        use crate::board::objects::catalogue_object;
+        use crate::board::{Placement, Polygon};
+        let as_polygon = |f: &Footprint| Polygon::new(f.outer.clone(), f.holes.clone()).unwrap().centred();
+        let close = |a: &[[f64; 2]], b: &[[f64; 2]], what: &str| {
+            assert_eq!(a.len(), b.len(), "{what}: vertex count");
+            for (p, q) in a.iter().zip(b) {
+                assert!((p[0] - q[0]).abs() < 1e-9 && (p[1] - q[1]).abs() < 1e-9, "{what}: {p:?} vs {q:?}");
+            }
+        };
+        for name in ['B', 'H', 'J', 'L', 'S', 'T', 'Z', 'X', 'O', 'I'] {
+            let vision = as_polygon(&Footprint::kit_object(name).unwrap());
+            let board = catalogue_object(&name.to_string()).unwrap();
+            close(&vision.outer, &board.face.outer, &name.to_string());
+            assert!((vision.area() - board.area()).abs() < 1e-9, "{name}: area");
+            // Rotated and moved: both frames turn counter-clockwise about the centre.
+            let (_, c) = Footprint::kit_object(name).unwrap().area_centroid();
+            let placed = Footprint::kit_object(name).unwrap().placed([-c[0], -c[1]], 0.0).placed([12.0, -7.0], 33.0);
+            let twin = board.placed(&Placement::new(12.0, -7.0, 33.0));
+            close(&Polygon::new(placed.outer, vec![]).unwrap().outer, &twin.outer, &format!("{name} placed"));
+        }
+        // The disc differs only in its vertex count: same radius, centre and (nearly) area.
+        let (a, c) = Footprint::kit_object('A').unwrap().area_centroid();
+        let board = catalogue_object("A").unwrap();
+        assert!((a / board.area() - 1.0).abs() < 1e-3 && c[0].abs() < 1e-9 && c[1].abs() < 1e-9);
+        for p in Footprint::kit_object('A').unwrap().outer.iter().chain(&board.face.outer) {
+            assert!(((p[0] * p[0] + p[1] * p[1]).sqrt() - 25.0).abs() < 1e-9);
+        }
     }
 
     #[test]
