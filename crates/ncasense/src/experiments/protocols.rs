@@ -11,53 +11,18 @@ use thiserror::Error;
 use super::faults::{apply_fault, apply_noise, choose_coils, FaultKind, NoiseKind};
 use super::predictor::{NcaPredictor, Predictor};
 use super::stats::{self, Summary};
+use crate::train::{DataError, TrainingData};
 
-/// Reading maps with their true centres: the input of every protocol.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SampleSet {
-    /// Board rows.
-    pub rows: usize,
-    /// Board columns.
-    pub cols: usize,
-    /// `[n][rows*cols]` reading maps, row-major.
-    pub readings: Vec<f32>,
-    /// `[n]` true centres in the board frame.
-    pub targets: Vec<[f32; 2]>,
-}
+/// Reading maps with their true centres: the input of every protocol. The same arrays as the
+/// trainer's input (`[n][rows*cols]` readings, row-major, and `[n]` centres in the board frame),
+/// checked by the same [`TrainingData::validate`].
+pub type SampleSet = TrainingData;
 
-impl SampleSet {
-    /// Number of samples.
-    pub fn len(&self) -> usize {
-        self.targets.len()
-    }
-
-    /// Whether there are no samples.
-    pub fn is_empty(&self) -> bool {
-        self.targets.is_empty()
-    }
-
-    /// Cells per map.
-    pub fn cells(&self) -> usize {
-        self.rows * self.cols
-    }
-
-    /// Reading map `i`.
-    pub fn reading(&self, i: usize) -> &[f32] {
-        &self.readings[i * self.cells()..(i + 1) * self.cells()]
-    }
-
-    /// Check the set against a predictor's board.
+impl TrainingData {
+    /// Check the set (sizes, finite numbers; see [`TrainingData::validate`]) and that it is
+    /// for the predictor's board.
     pub fn check_for(&self, predictor: &dyn Predictor) -> Result<(), ExperimentError> {
-        if self.is_empty() {
-            return Err(ExperimentError::Empty);
-        }
-        if self.readings.len() != self.len() * self.cells() {
-            return Err(ExperimentError::Lengths {
-                readings: self.readings.len(),
-                targets: self.len(),
-                cells: self.cells(),
-            });
-        }
+        self.validate()?;
         if (predictor.rows(), predictor.cols()) != (self.rows, self.cols) {
             return Err(ExperimentError::Board {
                 model: (predictor.rows(), predictor.cols()),
@@ -84,6 +49,10 @@ pub enum ExperimentError {
         /// Cells per map.
         cells: usize,
     },
+    /// Any other reason [`TrainingData::validate`] refuses the set (an empty board, a
+    /// non-finite reading or target).
+    #[error("sample set refused: {0}")]
+    Data(DataError),
     /// The model expects another board.
     #[error("the model runs on a {}x{} board but the data is {}x{}", model.0, model.1, data.0, data.1)]
     Board {
@@ -92,6 +61,19 @@ pub enum ExperimentError {
         /// Data rows, cols.
         data: (usize, usize),
     },
+}
+
+impl From<DataError> for ExperimentError {
+    /// The validation's reasons, in the protocols' words where they have their own.
+    fn from(e: DataError) -> Self {
+        match e {
+            DataError::NoSamples => ExperimentError::Empty,
+            DataError::ReadingsLength { samples, rows, cols, found, .. } => {
+                ExperimentError::Lengths { readings: found, targets: samples, cells: rows * cols }
+            }
+            other => ExperimentError::Data(other),
+        }
+    }
 }
 
 /// `count` sample indices out of `n`: distinct when `count <= n`, otherwise drawn with
@@ -423,6 +405,14 @@ mod tests {
         assert_eq!(err.to_string(), "the model runs on a 5x5 board but the data is 4x4");
         let empty = SampleSet { rows: 4, cols: 4, readings: vec![], targets: vec![] };
         assert_eq!(accuracy(&Centroid, &empty, &[], 37.5, &mut rng), Err(ExperimentError::Empty));
+        let short = SampleSet { readings: set.readings[..40].to_vec(), ..set.clone() };
+        let err = accuracy(&Centroid, &short, &[0], 37.5, &mut rng).unwrap_err();
+        assert_eq!(err, ExperimentError::Lengths { readings: 40, targets: 3, cells: 16 });
+        // The trainer's validation also catches what the protocols did not check before.
+        let mut nan = set.clone();
+        nan.readings[17] = f32::NAN;
+        let err = accuracy(&Centroid, &nan, &[0], 37.5, &mut rng).unwrap_err().to_string();
+        assert!(err.starts_with("sample set refused: ") && err.contains("sample 1, cell 1"), "{err}");
     }
 
     #[test]
