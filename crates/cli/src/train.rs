@@ -221,23 +221,22 @@ pub fn run(args: TrainArgs) -> Result<()> {
 }
 
 /// Mean distance between the agents' mean estimate and the target over (at most 1000 of) the
-/// samples, after a run of the model's mean step count at its fire rate; and the same for the
-/// constant guess "board centre".
-fn evaluate(model: &NcaModel, data: &TrainingData, seed: u64) -> Result<(f32, f32)> {
+/// samples, after a run of the model's mean step count at its fire rate (the library's accuracy
+/// protocol, all samples in one engine batch); and the same for the constant guess "board
+/// centre".
+fn evaluate(model: &NcaModel, data: &TrainingData, seed: u64) -> Result<(f64, f64)> {
+    use ncasense::experiments::{protocols::accuracy, ConstantGuess, EngineNca};
     use rand::SeedableRng;
-    let engine = ncasense::engine::Engine::new(model)?;
     let n = data.len().min(1000);
-    let shape = ncasense::engine::BoardShape::new(n, data.rows, data.cols);
-    let mut states = engine.initial_states(shape, &data.readings[..n * data.cells()])?;
-    let steps = (model.config.steps.min + model.config.steps.max) / 2;
+    let indices: Vec<usize> = (0..n).collect();
+    let mut nca = EngineNca::new(model, data.rows, data.cols)?;
+    nca.steps = Some((model.config.steps.min + model.config.steps.max) / 2);
+    nca.chunk = n;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
-    let opts = ncasense::engine::ForwardOptions::rate(model.config.fire_rate);
-    engine.forward(shape, &mut states, steps, &opts, &mut rng)?;
-    let means = engine.mean_estimates(shape, &states, None)?;
-    let dist = |a: [f32; 2], b: [f32; 2]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
-    let err = (0..n).map(|i| dist(means[i], data.targets[i])).sum::<f32>() / n as f32;
-    let centre = (0..n).map(|i| dist([0.0, 0.0], data.targets[i])).sum::<f32>() / n as f32;
-    Ok((err, centre))
+    let pitch = model.config.pitch;
+    let err = accuracy(&nca, data, &indices, pitch, &mut rng)?.summary.mean;
+    let centre = accuracy(&ConstantGuess::board_centre(data.rows, data.cols), data, &indices, pitch, &mut rng)?;
+    Ok((err, centre.summary.mean))
 }
 
 /// The board twin's quick data set (`ncasense data generate --quick`), split 50/50 by placement:

@@ -8,8 +8,9 @@ use super::predictor::Predictor;
 use crate::engine::{BoardShape, Engine, EngineError, Fire, ForwardOptions};
 use crate::model::NcaModel;
 
-/// Maps per engine batch (bounds memory; large enough to amortise the per-step overhead).
-const CHUNK: usize = 256;
+/// Default maps per engine batch (bounds memory; large enough to amortise the per-step
+/// overhead).
+pub const DEFAULT_CHUNK: usize = 256;
 
 /// The NCA on the batched engine, for a fixed board.
 ///
@@ -26,12 +27,23 @@ pub struct EngineNca<'m> {
     pub steps: Option<usize>,
     /// Fire rate instead of the model's.
     pub fire_rate: Option<f32>,
+    /// Maps per engine batch ([`DEFAULT_CHUNK`]). The fire masks of a batch are drawn from
+    /// the random stream together, so the chunking is part of what a seed reproduces.
+    pub chunk: usize,
 }
 
 impl<'m> EngineNca<'m> {
     /// An engine-backed predictor for `model` on a `rows x cols` board.
     pub fn new(model: &'m NcaModel, rows: usize, cols: usize) -> Result<Self, EngineError> {
-        Ok(EngineNca { model, engine: Engine::new(model)?, rows, cols, steps: None, fire_rate: None })
+        Ok(EngineNca {
+            model,
+            engine: Engine::new(model)?,
+            rows,
+            cols,
+            steps: None,
+            fire_rate: None,
+            chunk: DEFAULT_CHUNK,
+        })
     }
 
     /// The model.
@@ -81,8 +93,9 @@ impl Predictor for EngineNca<'_> {
             })
             .collect();
         let mut out = Vec::with_capacity(n);
-        for start in (0..n).step_by(CHUNK) {
-            let end = (start + CHUNK).min(n);
+        let chunk = self.chunk.max(1);
+        for start in (0..n).step_by(chunk) {
+            let end = (start + chunk).min(n);
             let r = &readings[start * cells..end * cells];
             let a = alive.map(|a| &a[start * cells..end * cells]);
             match self.run_chunk(r, a, &steps[start..end], rng) {
@@ -122,5 +135,31 @@ mod tests {
                 assert!((x[0] - y[0]).abs() < 1e-3 && (x[1] - y[1]).abs() < 1e-3, "{x:?} vs {y:?}");
             }
         }
+    }
+
+    /// One chunk for the whole batch is one engine run over it: the same fire masks from the
+    /// same seed, so the same estimates as stepping the batch directly; smaller chunks draw
+    /// the masks in another order (same model, different random run).
+    #[test]
+    fn one_chunk_is_one_engine_run_over_the_batch() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.05, &mut rng);
+        let n = 7;
+        let readings: Vec<f32> = (0..n * 16).map(|i| ((i * 7) % 11) as f32).collect();
+        let shape = BoardShape::new(n, 4, 4);
+        let engine = Engine::new(&model).unwrap();
+        let mut states = engine.initial_states(shape, &readings).unwrap();
+        let mut direct_rng = ChaCha8Rng::seed_from_u64(9);
+        engine.forward(shape, &mut states, 5, &ForwardOptions::rate(0.8), &mut direct_rng).unwrap();
+        let direct = engine.mean_estimates(shape, &states, None).unwrap();
+        let whole = EngineNca { steps: Some(5), chunk: n, ..EngineNca::new(&model, 4, 4).unwrap() };
+        assert_eq!(whole.predict(&readings, None, &mut ChaCha8Rng::seed_from_u64(9)), direct);
+        let split = EngineNca { chunk: 3, ..whole.clone() };
+        assert_ne!(split.predict(&readings, None, &mut ChaCha8Rng::seed_from_u64(9)), direct);
+        // At fire rate 1 the chunking does not matter.
+        let sync = EngineNca { fire_rate: Some(1.0), ..whole.clone() };
+        let sync_split = EngineNca { chunk: 3, ..sync.clone() };
+        let mut r = ChaCha8Rng::seed_from_u64(1);
+        assert_eq!(sync.predict(&readings, None, &mut r), sync_split.predict(&readings, None, &mut r));
     }
 }

@@ -14,6 +14,6 @@ pub mod stats;
 
 pub use engine_predictor::EngineNca;
 pub use faults::{FaultKind, NoiseKind};
-pub use predictor::{NcaPredictor, Predictor};
+pub use predictor::{ConstantGuess, NcaPredictor, Predictor};
 pub use protocols::{Accuracy, ConvergencePoint, Curve, CurvePoint, ExperimentError, SampleSet};
 pub use scalability::{ContactSample, ScaleMode, ScalePoint, ScaleSettings};

@@ -43,6 +43,38 @@ impl Predictor for CnnModel {
     }
 }
 
+/// The same estimate for every map, whatever it reads: the floor a model has to beat (the
+/// board centre, `[0, 0]` in the board frame, for the "guess the centre" baseline).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ConstantGuess {
+    /// Board rows.
+    pub rows: usize,
+    /// Board columns.
+    pub cols: usize,
+    /// The estimate given for every map.
+    pub estimate: [f32; 2],
+}
+
+impl ConstantGuess {
+    /// The board centre (the origin of the board frame) on a `rows x cols` board.
+    pub fn board_centre(rows: usize, cols: usize) -> Self {
+        ConstantGuess { rows, cols, estimate: [0.0, 0.0] }
+    }
+}
+
+impl Predictor for ConstantGuess {
+    fn rows(&self) -> usize {
+        self.rows
+    }
+    fn cols(&self) -> usize {
+        self.cols
+    }
+    fn predict(&self, readings: &[f32], _alive: Option<&[bool]>, _rng: &mut dyn RngCore) -> Vec<[f32; 2]> {
+        let maps = readings.len().checked_div(self.rows * self.cols).unwrap_or(0);
+        vec![self.estimate; maps]
+    }
+}
+
 /// The NCA as a predictor on a fixed board, stepped cell by cell with the agent crate's rule.
 ///
 /// Each map gets its own step count drawn from the model's step range and a fresh fire mask
@@ -245,6 +277,15 @@ mod tests {
             sum[1] += e[1];
         }
         assert!((est[0] - sum[0] / 15.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn constant_guess_ignores_the_readings() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let g = ConstantGuess { estimate: [3.0, -4.0], ..ConstantGuess::board_centre(2, 3) };
+        assert_eq!(g.predict(&[1.0; 12], None, &mut rng), vec![[3.0, -4.0]; 2]);
+        assert_eq!(ConstantGuess::board_centre(2, 3).predict(&[], None, &mut rng), Vec::<[f32; 2]>::new());
+        assert_eq!(ConstantGuess::board_centre(0, 3).predict(&[1.0; 6], None, &mut rng), Vec::<[f32; 2]>::new());
     }
 
     #[test]
