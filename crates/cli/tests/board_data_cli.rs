@@ -1,23 +1,8 @@
 //! `ncasense board` and `ncasense data`: the twin and the data-set pipeline end to end.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
 
-fn ncasense(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ncasense")).args(args).output().expect("run ncasense");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn temp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ncasense-cli-board-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use common::{ncasense, temp_dir};
 
 #[test]
 fn simulate_prints_loads_where_the_object_is() {

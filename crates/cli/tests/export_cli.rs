@@ -1,27 +1,11 @@
 //! `ncasense export` and `ncasense int8-report` end to end, on the reference kit's model.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
 
-fn ncasense(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ncasense")).args(args).output().expect("run ncasense");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn temp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ncasense-cli-export-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use common::{kit_arg, ncasense, temp_dir};
 
 fn kit_model() -> String {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../ncasense/tests/fixtures/kit/Calibrated.safetensors");
-    p.to_string_lossy().into_owned()
+    kit_arg("Calibrated.safetensors")
 }
 
 #[test]

@@ -1,33 +1,24 @@
 //! `ncasense infer` end to end: the binary on the reference kit's models and on models written
 //! here, its JSON output, determinism, and every refusal of bad input.
 
+mod common;
+
 use std::io::Write;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Output, Stdio};
 
 use ncasense::agent::StateLayout;
 use ncasense::model::{NcaConfig, NcaModel};
 use rand::SeedableRng;
 use serde_json::Value;
 
-fn kit(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../ncasense/tests/fixtures/kit").join(name)
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("infer-tests");
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
+use common::{command, kit, scratch as tmp};
 
 /// Run `ncasense infer ARGS` with `stdin` as the readings (`--readings -`).
 fn infer(args: &[&str], stdin: &str) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_ncasense"))
+    let mut child = command()
         .arg("infer")
         .args(args)
         .args(["--readings", "-"])
-        .env_remove("RUST_BACKTRACE")
-        .env_remove("RUST_LIB_BACKTRACE")
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

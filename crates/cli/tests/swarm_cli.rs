@@ -1,31 +1,17 @@
 //! `ncasense swarm` end to end: virtual-time and real-time runs on the reference kit's model,
 //! their text and JSON reports, and the refusal of bad input.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+
+use std::process::Output;
 
 use serde_json::Value;
 
-fn kit(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../ncasense/tests/fixtures/kit").join(name).display().to_string()
-}
-
-fn tmp(name: &str, text: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("swarm-cli-tests");
-    std::fs::create_dir_all(&dir).unwrap();
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
+// The shared helpers under this file's older names.
+use common::{command, kit_arg as kit, scratch_with as tmp};
 
 fn swarm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ncasense"))
-        .arg("swarm")
-        .args(args)
-        .env_remove("RUST_BACKTRACE")
-        .env_remove("RUST_LIB_BACKTRACE")
-        .output()
-        .unwrap()
+    command().arg("swarm").args(args).output().unwrap()
 }
 
 fn json_lines(out: &Output) -> Vec<Value> {

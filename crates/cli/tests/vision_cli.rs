@@ -1,23 +1,10 @@
 //! `ncasense vision`: render a photo with known truth, locate it, label a folder, refuse bad input.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
-fn ncasense(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ncasense")).args(args).output().expect("run ncasense");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use std::path::Path;
 
-fn temp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ncasense-cli-vision-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use common::{ncasense, temp_dir};
 
 fn render(path: &Path, object: &str, at: &str) -> serde_json::Value {
     let (ok, out, err) = ncasense(&[

@@ -1,0 +1,61 @@
+//! Helpers shared by the end-to-end tests: the binary, temporary folders and the reference
+//! kit's fixtures. Each test file includes it with `mod common;` and uses what it needs.
+#![allow(dead_code)] // every test binary uses a different subset
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The `ncasense` binary Cargo built for these tests.
+pub const BIN: &str = env!("CARGO_BIN_EXE_ncasense");
+
+/// A command running the binary, with backtraces off so that a refusal prints only its message.
+pub fn command() -> Command {
+    let mut c = Command::new(BIN);
+    c.env_remove("RUST_BACKTRACE").env_remove("RUST_LIB_BACKTRACE");
+    c
+}
+
+/// Run the binary with `args`: (succeeded, stdout, stderr).
+pub fn ncasense(args: &[&str]) -> (bool, String, String) {
+    let out = command().args(args).output().expect("run ncasense");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// A fresh, empty folder for one test: `ncasense-<test file>-<tag>-<pid>` in the system's
+/// temporary folder (removed first if an earlier run left it). `tag` must be unique within the
+/// test file, as the tests of one file run in parallel.
+pub fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ncasense-{}-{tag}-{}", env!("CARGO_CRATE_NAME"), std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("create the test's temporary folder");
+    d
+}
+
+/// A path `name` in this test file's folder under Cargo's target temporary folder
+/// (`<test file>-tests`, created, shared by the file's tests and kept between runs).
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("{}-tests", env!("CARGO_CRATE_NAME")));
+    std::fs::create_dir_all(&dir).expect("create the tests' scratch folder");
+    dir.join(name)
+}
+
+/// [`scratch`] with `text` written to it.
+pub fn scratch_with(name: &str, text: &str) -> PathBuf {
+    let p = scratch(name);
+    std::fs::write(&p, text).expect("write a scratch file");
+    p
+}
+
+/// A file of the reference kit's fixtures (`crates/ncasense/tests/fixtures/kit`).
+pub fn kit(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../ncasense/tests/fixtures/kit").join(name)
+}
+
+/// [`kit`] as a command-line argument.
+pub fn kit_arg(name: &str) -> String {
+    kit(name).display().to_string()
+}
