@@ -1,10 +1,12 @@
 //! The part of one firing that every [`CellRule`](crate::CellRule) shares: copy the centre
 //! state, skip an inactive cell, add the residual to the estimate and hidden channels. The
 //! f32 [`UpdateRule`](crate::UpdateRule) and the int8 [`QuantizedRule`](crate::QuantizedRule)
-//! differ only in how they compute the residual, which they pass in.
+//! differ only in how they compute the residual, which they pass in, and share the count of
+//! multiply-adds of a firing.
 
 use crate::layout::{StateLayout, Variant};
-use crate::MAX_CHANNELS;
+use crate::perception::Neighbourhood;
+use crate::{BLOCK_CELLS, MAX_CHANNELS};
 
 /// Whether a cell with this state updates when it fires: always for the absolute variant;
 /// only at contact (first sensor channel `> 0`) for the relative one.
@@ -39,10 +41,20 @@ pub(crate) fn fire(
     }
 }
 
+/// Multiply-adds of one firing of a rule with `hidden_units` hidden units: the perception
+/// (one per tap of the neighbourhood and perception feature) and the two dense layers.
+pub(crate) fn multiply_adds(layout: &StateLayout, neighbourhood: Neighbourhood, hidden_units: usize) -> usize {
+    let taps = match neighbourhood {
+        Neighbourhood::Chebyshev => BLOCK_CELLS,
+        Neighbourhood::Manhattan => 5,
+    };
+    let pw = layout.perception_width();
+    taps * pw + hidden_units * pw + layout.update_width() * hidden_units
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::BLOCK_CELLS;
 
     /// A block whose centre cell (index 4) holds `centre` and every other number is -1.
     fn block_with_centre(layout: &StateLayout, centre: &[f32]) -> [f32; BLOCK_CELLS * MAX_CHANNELS] {
@@ -68,6 +80,14 @@ mod tests {
         });
         assert_eq!(seen_len, 9 * 6, "the residual sees the whole block");
         assert_eq!(out, [11.0, 22.0, 3.0, 4.0, 35.0, 46.0]);
+    }
+
+    #[test]
+    fn multiply_adds_of_the_paper_rule() {
+        // 45 features, 128 hidden units, 12 residual outputs.
+        let l = StateLayout::PAPER_ABSOLUTE;
+        assert_eq!(multiply_adds(&l, Neighbourhood::Chebyshev, 128), 9 * 45 + 128 * 45 + 12 * 128);
+        assert_eq!(multiply_adds(&l, Neighbourhood::Manhattan, 128), 5 * 45 + 128 * 45 + 12 * 128);
     }
 
     #[test]

@@ -36,7 +36,7 @@
 use crate::layout::{StateLayout, Variant};
 use crate::perception::{perceive, Neighbourhood, PerceptionKernels};
 use crate::rule::RuleError;
-use crate::{BLOCK_CELLS, FILTERS_PER_CHANNEL, MAX_CHANNELS, MAX_HIDDEN_UNITS};
+use crate::{FILTERS_PER_CHANNEL, MAX_CHANNELS, MAX_HIDDEN_UNITS};
 
 /// Largest magnitude of a symmetric int8 value (weights and perception features).
 pub const INT8_LIMIT: f32 = 127.0;
@@ -263,12 +263,7 @@ impl<'a> QuantizedRule<'a> {
 
     /// Multiply-adds of one firing: the f32 perception and the two integer layers.
     pub fn multiply_adds(&self) -> usize {
-        let taps = match self.neighbourhood {
-            Neighbourhood::Chebyshev => BLOCK_CELLS,
-            Neighbourhood::Manhattan => 5,
-        };
-        let hu = self.weights.hidden_units;
-        taps * self.layout.perception_width() + hu * self.layout.perception_width() + self.layout.update_width() * hu
+        crate::firing::multiply_adds(&self.layout, self.neighbourhood, self.weights.hidden_units)
     }
 }
 

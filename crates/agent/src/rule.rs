@@ -4,7 +4,7 @@
 
 use crate::layout::{LayoutError, StateLayout, Variant};
 use crate::perception::{perceive, Neighbourhood, PerceptionKernels};
-use crate::{BLOCK_CELLS, FILTERS_PER_CHANNEL, MAX_CHANNELS, MAX_HIDDEN_UNITS};
+use crate::{FILTERS_PER_CHANNEL, MAX_CHANNELS, MAX_HIDDEN_UNITS};
 
 /// The trained numbers of the MLP, borrowed so they can live in flash as a `static`.
 ///
@@ -184,12 +184,7 @@ impl<'a> UpdateRule<'a> {
 
     /// Number of multiply-adds of one firing (perception plus both layers).
     pub fn multiply_adds(&self) -> usize {
-        let taps = match self.neighbourhood {
-            Neighbourhood::Chebyshev => BLOCK_CELLS,
-            Neighbourhood::Manhattan => 5,
-        };
-        let hu = self.weights.hidden_units;
-        taps * self.layout.perception_width() + hu * self.layout.perception_width() + self.layout.update_width() * hu
+        crate::firing::multiply_adds(&self.layout, self.neighbourhood, self.weights.hidden_units)
     }
 }
 
