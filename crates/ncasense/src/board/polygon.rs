@@ -89,6 +89,18 @@ pub fn point_in_ring(ring: &[Point], p: Point) -> bool {
     inside
 }
 
+/// Bounding box `[x_min, y_min, x_max, y_max]` of a ring (infinite, inverted, when empty).
+pub fn ring_bbox(ring: &[Point]) -> [f64; 4] {
+    let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+    for p in ring {
+        b[0] = b[0].min(p[0]);
+        b[1] = b[1].min(p[1]);
+        b[2] = b[2].max(p[0]);
+        b[3] = b[3].max(p[1]);
+    }
+    b
+}
+
 /// Check that a ring is simple: at least 3 vertices, finite, no repeated consecutive vertex,
 /// no two non-adjacent edges touching, and a non-zero area.
 fn check_ring(ring: &[Point], what: &str) -> Result<(), String> {
@@ -223,14 +235,7 @@ impl Polygon {
 
     /// Bounding box `[x_min, y_min, x_max, y_max]` of the outer ring.
     pub fn bbox(&self) -> [f64; 4] {
-        let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-        for p in &self.outer {
-            b[0] = b[0].min(p[0]);
-            b[1] = b[1].min(p[1]);
-            b[2] = b[2].max(p[0]);
-            b[3] = b[3].max(p[1]);
-        }
-        b
+        ring_bbox(&self.outer)
     }
 
     /// Exact area of the face inside the axis-aligned rectangle `[x_min, y_min, x_max, y_max]`.

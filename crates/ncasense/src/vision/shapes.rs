@@ -3,11 +3,12 @@
 //! formula) in the tests of the vision chain.
 //!
 //! The kit's polyomino outlines come from the board twin ([`crate::board::objects::outlines`]),
-//! so the camera and the twin draw the same objects; the polygon arithmetic (holes of either
-//! orientation, even-odd inside test) stays local.
+//! so the camera and the twin draw the same objects, and so do the regular polygons, the
+//! even-odd inside test and the bounding box ([`crate::board::polygon`]); the area and centroid
+//! of rings with holes of either orientation stay local.
 
 use crate::board::objects::{outlines, UNIT_MM};
-use crate::board::polygon::regular_polygon;
+use crate::board::polygon::{point_in_ring, regular_polygon, ring_bbox};
 
 /// A flat shape: one outer ring and any number of holes (each a closed vertex list, either
 /// orientation). A point is inside when it is inside the outer ring and inside no hole.
@@ -110,19 +111,12 @@ impl Footprint {
 
     /// Whether a point is inside (outer ring, no hole), by the even-odd rule.
     pub fn contains(&self, p: [f64; 2]) -> bool {
-        inside_ring(&self.outer, p) && !self.holes.iter().any(|h| inside_ring(h, p))
+        point_in_ring(&self.outer, p) && !self.holes.iter().any(|h| point_in_ring(h, p))
     }
 
     /// Axis-aligned bounding box `[xmin, ymin, xmax, ymax]` of the outer ring.
     pub fn bounds(&self) -> [f64; 4] {
-        let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-        for p in &self.outer {
-            b[0] = b[0].min(p[0]);
-            b[1] = b[1].min(p[1]);
-            b[2] = b[2].max(p[0]);
-            b[3] = b[3].max(p[1]);
-        }
-        b
+        ring_bbox(&self.outer)
     }
 }
 
@@ -142,22 +136,6 @@ fn ring_moments(ring: &[[f64; 2]]) -> (f64, f64, f64) {
         my += (p[1] + q[1]) * cross;
     }
     (a / 2.0, mx / 6.0, my / 6.0)
-}
-
-fn inside_ring(ring: &[[f64; 2]], p: [f64; 2]) -> bool {
-    let mut inside = false;
-    let mut j = ring.len() - 1;
-    for i in 0..ring.len() {
-        let (a, b) = (ring[i], ring[j]);
-        if (a[1] > p[1]) != (b[1] > p[1]) {
-            let x = a[0] + (p[1] - a[1]) * (b[0] - a[0]) / (b[1] - a[1]);
-            if p[0] < x {
-                inside = !inside;
-            }
-        }
-        j = i;
-    }
-    inside
 }
 
 #[cfg(test)]
