@@ -36,7 +36,7 @@
 use crate::layout::{StateLayout, Variant};
 use crate::perception::{perceive, Neighbourhood, PerceptionKernels};
 use crate::rule::RuleError;
-use crate::{BLOCK_CELLS, FILTERS_PER_CHANNEL, MAX_CHANNELS, MAX_HIDDEN_UNITS};
+use crate::{FILTERS_PER_CHANNEL, MAX_CHANNELS, MAX_HIDDEN_UNITS};
 
 /// Largest magnitude of a symmetric int8 value (weights and perception features).
 pub const INT8_LIMIT: f32 = 127.0;
@@ -202,10 +202,7 @@ impl<'a> QuantizedRule<'a> {
     /// Whether a cell with this state updates when it fires (see
     /// [`UpdateRule::is_active`](crate::UpdateRule::is_active)).
     pub fn is_active(&self, state: &[f32]) -> bool {
-        match self.variant {
-            Variant::Absolute => true,
-            Variant::Relative => state[self.layout.sensor_range().start] > 0.0,
-        }
+        crate::firing::is_active(&self.layout, self.variant, state)
     }
 
     /// The integer activations for a neighbourhood `block`: the int8 perception vector to
@@ -261,27 +258,12 @@ impl<'a> QuantizedRule<'a> {
     /// int8 MLP: `out[..channels]` becomes the centre state of `block` plus the residual on the
     /// estimate and hidden channels.
     pub fn step(&self, block: &[f32], out: &mut [f32]) {
-        let c = self.layout.channels();
-        let centre = &block[4 * c..5 * c];
-        out[..c].copy_from_slice(centre);
-        if !self.is_active(centre) {
-            return;
-        }
-        let mut delta = [0.0f32; MAX_CHANNELS];
-        self.residual(block, &mut delta);
-        for (k, d) in delta[..self.layout.update_width()].iter().enumerate() {
-            out[self.layout.update_target(k)] += d;
-        }
+        crate::firing::fire(&self.layout, self.variant, block, out, |block, delta| self.residual(block, delta));
     }
 
     /// Multiply-adds of one firing: the f32 perception and the two integer layers.
     pub fn multiply_adds(&self) -> usize {
-        let taps = match self.neighbourhood {
-            Neighbourhood::Chebyshev => BLOCK_CELLS,
-            Neighbourhood::Manhattan => 5,
-        };
-        let hu = self.weights.hidden_units;
-        taps * self.layout.perception_width() + hu * self.layout.perception_width() + self.layout.update_width() * hu
+        crate::firing::multiply_adds(&self.layout, self.neighbourhood, self.weights.hidden_units)
     }
 }
 
