@@ -3,19 +3,10 @@
 //! trained on) writes a captured stream: an empty board for the baseline, then one object.
 //! The agents, each on its own clock, must end up nearer the object than the board centre is.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
 
+use common::{command, temp_dir};
 use serde_json::Value;
-
-const BIN: &str = env!("CARGO_BIN_EXE_ncasense");
-
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ncasense-swarm-port-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 #[test]
 fn agents_fed_from_a_port_stream_find_the_object() {
@@ -25,7 +16,7 @@ fn agents_fed_from_a_port_stream_find_the_object() {
 
     let dir = temp_dir("trained");
     let (data_dir, cal) = (dir.join("data"), dir.join("calibration.json"));
-    let out = Command::new(BIN)
+    let out = command()
         .args(["data", "generate", "--quick", "--seed", "0", "--out"])
         .arg(&data_dir)
         .arg("--calibration-out")
@@ -46,7 +37,7 @@ fn agents_fed_from_a_port_stream_find_the_object() {
     std::fs::write(&script, format!(r#"[{{"t": 0, "object": null}}, {{"t": 1, "object": "A", "x": {x}, "y": {y}}}]"#))
         .unwrap();
     let capture = dir.join("capture.bin");
-    let out = Command::new(BIN)
+    let out = command()
         .args(["device", "simulate", "--twin-seed", "0", "--frames", "40", "--to-file"])
         .arg(&capture)
         .arg("--script")
@@ -55,7 +46,7 @@ fn agents_fed_from_a_port_stream_find_the_object() {
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 
-    let run = Command::new(BIN)
+    let run = command()
         .args(["swarm", "run", "--transport", "inproc", "--duration", "2", "--every", "0.5", "--json"])
         .args(["--baseline-frames", "15", "--truth", &format!("{x},{y}"), "--model"])
         .arg(&model)
@@ -85,7 +76,7 @@ fn agents_fed_from_a_port_stream_find_the_object() {
 
     // Bad uses are refused with a reason.
     let refuse = |extra: &[&str], why: &str| {
-        let out = Command::new(BIN).args(["swarm", "run", "--model"]).arg(&model).args(extra).output().unwrap();
+        let out = command().args(["swarm", "run", "--model"]).arg(&model).args(extra).output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success() && err.contains(why), "{extra:?}: {err}");
     };
