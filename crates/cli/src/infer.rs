@@ -14,6 +14,11 @@
 //! range (15..30 for the paper), the same draw as training, from the generator seeded by
 //! `--seed` (default 0). `--fire-rate` (default: the model's, 0.8 for the paper) sets the
 //! asynchrony; with `--fire-rate 1 --steps N` the output does not depend on the seed.
+//!
+//! Estimate order: every estimate is printed as `(x, y)`. A model's two estimate channels are
+//! read in its order (`ncasense::model::EstimateOrder`): `x-y` (SPEC §3), or `row-col` for the
+//! reference kit's relative `Scalability` model, which outputs `(Δrow, Δcol)`; the loader takes
+//! that from the kit's metadata (and says so on stderr), `--estimate-order` overrides it.
 
 use std::path::PathBuf;
 
@@ -21,9 +26,9 @@ use anyhow::{anyhow, Context, Result};
 use clap::Args;
 use ncasense::agent::{Neighbourhood, Variant};
 use ncasense::model::inference::{Inference, RunOptions};
-use ncasense::model::io::{self, LoadOptions};
+use ncasense::model::io::{self, LoadOptions, SettingSource};
 use ncasense::model::readings::{read_readings, ReadingsError, ReadingsFileError};
-use ncasense::model::StepRange;
+use ncasense::model::{EstimateOrder, StepRange};
 
 /// Arguments of `ncasense infer`.
 #[derive(Args, Debug)]
@@ -71,6 +76,14 @@ pub struct InferArgs {
     /// Step range MIN..MAX (half-open) for the draw, for files without metadata.
     #[arg(long, value_parser = parse_step_range)]
     pub step_range: Option<StepRange>,
+    /// Order of the model's estimate channels: x-y (SPEC) or row-col (the reference kit's
+    /// relative models, detected from their metadata); overrides the file's.
+    #[arg(long, value_parser = parse_estimate_order)]
+    pub estimate_order: Option<EstimateOrder>,
+}
+
+fn parse_estimate_order(s: &str) -> Result<EstimateOrder, String> {
+    EstimateOrder::from_name(s).ok_or_else(|| format!("{s:?}; accepted: {}", EstimateOrder::NAMES))
 }
 
 fn parse_layout(s: &str) -> Result<ncasense::agent::StateLayout, String> {
@@ -105,6 +118,7 @@ pub fn run(args: InferArgs) -> Result<()> {
         fire_rate: None,
         steps: args.step_range,
         pitch: args.pitch,
+        estimate_order: args.estimate_order,
     };
     let loaded = io::load(&args.model, &options)?;
     if !loaded.info.defaulted.is_empty() {
@@ -112,6 +126,14 @@ pub fn run(args: InferArgs) -> Result<()> {
             "note: {} does not state {}; using the paper's defaults (pass --layout/--variant/--neighbourhood/--pitch/--step-range to set them)",
             args.model.display(),
             loaded.info.defaulted.join(", ")
+        );
+    }
+    if loaded.info.estimate_order_from == SettingSource::KitConvention {
+        eprintln!(
+            "note: {} is the reference kit's relative model, whose estimate is (row, col): read as {} and printed as \
+             (x, y) (--estimate-order x-y reads it as stored)",
+            args.model.display(),
+            loaded.model.config.estimate_order.name()
         );
     }
     let model = &loaded.model;

@@ -239,3 +239,46 @@ fn missing_or_corrupt_model_files_are_named() {
     let err = refused(&infer(&["--model", path.to_str().unwrap()], &line(&[1.0; 16])));
     assert!(err.contains("truncated") && err.contains("truncated.safetensors"), "{err}");
 }
+
+#[test]
+fn the_kit_scalability_model_is_read_row_col_and_printed_x_y() {
+    let model = kit("Scalability.safetensors");
+    let m = model.to_str().unwrap();
+    // A T on an 8x8 board: bar on row 2 (cols 2..=4), stem at (3, 3). Cell (row, col) sits at
+    // x = col - 3.5, y = row - 3.5 tiles, so the centroid is (-0.5, -1.25).
+    let cells = [(2usize, 2usize), (2, 3), (2, 4), (3, 3)];
+    let mut r = vec![0.0; 64];
+    for (row, col) in cells {
+        r[row * 8 + col] = 1.0;
+    }
+    let run = |extra: &[&str]| {
+        let mut args = vec!["--model", m, "--rows", "8", "--cols", "8", "--fire-rate", "1", "--steps", "20"];
+        args.extend_from_slice(extra);
+        infer(&args, &line(&r))
+    };
+    let error = |v: &Value| {
+        let agents = v["agents"].as_array().unwrap();
+        cells
+            .iter()
+            .map(|&(row, col)| {
+                let p = numbers(&agents[row * 8 + col]);
+                (p[0] + 0.5).hypot(p[1] + 1.25)
+            })
+            .sum::<f64>()
+            / 4.0
+    };
+    let out = run(&[]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("(row, col)"), "a note names the convention");
+    let detected = ok_json(&out);
+    let explicit = ok_json(&run(&["--estimate-order", "row-col"]));
+    let as_stored = ok_json(&run(&["--estimate-order", "x-y"]));
+    assert_eq!(detected, explicit);
+    let (good, bad) = (error(&detected), error(&as_stored));
+    assert!(good < 0.6 && good < 0.6 * bad, "row-col {good:.3} tiles vs as stored {bad:.3}");
+    let err = refused(&run(&["--estimate-order", "y-x"]));
+    assert!(err.contains("accepted: x-y, row-col"), "{err}");
+    let calibrated = kit("Calibrated.safetensors");
+    let err =
+        refused(&infer(&["--model", calibrated.to_str().unwrap(), "--estimate-order", "row-col"], &line(&[1.0; 16])));
+    assert!(err.contains("only with the relative variant"), "{err}");
+}

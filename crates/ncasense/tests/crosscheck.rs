@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use ncasense::model::inference::Inference;
 use ncasense::model::io::{load, LoadOptions, LoadedModel};
-use ncasense::model::NcaModel;
+use ncasense::model::{EstimateOrder, NcaModel};
 use serde_json::Value;
 
 /// Which implementation of the steps is checked.
@@ -46,7 +46,10 @@ fn check(fixture: &str, model_dir: &Path, tolerance: f64) -> f64 {
     for case in cases {
         let name = case["name"].as_str().unwrap();
         let path = model_dir.join(case["model"].as_str().unwrap());
-        let LoadedModel { model, .. } = load(&path, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+        // The fixtures read every agent's E as (x, y), as SPEC §3 does, whatever the model's
+        // convention (the kit's relative model loads as row-col; see tests/kit_conventions.rs).
+        let options = LoadOptions { estimate_order: Some(EstimateOrder::XY), ..Default::default() };
+        let LoadedModel { model, .. } = load(&path, &options).unwrap_or_else(|e| panic!("{e}"));
         check_config(name, &model, case);
         let rows = case["rows"].as_u64().unwrap() as usize;
         let cols = case["cols"].as_u64().unwrap() as usize;

@@ -228,10 +228,15 @@ impl<T: Ops> Core<T> {
     }
 
     /// One agent's estimate of the centre in the board frame: `E` for the absolute variant,
-    /// the cell's position plus `E` for the relative one.
+    /// the cell's position plus `E` for the relative one (`E` read in the model's estimate
+    /// order, see [`EstimateOrder`](crate::model::EstimateOrder)).
     pub(crate) fn agent_estimate(&self, geo: &Geo, state: &[T], g: usize) -> [f64; 2] {
         let c = self.dims.c;
         let e = [state[g * c].to_f64(), state[g * c + 1].to_f64()];
+        let e = match self.config.estimate_order {
+            crate::model::EstimateOrder::XY => e,
+            crate::model::EstimateOrder::RowCol => [e[1], e[0]],
+        };
         match self.config.variant {
             Variant::Absolute => e,
             Variant::Relative => {

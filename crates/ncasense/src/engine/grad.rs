@@ -102,6 +102,11 @@ impl<T: Ops> Core<T> {
                         [centres[b][0] - T::from_f64(p[0]), centres[b][1] - T::from_f64(p[1])]
                     }
                 };
+                // The target in the model's estimate order (a row-col model's E is (Δy, Δx)).
+                let tgt = match self.config.estimate_order {
+                    crate::model::EstimateOrder::XY => tgt,
+                    crate::model::EstimateOrder::RowCol => [tgt[1], tgt[0]],
+                };
                 ws.target[2 * g] = tgt[0];
                 ws.target[2 * g + 1] = tgt[1];
                 ws.weight[g] = if counted > 0 && self.counts(states, alive, g) {

@@ -88,6 +88,7 @@ impl<'m> NcaPredictor<'m> {
         let layout = self.model.config.layout;
         let variant = self.model.config.variant;
         let pitch = self.model.config.pitch;
+        let order = self.model.config.estimate_order;
         let fire_rate = self.fire_rate.unwrap_or(self.model.config.fire_rate);
         let (rows, cols) = (self.rows, self.cols);
         let c = layout.channels();
@@ -108,7 +109,7 @@ impl<'m> NcaPredictor<'m> {
                     if !is_alive(i) {
                         return [f32::NAN; 2];
                     }
-                    let e = [state[i * c], state[i * c + 1]];
+                    let e = order.to_xy([state[i * c], state[i * c + 1]]);
                     match variant {
                         Variant::Absolute => e,
                         Variant::Relative => {

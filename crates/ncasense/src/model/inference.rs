@@ -10,8 +10,10 @@
 //! (SPEC §1) and the global estimate is the mean over all agents. For the relative variant an
 //! agent's position estimate is its cell's position plus its `E` (an offset in the estimate's
 //! units), and the global estimate is the mean over contact cells (reading `> 0`) only; with no
-//! contact it is `None`. (The reference kit's shipped `Scalability` model orders its estimate
-//! `(Δrow, Δcol)` instead; see `tests/fixtures/kit/README.md`.)
+//! contact it is `None`. `E` is read in the model's
+//! [`EstimateOrder`](super::EstimateOrder): `(x, y)` as SPEC §3 says, or `(Δrow, Δcol)`, the
+//! order of the reference kit's `Scalability` model (see `tests/fixtures/kit/README.md`), which
+//! the loader gives the kit's relative files; either way the estimates come out as `(x, y)`.
 //!
 //! Randomness ([`RunOptions`]): one ChaCha8 generator seeded with `seed` serves the readings
 //! in order. For each reading, unless `steps` is fixed, the step count is drawn from the
@@ -71,6 +73,9 @@ pub enum InferenceError {
         /// Constant channels of the model.
         found: usize,
     },
+    /// The absolute variant was given the row-col estimate order.
+    #[error("estimate order row-col is accepted only with the relative variant (an absolute estimate starts at the cell's (x, y)); accepted here: x-y")]
+    AbsoluteRowCol,
     /// The weights do not form a rule.
     #[error("{0}")]
     Rule(String),
@@ -182,6 +187,9 @@ impl<'m> Inference<'m> {
             }
             _ => {}
         }
+        if model.config.variant == Variant::Absolute && model.config.estimate_order != super::EstimateOrder::XY {
+            return Err(InferenceError::AbsoluteRowCol);
+        }
         let rule = model.rule()?;
         let engine = Engine::new(model)?;
         Ok(Inference { model, rule, engine, rows, cols })
@@ -289,11 +297,12 @@ impl<'m> Inference<'m> {
         for row in 0..self.rows {
             for col in 0..self.cols {
                 let s = &state[(row * self.cols + col) * c..][..c];
+                let e = cfg.estimate_order.to_xy([s[0], s[1]]);
                 let a = match cfg.variant {
-                    Variant::Absolute => [s[0], s[1]],
+                    Variant::Absolute => e,
                     Variant::Relative => {
                         let p = cell_position(self.rows, self.cols, cfg.pitch, row, col);
-                        [p[0] + s[0], p[1] + s[1]]
+                        [p[0] + e[0], p[1] + e[1]]
                     }
                 };
                 if cfg.variant == Variant::Absolute || s[sensor] > 0.0 {
@@ -365,6 +374,28 @@ mod tests {
         assert_eq!(Inference::new(&model(c), 4, 4).unwrap_err(), InferenceError::EstimateChannels { found: 3 });
         let m = model(NcaConfig::paper_absolute());
         assert_eq!(Inference::new(&m, 0, 4).unwrap_err(), InferenceError::EmptyBoard { rows: 0, cols: 4 });
+        let mut c = NcaConfig::paper_absolute();
+        c.estimate_order = crate::model::EstimateOrder::RowCol;
+        assert_eq!(Inference::new(&model(c), 4, 4).unwrap_err(), InferenceError::AbsoluteRowCol);
+    }
+
+    #[test]
+    fn a_row_col_estimate_is_read_as_x_y() {
+        let m = model(NcaConfig::paper_relative());
+        let mut swapped = m.clone();
+        swapped.config.estimate_order = crate::model::EstimateOrder::RowCol;
+        let (a, b) = (Inference::new(&m, 3, 4).unwrap(), Inference::new(&swapped, 3, 4).unwrap());
+        let reading = [0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let state = a.run_masked(&reading, 4, |_, _, _| true).unwrap();
+        let (xy, rc) = (a.estimate(&state, 4), b.estimate(&state, 4));
+        let c = m.config.layout.channels();
+        for (k, (p, q)) in xy.agents.iter().zip(&rc.agents).enumerate() {
+            let cell = cell_position(3, 4, 1.0, k / 4, k % 4);
+            let e = &state[k * c..k * c + 2];
+            assert_eq!(*p, [cell[0] + e[0], cell[1] + e[1]]);
+            assert_eq!(*q, [cell[0] + e[1], cell[1] + e[0]], "row-col: x takes E[1], y takes E[0]");
+        }
+        assert_ne!(xy.mean, rc.mean);
     }
 
     #[test]

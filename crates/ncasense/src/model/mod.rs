@@ -40,6 +40,56 @@ impl StepRange {
     }
 }
 
+/// The order of a model's two estimate channels `E[0], E[1]`.
+///
+/// SPEC §3 orders them `(x, y)` in the board frame (`x` along the columns, `y` along the rows,
+/// growing with the row index), and every model this crate trains does. The reference kit's
+/// relative (`Scalability`) model instead outputs `(Δrow, Δcol)`: the offset along the row index
+/// first, then along the column index, in tiles (see `tests/fixtures/kit/README.md`). Since the
+/// board frame's `y` grows with the row index and `x` with the column index, such an estimate
+/// reads as `(x, y) = (E[1], E[0])`. Only the relative variant may be `RowCol`: an absolute
+/// estimate starts at the cell's `(x, y)` (SPEC §3), so its order is fixed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum EstimateOrder {
+    /// `E = (x, y)` (SPEC §3).
+    #[default]
+    #[serde(rename = "x-y")]
+    XY,
+    /// `E = (Δrow, Δcol)`, the reference kit's relative models.
+    #[serde(rename = "row-col")]
+    RowCol,
+}
+
+impl EstimateOrder {
+    /// Every order with its name, for error messages.
+    pub const NAMES: &'static str = "x-y, row-col";
+
+    /// The name used in metadata and on the command line: `x-y` or `row-col`.
+    pub fn name(self) -> &'static str {
+        match self {
+            EstimateOrder::XY => "x-y",
+            EstimateOrder::RowCol => "row-col",
+        }
+    }
+
+    /// Parse a name (`x-y` or `row-col`; `xy` and `rowcol` are accepted too).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name.trim() {
+            "x-y" | "xy" => Some(EstimateOrder::XY),
+            "row-col" | "rowcol" => Some(EstimateOrder::RowCol),
+            _ => None,
+        }
+    }
+
+    /// The estimate `e = [E[0], E[1]]` as `(x, y)` (an offset for the relative variant).
+    pub fn to_xy(self, e: [f32; 2]) -> [f32; 2] {
+        match self {
+            EstimateOrder::XY => e,
+            EstimateOrder::RowCol => [e[1], e[0]],
+        }
+    }
+}
+
 /// Everything about a model except its trained numbers.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct NcaConfig {
@@ -61,6 +111,10 @@ pub struct NcaConfig {
     /// Board pitch in the estimate's units (37.5 mm for the absolute variant, 1 tile for the
     /// relative one).
     pub pitch: f32,
+    /// How the two estimate channels are ordered ([`EstimateOrder::XY`] unless the model came
+    /// from the reference kit's relative models); read wherever an estimate is read out.
+    #[serde(default)]
+    pub estimate_order: EstimateOrder,
 }
 
 impl NcaConfig {
@@ -75,6 +129,7 @@ impl NcaConfig {
             fire_rate: 0.8,
             steps: StepRange::PAPER,
             pitch: 37.5,
+            estimate_order: EstimateOrder::XY,
         }
     }
 
@@ -243,5 +298,19 @@ mod tests {
         assert!(s.contains("\"relative\""));
         let back: NcaConfig = serde_json::from_str(&s).unwrap();
         assert_eq!(back, c);
+        // Configurations written before the estimate order existed read as (x, y).
+        let old = s.replace(",\"estimate_order\":\"x-y\"", "");
+        assert_ne!(old, s);
+        assert_eq!(serde_json::from_str::<NcaConfig>(&old).unwrap(), c);
+    }
+
+    #[test]
+    fn estimate_orders_read_back_as_x_y() {
+        assert_eq!(EstimateOrder::XY.to_xy([1.0, 2.0]), [1.0, 2.0]);
+        assert_eq!(EstimateOrder::RowCol.to_xy([1.0, 2.0]), [2.0, 1.0]);
+        for o in [EstimateOrder::XY, EstimateOrder::RowCol] {
+            assert_eq!(EstimateOrder::from_name(o.name()), Some(o));
+        }
+        assert_eq!(EstimateOrder::from_name("y-x"), None);
     }
 }

@@ -85,7 +85,7 @@ pub fn global_estimate(config: &NcaConfig, rows: usize, cols: usize, state: &[f3
     for row in 0..rows {
         for col in 0..cols {
             let cell = &state[(row * cols + col) * c..(row * cols + col + 1) * c];
-            let e = [cell[0], if layout.estimate > 1 { cell[1] } else { 0.0 }];
+            let e = config.estimate_order.to_xy([cell[0], if layout.estimate > 1 { cell[1] } else { 0.0 }]);
             let at = match config.variant {
                 Variant::Absolute => e,
                 Variant::Relative => {

@@ -14,10 +14,14 @@
 //! | `fire_rate` | probability in `(0, 1]` |
 //! | `steps_min`, `steps_max` | step range `[min, max)` |
 //! | `pitch` | board pitch in the estimate's units |
+//! | `estimate_order` | `x-y` or `row-col` ([`EstimateOrder`](crate::model::EstimateOrder)) |
 //!
 //! The reference kit's files carry `estimation_dim`, `constant_dim`, `sensor_dim`, `hidden_dim`
 //! (and the derived `state_dim`, `out_dimension`); they are read as the layout when this crate's
 //! own layout keys are absent. Other keys (e.g. the kit's `source`) are kept but not interpreted.
+//! A file without `estimate_order` orders its estimate `(x, y)` (SPEC §3), except a relative
+//! model whose layout came from the kit's keys: the kit's relative models output `(Δrow, Δcol)`,
+//! so such a file reads as `row-col` (see [`super::load`]).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -25,7 +29,7 @@ use std::path::Path;
 use ncasense_agent::{Neighbourhood, StateLayout, Variant};
 
 use super::ModelFileError;
-use crate::model::{NcaConfig, StepRange};
+use crate::model::{EstimateOrder, NcaConfig, StepRange};
 
 /// The newest metadata format version this build reads and the one it writes.
 pub const FORMAT_VERSION: u32 = 1;
@@ -47,9 +51,10 @@ const FIRE_RATE: &str = "fire_rate";
 const STEPS_MIN: &str = "steps_min";
 const STEPS_MAX: &str = "steps_max";
 const PITCH: &str = "pitch";
+pub(super) const ESTIMATE_ORDER: &str = "estimate_order";
 
 /// Every key this format writes (extra metadata may not reuse them).
-pub(super) const RESERVED: [&str; 13] = [
+pub(super) const RESERVED: [&str; 14] = [
     FORMAT,
     VERSION,
     ESTIMATE,
@@ -63,6 +68,7 @@ pub(super) const RESERVED: [&str; 13] = [
     STEPS_MIN,
     STEPS_MAX,
     PITCH,
+    ESTIMATE_ORDER,
 ];
 
 const KIT_ESTIMATE: &str = "estimation_dim";
@@ -95,6 +101,7 @@ pub(super) struct Stated {
     pub fire_rate: Option<f32>,
     pub steps: Option<StepRange>,
     pub pitch: Option<f32>,
+    pub estimate_order: Option<EstimateOrder>,
 }
 
 /// The fire rate's accepted range, `(0, 1]`.
@@ -141,6 +148,7 @@ pub(super) fn write(config: &NcaConfig) -> BTreeMap<String, String> {
         (STEPS_MIN, config.steps.min.to_string()),
         (STEPS_MAX, config.steps.max.to_string()),
         (PITCH, config.pitch.to_string()),
+        (ESTIMATE_ORDER, config.estimate_order.name().to_string()),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
@@ -266,6 +274,12 @@ pub(super) fn read(meta: &BTreeMap<String, String>, path: &Path) -> Result<State
     if let Some(pitch) = number(PITCH)? {
         check_pitch(pitch).map_err(|r| bad(PITCH, &meta[PITCH], r))?;
         stated.pitch = Some(pitch);
+    }
+    if let Some(v) = meta.get(ESTIMATE_ORDER) {
+        stated.estimate_order = Some(
+            EstimateOrder::from_name(v)
+                .ok_or_else(|| bad(ESTIMATE_ORDER, v, format!("accepted: {}", EstimateOrder::NAMES)))?,
+        );
     }
     Ok(stated)
 }

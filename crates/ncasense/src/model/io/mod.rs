@@ -24,6 +24,13 @@
 //! (relative), fire rate 0.8, steps 15..30. This is how a file written by PyTorch's
 //! `safetensors.torch.save_file(model.state_dict())` (no metadata) loads.
 //!
+//! The estimate order ([`EstimateOrder`]) comes from the caller, the file's `estimate_order`
+//! key, or otherwise from the file's origin: a relative model whose layout is stated by the
+//! reference kit's keys (`estimation_dim`, ...) is the kit's, and the kit's relative models
+//! output `(Δrow, Δcol)`, so it reads as [`EstimateOrder::RowCol`]
+//! ([`SettingSource::KitConvention`], recorded in [`ModelFileInfo::estimate_order_from`]);
+//! every other file reads as `(x, y)`. `row-col` with the absolute variant is refused.
+//!
 //! The perception bank is checked against the neighbourhood: it must be the identity/Sobel
 //! bank multiplied by the neighbourhood's mask, which is what the reference kit builds and
 //! stores (`kernel * mask`), and what a plain PyTorch grouped conv then computes with. When no
@@ -49,7 +56,7 @@ use safetensors::SafeTensors;
 pub use error::{ModelFileError, RuleErrorDisplay};
 pub use metadata::{format_layout, parse_layout, LayoutParseError, LayoutSource, FORMAT_VERSION};
 
-use super::{NcaConfig, NcaModel, StepRange};
+use super::{EstimateOrder, NcaConfig, NcaModel, StepRange};
 
 /// Name of the fixed perception filters.
 pub const PERCEPTION: &str = "update.0.weight";
@@ -81,6 +88,22 @@ pub struct LoadOptions {
     pub steps: Option<StepRange>,
     /// Board pitch in the estimate's units.
     pub pitch: Option<f32>,
+    /// The order of the estimate channels (for the relative variant only `row-col` differs).
+    pub estimate_order: Option<EstimateOrder>,
+}
+
+/// Where a setting of a loaded model came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SettingSource {
+    /// The caller's [`LoadOptions`].
+    Override,
+    /// The file's metadata.
+    Metadata,
+    /// The reference kit's convention, the file being the kit's (its layout is stated by the
+    /// kit's metadata keys).
+    KitConvention,
+    /// Not stated: the format's default.
+    Default,
 }
 
 /// What a loaded file said about itself, beyond the model.
@@ -93,6 +116,8 @@ pub struct ModelFileInfo {
     /// Settings neither stated by the file nor overridden, so taken from the paper's defaults
     /// or inferred (names: `layout`, `variant`, `neighbourhood`, `fire_rate`, `steps`, `pitch`).
     pub defaulted: Vec<&'static str>,
+    /// Where the estimate order came from.
+    pub estimate_order_from: SettingSource,
 }
 
 /// A model read from a file, with what the file said about itself.
@@ -283,11 +308,39 @@ pub fn from_bytes(bytes: &[u8], origin: &Path, options: &LoadOptions) -> Result<
         paper.pitch
     });
 
-    let config = NcaConfig { layout, variant, neighbourhood, hidden_units, fire_rate, steps, pitch };
+    let (estimate_order, estimate_order_from) = match (options.estimate_order, stated.estimate_order) {
+        (Some(o), _) => (o, SettingSource::Override),
+        (None, Some(o)) => (o, SettingSource::Metadata),
+        (None, None) if layout_from == LayoutSource::KitMetadata && variant == Variant::Relative => {
+            (EstimateOrder::RowCol, SettingSource::KitConvention)
+        }
+        (None, None) => (EstimateOrder::XY, SettingSource::Default),
+    };
+    if estimate_order == EstimateOrder::RowCol && variant == Variant::Absolute {
+        let reason = "row-col is accepted only with the relative variant (an absolute estimate starts at the \
+                      cell's (x, y)); accepted here: x-y"
+            .to_string();
+        return Err(match estimate_order_from {
+            SettingSource::Override => ModelFileError::BadOverride {
+                option: "estimate_order",
+                value: estimate_order.name().into(),
+                reason,
+                path: path.to_path_buf(),
+            },
+            _ => ModelFileError::BadMetadata {
+                key: metadata::ESTIMATE_ORDER,
+                value: estimate_order.name().into(),
+                reason,
+                path: path.to_path_buf(),
+            },
+        });
+    }
+
+    let config = NcaConfig { layout, variant, neighbourhood, hidden_units, fire_rate, steps, pitch, estimate_order };
     let mut take = |name| values.remove(name).unwrap_or_default();
     let model = NcaModel { config, w1: take(W1), b1: take(B1), w2: take(W2), b2: take(B2) };
     model.rule().map_err(|e| ModelFileError::Rule { source: RuleErrorDisplay(e), path: path.to_path_buf() })?;
-    Ok(LoadedModel { model, info: ModelFileInfo { metadata: raw_meta, layout_from, defaulted } })
+    Ok(LoadedModel { model, info: ModelFileInfo { metadata: raw_meta, layout_from, defaulted, estimate_order_from } })
 }
 
 impl NcaModel {

@@ -236,6 +236,8 @@ fn bad_metadata_values_name_the_key_and_range() {
         ("sensor_channels", "0", "at least 1 sensor"),
         ("hidden_channels", "1000", "0..=32"),
         ("format", "ncasense-cnn", "not an NCA"),
+        ("estimate_order", "y-x", "x-y, row-col"),
+        ("estimate_order", "row-col", "only with the relative variant"),
     ] {
         let e = read(&with_meta(&m, |meta| {
             meta.insert(key.into(), value.into());
@@ -342,7 +344,12 @@ fn kit_metadata_gives_the_layout_and_is_checked() {
     .collect();
     let loaded = read(&write(&torch_tensors(&m), Some(&kit))).unwrap();
     assert_eq!(loaded.info.layout_from, LayoutSource::KitMetadata);
-    assert_eq!(loaded.model, m);
+    // A relative model of the kit's outputs (Δrow, Δcol): the kit's convention, recorded.
+    assert_eq!(loaded.info.estimate_order_from, SettingSource::KitConvention);
+    assert_eq!(loaded.model.config.estimate_order, crate::model::EstimateOrder::RowCol);
+    let mut expected = m.clone();
+    expected.config.estimate_order = crate::model::EstimateOrder::RowCol;
+    assert_eq!(loaded.model, expected);
     let mut bad = kit.clone();
     bad.insert("state_dim".into(), "15".into());
     let e = read(&write(&torch_tensors(&m), Some(&bad))).unwrap_err();
