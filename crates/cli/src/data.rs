@@ -7,7 +7,7 @@ use clap::{Args, Subcommand};
 use ncasense::board::objects::{all_catalogue, paper_objects};
 use ncasense::board::{BoardGeometry, ObjectShape};
 use ncasense::dataset::heatmap::write_coverage_png;
-use ncasense::dataset::{generate, import_kit, Dataset, GenerateOptions, ImportPolicy, ReadingKind};
+use ncasense::dataset::{generate, import_kit, Dataset, GenerateOptions, ImportPolicy, KitImportOptions, ReadingKind};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -85,6 +85,11 @@ pub struct ImportArgs {
     /// Skip placement folders with a missing or malformed CSV (each is reported) instead of refusing.
     #[arg(long)]
     skip_bad: bool,
+    /// Reverse the coil rows of every reading: the kit's readings put row 0 at +y, SPEC §1 (the
+    /// twin, models trained here) at -y. Use it to run SPEC-order models on kit data; leave it
+    /// off for the kit's own Calibrated/Uncalibrated models.
+    #[arg(long)]
+    flip_rows: bool,
 }
 
 /// `data split`.
@@ -200,17 +205,18 @@ fn generate_cmd(a: GenerateArgs) -> Result<()> {
 
 fn import_cmd(a: ImportArgs) -> Result<()> {
     let policy = if a.skip_bad { ImportPolicy::Skip } else { ImportPolicy::Refuse };
-    let (d, rep) = import_kit(&a.kit, BoardGeometry::PAPER, policy)?;
+    let (d, rep) = import_kit(&a.kit, BoardGeometry::PAPER, KitImportOptions { policy, flip_rows: a.flip_rows })?;
     for p in &rep.skipped {
         eprintln!("skipped {p}");
     }
     d.save(&a.out)?;
     println!(
-        "imported {} placements, {} samples ({} folders skipped) into {}",
+        "imported {} placements, {} samples ({} folders skipped) into {}{}",
         rep.placements,
         rep.samples,
         rep.skipped.len(),
-        a.out.display()
+        a.out.display(),
+        if a.flip_rows { "; reading rows flipped to the SPEC order (row 0 at -y)" } else { "" }
     );
     Ok(())
 }

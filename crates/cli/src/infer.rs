@@ -19,6 +19,12 @@
 //! read in its order (`ncasense::model::EstimateOrder`): `x-y` (SPEC §3), or `row-col` for the
 //! reference kit's relative `Scalability` model, which outputs `(Δrow, Δcol)`; the loader takes
 //! that from the kit's metadata (and says so on stderr), `--estimate-order` overrides it.
+//!
+//! Row order: readings are in SPEC §1's order, row 0 at the board's −y edge. The reference
+//! kit's `Calibrated`/`Uncalibrated` models were trained with row 0 at +y: `--flip-rows`
+//! reverses the rows of every reading before the model sees it (and lists the agents back in
+//! the input's order), so those models run on SPEC-order readings (the twin's, `ncasense data
+//! import --flip-rows`). Kit-order readings (`ncasense data import` without it) need no flag.
 
 use std::path::PathBuf;
 
@@ -27,7 +33,7 @@ use clap::Args;
 use ncasense::agent::{Neighbourhood, Variant};
 use ncasense::model::inference::{Inference, RunOptions};
 use ncasense::model::io::{self, LoadOptions, SettingSource};
-use ncasense::model::readings::{read_readings, ReadingsError, ReadingsFileError};
+use ncasense::model::readings::{flip_rows, read_readings, ReadingsError, ReadingsFileError};
 use ncasense::model::{EstimateOrder, StepRange};
 
 /// Arguments of `ncasense infer`.
@@ -80,6 +86,12 @@ pub struct InferArgs {
     /// relative models, detected from their metadata); overrides the file's.
     #[arg(long, value_parser = parse_estimate_order)]
     pub estimate_order: Option<EstimateOrder>,
+    /// Reverse the row order of every reading before the model sees it: SPEC-order readings
+    /// (row 0 at -y: the twin, `data import --flip-rows`) for the reference kit's
+    /// Calibrated/Uncalibrated models, which were trained with row 0 at +y. Agents are printed
+    /// in the input's order.
+    #[arg(long)]
+    pub flip_rows: bool,
 }
 
 fn parse_estimate_order(s: &str) -> Result<EstimateOrder, String> {
@@ -146,9 +158,20 @@ pub fn run(args: InferArgs) -> Result<()> {
         }
         other => other.into(),
     })?;
-    let values: Vec<&[f32]> = readings.iter().map(|r| r.values.as_slice()).collect();
+    let mut values: Vec<Vec<f32>> = readings.into_iter().map(|r| r.values).collect();
+    if args.flip_rows {
+        for v in &mut values {
+            flip_rows(v, args.cols);
+        }
+    }
     let run_options = RunOptions { steps: args.steps, fire_rate: args.fire_rate, seed: args.seed };
-    let estimates = inference.run(&values, &run_options)?;
+    let mut estimates = inference.run(&values, &run_options)?;
+    if args.flip_rows {
+        // Agent k of the output is cell k of the input.
+        for e in &mut estimates {
+            flip_rows(&mut e.agents, args.cols);
+        }
+    }
     let json = if estimates.len() == 1 && !args.array {
         serde_json::to_value(&estimates[0])?
     } else {

@@ -144,3 +144,40 @@ fn import_refuses_or_skips_a_broken_kit() {
     assert!(out.contains("imported 1 placements, 2 samples (1 folders skipped)"), "{out}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn import_flip_rows_stores_the_kit_rows_in_the_spec_order() {
+    let d = temp_dir("kit-flip");
+    let place = d.join("kit/T/T_01");
+    std::fs::create_dir_all(&place).unwrap();
+    std::fs::write(place.join("center_of_mass_estimate.csv"), ",CAMERA\n0,3.5\n1,-7\n").unwrap();
+    // Coil k reads k: kit row 0 holds 0..=3, kit row 3 holds 12..=15.
+    let header = format!(",{}\n", (0..16).map(|k| k.to_string()).collect::<Vec<_>>().join(","));
+    let row = format!("0,{}\n", (0..16).map(|k| k.to_string()).collect::<Vec<_>>().join(","));
+    for name in ["calibrated_sensor_data_all_recordings.csv", "uncalibrated_sensor_data.csv"] {
+        std::fs::write(place.join(name), format!("{header}{row}")).unwrap();
+    }
+    let kit = d.join("kit");
+    let (kept, flipped) = (d.join("kept"), d.join("flipped"));
+    let (ok, _, err) = ncasense(&["data", "import", "--kit", kit.to_str().unwrap(), "--out", kept.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let (ok, out, err) = ncasense(&[
+        "data",
+        "import",
+        "--kit",
+        kit.to_str().unwrap(),
+        "--out",
+        flipped.to_str().unwrap(),
+        "--flip-rows",
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("rows flipped"), "{out}");
+    let kept = ncasense::dataset::Dataset::load(&kept).unwrap();
+    let flipped = ncasense::dataset::Dataset::load(&flipped).unwrap();
+    let expect: Vec<f32> = [12, 13, 14, 15, 8, 9, 10, 11, 4, 5, 6, 7, 0, 1, 2, 3].iter().map(|&v| v as f32).collect();
+    assert_eq!(kept.samples[0].calibrated, (0..16).map(|v| v as f32).collect::<Vec<_>>());
+    assert_eq!(flipped.samples[0].calibrated, expect);
+    assert_eq!(flipped.samples[0].uncalibrated, expect);
+    assert_eq!(flipped.samples[0].centre, [3.5, -7.0]);
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -282,3 +282,35 @@ fn the_kit_scalability_model_is_read_row_col_and_printed_x_y() {
         refused(&infer(&["--model", calibrated.to_str().unwrap(), "--estimate-order", "row-col"], &line(&[1.0; 16])));
     assert!(err.contains("only with the relative variant"), "{err}");
 }
+
+#[test]
+fn flip_rows_runs_the_kit_models_on_spec_order_readings() {
+    let model = kit("Calibrated.safetensors");
+    let m = model.to_str().unwrap();
+    // 200 g on SPEC row 0 (the board's -y edge), column 1.
+    let mut r = vec![0.0; 16];
+    r[1] = 200.0;
+    let run = |extra: &[&str]| {
+        let mut args = vec!["--model", m, "--fire-rate", "1", "--steps", "20"];
+        args.extend_from_slice(extra);
+        ok_json(&infer(&args, &line(&r)))
+    };
+    // As stored, the kit's model reads row 0 at +y; with --flip-rows it sees the load on its
+    // row 3 and puts it at -y, where SPEC says row 0 lies.
+    let (kit_order, flipped) = (run(&[]), run(&["--flip-rows"]));
+    let (y_kit, y_flipped) = (numbers(&kit_order["mean"])[1], numbers(&flipped["mean"])[1]);
+    assert!(y_kit > 15.0, "kit order: row 0 at +y, got y = {y_kit}");
+    assert!(y_flipped < -15.0, "flipped: row 0 at -y, got y = {y_flipped}");
+    // Flipping the reading by hand instead gives the same estimates, with the agents listed
+    // in the flipped order.
+    let mut by_hand = r.clone();
+    ncasense::model::readings::flip_rows(&mut by_hand, 4);
+    let args = ["--model", m, "--fire-rate", "1", "--steps", "20"];
+    let hand = ok_json(&infer(&args, &line(&by_hand)));
+    assert_eq!(hand["mean"], flipped["mean"]);
+    let (hand_agents, flipped_agents) = (hand["agents"].as_array().unwrap(), flipped["agents"].as_array().unwrap());
+    for k in 0..16 {
+        let f = (3 - k / 4) * 4 + k % 4;
+        assert_eq!(flipped_agents[k], hand_agents[f], "agent {k} is input cell {k}");
+    }
+}

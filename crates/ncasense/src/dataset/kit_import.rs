@@ -9,12 +9,20 @@
 //! coil (row-major), one row per sample. A placement folder with a missing or malformed file
 //! is reported by path and line; [`ImportPolicy`] says whether it is skipped (and listed in
 //! the [`ImportReport`]) or the import refused. Nothing is dropped silently.
+//!
+//! Row order: the kit's readings put coil row 0 at the *top* (+y) of its camera frame, while
+//! SPEC §1 (and the board twin, and every model trained here on twin data) puts row 0 at −y;
+//! the centres are in the same frame either way. [`KitImportOptions::flip_rows`] reverses the
+//! rows of every reading on import, so the imported data set follows SPEC §1 (for models
+//! trained in the SPEC order); without it the readings keep the kit's order (for the kit's own
+//! models). The data set's notes say which.
 
 use super::csv::{parse_csv, parse_number, CsvTable};
 use super::format::FORMAT_VERSION;
 use super::{Dataset, DatasetError, DatasetInfo, DatasetSource, ObjectInfo, PlacementInfo, Sample};
 use crate::board::objects::catalogue_object;
 use crate::board::BoardGeometry;
+use crate::model::readings::flip_rows;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -32,6 +40,23 @@ pub enum ImportPolicy {
     Skip,
     /// Stop the import with the problem as the error.
     Refuse,
+}
+
+/// How to import the kit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct KitImportOptions {
+    /// What to do with a placement folder that cannot be read.
+    pub policy: ImportPolicy,
+    /// Reverse the order of each reading's coil rows (kit order, row 0 at +y, to SPEC §1's,
+    /// row 0 at −y); see the module docs.
+    pub flip_rows: bool,
+}
+
+impl KitImportOptions {
+    /// Readings in the kit's own row order, with this policy.
+    pub fn new(policy: ImportPolicy) -> Self {
+        KitImportOptions { policy, flip_rows: false }
+    }
 }
 
 /// One problem found in the kit.
@@ -184,8 +209,9 @@ fn read_placement(dir: &Path, coils: usize) -> Result<KitPlacement, ImportProble
 pub fn import_kit(
     root: &Path,
     geometry: BoardGeometry,
-    policy: ImportPolicy,
+    options: KitImportOptions,
 ) -> Result<(Dataset, ImportReport), DatasetError> {
+    let policy = options.policy;
     geometry.validate().map_err(DatasetError::Invalid)?;
     if !root.is_dir() {
         return Err(DatasetError::Kit(format!("{} is not a folder", root.display())));
@@ -218,7 +244,12 @@ pub fn import_kit(
                 face: known.map(|o| o.face),
             });
         }
-        for (index, (cal, unc)) in kp.calibrated.into_iter().zip(kp.uncalibrated).enumerate() {
+        for (index, (mut cal, mut unc)) in kp.calibrated.into_iter().zip(kp.uncalibrated).enumerate() {
+            if options.flip_rows {
+                // Lengths were checked against the geometry's coil count.
+                flip_rows(&mut cal, geometry.cols);
+                flip_rows(&mut unc, geometry.cols);
+            }
             samples.push(Sample {
                 placement: id,
                 index: index as u32,
@@ -250,6 +281,17 @@ pub fn import_kit(
     report.placements = placements.len();
     report.samples = samples.len();
     let mut notes = vec![format!("imported from the reference kit layout at {}", root.display())];
+    notes.push(if options.flip_rows {
+        format!(
+            "reading rows flipped on import: the kit's coil row 0 (+y in its camera frame) is stored as row {}, so row 0 \
+             lies at -y as in SPEC §1",
+            geometry.rows - 1
+        )
+    } else {
+        "reading rows in the kit's order: coil row 0 at +y of its camera frame (SPEC §1 puts it at -y; import with \
+         --flip-rows for that order)"
+            .to_string()
+    });
     notes.extend(report.skipped.iter().map(|p| format!("skipped: {p}")));
     let info = DatasetInfo {
         format_version: FORMAT_VERSION,
@@ -300,7 +342,12 @@ mod tests {
         write_placement(t.path(), "Threshold0g/T/T_01", 12.5, -3.0, 5);
         write_placement(t.path(), "Threshold0g/T/T_02", -40.0, 20.0, 4);
         write_placement(t.path(), "Threshold0g/A/A_01", 1.0, 2.0, 3);
-        let (d, rep) = import_kit(&t.path().join("Threshold0g"), BoardGeometry::PAPER, ImportPolicy::Refuse).unwrap();
+        let (d, rep) = import_kit(
+            &t.path().join("Threshold0g"),
+            BoardGeometry::PAPER,
+            KitImportOptions::new(ImportPolicy::Refuse),
+        )
+        .unwrap();
         assert_eq!(rep.placements, 3);
         assert_eq!(rep.samples, 12);
         assert!(rep.skipped.is_empty());
@@ -321,6 +368,32 @@ mod tests {
     }
 
     #[test]
+    fn flip_rows_reverses_the_coil_rows_of_both_kinds_and_keeps_the_centre() {
+        let t = TestDir::new("kit_flip");
+        write_placement(t.path(), "T/T_01", 12.5, -3.0, 2);
+        let kept = import_kit(t.path(), BoardGeometry::PAPER, KitImportOptions::new(ImportPolicy::Refuse)).unwrap().0;
+        let options = KitImportOptions { policy: ImportPolicy::Refuse, flip_rows: true };
+        let flipped = import_kit(t.path(), BoardGeometry::PAPER, options).unwrap().0;
+        flipped.validate().unwrap();
+        assert_eq!(flipped.samples.len(), kept.samples.len());
+        for (a, b) in kept.samples.iter().zip(&flipped.samples) {
+            assert_eq!(a.centre, b.centre);
+            for row in 0..4 {
+                for col in 0..4 {
+                    let (k, f) = (row * 4 + col, (3 - row) * 4 + col);
+                    assert_eq!(b.calibrated[f], a.calibrated[k], "calibrated row {row} col {col}");
+                    assert_eq!(b.uncalibrated[f], a.uncalibrated[k], "uncalibrated row {row} col {col}");
+                }
+            }
+        }
+        // Kit column s0 (kit row 0, col 0) is now SPEC row 3, col 0.
+        assert_eq!(flipped.samples[0].calibrated[12], 10.0);
+        assert_ne!(flipped.samples[0].calibrated, kept.samples[0].calibrated);
+        assert!(flipped.info.notes.iter().any(|n| n.contains("rows flipped")), "{:?}", flipped.info.notes);
+        assert!(kept.info.notes.iter().any(|n| n.contains("kit's order")), "{:?}", kept.info.notes);
+    }
+
+    #[test]
     fn bad_folders_are_reported_or_refused() {
         let t = TestDir::new("kit_bad");
         write_placement(t.path(), "L/L_01", 0.0, 0.0, 3);
@@ -333,7 +406,7 @@ mod tests {
         let nocam = write_placement(t.path(), "L/L_04", 0.0, 0.0, 3);
         std::fs::write(nocam.join(CENTRE_FILE), ",X\n0,1\n1,2\n").unwrap();
 
-        let (d, rep) = import_kit(t.path(), BoardGeometry::PAPER, ImportPolicy::Skip).unwrap();
+        let (d, rep) = import_kit(t.path(), BoardGeometry::PAPER, KitImportOptions::new(ImportPolicy::Skip)).unwrap();
         assert_eq!(rep.placements, 1);
         assert_eq!(d.samples.len(), 3);
         assert_eq!(rep.skipped.len(), 3);
@@ -343,8 +416,11 @@ mod tests {
         assert!(msgs[2].contains("CAMERA"), "{}", msgs[2]);
         assert!(d.info.notes.iter().any(|n| n.contains("skipped")));
 
-        let e = import_kit(t.path(), BoardGeometry::PAPER, ImportPolicy::Refuse).unwrap_err().to_string();
+        let e = import_kit(t.path(), BoardGeometry::PAPER, KitImportOptions::new(ImportPolicy::Refuse))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("L_02"), "{e}");
-        assert!(import_kit(&t.path().join("nowhere"), BoardGeometry::PAPER, ImportPolicy::Skip).is_err());
+        assert!(import_kit(&t.path().join("nowhere"), BoardGeometry::PAPER, KitImportOptions::new(ImportPolicy::Skip))
+            .is_err());
     }
 }

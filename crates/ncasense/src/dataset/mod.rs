@@ -25,7 +25,7 @@ pub mod stats;
 pub(crate) mod testdir;
 
 pub use generate::{generate, GenerateOptions, Generated};
-pub use kit_import::{import_kit, ImportPolicy, ImportProblem, ImportReport};
+pub use kit_import::{import_kit, ImportPolicy, ImportProblem, ImportReport, KitImportOptions};
 pub use split::split_placement_ids;
 pub use stats::DatasetStats;
 

@@ -11,6 +11,10 @@
 //! - every number must be finite: `nan`, `inf`, and values beyond the `f32` range are refused.
 //!
 //! There is no header row: a line with a non-number is an error naming the line and field.
+//!
+//! Row order: SPEC §1 puts row 0 at the board's −y edge; the reference kit's `Calibrated` and
+//! `Uncalibrated` models were trained on readings whose row 0 lies at +y (its camera frame; see
+//! `tests/fixtures/kit/README.md`). [`flip_rows`] turns one order into the other.
 
 use std::path::{Path, PathBuf};
 
@@ -137,6 +141,22 @@ pub fn read_readings(path: &Path, cells: usize) -> Result<Vec<ReadingLine>, Read
     parse_readings(&text, cells).map_err(|source| ReadingsFileError::Parse { path: path.to_path_buf(), source })
 }
 
+/// Reverse the order of the rows of a row-major grid of `cols` columns in place (row `r` trades
+/// places with row `rows - 1 - r`): SPEC §1's row order (row 0 at −y) to the reference kit's
+/// (row 0 at +y) and back. A `values` length that is not a multiple of `cols` (or `cols == 0`)
+/// leaves `values` as it is and returns `false`.
+pub fn flip_rows<T>(values: &mut [T], cols: usize) -> bool {
+    if cols == 0 || values.len() % cols != 0 {
+        return false;
+    }
+    let rows = values.len() / cols;
+    for r in 0..rows / 2 {
+        let (top, bottom) = values.split_at_mut((rows - 1 - r) * cols);
+        top[r * cols..(r + 1) * cols].swap_with_slice(&mut bottom[..cols]);
+    }
+    true
+}
+
 fn parse_number(token: &str, line: usize, field: usize) -> Result<f32, ReadingsError> {
     let v: f64 = token.parse().map_err(|_| ReadingsError::NotANumber { line, field, text: token.to_string() })?;
     if !v.is_finite() || v.abs() > f32::MAX as f64 {
@@ -187,6 +207,22 @@ mod tests {
         assert_eq!(parse_readings("1,2,3,4,", 4).unwrap_err(), ReadingsError::EmptyField { line: 1, field: 5 });
         assert_eq!(parse_readings("# nothing\n\n", 4).unwrap_err(), ReadingsError::NoReadings);
         assert_eq!(parse_readings("", 4).unwrap_err(), ReadingsError::NoReadings);
+    }
+
+    #[test]
+    fn flipping_rows_reverses_them_and_twice_is_identity() {
+        let mut v: Vec<u32> = (0..12).collect();
+        assert!(flip_rows(&mut v, 4));
+        assert_eq!(v, [8, 9, 10, 11, 4, 5, 6, 7, 0, 1, 2, 3]);
+        assert!(flip_rows(&mut v, 4));
+        assert_eq!(v, (0..12).collect::<Vec<_>>());
+        let mut two = [1, 2, 3, 4];
+        assert!(flip_rows(&mut two, 2));
+        assert_eq!(two, [3, 4, 1, 2]);
+        let mut odd = [1, 2, 3];
+        assert!(!flip_rows(&mut odd, 2));
+        assert!(!flip_rows(&mut odd, 0));
+        assert_eq!(odd, [1, 2, 3]);
     }
 
     #[test]
