@@ -13,6 +13,7 @@ use ncasense::device::source::{OverlapModel, ReadingSource};
 use ncasense::device::twin_source::TwinSource;
 
 use crate::board::TwinArgs;
+use ncasense::device::protocol::MAX_CHANNELS;
 use ncasense::device::{FrameDecoder, WireMode};
 
 /// Hardware link commands.
@@ -160,8 +161,19 @@ fn simulate(args: SimulateArgs) -> Result<()> {
             bail!("--noise {noise}: must be a finite number of codes >= 0");
         }
     }
+    let (rows, cols) = (args.twin.rows, args.twin.cols);
+    let channels = rows.saturating_mul(cols);
+    if rows == 0 || cols == 0 || channels > MAX_CHANNELS {
+        bail!(
+            "--rows {rows} --cols {cols}: {channels} coils; accepted: rows, cols >= 1 and rows * cols <= {MAX_CHANNELS} \
+             (a frame's channel count is one byte, docs/wire-protocol.md)"
+        );
+    }
     match args.source {
         SourceArg::Overlap => {
+            if (rows, cols) != (4, 4) {
+                bail!("--source overlap models the paper's 4 x 4 board; use --source twin for --rows {rows} --cols {cols}");
+            }
             if !args.twin.faults.is_empty() || args.objects.is_some() {
                 bail!("--fault and --objects need --source twin (use --dead-coils with the overlap model)");
             }

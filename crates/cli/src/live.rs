@@ -1,6 +1,13 @@
 //! `ncasense live`: read frames from a board (or the simulator), turn them into readings, run the
 //! agents continuously and show them: a terminal view (`live_view.rs`) or one JSON line per
 //! frame (`--json`), optionally recording every frame to disk.
+//!
+//! Board size: `--rows/--cols` (default 4 x 4, the paper's board). A frame must carry
+//! `rows * cols` channels (coils row-major, docs/wire-protocol.md), at most 255 (the frame's
+//! channel count is one byte); a frame with another count is counted as malformed and skipped,
+//! and when [`WRONG_SIZE_FRAMES`] such frames arrive in a row the session stops with an error
+//! naming both sizes (the sender is built for another board). A calibration must have the same
+//! rows and columns.
 
 use std::collections::VecDeque;
 use std::path::PathBuf;
@@ -13,12 +20,16 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use ncasense::device::link::{spawn_reader, LinkEvent};
 use ncasense::device::live::{AgentSwarm, CoilCurve, Processed, ReadingPipeline};
+use ncasense::device::protocol::MAX_CHANNELS;
 use ncasense::device::record::{DatasetRecorder, PlacementLabel, Recorder, RecordingInfo};
-use ncasense::device::{DecoderStats, Frame, FrameDecoder, BOARD_CHANNELS};
+use ncasense::device::{DecoderStats, Frame, FrameDecoder};
 use ncasense::model::{NcaConfig, NcaModel};
 use rand::SeedableRng;
 
 use crate::device::WireArg;
+
+/// Frames in a row with another channel count than `rows * cols` after which `live` stops.
+pub const WRONG_SIZE_FRAMES: u64 = 3;
 
 /// Options of `ncasense live`.
 #[derive(Args)]
@@ -30,6 +41,12 @@ pub struct LiveArgs {
     /// Baud rate (ignored by USB serial and pseudo-terminals).
     #[arg(long, default_value_t = 115_200)]
     pub baud: u32,
+    /// Coil rows of the board (frames carry rows * cols channels, at most 255).
+    #[arg(long, default_value_t = 4)]
+    pub rows: usize,
+    /// Coil columns of the board.
+    #[arg(long, default_value_t = 4)]
+    pub cols: usize,
     /// Trained model (safetensors); without it an untrained model with the paper's
     /// initialisation runs, which shows the pipeline but not a meaningful estimate.
     #[arg(long)]
@@ -108,6 +125,8 @@ pub struct LiveSession {
     pub(crate) decoder: FrameDecoder,
     pub(crate) pipeline: ReadingPipeline,
     pub(crate) swarm: AgentSwarm,
+    rows: usize,
+    cols: usize,
     steps_per_frame: usize,
     recorder: Option<Recorder>,
     dataset: Option<DatasetRecorder>,
@@ -134,11 +153,18 @@ impl LiveSession {
         if !(args.codes_per_unit.is_finite() && args.codes_per_unit > 0.0) {
             bail!("--codes-per-unit {}: must be a finite number > 0", args.codes_per_unit);
         }
+        let (rows, cols) = (args.rows, args.cols);
+        let channels = rows.saturating_mul(cols);
+        if rows == 0 || cols == 0 || channels > MAX_CHANNELS {
+            bail!(
+                "--rows {rows} --cols {cols}: {channels} coils; accepted: rows, cols >= 1 and rows * cols <= \
+                 {MAX_CHANNELS} (a frame's channel count is one byte, docs/wire-protocol.md)"
+            );
+        }
         let (model, model_name) = load_model(args)?;
         let (curve, scale_name) = load_curve(args)?;
-        let swarm = AgentSwarm::new(model, 4, 4, args.seed)?;
-        let pipeline =
-            ReadingPipeline::new(BOARD_CHANNELS, args.codes_per_unit, curve, args.baseline_frames, args.threshold);
+        let swarm = AgentSwarm::new(model, rows, cols, args.seed)?;
+        let pipeline = ReadingPipeline::new(channels, args.codes_per_unit, curve, args.baseline_frames, args.threshold);
         let dataset = match &args.label {
             None => None,
             Some(text) => {
@@ -159,7 +185,7 @@ impl LiveSession {
                 );
                 Some(DatasetRecorder::create(
                     &dir.join("dataset"),
-                    ncasense::board::BoardGeometry::PAPER,
+                    ncasense::board::BoardGeometry { rows, cols, ..ncasense::board::BoardGeometry::PAPER },
                     &label,
                     object,
                     note,
@@ -173,7 +199,7 @@ impl LiveSession {
                 let info = RecordingInfo {
                     version: 1,
                     source: args.port.clone(),
-                    channels: BOARD_CHANNELS,
+                    channels,
                     reading_scale: scale_name.clone(),
                     started_unix_s: SystemTime::now()
                         .duration_since(UNIX_EPOCH)
@@ -185,9 +211,11 @@ impl LiveSession {
             }
         };
         Ok(LiveSession {
-            decoder: FrameDecoder::new(args.wire.mode()).expect_channels(BOARD_CHANNELS),
+            decoder: FrameDecoder::new(args.wire.mode()).expect_channels(channels),
             pipeline,
             swarm,
+            rows,
+            cols,
             steps_per_frame: args.steps_per_frame,
             recorder,
             dataset,
@@ -202,12 +230,29 @@ impl LiveSession {
         })
     }
 
-    /// Feed bytes from the link; returns a report per good frame.
+    /// The board's rows and columns.
+    pub fn board(&self) -> (usize, usize) {
+        (self.rows, self.cols)
+    }
+
+    /// Feed bytes from the link; returns a report per good frame. Fails when
+    /// [`WRONG_SIZE_FRAMES`] frames in a row carry another channel count than the board has.
     pub fn on_bytes(&mut self, bytes: &[u8]) -> Result<Vec<FrameReport>> {
         self.decoder.push(bytes);
         let mut out = Vec::new();
         while let Some(frame) = self.decoder.next_frame() {
             out.push(self.on_frame(&frame)?);
+        }
+        if let Some((run, found)) = self.decoder.wrong_channel_count_run() {
+            if run >= WRONG_SIZE_FRAMES {
+                bail!(
+                    "the board sends frames of {found} channels, but --rows {} --cols {} expects {} (one per coil, \
+                     row-major): set --rows/--cols to the board's size ({run} frames in a row refused)",
+                    self.rows,
+                    self.cols,
+                    self.rows * self.cols
+                );
+            }
         }
         Ok(out)
     }
@@ -274,7 +319,7 @@ impl LiveSession {
         self.pipeline.rezero();
         self.baseline_recorded = false;
         self.live_frames = 0;
-        self.swarm.reset(&[0.0; BOARD_CHANNELS]);
+        self.swarm.reset(&vec![0.0; self.rows * self.cols]);
     }
 
     /// Where frames are recorded, how many so far, and how many data-set samples.
@@ -285,7 +330,7 @@ impl LiveSession {
 
     /// Restart the agents from their initial state.
     pub fn reset_agents(&mut self) {
-        self.swarm.reset(&[0.0; BOARD_CHANNELS]);
+        self.swarm.reset(&vec![0.0; self.rows * self.cols]);
     }
 }
 
@@ -313,12 +358,16 @@ fn load_curve(args: &LiveArgs) -> Result<(Option<Box<dyn CoilCurve + Send>>, Str
     match &args.calibration {
         Some(path) => {
             let cal = ncasense::board::Calibration::load(path)?;
-            if cal.coils.len() != BOARD_CHANNELS {
+            if cal.rows != args.rows || cal.cols != args.cols || cal.coils.len() != args.rows * args.cols {
                 bail!(
-                    "--calibration {}: {} x {} coils; live sensing reads the 4 x 4 board",
+                    "--calibration {}: {} x {} coils ({} curves), but the board is --rows {} --cols {}: calibrate a \
+                     board of the same size (ncasense board calibrate --rows/--cols)",
                     path.display(),
                     cal.rows,
-                    cal.cols
+                    cal.cols,
+                    cal.coils.len(),
+                    args.rows,
+                    args.cols
                 );
             }
             Ok((Some(Box::new(cal)), format!("calibrated (g) by {}", path.display())))

@@ -1,5 +1,6 @@
-//! The terminal view of `ncasense live` (ratatui over crossterm): the 4x4 readings as a
-//! heatmap, every agent's estimate and their mean drawn on the board, and the link's health.
+//! The terminal view of `ncasense live` (ratatui over crossterm): the board's readings
+//! (`--rows` x `--cols`, 4x4 by default) as a heatmap (values written in the cells when they
+//! fit), every agent's estimate and their mean drawn on the board, and the link's health.
 //! Keys: `q`/Esc/Ctrl-C quit, `z` takes a new baseline (empty the board first), `r` restarts
 //! the agents.
 //!
@@ -26,7 +27,6 @@ use crate::live::{next_input, start_link, FrameReport, Input, LiveArgs, LiveSess
 
 const PITCH: f64 = 37.5;
 const COIL: f64 = 30.0;
-const HALF: f64 = 75.0;
 
 /// Run the interactive view until the user quits (or `--frames` / a replayed file ends).
 pub fn run_view(args: &LiveArgs, session: &mut LiveSession) -> Result<()> {
@@ -106,8 +106,9 @@ fn draw(f: &mut Frame, session: &LiveSession, report: Option<&FrameReport>) {
         .direction(Direction::Horizontal)
         .constraints([Constraint::Length(42), Constraint::Min(30), Constraint::Length(34)])
         .split(rows[1]);
-    draw_heatmap(f, cols[0], report);
-    draw_board(f, cols[1], report);
+    let board = session.board();
+    draw_heatmap(f, cols[0], board, report);
+    draw_board(f, cols[1], board, report);
     draw_stats(f, cols[2], session, report);
 }
 
@@ -120,7 +121,7 @@ fn heat(v: f32, max: f32) -> Color {
     Color::Rgb(r, g, b)
 }
 
-fn draw_heatmap(f: &mut Frame, area: Rect, report: Option<&FrameReport>) {
+fn draw_heatmap(f: &mut Frame, area: Rect, (rows, cols): (usize, usize), report: Option<&FrameReport>) {
     let block = Block::default().borders(Borders::ALL).title("readings (row 0 at bottom)");
     let inner = block.inner(area);
     f.render_widget(block, area);
@@ -133,19 +134,24 @@ fn draw_heatmap(f: &mut Frame, area: Rect, report: Option<&FrameReport>) {
         None => vec![0.0; report.codes.len()],
     };
     let max = values.iter().cloned().fold(0.0f32, f32::max);
-    let grid_rows =
-        Layout::default().direction(Direction::Vertical).constraints([Constraint::Ratio(1, 4); 4]).split(inner);
+    let grid_rows = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints(vec![Constraint::Ratio(1, rows as u32); rows])
+        .split(inner);
     for (screen_row, area_row) in grid_rows.iter().enumerate() {
-        let row = 3 - screen_row;
+        let row = rows - 1 - screen_row;
         let cells = Layout::default()
             .direction(Direction::Horizontal)
-            .constraints([Constraint::Ratio(1, 4); 4])
+            .constraints(vec![Constraint::Ratio(1, cols as u32); cols])
             .split(*area_row);
         for (col, cell) in cells.iter().enumerate() {
-            let k = row * 4 + col;
+            let k = row * cols + col;
             let v = values.get(k).copied().unwrap_or(0.0);
             let flagged = report.flags.get(k).copied().unwrap_or(0) != 0;
-            let text = if report.readings.is_none() {
+            let text = if cell.width < 4 {
+                // Too narrow for a number (a big board in a small terminal): colour only.
+                String::new()
+            } else if report.readings.is_none() {
                 "base".to_string()
             } else if flagged {
                 format!("F{:x}", report.flags[k])
@@ -158,7 +164,7 @@ fn draw_heatmap(f: &mut Frame, area: Rect, report: Option<&FrameReport>) {
     }
 }
 
-fn draw_board(f: &mut Frame, area: Rect, report: Option<&FrameReport>) {
+fn draw_board(f: &mut Frame, area: Rect, (rows, cols): (usize, usize), report: Option<&FrameReport>) {
     let title = match report {
         Some(r) => format!("estimates: mean ({:.1}, {:.1}) mm", r.mean[0], r.mean[1]),
         None => "estimates".into(),
@@ -166,16 +172,18 @@ fn draw_board(f: &mut Frame, area: Rect, report: Option<&FrameReport>) {
     let agents: Vec<(f64, f64)> =
         report.map(|r| r.estimates.iter().map(|e| (e[0] as f64, e[1] as f64)).collect()).unwrap_or_default();
     let mean = report.map(|r| (r.mean[0] as f64, r.mean[1] as f64));
+    // The board frame of SPEC §1: origin at the centre, half-width cols * pitch / 2.
+    let (half_w, half_h) = (cols as f64 * PITCH / 2.0, rows as f64 * PITCH / 2.0);
     let canvas = Canvas::default()
         .block(Block::default().borders(Borders::ALL).title(title))
         .marker(Marker::Braille)
-        .x_bounds([-HALF - 5.0, HALF + 5.0])
-        .y_bounds([-HALF - 5.0, HALF + 5.0])
+        .x_bounds([-half_w - 5.0, half_w + 5.0])
+        .y_bounds([-half_h - 5.0, half_h + 5.0])
         .paint(move |ctx| {
-            for row in 0..4 {
-                for col in 0..4 {
-                    let cx = -HALF + (col as f64 + 0.5) * PITCH;
-                    let cy = -HALF + (row as f64 + 0.5) * PITCH;
+            for row in 0..rows {
+                for col in 0..cols {
+                    let cx = -half_w + (col as f64 + 0.5) * PITCH;
+                    let cy = -half_h + (row as f64 + 0.5) * PITCH;
                     ctx.draw(&Rectangle {
                         x: cx - COIL / 2.0,
                         y: cy - COIL / 2.0,
@@ -246,6 +254,8 @@ mod tests {
         LiveArgs {
             port: "/dev/null".into(),
             baud: 115_200,
+            rows: 4,
+            cols: 4,
             model: None,
             calibration: None,
             codes_per_unit: 256.0,
@@ -282,5 +292,53 @@ mod tests {
         assert!(text.contains("dropped             1"), "one frame missing by sequence");
         assert!(text.contains("estimates: mean ("));
         assert!(text.contains("seq 3 at 0.15 s"));
+    }
+
+    #[test]
+    fn an_8x8_board_is_read_and_drawn_and_other_sizes_are_refused() {
+        let mut session = LiveSession::new(&LiveArgs { rows: 8, cols: 8, ..args() }).unwrap();
+        assert_eq!(session.board(), (8, 8));
+        let frame = |seq: u32, n: usize| {
+            let channels = (0..n)
+                .map(|k| ChannelReading::from_word(if seq > 0 && k == 45 { 25_000_000 - 12_800 } else { 25_000_000 }))
+                .collect();
+            let mut bytes = Vec::new();
+            encode_frame(&WireFrame { sequence: seq, timestamp_us: seq * 50_000, channels }, &mut bytes).unwrap();
+            bytes
+        };
+        let mut bytes = frame(0, 64);
+        bytes.extend(frame(1, 64));
+        let reports = session.on_bytes(&bytes).unwrap();
+        assert_eq!(reports.len(), 2);
+        let r = &reports[1];
+        assert_eq!(r.readings.as_ref().unwrap().len(), 64);
+        assert_eq!(r.readings.as_ref().unwrap()[45], 50.0, "coil (5, 5) of the 8x8 board");
+        assert_eq!(r.estimates.len(), 64);
+        // The untrained agents start at their cells: the 8x8 board's corners are at +-131.25 mm.
+        assert_eq!(reports[0].estimates[0], [-131.25, -131.25]);
+        let mut terminal = Terminal::new(TestBackend::new(160, 40)).unwrap();
+        terminal.draw(|f| draw(f, &session, reports.last())).unwrap();
+        let text: String = terminal.backend().buffer().content().iter().map(|c| c.symbol()).collect();
+        assert!(text.contains("50.0"), "coil (5, 5) reading in the heatmap");
+
+        // A 4x4 sender to an 8x8 session: skipped, and after a few frames a clear error.
+        let mut wrong = Vec::new();
+        for seq in 2..2 + crate::live::WRONG_SIZE_FRAMES as u32 {
+            wrong.extend(frame(seq, 16));
+        }
+        let e = session.on_bytes(&wrong).unwrap_err().to_string();
+        assert!(e.contains("frames of 16 channels") && e.contains("--rows 8 --cols 8 expects 64"), "{e}");
+        // One odd frame between good ones is only counted.
+        let mut session = LiveSession::new(&LiveArgs { rows: 8, cols: 8, ..args() }).unwrap();
+        let mut mixed = frame(0, 64);
+        mixed.extend(frame(1, 16));
+        mixed.extend(frame(2, 64));
+        assert_eq!(session.on_bytes(&mixed).unwrap().len(), 2);
+        assert_eq!(session.decoder.stats().malformed, 1);
+
+        for (rows, cols) in [(0, 4), (16, 16)] {
+            let e = LiveSession::new(&LiveArgs { rows, cols, ..args() }).err().unwrap().to_string();
+            assert!(e.contains("rows * cols <= 255"), "{e}");
+        }
     }
 }

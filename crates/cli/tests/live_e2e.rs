@@ -475,3 +475,62 @@ fn a_trained_model_follows_the_scripted_object() {
     assert_eq!(failures, 0, "{report:#?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_8x8_board_streams_calibrates_and_reads_and_a_size_mismatch_is_named() {
+    let dir = temp_dir("8x8");
+    let cal = dir.join("calibration-8x8.json");
+    let out = Command::new(BIN).args(["board", "calibrate", "--rows", "8", "--cols", "8", "--out"]).arg(&cal).output();
+    let out = out.unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let script = dir.join("script.json");
+    // Empty for the baseline, then B near the board's (+x, +y) corner: 8x8 coils of 37.5 mm
+    // span +-150 mm, so (100, 90) lies over coils of rows 6..7, cols 6..7.
+    std::fs::write(&script, r#"[{"t": 0, "object": null}, {"t": 0.5, "object": "B", "x": 100, "y": 90}]"#).unwrap();
+    let capture = dir.join("capture-8x8.bin");
+    let out = Command::new(BIN)
+        .args(["device", "simulate", "--rows", "8", "--cols", "8", "--frames", "20", "--rate", "20", "--to-file"])
+        .arg(&capture)
+        .arg("--script")
+        .arg(&script)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let live = Command::new(BIN)
+        .args(["live", "--json", "--rows", "8", "--cols", "8", "--baseline-frames", "5", "--calibration"])
+        .arg(&cal)
+        .arg("--port")
+        .arg(&capture)
+        .output()
+        .unwrap();
+    assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
+    let lines: Vec<Value> =
+        String::from_utf8_lossy(&live.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 20);
+    let last = &lines[19];
+    assert_eq!(last["codes"].as_array().unwrap().len(), 64);
+    assert_eq!(last["estimates"].as_array().unwrap().len(), 64);
+    let r: Vec<f64> = last["readings"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let heaviest = (0..64).max_by(|&a, &b| r[a].total_cmp(&r[b])).unwrap();
+    assert!(
+        heaviest / 8 >= 6 && heaviest % 8 >= 6,
+        "the load lies on the (+x, +y) corner coils, not {heaviest}: {r:?}"
+    );
+    assert!(r.iter().sum::<f64>() > 200.0, "B weighs 500 g: {r:?}");
+
+    // The default 4x4 session refuses the 64-channel stream with both sizes named.
+    let live = Command::new(BIN).args(["live", "--json", "--port"]).arg(&capture).output().unwrap();
+    assert!(!live.status.success());
+    let err = String::from_utf8_lossy(&live.stderr);
+    assert!(err.contains("frames of 64 channels") && err.contains("--rows 4 --cols 4 expects 16"), "{err}");
+    // A calibration of another size is refused before reading.
+    let live =
+        Command::new(BIN).args(["live", "--json", "--calibration"]).arg(&cal).arg("--port").arg(&capture).output();
+    let err = String::from_utf8_lossy(&live.unwrap().stderr).into_owned();
+    assert!(err.contains("8 x 8 coils") && err.contains("--rows 4 --cols 4"), "{err}");
+    // The wire's channel count is one byte.
+    let out = Command::new(BIN).args(["device", "simulate", "--rows", "16", "--cols", "16", "--frames", "1"]).output();
+    let err = String::from_utf8_lossy(&out.unwrap().stderr).into_owned();
+    assert!(err.contains("rows * cols <= 255"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

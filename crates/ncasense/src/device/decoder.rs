@@ -196,6 +196,8 @@ pub struct FrameDecoder {
     last_sequence: Option<u32>,
     errors_since_frame: bool,
     last_error: Option<FrameError>,
+    wrong_count_run: u64,
+    last_wrong_count: Option<usize>,
 }
 
 impl FrameDecoder {
@@ -215,6 +217,8 @@ impl FrameDecoder {
             last_sequence: None,
             errors_since_frame: false,
             last_error: None,
+            wrong_count_run: 0,
+            last_wrong_count: None,
         }
     }
 
@@ -250,6 +254,14 @@ impl FrameDecoder {
             _ => {}
         }
         s
+    }
+
+    /// Well-formed frames in a row (since the last accepted frame) whose channel count was not
+    /// the expected one, and the count the last of them carried: a sender built for another
+    /// board size, rather than a damaged frame, when the run grows (see
+    /// [`FrameDecoder::expect_channels`]).
+    pub fn wrong_channel_count_run(&self) -> Option<(u64, usize)> {
+        self.last_wrong_count.filter(|_| self.wrong_count_run > 0).map(|n| (self.wrong_count_run, n))
     }
 
     /// The most recent reason a block was rejected, for diagnostics.
@@ -321,9 +333,12 @@ impl FrameDecoder {
                 }
                 self.errors_since_frame = true;
                 self.last_error = Some(e);
+                self.wrong_count_run += 1;
+                self.last_wrong_count = Some(frame.channels.len());
                 return;
             }
         }
+        self.wrong_count_run = 0;
         if std::mem::take(&mut self.errors_since_frame) {
             self.stats.resyncs += 1;
         }
@@ -433,9 +448,24 @@ mod tests {
         encode_frame(&f, &mut bytes).unwrap();
         bytes.extend(wire([2]));
         let mut d = FrameDecoder::new(WireMode::Binary).expect_channels(16);
+        assert_eq!(d.wrong_channel_count_run(), None);
+        let mut first = Vec::new();
+        encode_frame(&f, &mut first).unwrap();
+        assert!(d.decode(&first).is_empty());
+        assert_eq!(d.wrong_channel_count_run(), Some((1, 4)));
         assert_eq!(d.decode(&bytes).len(), 1);
-        assert_eq!(d.stats().malformed, 1);
+        assert_eq!(d.stats().malformed, 2);
         assert!(matches!(d.last_error(), Some(FrameError::ChannelCount { found: 4, expected: 16 })));
+        assert_eq!(d.wrong_channel_count_run(), None, "a good frame ends the run");
+        // A sender of 64 channels to a decoder of 16: the run grows frame after frame.
+        let mut big = Vec::new();
+        for seq in 0..3 {
+            let mut g = frame(seq);
+            g.channels = (0..64).map(|k| ChannelReading::from_word(1000 + k)).collect();
+            encode_frame(&g, &mut big).unwrap();
+        }
+        assert!(d.decode(&big).is_empty());
+        assert_eq!(d.wrong_channel_count_run(), Some((3, 64)));
     }
 
     #[test]
