@@ -3,21 +3,24 @@
 //! Figures are drawn with `plotters` and written as PNG and SVG ([`figures`]); text in PNGs is
 //! rendered with DejaVu Sans, committed in `assets/fonts/` with its licence, so no system font
 //! library is needed. [`animation`] draws one sample's run as a GIF, one frame per NCA step.
-//! [`results`] holds every number of a reproduction run beside the paper's, and [`markdown`]
-//! writes the report directory (`report.md`, `results.json`, figures, GIF).
+//! [`results`] holds every number of a reproduction run beside the paper's, [`figure_set`] draws
+//! all of its figures, and [`markdown`] writes the report directory (`report.md`,
+//! `results.json`, figures, GIF).
 
 use std::sync::Once;
 
 use thiserror::Error;
 
 pub mod animation;
+pub mod figure_set;
 pub mod figures;
 pub mod markdown;
 pub mod results;
 
 pub use animation::SampleAnimation;
+pub use figure_set::write_figures;
 pub use figures::{save, BoxPlot, CurvePlot, CurveSeries, FigureFiles, Histogram, Plot};
-pub use markdown::{render_markdown, write_figures, write_report};
+pub use markdown::{render_markdown, write_report};
 pub use results::{ModelId, ReproduceResults, ReproduceSettings};
 
 /// DejaVu Sans (Bitstream Vera licence; see `assets/fonts/DejaVuSans-LICENSE.txt`).
