@@ -6,48 +6,31 @@
 //! returns the [`ReproduceResults`] plus the animation of one test sample; the report module
 //! writes them out. Every stage derives its seed from the master seed, so a run is repeatable.
 
-use std::time::Instant;
-
-use rand::{RngCore, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::engine_predictor::EngineNca;
 use super::faults::{FaultKind, NoiseKind};
 use super::predictor::{NcaPredictor, Predictor};
 use super::protocols::{self, all_fault_counts, pick_samples, ExperimentError, SampleSet};
-use super::scalability::{run_contact_sample, scalability, ContactSample, ScaleMode, ScaleSettings};
+use super::scalability::{run_contact_sample, scalability, ScaleMode, ScaleSettings};
 use super::stats::{self, mann_whitney_u, welch_t};
-use crate::baseline::{cnn_train_step_ms, train_cnn, CnnConfig, CnnModel, CnnTrainSettings};
+use crate::baseline::{cnn_train_step_ms, CnnModel};
 use crate::dataset::{generate, Dataset, GenerateOptions, ReadingKind};
 use crate::model::{NcaConfig, NcaModel};
 use crate::report::animation::SampleAnimation;
 use crate::report::results::{
     targets, Architecture, DataKind, DataSummary, ModelAccuracy, ModelConvergence, ModelCurve, ModelId,
-    ReproduceResults, ReproduceSettings, Significance, StageTiming, TargetCheck, TrainingSummary,
+    ReproduceResults, ReproduceSettings, Significance, TargetCheck,
 };
 use crate::train::scalability::scalability_data;
-use crate::train::scalability::{place, rasterize, ScalabilityConfig, TETROMINOES};
-use crate::train::{PoolTrainer, TrainConfig, TrainingData};
+use crate::train::scalability::ScalabilityConfig;
+use crate::train::TrainingData;
 
-/// Receives the progress of a run: one stage at a time, each with a known amount of work.
-pub trait Progress {
-    /// A stage starts, with `total` units of work.
-    fn start(&mut self, stage: &str, total: u64);
-    /// `n` more units are done; `message` says what (e.g. the loss); an empty message keeps
-    /// the previous one.
-    fn advance(&mut self, n: u64, message: &str);
-    /// The current stage is done.
-    fn finish(&mut self, summary: &str);
-}
+mod stages;
 
-/// A [`Progress`] that shows nothing.
-pub struct Silent;
-
-impl Progress for Silent {
-    fn start(&mut self, _: &str, _: u64) {}
-    fn advance(&mut self, _: u64, _: &str) {}
-    fn finish(&mut self, _: &str) {}
-}
+pub use stages::{reading_scale, stage_seed, tetromino_on_board, Progress, Silent};
+use stages::{sample_set, train_baseline, train_nca, Stage};
 
 /// Why a run failed.
 #[derive(Debug, thiserror::Error)]
@@ -177,140 +160,6 @@ pub struct Reproduction {
     pub cnns: Vec<CnnModel>,
     /// The scalability NCA (relative variant, tiles).
     pub scale_model: NcaModel,
-}
-
-/// Seed of stage `k`, derived from the master seed (splitmix64).
-pub fn stage_seed(seed: u64, k: u64) -> u64 {
-    let mut z = seed ^ k.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-fn sample_set(d: &Dataset, kind: ReadingKind) -> SampleSet {
-    let (readings, targets) = d.readings_and_targets(kind, None);
-    SampleSet { rows: d.info.geometry.rows, cols: d.info.geometry.cols, readings, targets }
-}
-
-/// The 95th percentile of the non-zero readings (the scale of the stuck, drift and
-/// additive-noise faults).
-pub fn reading_scale(set: &SampleSet) -> f64 {
-    let nz: Vec<f64> = set.readings.iter().filter(|v| **v > 0.0).map(|&v| v as f64).collect();
-    if nz.is_empty() {
-        1.0
-    } else {
-        stats::quantile(&nz, 0.95)
-    }
-}
-
-fn mean_of(xs: &[f32]) -> f64 {
-    if xs.is_empty() {
-        f64::NAN
-    } else {
-        xs.iter().map(|&v| v as f64).sum::<f64>() / xs.len() as f64
-    }
-}
-
-struct Stage<'p> {
-    progress: &'p mut dyn Progress,
-    timings: Vec<StageTiming>,
-    started: Option<(String, Instant)>,
-}
-
-impl<'p> Stage<'p> {
-    fn start(&mut self, name: &str, total: u64) {
-        self.progress.start(name, total);
-        self.started = Some((name.to_string(), Instant::now()));
-    }
-    fn done(&mut self, summary: &str) {
-        if let Some((name, t0)) = self.started.take() {
-            self.timings.push(StageTiming { stage: name, seconds: t0.elapsed().as_secs_f64() });
-        }
-        self.progress.finish(summary);
-    }
-}
-
-fn train_nca(
-    name: &str,
-    config: NcaConfig,
-    data: &TrainingData,
-    steps: usize,
-    seed: u64,
-    stage: &mut Stage<'_>,
-) -> Result<(NcaModel, TrainingSummary), ReproduceError> {
-    stage.start(&format!("train {name}"), steps as u64);
-    let t0 = Instant::now();
-    let cfg = TrainConfig { steps, seed, ..TrainConfig::default() };
-    let mut trainer = PoolTrainer::new(config, cfg, data)?;
-    let mut losses = Vec::with_capacity(steps);
-    let progress = &mut *stage.progress;
-    trainer.run(|r| {
-        losses.push(r.loss);
-        let message = if r.step % 25 == 0 { format!("loss {:.3}", r.loss) } else { String::new() };
-        progress.advance(1, &message);
-    })?;
-    let head = &losses[..losses.len().min(100)];
-    let tail = &losses[losses.len().saturating_sub(100)..];
-    let summary = TrainingSummary {
-        model: name.to_string(),
-        steps,
-        seconds: t0.elapsed().as_secs_f64(),
-        first_loss: mean_of(head),
-        final_loss: mean_of(tail),
-        validation_error: None,
-        selected: false,
-    };
-    stage.done(&format!("{name}: final loss {:.3} in {:.1} s", summary.final_loss, summary.seconds));
-    Ok((trainer.into_model(), summary))
-}
-
-fn train_baseline(
-    name: &str,
-    set: &SampleSet,
-    steps: usize,
-    seed: u64,
-    stage: &mut Stage<'_>,
-) -> Result<(CnnModel, TrainingSummary), ReproduceError> {
-    stage.start(&format!("train {name}"), steps as u64);
-    let config = CnnConfig { rows: set.rows, cols: set.cols, ..CnnConfig::paper() };
-    let mut model = CnnModel::new(config, &mut ChaCha8Rng::seed_from_u64(seed));
-    let settings = CnnTrainSettings { steps, seed: stage_seed(seed, 1), ..CnnTrainSettings::default() };
-    let progress = &mut *stage.progress;
-    let report = train_cnn(&mut model, &set.readings, &set.targets, &settings, |step, loss| {
-        if step % 100 == 0 {
-            progress.advance(100.min(steps - step) as u64, &format!("loss {loss:.3}"));
-        }
-    })?;
-    let head = &report.losses[..report.losses.len().min(100)];
-    let tail = &report.losses[report.losses.len().saturating_sub(100)..];
-    let summary = TrainingSummary {
-        model: name.to_string(),
-        steps,
-        seconds: report.seconds,
-        first_loss: mean_of(head),
-        final_loss: mean_of(tail),
-        validation_error: None,
-        selected: false,
-    };
-    stage.done(&format!("{name}: final loss {:.3} in {:.1} s", summary.final_loss, summary.seconds));
-    Ok((model, summary))
-}
-
-/// A random grid-placed tetromino on an N x N board, from the trainer's own generator, as a
-/// [`ContactSample`].
-pub fn tetromino_on_board(size: usize, rng: &mut dyn RngCore) -> ContactSample {
-    loop {
-        let shape = &TETROMINOES[(rng.next_u32() as usize) % TETROMINOES.len()];
-        let v = place(shape, size, size, crate::train::scalability::Placement::Grid, rng);
-        let mask = rasterize(&v, size, size);
-        let cells: Vec<(usize, usize)> =
-            mask.iter().enumerate().filter(|(_, m)| **m > 0.0).map(|(i, _)| (i / size, i % size)).collect();
-        if cells.is_empty() {
-            continue;
-        }
-        let centre = crate::train::scalability::polygon_centroid(&v);
-        return ContactSample { size, cells, centre };
-    }
 }
 
 /// Run everything (see the module docs).
