@@ -309,8 +309,8 @@ fn flip_rows_runs_the_kit_models_on_spec_order_readings() {
     let hand = ok_json(&infer(&args, &line(&by_hand)));
     assert_eq!(hand["mean"], flipped["mean"]);
     let (hand_agents, flipped_agents) = (hand["agents"].as_array().unwrap(), flipped["agents"].as_array().unwrap());
-    for k in 0..16 {
+    for (k, agent) in flipped_agents.iter().enumerate() {
         let f = (3 - k / 4) * 4 + k % 4;
-        assert_eq!(flipped_agents[k], hand_agents[f], "agent {k} is input cell {k}");
+        assert_eq!(*agent, hand_agents[f], "agent {k} is input cell {k}");
     }
 }
