@@ -190,7 +190,14 @@ mod tests {
     use rand::SeedableRng;
 
     fn board() -> BoardSpec {
-        BoardSpec { rows: 4, cols: 4, pitch: 37.5, layout: StateLayout::PAPER_ABSOLUTE, variant: Variant::Absolute }
+        BoardSpec {
+            rows: 4,
+            cols: 4,
+            pitch: 37.5,
+            layout: StateLayout::PAPER_ABSOLUTE,
+            variant: Variant::Absolute,
+            estimate_order: Default::default(),
+        }
     }
 
     #[test]

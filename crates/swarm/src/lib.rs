@@ -41,7 +41,7 @@ pub use node::{AgentNode, BoardSpec, NodeStats};
 pub use observe::{board_estimate, BoardEstimate, Observation};
 pub use port::{PortError, PortFeed, PortSettings, PortStatus};
 pub use runtime::{RunStats, Swarm};
-pub use sensor::{flip_rows, FeedError, Frame, FrameSchedule, LatestFrame, SensorFeed};
+pub use sensor::{FeedError, Frame, FrameSchedule, LatestFrame, SensorFeed};
 pub use sim::{simulate, synchronous_reference, SimConfig, SimReport};
 pub use transport::{Transport, TransportError, TransportGroup};
 pub use view::BoardView;
@@ -54,7 +54,7 @@ pub enum SwarmError {
     /// The model's weights do not fit its layout.
     #[error("model: {0}")]
     Rule(ncasense_agent::RuleError),
-    /// The board was described with another layout or variant than the model's.
+    /// The board was described with another layout, variant or estimate order than the model's.
     #[error("the board is set up for {board} but the model is {model}")]
     ModelMismatch {
         /// The board's layout and variant.
@@ -105,6 +105,7 @@ impl BoardSpec {
             pitch: model.config.pitch,
             layout: model.config.layout,
             variant: model.config.variant,
+            estimate_order: model.config.estimate_order,
         })
     }
 }
@@ -116,10 +117,18 @@ pub(crate) fn check_run(
     clock: &ClockSpec,
     faults: &FaultPlan,
 ) -> Result<(), SwarmError> {
-    if board.layout != model.config.layout || board.variant != model.config.variant {
+    if board.layout != model.config.layout
+        || board.variant != model.config.variant
+        || board.estimate_order != model.config.estimate_order
+    {
         return Err(SwarmError::ModelMismatch {
-            board: format!("{:?} {}", board.layout, board.variant.name()),
-            model: format!("{:?} {}", model.config.layout, model.config.variant.name()),
+            board: format!("{:?} {} {}", board.layout, board.variant.name(), board.estimate_order.name()),
+            model: format!(
+                "{:?} {} {}",
+                model.config.layout,
+                model.config.variant.name(),
+                model.config.estimate_order.name()
+            ),
         });
     }
     if board.rows == 0 || board.cols == 0 {

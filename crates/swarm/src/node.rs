@@ -25,6 +25,9 @@ pub struct BoardSpec {
     pub layout: StateLayout,
     /// The model's variant.
     pub variant: Variant,
+    /// How the model orders its two estimate channels (the reference kit's relative model
+    /// outputs `(Δrow, Δcol)`; everything trained here `(x, y)`).
+    pub estimate_order: ncasense::model::EstimateOrder,
 }
 
 impl BoardSpec {
@@ -223,7 +226,7 @@ mod tests {
 
     fn board(rows: u16, cols: u16) -> BoardSpec {
         let c = NcaConfig::paper_absolute();
-        BoardSpec { rows, cols, pitch: c.pitch, layout: c.layout, variant: c.variant }
+        BoardSpec { rows, cols, pitch: c.pitch, layout: c.layout, variant: c.variant, estimate_order: c.estimate_order }
     }
 
     #[test]

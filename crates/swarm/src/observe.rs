@@ -28,7 +28,7 @@ pub struct BoardEstimate {
 pub fn agent_estimate(board: &BoardSpec, cell: CellId, state: &[f32]) -> Option<[f32; 2]> {
     let l = board.layout;
     let e = &state[l.estimate_range()];
-    let e = [e[0], e.get(1).copied().unwrap_or(0.0)];
+    let e = board.estimate_order.to_xy([e[0], e.get(1).copied().unwrap_or(0.0)]);
     match board.variant {
         Variant::Absolute => Some(e),
         Variant::Relative => {
@@ -119,6 +119,7 @@ mod tests {
             pitch: 10.0,
             layout: StateLayout::PAPER_ABSOLUTE,
             variant: Variant::Absolute,
+            estimate_order: Default::default(),
         };
         let mut s1 = [0.0f32; 15];
         let mut s2 = [0.0f32; 15];
@@ -137,6 +138,11 @@ mod tests {
         assert_eq!(e.mean, [-0.25, 0.0]);
         assert_eq!(e.agents, 1);
         assert!(board_estimate(&rel, [(CellId::new(0, 0), &free[..])]).is_none());
+        // The reference kit's relative model writes (Δrow, Δcol): the same state then reads
+        // as x = -0.5 + (-0.5), y = 0.5 + 0.25.
+        let kit = BoardSpec { estimate_order: ncasense::model::EstimateOrder::RowCol, ..rel };
+        let k = board_estimate(&kit, [(CellId::new(1, 0), &touching[..])]).unwrap();
+        assert_eq!(k.mean, [-1.0, 0.75]);
         let o = Observation::new(Duration::from_millis(1500), Some(e), Some([0.75, 0.0]), 3);
         assert_eq!(o.error, Some(1.0));
         let line = o.to_json_line();

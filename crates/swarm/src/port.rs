@@ -21,7 +21,7 @@ use ncasense::device::{FrameDecoder, WireMode};
 
 use crate::message::CellId;
 use crate::node::BoardSpec;
-use crate::sensor::{flip_rows, FeedError, Frame, LatestFrame, SensorFeed};
+use crate::sensor::{FeedError, Frame, LatestFrame, SensorFeed};
 
 /// How a port's frames become readings.
 pub struct PortSettings {
@@ -214,7 +214,10 @@ fn pump(
                             counters.baseline.fetch_add(1, Ordering::Relaxed);
                         }
                         Processed::Readings(r) => {
-                            let readings = if settings.flip_rows { flip_rows(&r.agents, cols) } else { r.agents };
+                            let mut readings = r.agents;
+                            if settings.flip_rows {
+                                ncasense::model::readings::flip_rows(&mut readings, cols);
+                            }
                             if latest.set(Frame { readings, truth: settings.truth }) {
                                 counters.applied.fetch_add(1, Ordering::Relaxed);
                             }
@@ -240,7 +243,14 @@ mod tests {
     use ncasense_agent::{StateLayout, Variant};
 
     fn board() -> BoardSpec {
-        BoardSpec { rows: 2, cols: 2, pitch: 37.5, layout: StateLayout::PAPER_ABSOLUTE, variant: Variant::Absolute }
+        BoardSpec {
+            rows: 2,
+            cols: 2,
+            pitch: 37.5,
+            layout: StateLayout::PAPER_ABSOLUTE,
+            variant: Variant::Absolute,
+            estimate_order: Default::default(),
+        }
     }
 
     fn capture(codes: &[[u32; 4]]) -> std::path::PathBuf {

@@ -60,13 +60,6 @@ pub enum FeedError {
     },
 }
 
-/// The rows of a row-major board reading in reverse order: row r of the result is row
-/// `rows - 1 - r` of `readings`, each row `row_len` numbers long (columns x sensor channels).
-/// For models trained on recordings whose row 0 lies at +y (the reference kit's).
-pub fn flip_rows(readings: &[f32], row_len: usize) -> Vec<f32> {
-    readings.chunks(row_len.max(1)).rev().flatten().copied().collect()
-}
-
 /// Frames shown one after the other, each for `hold`; the last one stays.
 #[derive(Clone, Debug)]
 pub struct FrameSchedule {

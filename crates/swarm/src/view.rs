@@ -65,8 +65,14 @@ mod tests {
 
     #[test]
     fn silent_agents_drop_out() {
-        let board =
-            BoardSpec { rows: 1, cols: 2, pitch: 1.0, layout: StateLayout::PAPER_ABSOLUTE, variant: Variant::Absolute };
+        let board = BoardSpec {
+            rows: 1,
+            cols: 2,
+            pitch: 1.0,
+            layout: StateLayout::PAPER_ABSOLUTE,
+            variant: Variant::Absolute,
+            estimate_order: Default::default(),
+        };
         let v = BoardView::new(board);
         let mut s = [0.0f32; 15];
         s[0] = 4.0;

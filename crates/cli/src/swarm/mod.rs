@@ -20,8 +20,8 @@ use ncasense::model::io::{self, LoadOptions};
 use ncasense::model::readings::read_readings;
 use ncasense::model::NcaModel;
 use ncasense_swarm::{
-    flip_rows, simulate, BoardSpec, CellId, Frame, FrameSchedule, GroupConfig, Observation, PortFeed, PortSettings,
-    RunStats, SensorFeed, SimConfig, Swarm,
+    simulate, BoardSpec, CellId, Frame, FrameSchedule, GroupConfig, Observation, PortFeed, PortSettings, RunStats,
+    SensorFeed, SimConfig, Swarm,
 };
 use rand::SeedableRng;
 
@@ -340,7 +340,7 @@ fn feed(common: &CommonArgs, board: &BoardSpec, duration: Duration) -> Result<Fr
     };
     if common.flip_rows {
         for f in frames.iter_mut() {
-            f.readings = flip_rows(&f.readings, board.cols as usize * sensor);
+            ncasense::model::readings::flip_rows(&mut f.readings, board.cols as usize * sensor);
         }
     }
     Ok(FrameSchedule::new(board.rows, board.cols, sensor, hold, frames)?)

@@ -106,8 +106,14 @@ mod tests {
 
     #[test]
     fn frames_reach_only_neighbouring_groups() {
-        let board =
-            BoardSpec { rows: 1, cols: 4, pitch: 1.0, layout: StateLayout::PAPER_ABSOLUTE, variant: Variant::Absolute };
+        let board = BoardSpec {
+            rows: 1,
+            cols: 4,
+            pitch: 1.0,
+            layout: StateLayout::PAPER_ABSOLUTE,
+            variant: Variant::Absolute,
+            estimate_order: Default::default(),
+        };
         let groups = vec![vec![CellId::new(0, 0)], vec![CellId::new(0, 1)], vec![CellId::new(0, 2), CellId::new(0, 3)]];
         let mut eps = inproc_network(&board, &groups).unwrap();
         eps[0].publish(CellId::new(0, 0), &[1, 2, 3]).unwrap();
