@@ -395,27 +395,8 @@ fn csv_lines_are_detected_and_read_like_binary_frames() {
 /// and follow the object when it moves.
 #[test]
 fn a_trained_model_follows_the_scripted_object() {
-    use ncasense::dataset::{Dataset, ReadingKind};
-    use ncasense::model::NcaConfig;
-    use ncasense::train::{PoolTrainer, TrainConfig, TrainingData};
-
     let dir = temp_dir("trained");
-    let (data_dir, cal) = (dir.join("data"), dir.join("calibration.json"));
-    let out = Command::new(BIN)
-        .args(["data", "generate", "--quick", "--seed", "0", "--out"])
-        .arg(&data_dir)
-        .arg("--calibration-out")
-        .arg(&cal)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let set = Dataset::load(&data_dir).unwrap();
-    let data = TrainingData::from(set.training_arrays(ReadingKind::Calibrated, None));
-    let train = TrainConfig { steps: 500, pool_size: 200, seed: 1, ..TrainConfig::default() };
-    let mut trainer = PoolTrainer::new(NcaConfig::paper_absolute(), train, &data).unwrap();
-    trainer.run(|_| {}).unwrap();
-    let model = dir.join("model.safetensors");
-    ncasense::model::io::save(&trainer.into_model(), &model).unwrap();
+    let (model, cal) = common::twin_model_and_calibration(&dir);
 
     // The same twin (seed 0) as the data set, so the calibration fits it.
     let script = dir.join("script.json");

@@ -10,27 +10,8 @@ use serde_json::Value;
 
 #[test]
 fn agents_fed_from_a_port_stream_find_the_object() {
-    use ncasense::dataset::{Dataset, ReadingKind};
-    use ncasense::model::NcaConfig;
-    use ncasense::train::{PoolTrainer, TrainConfig, TrainingData};
-
     let dir = temp_dir("trained");
-    let (data_dir, cal) = (dir.join("data"), dir.join("calibration.json"));
-    let out = command()
-        .args(["data", "generate", "--quick", "--seed", "0", "--out"])
-        .arg(&data_dir)
-        .arg("--calibration-out")
-        .arg(&cal)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let set = Dataset::load(&data_dir).unwrap();
-    let data = TrainingData::from(set.training_arrays(ReadingKind::Calibrated, None));
-    let train = TrainConfig { steps: 500, pool_size: 200, seed: 1, ..TrainConfig::default() };
-    let mut trainer = PoolTrainer::new(NcaConfig::paper_absolute(), train, &data).unwrap();
-    trainer.run(|_| {}).unwrap();
-    let model = dir.join("model.safetensors");
-    ncasense::model::io::save(&trainer.into_model(), &model).unwrap();
+    let (model, cal) = common::twin_model_and_calibration(&dir);
 
     let (x, y) = (35.0, 30.0);
     let script = dir.join("script.json");

@@ -59,3 +59,30 @@ pub fn kit(name: &str) -> PathBuf {
 pub fn kit_arg(name: &str) -> String {
     kit(name).display().to_string()
 }
+
+/// A model trained briefly (500 steps, pool 200) on the board twin's quick data set (seed 0),
+/// and that twin's calibration, written into `dir`: `(model.safetensors, calibration.json)`.
+/// `device simulate --twin-seed 0` then streams the board the model and the calibration fit.
+pub fn twin_model_and_calibration(dir: &Path) -> (PathBuf, PathBuf) {
+    use ncasense::dataset::{Dataset, ReadingKind};
+    use ncasense::model::NcaConfig;
+    use ncasense::train::{PoolTrainer, TrainConfig, TrainingData};
+
+    let (data_dir, cal) = (dir.join("data"), dir.join("calibration.json"));
+    let out = command()
+        .args(["data", "generate", "--quick", "--seed", "0", "--out"])
+        .arg(&data_dir)
+        .arg("--calibration-out")
+        .arg(&cal)
+        .output()
+        .expect("run ncasense data generate");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let set = Dataset::load(&data_dir).expect("the generated data set loads");
+    let data = TrainingData::from(set.training_arrays(ReadingKind::Calibrated, None));
+    let train = TrainConfig { steps: 500, pool_size: 200, seed: 1, ..TrainConfig::default() };
+    let mut trainer = PoolTrainer::new(NcaConfig::paper_absolute(), train, &data).expect("the trainer starts");
+    trainer.run(|_| {}).expect("training runs");
+    let model = dir.join("model.safetensors");
+    ncasense::model::io::save(&trainer.into_model(), &model).expect("the model saves");
+    (model, cal)
+}
