@@ -196,8 +196,7 @@ fn replayed_capture_with_corrupted_frames_yields_every_good_frame() {
         .output()
         .unwrap();
     assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
-    let truth: Vec<Value> =
-        String::from_utf8_lossy(&sim.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let truth: Vec<Value> = common::json_lines(&sim.stdout);
     assert_eq!(truth.len(), 200);
     let corrupted: Vec<u64> =
         truth.iter().filter(|t| t["damaged"] == true).map(|t| t["seq"].as_u64().unwrap()).collect();
@@ -206,8 +205,7 @@ fn replayed_capture_with_corrupted_frames_yields_every_good_frame() {
     let live =
         Command::new(BIN).args(["live", "--json", "--baseline-frames", "1", "--port"]).arg(&capture).output().unwrap();
     assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
-    let lines: Vec<Value> =
-        String::from_utf8_lossy(&live.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let lines: Vec<Value> = common::json_lines(&live.stdout);
     let got: Vec<u64> = lines.iter().map(|l| l["seq"].as_u64().unwrap()).collect();
     // A frame that only had garbage before it arrives intact; a bit-flipped one never does.
     let flipped: Vec<u64> = truth
@@ -262,14 +260,7 @@ fn calibrated_readings_weigh_the_object() {
     )
     .unwrap();
     let capture = dir.join("capture.bin");
-    let out = Command::new(BIN)
-        .args(["device", "simulate", "--frames", "60", "--rate", "20", "--to-file"])
-        .arg(&capture)
-        .arg("--script")
-        .arg(&script)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    common::simulate_to_file(&capture, Some(&script), &["--frames", "60", "--rate", "20"]);
     let live = Command::new(BIN)
         .args(["live", "--json", "--baseline-frames", "10", "--calibration"])
         .arg(&cal)
@@ -278,8 +269,7 @@ fn calibrated_readings_weigh_the_object() {
         .output()
         .unwrap();
     assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
-    let lines: Vec<Value> =
-        String::from_utf8_lossy(&live.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let lines: Vec<Value> = common::json_lines(&live.stdout);
     assert_eq!(lines.len(), 60);
     // Coils cover (30 / 37.5)^2 = 64 % of the surface: a face spanning several coils puts
     // about that share of its weight on them (crosstalk adds a little).
@@ -328,12 +318,7 @@ fn a_saved_model_runs_live_exactly_as_the_agent_rule_does() {
     let path = dir.join("model.safetensors");
     ncasense::model::io::save(&model, &path).unwrap();
     let capture = dir.join("capture.bin");
-    let out = Command::new(BIN)
-        .args(["device", "simulate", "--walk", "T", "--frames", "30", "--seed", "4", "--to-file"])
-        .arg(&capture)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    common::simulate_to_file(&capture, None, &["--walk", "T", "--frames", "30", "--seed", "4"]);
     let live = Command::new(BIN)
         .args(["live", "--json", "--baseline-frames", "5", "--steps-per-frame", "3", "--seed", "9", "--model"])
         .arg(&path)
@@ -342,8 +327,7 @@ fn a_saved_model_runs_live_exactly_as_the_agent_rule_does() {
         .output()
         .unwrap();
     assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
-    let lines: Vec<Value> =
-        String::from_utf8_lossy(&live.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let lines: Vec<Value> = common::json_lines(&live.stdout);
     assert_eq!(lines.len(), 30);
     // Replay the readings live printed through the agent rule with the same fire-mask seed.
     let mut swarm = AgentSwarm::new(model, 4, 4, 9).unwrap();
@@ -367,19 +351,13 @@ fn a_saved_model_runs_live_exactly_as_the_agent_rule_does() {
 fn csv_lines_are_detected_and_read_like_binary_frames() {
     let dir = temp_dir("csv");
     let capture = dir.join("capture.csv");
-    let out = Command::new(BIN)
-        .args(["device", "simulate", "--wire", "csv", "--walk", "S", "--frames", "25", "--seed", "2", "--to-file"])
-        .arg(&capture)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    common::simulate_to_file(&capture, None, &["--wire", "csv", "--walk", "S", "--frames", "25", "--seed", "2"]);
     let text = std::fs::read_to_string(&capture).unwrap();
     assert_eq!(text.lines().count(), 25);
     assert!(text.lines().all(|l| l.split(',').count() == 18), "seq, timestamp and 16 words per line");
     let live = Command::new(BIN).args(["live", "--json", "--baseline-frames", "5", "--port"]).arg(&capture).output();
     let live = live.unwrap();
-    let lines: Vec<Value> =
-        String::from_utf8_lossy(&live.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let lines: Vec<Value> = common::json_lines(&live.stdout);
     assert_eq!(lines.len(), 25);
     let first: Vec<u64> = text.lines().next().unwrap().split(',').skip(2).map(|v| v.parse().unwrap()).collect();
     let codes: Vec<u64> = lines[0]["codes"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
@@ -407,14 +385,7 @@ fn a_trained_model_follows_the_scripted_object() {
     }
     std::fs::write(&script, format!("[{}]", entries.join(","))).unwrap();
     let capture = dir.join("capture.bin");
-    let out = Command::new(BIN)
-        .args(["device", "simulate", "--twin-seed", "0", "--frames", "180", "--to-file"])
-        .arg(&capture)
-        .arg("--script")
-        .arg(&script)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    common::simulate_to_file(&capture, Some(&script), &["--twin-seed", "0", "--frames", "180"]);
     let live = Command::new(BIN)
         .args(["live", "--json", "--baseline-frames", "15", "--steps-per-frame", "2", "--model"])
         .arg(&model)
@@ -425,8 +396,7 @@ fn a_trained_model_follows_the_scripted_object() {
         .output()
         .unwrap();
     assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
-    let lines: Vec<Value> =
-        String::from_utf8_lossy(&live.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let lines: Vec<Value> = common::json_lines(&live.stdout);
     assert_eq!(lines.len(), 180);
     let mean_at = |seq: usize| {
         let m = lines[seq]["mean"].as_array().unwrap();
@@ -463,14 +433,11 @@ fn an_8x8_board_streams_calibrates_and_reads_and_a_size_mismatch_is_named() {
     // span +-150 mm, so (100, 90) lies over coils of rows 6..7, cols 6..7.
     std::fs::write(&script, r#"[{"t": 0, "object": null}, {"t": 0.5, "object": "B", "x": 100, "y": 90}]"#).unwrap();
     let capture = dir.join("capture-8x8.bin");
-    let out = Command::new(BIN)
-        .args(["device", "simulate", "--rows", "8", "--cols", "8", "--frames", "20", "--rate", "20", "--to-file"])
-        .arg(&capture)
-        .arg("--script")
-        .arg(&script)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    common::simulate_to_file(
+        &capture,
+        Some(&script),
+        &["--rows", "8", "--cols", "8", "--frames", "20", "--rate", "20"],
+    );
     let live = Command::new(BIN)
         .args(["live", "--json", "--rows", "8", "--cols", "8", "--baseline-frames", "5", "--calibration"])
         .arg(&cal)
@@ -479,8 +446,7 @@ fn an_8x8_board_streams_calibrates_and_reads_and_a_size_mismatch_is_named() {
         .output()
         .unwrap();
     assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
-    let lines: Vec<Value> =
-        String::from_utf8_lossy(&live.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let lines: Vec<Value> = common::json_lines(&live.stdout);
     assert_eq!(lines.len(), 20);
     let last = &lines[19];
     assert_eq!(last["codes"].as_array().unwrap().len(), 64);

@@ -18,14 +18,7 @@ fn agents_fed_from_a_port_stream_find_the_object() {
     std::fs::write(&script, format!(r#"[{{"t": 0, "object": null}}, {{"t": 1, "object": "A", "x": {x}, "y": {y}}}]"#))
         .unwrap();
     let capture = dir.join("capture.bin");
-    let out = command()
-        .args(["device", "simulate", "--twin-seed", "0", "--frames", "40", "--to-file"])
-        .arg(&capture)
-        .arg("--script")
-        .arg(&script)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    common::simulate_to_file(&capture, Some(&script), &["--twin-seed", "0", "--frames", "40"]);
 
     let run = command()
         .args(["swarm", "run", "--transport", "inproc", "--duration", "2", "--every", "0.5", "--json"])
@@ -40,8 +33,7 @@ fn agents_fed_from_a_port_stream_find_the_object() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "{stderr}");
-    let lines: Vec<Value> =
-        String::from_utf8_lossy(&run.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let lines: Vec<Value> = common::json_lines(&run.stdout);
     // The port's counters: 40 frames, 15 for the baseline, the other 25 applied, none damaged.
     let port = lines.iter().find_map(|l| l.get("port")).expect("a port summary line");
     assert_eq!(port["frames"], 40, "{port}");

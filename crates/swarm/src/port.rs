@@ -120,7 +120,8 @@ impl PortFeed {
         if !(settings.codes_per_unit.is_finite() && settings.codes_per_unit > 0.0) {
             return Err(PortError::CodesPerUnit(settings.codes_per_unit));
         }
-        let latest = LatestFrame::new(board.rows, board.cols, 1, Frame { readings: vec![0.0; cells], truth: None })?;
+        let empty = Frame { readings: vec![0.0; cells], truth: settings.truth };
+        let latest = LatestFrame::new(board.rows, board.cols, 1, empty)?;
         let counters = Arc::new(Counters::default());
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, rx) = mpsc::channel();
@@ -191,7 +192,6 @@ fn pump(
         settings.baseline_frames,
         settings.threshold,
     );
-    latest.set(Frame { readings: vec![0.0; cells], truth: settings.truth });
     while !stop.load(Ordering::Relaxed) {
         let event = match rx.recv_timeout(Duration::from_millis(100)) {
             Ok(e) => e,

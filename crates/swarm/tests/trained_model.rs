@@ -15,26 +15,21 @@ mod common;
 
 use std::time::Duration;
 
-use common::mean;
+use common::{fixed_feed, mean, TwinSample};
 use ncasense::dataset::{generate, GenerateOptions, ReadingKind};
 use ncasense::model::inference::Inference;
 use ncasense::model::{NcaConfig, NcaModel};
 use ncasense::train::{PoolTrainer, TrainConfig, TrainingData};
 use ncasense_swarm::observe::distance;
-use ncasense_swarm::{simulate, BoardSpec, ClockSpec, FaultPlan, Frame, FrameSchedule, GroupConfig, SimConfig};
+use ncasense_swarm::{simulate, BoardSpec, ClockSpec, FaultPlan, GroupConfig, SimConfig};
 use rand::{Rng, SeedableRng};
 
 const RATE_HZ: f64 = 20.0;
 const SECONDS: f64 = 2.0;
 
-struct Held {
-    readings: Vec<f32>,
-    centre: [f32; 2],
-}
-
 /// Train on the twin's quick data set (training half of a split by placement) and return the
 /// model with `n` samples of the held-out half (one per placement, objects interleaved).
-fn trained(n: usize) -> (NcaModel, Vec<Held>) {
+fn trained(n: usize) -> (NcaModel, Vec<TwinSample>) {
     let generated = generate(&GenerateOptions::quick(7)).unwrap();
     let (train, test) = generated.dataset.split_by_placement(0.5, 7).unwrap();
     let data = TrainingData::from(train.training_arrays(ReadingKind::Calibrated, None));
@@ -47,17 +42,17 @@ fn trained(n: usize) -> (NcaModel, Vec<Held>) {
     let held = (0..n)
         .map(|k| {
             let s = firsts[k * firsts.len() / n];
-            Held { readings: s.calibrated.clone(), centre: s.centre }
+            TwinSample { readings: s.calibrated.clone(), centre: s.centre }
         })
         .collect();
     (trainer.into_model(), held)
 }
 
-fn decentralized(model: &NcaModel, s: &Held, faults: FaultPlan, seed: u64) -> f32 {
+fn decentralized(model: &NcaModel, s: &TwinSample, faults: FaultPlan, seed: u64) -> f32 {
     let board = BoardSpec::for_model(model, 4, 4).unwrap();
     let clock = ClockSpec::new(RATE_HZ);
     let timeout = clock.period() * 5;
-    let feed = FrameSchedule::fixed(4, 4, 1, Frame { readings: s.readings.clone(), truth: Some(s.centre) }).unwrap();
+    let feed = fixed_feed(s);
     let sim = SimConfig {
         group: GroupConfig { board, clock, timeout, faults, seed },
         duration: Duration::from_secs_f64(SECONDS),

@@ -243,10 +243,15 @@ impl Readings {
         let Some(p) = &self.port else { return };
         let s = p.status();
         if json {
-            println!(
-                "{{\"port\":{{\"frames\":{},\"baseline_frames\":{},\"applied\":{},\"bad_blocks\":{},\"flagged\":{},\"connects\":{}}}}}",
-                s.frames, s.baseline_frames, s.applied, s.bad_blocks, s.flagged, s.connects
-            );
+            let port = serde_json::json!({
+                "frames": s.frames,
+                "baseline_frames": s.baseline_frames,
+                "applied": s.applied,
+                "bad_blocks": s.bad_blocks,
+                "flagged": s.flagged,
+                "connects": s.connects,
+            });
+            println!("{}", serde_json::json!({ "port": port }));
         } else {
             println!(
                 "port: {} frames ({} for the baseline, {} applied), {} bad blocks, {} flagged readings, {} connects",
@@ -296,7 +301,7 @@ fn feed(common: &CommonArgs, board: &BoardSpec, duration: Duration) -> Result<Fr
         bail!("the readings give one number per cell, but the model has {sensor} sensor channels");
     }
     let (mut frames, hold) = match common.sensor()? {
-        SensorKind::Port(_) => unreachable!("a port is read by `readings`"),
+        SensorKind::Port(path) => bail!("--sensor port {path}: a live port has no schedule of frames to hand out"),
         SensorKind::Twin => {
             if common.readings.is_some() || !common.truth.is_empty() {
                 bail!("--sensor twin makes its own readings and truth; drop --readings and --truth");

@@ -86,3 +86,23 @@ pub fn twin_model_and_calibration(dir: &Path) -> (PathBuf, PathBuf) {
     ncasense::model::io::save(&trainer.into_model(), &model).expect("the model saves");
     (model, cal)
 }
+
+/// Run `ncasense device simulate ARGS --to-file CAPTURE [--script SCRIPT]` and check it
+/// succeeded: a captured stream of the simulated board, for `live` or `swarm --sensor port`.
+pub fn simulate_to_file(capture: &Path, script: Option<&Path>, args: &[&str]) {
+    let mut c = command();
+    c.args(["device", "simulate"]).args(args).arg("--to-file").arg(capture);
+    if let Some(s) = script {
+        c.arg("--script").arg(s);
+    }
+    let out = c.output().expect("run ncasense device simulate");
+    assert!(out.status.success(), "device simulate {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// The JSON lines a command printed on standard output.
+pub fn json_lines(stdout: &[u8]) -> Vec<serde_json::Value> {
+    String::from_utf8_lossy(stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not a JSON line ({e}): {l}")))
+        .collect()
+}

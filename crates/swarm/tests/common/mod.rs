@@ -21,7 +21,8 @@ pub fn kit_model(name: &str) -> NcaModel {
 /// One board reading with its true centre.
 #[derive(Clone, Debug)]
 pub struct TwinSample {
-    /// Calibrated readings (g), row-major, rows in the kit's order (row 0 at +y).
+    /// Calibrated readings (g), row-major (from [`twin_samples`]: rows in the kit's order,
+    /// row 0 at +y).
     pub readings: Vec<f32>,
     /// True centre, mm, board frame.
     pub centre: [f32; 2],

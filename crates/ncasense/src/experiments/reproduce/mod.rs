@@ -29,8 +29,8 @@ use crate::train::TrainingData;
 
 mod stages;
 
+use stages::{best_of_restarts, run_name, sample_set, train_baseline, train_nca, Stage};
 pub use stages::{reading_scale, stage_seed, tetromino_on_board, Progress, Silent};
-use stages::{sample_set, train_baseline, train_nca, Stage};
 
 /// Why a run failed.
 #[derive(Debug, thiserror::Error)]
@@ -260,56 +260,37 @@ pub fn reproduce(settings: &ReproduceSettings, progress: &mut dyn Progress) -> R
         let id = ModelId { architecture: Architecture::Nca, data: k.0 };
         let mut config = NcaConfig::paper_absolute();
         config.pitch = pitch;
-        let mut best: Option<(NcaModel, f64, usize)> = None;
-        for r in 0..settings.restarts {
-            let name = if settings.restarts > 1 { format!("{} (run {})", id.label(), r + 1) } else { id.label() };
+        let m = best_of_restarts(settings.restarts, &mut training, |r| {
+            let name = run_name(&id.label(), settings.restarts, r);
             let run_seed = stage_seed(seed, 20 + i as u64 + 100 * r as u64);
             let (m, mut s) = train_nca(&name, config, &td, settings.nca_train_steps, run_seed, &mut stage)?;
             if let Some(v) = val_sets.get(i) {
                 let p = EngineNca::new(&m, geometry.rows, geometry.cols)?;
                 s.validation_error = Some(protocols::accuracy(&p, v, &val_indices, pitch, &mut val_rng)?.summary.mean);
             }
-            let score = s.validation_error.unwrap_or(0.0);
-            training.push(s);
-            if best.as_ref().is_none_or(|b| score < b.1) {
-                best = Some((m, score, training.len() - 1));
-            }
-        }
-        let (m, _, at) = best.ok_or_else(|| ReproduceError::Setting("restarts = 0; accepted: 1 or more".into()))?;
-        training[at].selected = true;
+            Ok((m, s))
+        })?;
         ncas.push(m);
     }
     let mut cnns = Vec::new();
     for (i, (k, set)) in kinds.iter().zip(&train_sets).enumerate() {
         let id = ModelId { architecture: Architecture::Cnn, data: k.0 };
-        let mut best: Option<(CnnModel, f64, usize)> = None;
-        for r in 0..settings.restarts {
-            let name = if settings.restarts > 1 { format!("{} (run {})", id.label(), r + 1) } else { id.label() };
+        let m = best_of_restarts(settings.restarts, &mut training, |r| {
+            let name = run_name(&id.label(), settings.restarts, r);
             let run_seed = stage_seed(seed, 30 + i as u64 + 100 * r as u64);
             let (m, mut s) = train_baseline(&name, set, settings.cnn_train_steps, run_seed, &mut stage)?;
             if let Some(v) = val_sets.get(i) {
                 s.validation_error = Some(protocols::accuracy(&m, v, &val_indices, pitch, &mut val_rng)?.summary.mean);
             }
-            let score = s.validation_error.unwrap_or(0.0);
-            training.push(s);
-            if best.as_ref().is_none_or(|b| score < b.1) {
-                best = Some((m, score, training.len() - 1));
-            }
-        }
-        let (m, _, at) = best.ok_or_else(|| ReproduceError::Setting("restarts = 0; accepted: 1 or more".into()))?;
-        training[at].selected = true;
+            Ok((m, s))
+        })?;
         cnns.push(m);
     }
     let scale_data =
         scalability_data(&ScalabilityConfig { seed: stage_seed(seed, 40), ..ScalabilityConfig::default() });
     // The scalability model: the same restarts, chosen on fresh 8x8 tetrominoes.
-    let mut best: Option<(NcaModel, f64, usize)> = None;
-    for r in 0..settings.restarts {
-        let name = if settings.restarts > 1 {
-            format!("NCA scalability (8x8 tetrominoes, run {})", r + 1)
-        } else {
-            "NCA scalability (8x8 tetrominoes)".to_string()
-        };
+    let scale_model = best_of_restarts(settings.restarts, &mut training, |r| {
+        let name = run_name("NCA scalability (8x8 tetrominoes)", settings.restarts, r);
         let run_seed = stage_seed(seed, 41 + 100 * r as u64);
         let (m, mut s) = train_nca(
             &name,
@@ -330,15 +311,8 @@ pub fn reproduce(settings: &ReproduceSettings, progress: &mut dyn Progress) -> R
                 .collect();
             s.validation_error = Some(stats::mean(&errs));
         }
-        let score = s.validation_error.unwrap_or(0.0);
-        training.push(s);
-        if best.as_ref().is_none_or(|b| score < b.1) {
-            best = Some((m, score, training.len() - 1));
-        }
-    }
-    let (scale_model, _, at) =
-        best.ok_or_else(|| ReproduceError::Setting("restarts = 0; accepted: 1 or more".into()))?;
-    training[at].selected = true;
+        Ok((m, s))
+    })?;
 
     // Predictors, in ModelId::all() order.
     let engines: Vec<EngineNca<'_>> =

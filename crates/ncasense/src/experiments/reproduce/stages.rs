@@ -170,3 +170,68 @@ pub fn tetromino_on_board(size: usize, rng: &mut dyn RngCore) -> ContactSample {
         return ContactSample { size, cells, centre };
     }
 }
+
+/// The name of training run `r` (0-based) of `restarts`: `label`, with ` (run k)` when there
+/// are several (`label` may end in `)`: the run goes inside it).
+pub(super) fn run_name(label: &str, restarts: usize, r: usize) -> String {
+    if restarts <= 1 {
+        return label.to_string();
+    }
+    match label.strip_suffix(')') {
+        Some(open) if open.contains('(') => format!("{open}, run {})", r + 1),
+        _ => format!("{label} (run {})", r + 1),
+    }
+}
+
+/// Train `restarts` runs with `run(r)`, append every run's summary to `training`, mark the
+/// kept one `selected` and return its model: the lowest validation error, the first run on a
+/// tie or when no run was validated.
+pub(super) fn best_of_restarts<M>(
+    restarts: usize,
+    training: &mut Vec<TrainingSummary>,
+    mut run: impl FnMut(usize) -> Result<(M, TrainingSummary), ReproduceError>,
+) -> Result<M, ReproduceError> {
+    let mut best: Option<(M, f64, usize)> = None;
+    for r in 0..restarts {
+        let (m, s) = run(r)?;
+        let score = s.validation_error.unwrap_or(0.0);
+        training.push(s);
+        if best.as_ref().is_none_or(|b| score < b.1) {
+            best = Some((m, score, training.len() - 1));
+        }
+    }
+    let (m, _, at) = best.ok_or_else(|| ReproduceError::Setting("restarts = 0; accepted: 1 or more".into()))?;
+    training[at].selected = true;
+    Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_names_and_the_kept_restart() {
+        assert_eq!(run_name("NCA calibrated", 1, 0), "NCA calibrated");
+        assert_eq!(run_name("NCA calibrated", 3, 1), "NCA calibrated (run 2)");
+        assert_eq!(run_name("NCA scalability (8x8 tetrominoes)", 2, 0), "NCA scalability (8x8 tetrominoes, run 1)");
+        let summary = |e: f64| TrainingSummary {
+            model: "m".into(),
+            steps: 1,
+            seconds: 0.0,
+            first_loss: 1.0,
+            final_loss: 1.0,
+            validation_error: Some(e),
+            selected: false,
+        };
+        let mut training = vec![summary(9.0)];
+        let errors = [7.0, 5.0, 6.0];
+        let kept = best_of_restarts(3, &mut training, |r| Ok((r, summary(errors[r])))).unwrap();
+        assert_eq!(kept, 1);
+        let selected: Vec<bool> = training.iter().map(|s| s.selected).collect();
+        assert_eq!(selected, [false, false, true, false]);
+        assert!(matches!(
+            best_of_restarts::<usize>(0, &mut training, |r| Ok((r, summary(1.0)))),
+            Err(ReproduceError::Setting(_))
+        ));
+    }
+}
