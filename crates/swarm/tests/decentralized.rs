@@ -135,6 +135,26 @@ fn restarts_freezes_and_bad_links_degrade_gracefully() {
         "mean final error: clean {clean:.2} mm, 4 restarted at 2 s {restarted:.2}, 2 frozen 1..3 s {frozen:.2}, \
          20 % dropped + 10..40 ms delay {lossy:.2}"
     );
+    // The faults did happen (the errors alone cannot tell: the model settles on one fixed
+    // point per reading, so a run whose faults were ignored would score the same).
+    let board = BoardSpec::for_model(&model, 4, 4).unwrap();
+    let run = |faults: FaultPlan| {
+        let sim = SimConfig {
+            group: config(board, faults, 100),
+            duration: Duration::from_secs_f64(seconds),
+            report_every: Duration::ZERO,
+        };
+        simulate(&model, &fixed_feed(&samples[0]), &sim).unwrap().stats
+    };
+    let restart = FaultPlan::none().with(Duration::from_secs(2), CellId::new(1, 1), FaultKind::Restart);
+    assert_eq!(run(restart).restarts, 1);
+    let lossy_plan = FaultPlan {
+        link: LinkFaults { drop: 0.2, delay: Duration::from_millis(10), jitter: Duration::from_millis(30) },
+        ..FaultPlan::none()
+    };
+    let s = run(lossy_plan);
+    let share = s.dropped as f64 / (s.dropped + s.delivered) as f64;
+    assert!((0.15..0.25).contains(&share), "dropped {} of {} deliveries", s.dropped, s.dropped + s.delivered);
     assert!(restarted <= 1.25 * clean, "restarted agents did not rejoin: {restarted:.2} vs {clean:.2}");
     assert!(frozen <= 1.25 * clean, "frozen agents did not resume: {frozen:.2} vs {clean:.2}");
     assert!(lossy <= 1.5 * clean, "lossy links: {lossy:.2} vs {clean:.2}");
