@@ -106,6 +106,22 @@ pub fn gather_block(
     }
 }
 
+/// Reverse the order of the rows of a row-major grid of `cols` columns in place (row `r` trades
+/// places with row `rows - 1 - r`): SPEC §1's row order (row 0 at −y) to the reference kit's
+/// (row 0 at +y) and back. A `values` length that is not a multiple of `cols` (or `cols == 0`)
+/// leaves `values` as it is and returns `false`.
+pub fn flip_rows<T>(values: &mut [T], cols: usize) -> bool {
+    if cols == 0 || values.len() % cols != 0 {
+        return false;
+    }
+    let rows = values.len() / cols;
+    for r in 0..rows / 2 {
+        let (top, bottom) = values.split_at_mut((rows - 1 - r) * cols);
+        top[r * cols..(r + 1) * cols].swap_with_slice(&mut bottom[..cols]);
+    }
+    true
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

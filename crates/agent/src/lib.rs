@@ -27,7 +27,7 @@ pub mod quant;
 pub mod rule;
 pub mod state;
 
-pub use board::{cell_position, gather_block, initial_state, step_board, step_board_with};
+pub use board::{cell_position, flip_rows, gather_block, initial_state, step_board, step_board_with};
 pub use layout::{LayoutError, StateLayout, Variant};
 pub use perception::{perceive, Neighbourhood, PerceptionKernels};
 pub use quant::{QuantRuleError, QuantizedRule, QuantizedWeights};

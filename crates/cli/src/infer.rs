@@ -31,7 +31,7 @@ use std::path::PathBuf;
 use anyhow::{anyhow, Context, Result};
 use clap::Args;
 use ncasense::agent::{Neighbourhood, Variant};
-use ncasense::model::inference::{Inference, RunOptions};
+use ncasense::engine::inference::{Inference, RunOptions};
 use ncasense::model::io::{self, LoadOptions, SettingSource};
 use ncasense::model::readings::{flip_rows, read_readings, ReadingsError, ReadingsFileError};
 use ncasense::model::{EstimateOrder, StepRange};

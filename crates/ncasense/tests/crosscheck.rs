@@ -8,7 +8,7 @@
 
 use std::path::{Path, PathBuf};
 
-use ncasense::model::inference::Inference;
+use ncasense::engine::inference::Inference;
 use ncasense::model::io::{load, LoadOptions, LoadedModel};
 use ncasense::model::{EstimateOrder, NcaModel};
 use serde_json::Value;

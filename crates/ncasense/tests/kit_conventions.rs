@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use ncasense::agent::cell_position;
-use ncasense::model::inference::Inference;
+use ncasense::engine::inference::Inference;
 use ncasense::model::io::{load, LoadOptions, SettingSource};
 use ncasense::model::{EstimateOrder, NcaModel};
 

@@ -330,7 +330,7 @@ impl NodeGroup {
 mod tests {
     use super::*;
     use crate::sensor::{Frame, FrameSchedule};
-    use ncasense::model::{NcaConfig, NcaModel};
+    use ncasense_model::{NcaConfig, NcaModel};
 
     fn setup(faults: FaultPlan) -> (GroupConfig, NcaModel, FrameSchedule) {
         let c = NcaConfig::paper_absolute();

@@ -46,7 +46,7 @@ pub use sim::{simulate, synchronous_reference, SimConfig, SimReport};
 pub use transport::{Transport, TransportError, TransportGroup};
 pub use view::BoardView;
 
-use ncasense::model::NcaModel;
+use ncasense_model::NcaModel;
 
 /// Why a swarm cannot run.
 #[derive(Debug, thiserror::Error)]

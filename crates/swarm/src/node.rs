@@ -27,7 +27,7 @@ pub struct BoardSpec {
     pub variant: Variant,
     /// How the model orders its two estimate channels (the reference kit's relative model
     /// outputs `(Δrow, Δcol)`; everything trained here `(x, y)`).
-    pub estimate_order: ncasense::model::EstimateOrder,
+    pub estimate_order: ncasense_model::EstimateOrder,
 }
 
 impl BoardSpec {
@@ -220,8 +220,8 @@ impl AgentNode {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ncasense::model::{NcaConfig, NcaModel};
     use ncasense_agent::{gather_block, step_board};
+    use ncasense_model::{NcaConfig, NcaModel};
     use rand::SeedableRng;
 
     fn board(rows: u16, cols: u16) -> BoardSpec {

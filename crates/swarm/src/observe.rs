@@ -140,7 +140,7 @@ mod tests {
         assert!(board_estimate(&rel, [(CellId::new(0, 0), &free[..])]).is_none());
         // The reference kit's relative model writes (Δrow, Δcol): the same state then reads
         // as x = -0.5 + (-0.5), y = 0.5 + 0.25.
-        let kit = BoardSpec { estimate_order: ncasense::model::EstimateOrder::RowCol, ..rel };
+        let kit = BoardSpec { estimate_order: ncasense_model::EstimateOrder::RowCol, ..rel };
         let k = board_estimate(&kit, [(CellId::new(1, 0), &touching[..])]).unwrap();
         assert_eq!(k.mean, [-1.0, 0.75]);
         let o = Observation::new(Duration::from_millis(1500), Some(e), Some([0.75, 0.0]), 3);

@@ -1,6 +1,6 @@
 //! A live board as the agents' sensor: frames read from a serial port (the board's
 //! micro-controller, `ncasense device simulate`'s pseudo-terminal, or a captured stream replayed
-//! from a file), decoded with the wire protocol of [`ncasense::device`] and turned into readings
+//! from a file), decoded with the wire protocol of [`ncasense_device`] and turned into readings
 //! the way `ncasense live` does (baseline, optional per-coil calibration, threshold, flagged
 //! channels read 0).
 //!
@@ -15,9 +15,9 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use ncasense::device::link::{spawn_reader, LinkEvent};
-use ncasense::device::live::{CoilCurve, Processed, ReadingPipeline};
-use ncasense::device::{FrameDecoder, WireMode};
+use ncasense_device::link::{spawn_reader, LinkEvent};
+use ncasense_device::live::{CoilCurve, Processed, ReadingPipeline};
+use ncasense_device::{FrameDecoder, WireMode};
 
 use crate::message::CellId;
 use crate::node::BoardSpec;
@@ -216,7 +216,7 @@ fn pump(
                         Processed::Readings(r) => {
                             let mut readings = r.agents;
                             if settings.flip_rows {
-                                ncasense::model::readings::flip_rows(&mut readings, cols);
+                                ncasense_model::readings::flip_rows(&mut readings, cols);
                             }
                             if latest.set(Frame { readings, truth: settings.truth }) {
                                 counters.applied.fetch_add(1, Ordering::Relaxed);
@@ -239,8 +239,8 @@ fn pump(
 mod tests {
     use super::*;
     use ldc1614::{ChannelReading, ErrorFlags};
-    use ncasense::device::{encode_frame, Frame as WireFrame};
     use ncasense_agent::{StateLayout, Variant};
+    use ncasense_device::{encode_frame, Frame as WireFrame};
 
     fn board() -> BoardSpec {
         BoardSpec {

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use ncasense::model::NcaModel;
+use ncasense_model::NcaModel;
 
 use crate::cpu::{process_cpu_time, thread_cpu_time};
 use crate::group::{GroupConfig, GroupStats, NodeGroup};

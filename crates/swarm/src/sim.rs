@@ -9,8 +9,8 @@
 
 use std::time::Duration;
 
-use ncasense::model::NcaModel;
 use ncasense_agent::{initial_state, step_board, MAX_CHANNELS};
+use ncasense_model::NcaModel;
 use rand::Rng;
 
 use crate::fault::Liveness;

@@ -17,7 +17,7 @@ use std::time::Duration;
 
 use common::{fixed_feed, mean, TwinSample};
 use ncasense::dataset::{generate, GenerateOptions, ReadingKind};
-use ncasense::model::inference::Inference;
+use ncasense::engine::inference::Inference;
 use ncasense::model::{NcaConfig, NcaModel};
 use ncasense::train::{PoolTrainer, TrainConfig, TrainingData};
 use ncasense_swarm::observe::distance;

@@ -1,0 +1,222 @@
+//! The on-disk format: a folder holding `dataset.json` (the [`DatasetInfo`] side-car) and
+//! `samples.csv`, one row per sample:
+//!
+//! `object,placement,sample,x_mm,y_mm,raw_0..raw_{n-1},unc_0..unc_{n-1},cal_0..cal_{n-1},flags`
+//!
+//! with the coils row-major; `raw_k` empty when no codes were recorded (imported kit data);
+//! `flags` empty when every coil is clean, else `coil:hex` pairs joined by `;` (LDC1614 error
+//! bits, `board::ldc_codes::FLAG_*`). Full description: `docs/dataset-format.md`.
+
+use super::{Dataset, DatasetError, DatasetInfo, Sample};
+use ncasense_board::csv::{parse_csv, parse_number, split_line};
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::Path;
+
+/// Name of the side-car file.
+pub const INFO_FILE: &str = "dataset.json";
+/// Name of the samples file.
+pub const SAMPLES_FILE: &str = "samples.csv";
+/// The format version this code writes and reads.
+pub const FORMAT_VERSION: u32 = 1;
+
+fn header(n: usize) -> String {
+    let mut h = String::from("object,placement,sample,x_mm,y_mm");
+    for prefix in ["raw", "unc", "cal"] {
+        for k in 0..n {
+            let _ = write!(h, ",{prefix}_{k}");
+        }
+    }
+    h.push_str(",flags");
+    h
+}
+
+/// Encode per-coil flags as `coil:hex;...` ("" when all clean).
+pub fn encode_flags(flags: &[u8]) -> String {
+    flags.iter().enumerate().filter(|(_, f)| **f != 0).map(|(k, f)| format!("{k}:{f:x}")).collect::<Vec<_>>().join(";")
+}
+
+/// Decode [`encode_flags`] for `n` coils.
+pub fn decode_flags(s: &str, n: usize) -> Result<Vec<u8>, String> {
+    let mut out = vec![0u8; n];
+    if s.is_empty() {
+        return Ok(out);
+    }
+    for part in s.split(';') {
+        let (c, f) = part.split_once(':').ok_or_else(|| format!("flags entry {part:?} is not coil:hex"))?;
+        let c: usize = c.trim().parse().map_err(|_| format!("flags entry {part:?}: bad coil index"))?;
+        let f = u8::from_str_radix(f.trim(), 16).map_err(|_| format!("flags entry {part:?}: bad hex flags"))?;
+        if c >= n {
+            return Err(format!("flags entry {part:?}: coil {c} not in 0..{n}"));
+        }
+        out[c] = f;
+    }
+    Ok(out)
+}
+
+impl Dataset {
+    /// Write the data set into folder `dir` (created if needed).
+    pub fn save(&self, dir: &Path) -> Result<(), DatasetError> {
+        self.validate().map_err(DatasetError::Invalid)?;
+        std::fs::create_dir_all(dir).map_err(|e| DatasetError::Io { path: dir.into(), source: e })?;
+        let info_path = dir.join(INFO_FILE);
+        let json = serde_json::to_string_pretty(&self.info)
+            .map_err(|e| DatasetError::Json { path: info_path.clone(), message: e.to_string() })?;
+        std::fs::write(&info_path, json).map_err(|e| DatasetError::Io { path: info_path, source: e })?;
+        let path = dir.join(SAMPLES_FILE);
+        let io = |e| DatasetError::Io { path: path.clone(), source: e };
+        let file = std::fs::File::create(&path).map_err(io)?;
+        let mut w = std::io::BufWriter::new(file);
+        let n = self.coils();
+        writeln!(w, "{}", header(n)).map_err(io)?;
+        let mut line = String::with_capacity(512);
+        for s in &self.samples {
+            line.clear();
+            let _ = write!(line, "{},{},{},{},{}", self.object_of(s), s.placement, s.index, s.centre[0], s.centre[1]);
+            match &s.raw {
+                Some(raw) => raw.iter().for_each(|c| {
+                    let _ = write!(line, ",{c}");
+                }),
+                None => (0..n).for_each(|_| line.push(',')),
+            }
+            for v in s.uncalibrated.iter().chain(&s.calibrated) {
+                let _ = write!(line, ",{v}");
+            }
+            line.push(',');
+            line.push_str(&encode_flags(&s.flags));
+            writeln!(w, "{line}").map_err(io)?;
+        }
+        w.flush().map_err(io)
+    }
+
+    /// Read a data set folder written by [`Dataset::save`]; names the file, line and column
+    /// of anything malformed.
+    pub fn load(dir: &Path) -> Result<Dataset, DatasetError> {
+        let info_path = dir.join(INFO_FILE);
+        let text =
+            std::fs::read_to_string(&info_path).map_err(|e| DatasetError::Io { path: info_path.clone(), source: e })?;
+        let info: DatasetInfo = serde_json::from_str(&text)
+            .map_err(|e| DatasetError::Json { path: info_path.clone(), message: e.to_string() })?;
+        if info.format_version != FORMAT_VERSION {
+            return Err(DatasetError::Json {
+                path: info_path,
+                message: format!("format_version {} is not the supported {FORMAT_VERSION}", info.format_version),
+            });
+        }
+        let n = info.geometry.coils();
+        let path = dir.join(SAMPLES_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|e| DatasetError::Io { path: path.clone(), source: e })?;
+        let err = |line: usize, message: String| DatasetError::Csv { path: path.clone(), line, message };
+        let table = parse_csv(&text).map_err(|(l, m)| err(l, m))?;
+        let expected: Vec<String> = split_line(&header(n)).expect("own header parses");
+        if table.header != expected {
+            return Err(err(1, format!("header does not match a {n}-coil data set: expected {}", header(n))));
+        }
+        let cols = expected.len();
+        let mut samples = Vec::with_capacity(table.rows.len());
+        for (line, f) in &table.rows {
+            if f.len() != cols {
+                return Err(err(*line, format!("{} fields, expected {cols}", f.len())));
+            }
+            let num = |i: usize| parse_number(&f[i], &expected[i]).map_err(|m| err(*line, m));
+            let whole = |i: usize| -> Result<u32, DatasetError> {
+                f[i].parse::<u32>()
+                    .map_err(|_| err(*line, format!("column {:?}: {:?} is not a whole number", expected[i], f[i])))
+            };
+            let placement = whole(1)?;
+            let p = info.placements.get(placement as usize).ok_or_else(|| {
+                err(*line, format!("placement {placement} is not among the {} in {INFO_FILE}", info.placements.len()))
+            })?;
+            if p.object != f[0] {
+                return Err(err(*line, format!("object {:?} but placement {placement} holds {:?}", f[0], p.object)));
+            }
+            let raw_empty = f[5..5 + n].iter().all(|v| v.is_empty());
+            let raw = if raw_empty { None } else { Some((0..n).map(|k| whole(5 + k)).collect::<Result<Vec<_>, _>>()?) };
+            let unc = (0..n).map(|k| num(5 + n + k).map(|v| v as f32)).collect::<Result<Vec<_>, _>>()?;
+            let cal = (0..n).map(|k| num(5 + 2 * n + k).map(|v| v as f32)).collect::<Result<Vec<_>, _>>()?;
+            let flags = decode_flags(&f[5 + 3 * n], n).map_err(|m| err(*line, format!("column \"flags\": {m}")))?;
+            samples.push(Sample {
+                placement,
+                index: whole(2)?,
+                centre: [num(3)? as f32, num(4)? as f32],
+                raw,
+                uncalibrated: unc,
+                calibrated: cal,
+                flags,
+            });
+        }
+        let d = Dataset { info, samples };
+        d.validate().map_err(|m| DatasetError::Json { path: dir.join(INFO_FILE), message: m })?;
+        Ok(d)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{DatasetSource, ObjectInfo, PlacementInfo};
+    use super::*;
+    use ncasense_board::testdir::TestDir;
+    use ncasense_board::BoardGeometry;
+
+    pub(crate) fn tiny() -> Dataset {
+        let info = DatasetInfo {
+            format_version: FORMAT_VERSION,
+            geometry: BoardGeometry { rows: 1, cols: 2, ..BoardGeometry::PAPER },
+            source: DatasetSource::Kit { root: "x".into() },
+            objects: vec![ObjectInfo { name: "T".into(), mass_g: Some(72.0), face: None }],
+            placements: vec![PlacementInfo {
+                id: 0,
+                object: "T".into(),
+                x_mm: 1.5,
+                y_mm: -2.0,
+                rotation_deg: None,
+                source: None,
+                parent_id: None,
+            }],
+            calibrated_unit: "g".into(),
+            uncalibrated_unit: "codes/256".into(),
+            threshold: None,
+            notes: vec![],
+        };
+        let s = |i: u32, raw: Option<Vec<u32>>| Sample {
+            placement: 0,
+            index: i,
+            centre: [1.5, -2.0],
+            raw,
+            uncalibrated: vec![0.25, -1.0],
+            calibrated: vec![10.5, 0.0],
+            flags: vec![0, 0xA],
+        };
+        Dataset { info, samples: vec![s(0, Some(vec![25_000_000, 7])), s(1, None)] }
+    }
+
+    #[test]
+    fn round_trip() {
+        let dir = TestDir::new("format_rt");
+        let d = tiny();
+        d.save(dir.path()).unwrap();
+        assert_eq!(Dataset::load(dir.path()).unwrap(), d);
+    }
+
+    #[test]
+    fn malformed_rows_name_the_line() {
+        let dir = TestDir::new("format_bad");
+        tiny().save(dir.path()).unwrap();
+        let p = dir.path().join(SAMPLES_FILE);
+        let text = std::fs::read_to_string(&p).unwrap();
+        let bad = text.replacen("10.5", "ten", 1);
+        std::fs::write(&p, bad).unwrap();
+        let e = Dataset::load(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("samples.csv:2") && e.contains("cal_0"), "{e}");
+        std::fs::write(&p, text.replace(",1:a", ",9:a")).unwrap();
+        assert!(Dataset::load(dir.path()).is_err());
+    }
+
+    #[test]
+    fn flags_codec() {
+        assert_eq!(encode_flags(&[0, 2, 0, 0x10]), "1:2;3:10");
+        assert_eq!(decode_flags("1:2;3:10", 4).unwrap(), vec![0, 2, 0, 0x10]);
+        assert!(decode_flags("7:1", 4).is_err());
+        assert!(decode_flags("x", 4).is_err());
+    }
+}

@@ -1,0 +1,34 @@
+//! The hardware link between the sensor board and the host: the wire protocol the board's
+//! micro-controller speaks, its streaming decoder, and (in later submodules) the serial port,
+//! the simulated board and live sensing.
+//!
+//! - [`protocol`]: frames (sequence, time stamp, 16 LDC1614 data words), their COBS-stuffed
+//!   binary form with a CRC-32, and the CSV line form; specified for firmware authors in
+//!   `docs/wire-protocol.md`;
+//! - [`decoder`]: push bytes, pull frames, with counts of CRC failures, malformed blocks,
+//!   resyncs and sequence gaps;
+//! - [`source`], [`motion`], [`simulator`]: the simulated board: a [`source::ReadingSource`]
+//!   scanned while a script or a random walk moves the object, framed and sent with optional
+//!   faults and wire damage; [`twin_source::TwinSource`] scans the board twin of
+//!   [`ncasense_board`];
+//! - [`link`]: serial ports and pseudo-terminals, read on a thread that survives unplugging;
+//! - [`live`]: frames to model readings (baseline, calibration, faults) and the agents run
+//!   continuously;
+//! - [`record`]: frames written to disk as they arrive;
+//! - [`cobs`] and [`crc`]: the byte stuffing and the checksum.
+#![deny(missing_docs)]
+
+pub mod cobs;
+pub mod crc;
+pub mod decoder;
+pub mod link;
+pub mod live;
+pub mod motion;
+pub mod protocol;
+pub mod record;
+pub mod simulator;
+pub mod source;
+pub mod twin_source;
+
+pub use decoder::{DecoderStats, FrameDecoder, WireMode};
+pub use protocol::{encode_csv_line, encode_frame, Frame, FrameError, BOARD_CHANNELS};

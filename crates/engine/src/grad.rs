@@ -1,0 +1,286 @@
+//! Backward through time: a recorded forward run, the loss over every frame, and the analytic
+//! gradient of the two trained layers, reusing the forward's perception vectors and hidden
+//! activations (nothing is recomputed).
+//!
+//! With `s_{t+1} = s_t + m_t ⊙ D(P(s_t))` (`m_t` the firing cells, `D` the MLP, `P` the fixed
+//! perception), the adjoint `g_t = ∂L/∂s_t` is `g_{t+1}` plus the perception's transpose applied
+//! to `∂L/∂P_t`, plus the loss's direct term on frame `t`. Only the estimate and hidden channels'
+//! adjoints ever reach the weights; the others are carried but never read.
+
+use rand::Rng;
+
+use super::driver::{Core, FireStep, StepRecord};
+use super::ops::Ops;
+use super::packed::{AlignedBuf, GradBuffers};
+use super::portable::Epilogue;
+use super::real::Real;
+use super::{Fire, LossKind};
+
+/// Buffers reused from one training step to the next (no allocation once warm).
+#[derive(Clone, Debug)]
+pub(crate) struct Workspace<T: Copy + Default> {
+    records: Vec<StepRecord<T>>,
+    cur: Vec<T>,
+    next: Vec<T>,
+    /// Per cell: its row in the step's records, or `u32::MAX` when it did not fire.
+    slot: Vec<u32>,
+    /// The estimate (first two channels) of every frame, `[steps][cells][2]`.
+    est: Vec<T>,
+    g: Vec<T>,
+    gprev: Vec<T>,
+    d: AlignedBuf<T>,
+    dz: AlignedBuf<T>,
+    dp: AlignedBuf<T>,
+    /// Per-cell target `[cells][2]` and weight (`1 / counted cells of its sample`, or 0).
+    target: Vec<T>,
+    weight: Vec<T>,
+    /// The gradient of the batch loss (mean over samples) after a pass.
+    pub grads: GradBuffers<T>,
+}
+
+impl<T: Ops> Workspace<T> {
+    pub(crate) fn new(core: &Core<T>) -> Self {
+        Workspace {
+            records: Vec::new(),
+            cur: Vec::new(),
+            next: Vec::new(),
+            slot: Vec::new(),
+            est: Vec::new(),
+            g: Vec::new(),
+            gprev: Vec::new(),
+            d: AlignedBuf::zeros(0),
+            dz: AlignedBuf::zeros(0),
+            dp: AlignedBuf::zeros(0),
+            target: Vec::new(),
+            weight: Vec::new(),
+            grads: GradBuffers::zeros(&core.dims),
+        }
+    }
+}
+
+impl<T: Ops> Core<T> {
+    /// Run `steps` steps from `states` (overwritten with the final states), compute the loss
+    /// of every frame against the samples' `centres`, and leave the gradient of the batch loss
+    /// (the mean of the per-sample losses) in `ws.grads`. Returns the per-sample losses.
+    ///
+    /// Inputs are checked by the public wrapper.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn loss_and_grad<R: Rng + ?Sized>(
+        &self,
+        rows: usize,
+        cols: usize,
+        states: &mut [T],
+        centres: &[[T; 2]],
+        steps: usize,
+        fire: Fire<'_>,
+        alive: Option<&[bool]>,
+        loss: LossKind,
+        rng: &mut R,
+        ws: &mut Workspace<T>,
+    ) -> Vec<f64> {
+        let geo = self.geo(rows, cols);
+        let dims = self.dims;
+        let c = dims.c;
+        let cells = geo.cells();
+        let n = states.len() / c;
+        let batch = n / cells;
+        if let Some(a) = alive {
+            zero_dead(states, a, c);
+        }
+
+        // Per-cell targets and weights (the weights are fixed by the initial state: the sensor
+        // channel never changes within a run).
+        ws.target.resize(n * 2, T::ZERO);
+        ws.weight.resize(n, T::ZERO);
+        for b in 0..batch {
+            let counted = (b * cells..(b + 1) * cells).filter(|&g| self.counts(states, alive, g)).count();
+            for g in b * cells..(b + 1) * cells {
+                let tgt = match self.config.variant {
+                    ncasense_agent::Variant::Absolute => centres[b],
+                    ncasense_agent::Variant::Relative => {
+                        let p = self.position(&geo, g - b * cells);
+                        [centres[b][0] - T::from_f64(p[0]), centres[b][1] - T::from_f64(p[1])]
+                    }
+                };
+                // The target in the model's estimate order (a row-col model's E is (Δy, Δx)).
+                let tgt = match self.config.estimate_order {
+                    ncasense_model::EstimateOrder::XY => tgt,
+                    ncasense_model::EstimateOrder::RowCol => [tgt[1], tgt[0]],
+                };
+                ws.target[2 * g] = tgt[0];
+                ws.target[2 * g + 1] = tgt[1];
+                ws.weight[g] = if counted > 0 && self.counts(states, alive, g) {
+                    T::ONE / T::from_f64(counted as f64)
+                } else {
+                    T::ZERO
+                };
+            }
+        }
+
+        // Forward, recording.
+        if ws.records.len() < steps {
+            ws.records.resize_with(steps, StepRecord::default);
+        }
+        ws.est.resize(steps * n * 2, T::ZERO);
+        ws.cur.clear();
+        ws.cur.extend_from_slice(states);
+        ws.next.resize(states.len(), T::ZERO);
+        for t in 0..steps {
+            let step_fire = match fire {
+                Fire::Rate(r) => FireStep::Rate(r),
+                Fire::Masks(m) => FireStep::Mask(&m[t * n..(t + 1) * n]),
+            };
+            let rec = &mut ws.records[t];
+            let mut fired = std::mem::take(&mut rec.fired);
+            self.fired_cells(&ws.cur, step_fire, alive, rng, &mut fired);
+            rec.fired = fired;
+            self.step_recorded(&geo, &ws.cur, &mut ws.next, rec, &mut ws.d);
+            std::mem::swap(&mut ws.cur, &mut ws.next);
+            let est = &mut ws.est[t * n * 2..(t + 1) * n * 2];
+            for (e, s) in est.chunks_exact_mut(2).zip(ws.cur.chunks_exact(c)) {
+                e[0] = s[0];
+                e[1] = s[1];
+            }
+        }
+        states.copy_from_slice(&ws.cur);
+
+        // Loss of every frame and its direct gradient on that frame's estimate.
+        let mut per_sample = vec![0.0f64; batch];
+        let inv_steps = T::ONE / T::from_f64(steps.max(1) as f64);
+        let inv_batch = T::ONE / T::from_f64(batch.max(1) as f64);
+        let half = T::from_f64(0.5);
+        let two = T::from_f64(2.0);
+        // dl[t][g][e], overwriting the estimates in place once their loss is taken.
+        for t in 0..steps {
+            let est = &mut ws.est[t * n * 2..(t + 1) * n * 2];
+            for g in 0..n {
+                let w = ws.weight[g];
+                let (ex, ey) = (est[2 * g] - ws.target[2 * g], est[2 * g + 1] - ws.target[2 * g + 1]);
+                let (l, gx, gy) = if w == T::ZERO {
+                    (T::ZERO, T::ZERO, T::ZERO)
+                } else {
+                    match loss {
+                        // mean over frames, cells and both coordinates of the squared error
+                        LossKind::Mse => {
+                            let s = w * inv_steps * half;
+                            (s * (ex * ex + ey * ey), s * two * ex, s * two * ey)
+                        }
+                        // mean over frames and cells of the Euclidean distance
+                        LossKind::MeanDistance => {
+                            let dist = (ex * ex + ey * ey).sqrt();
+                            let s = w * inv_steps;
+                            if dist > T::ZERO {
+                                (s * dist, s * ex / dist, s * ey / dist)
+                            } else {
+                                (T::ZERO, T::ZERO, T::ZERO)
+                            }
+                        }
+                    }
+                };
+                per_sample[g / cells] += l.to_f64();
+                est[2 * g] = gx * inv_batch;
+                est[2 * g + 1] = gy * inv_batch;
+            }
+        }
+
+        // Backward.
+        ws.grads.clear();
+        ws.g.clear();
+        ws.g.resize(states.len(), T::ZERO);
+        ws.gprev.resize(states.len(), T::ZERO);
+        if steps > 0 {
+            add_direct(&mut ws.g, &ws.est[(steps - 1) * n * 2..steps * n * 2], c);
+        }
+        for t in (0..steps).rev() {
+            let rec = &ws.records[t];
+            self.backward_step(
+                &geo,
+                rec,
+                &ws.g,
+                &mut ws.gprev,
+                &mut ws.slot,
+                &mut ws.d,
+                &mut ws.dz,
+                &mut ws.dp,
+                &mut ws.grads,
+            );
+            if let Some(a) = alive {
+                zero_dead(&mut ws.gprev, a, c);
+            }
+            if t >= 1 {
+                add_direct(&mut ws.gprev, &ws.est[(t - 1) * n * 2..t * n * 2], c);
+            }
+            std::mem::swap(&mut ws.g, &mut ws.gprev);
+        }
+        per_sample
+    }
+
+    /// One step back: from `g` (adjoint of the step's output) to `gprev` (of its input),
+    /// accumulating the weight gradients.
+    #[allow(clippy::too_many_arguments)]
+    fn backward_step(
+        &self,
+        geo: &super::portable::Geo,
+        rec: &StepRecord<T>,
+        g: &[T],
+        gprev: &mut [T],
+        slot: &mut Vec<u32>,
+        d: &mut AlignedBuf<T>,
+        dz: &mut AlignedBuf<T>,
+        dp: &mut AlignedBuf<T>,
+        grads: &mut GradBuffers<T>,
+    ) {
+        let dims = &self.dims;
+        let (c, up, hu, kp, uw) = (dims.c, dims.up, dims.hu, dims.kp, dims.uw);
+        let w = &self.packed;
+        let be = self.backend;
+        let m = rec.fired.len();
+        gprev.copy_from_slice(g);
+        if m == 0 {
+            return;
+        }
+        d.resize(m * up);
+        d.fill(T::ZERO);
+        for (i, &cell) in rec.fired.iter().enumerate() {
+            let s = &g[cell as usize * c..(cell as usize + 1) * c];
+            for (o, &t) in self.targets.iter().enumerate() {
+                d[i * up + o] = s[t];
+            }
+        }
+        dz.resize(m * hu);
+        dp.resize(m * kp);
+        // dZ = (dD · W2) ⊙ [H > 0]
+        T::gemm(be, m, hu, uw, d, up, &w.w2, hu, dz, hu, Epilogue::ReluMask { h: &rec.h, ldh: hu });
+        // dP = dZ · W1
+        T::gemm(be, m, kp, hu, dz, hu, &w.w1, kp, dp, kp, Epilogue::Plain);
+        // weight gradients
+        T::gemm_tn_acc(be, m, uw, hu, d, up, &rec.h, hu, &mut grads.w2, hu);
+        T::gemm_tn_acc(be, m, hu, kp, dz, hu, &rec.p, kp, &mut grads.w1, kp);
+        T::col_sum_acc(be, m, up, d, up, &mut grads.b2);
+        T::col_sum_acc(be, m, hu, dz, hu, &mut grads.b1);
+        // through the perception
+        slot.clear();
+        slot.resize(g.len() / c, u32::MAX);
+        for (i, &cell) in rec.fired.iter().enumerate() {
+            slot[cell as usize] = i as u32;
+        }
+        T::gather_adjoint(be, geo, &self.taps, slot, dp, kp, gprev);
+    }
+}
+
+/// Add a frame's direct loss gradient (`[cells][2]`) to the estimate channels of an adjoint.
+fn add_direct<T: Real>(g: &mut [T], dl: &[T], c: usize) {
+    for (cell, d) in g.chunks_exact_mut(c).zip(dl.chunks_exact(2)) {
+        cell[0] += d[0];
+        cell[1] += d[1];
+    }
+}
+
+/// Hold dead cells' states (or adjoints) at zero.
+pub(crate) fn zero_dead<T: Real>(v: &mut [T], alive: &[bool], c: usize) {
+    for (cell, &a) in v.chunks_exact_mut(c).zip(alive) {
+        if !a {
+            cell.fill(T::ZERO);
+        }
+    }
+}

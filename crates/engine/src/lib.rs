@@ -1,0 +1,568 @@
+//! The batched NCA engine: the forward pass over whole batches of boards, step by step or in
+//! one call, and the backward pass through time with analytic gradients of the two trained
+//! layers. This is what training, evaluation, the experiments and live sensing run.
+//!
+//! States are `f32`, row-major `[batch][rows][cols][channels]`, channels innermost in the order
+//! of the model's [`StateLayout`](ncasense_agent::StateLayout). Any board size runs with the same
+//! weights. Each step is exactly [`ncasense_agent::UpdateRule::step`] applied to every firing
+//! cell (tested against [`ncasense_agent::step_board`]), computed in tiles of cells by fused
+//! perception + MLP kernels: AVX-512 where the CPU has it ([`Backend::detect`]), portable scalar
+//! code otherwise. Only cells that fire run the MLP; the rest copy their state.
+//!
+//! - [`Engine::forward`]: run `k` steps on a batch, optionally keeping every frame and the
+//!   per-step mean estimates.
+//! - [`Simulation`]: the same, one call at a time, with the state carried between calls (write
+//!   new sensor values, run a few steps, read the estimates): live sensing.
+//! - [`Engine::loss_and_gradients`]: the training pass: forward with records, the loss over all
+//!   frames ([`LossKind`]), and the gradient of `w1, b1, w2, b2` (PyTorch order, as in
+//!   [`NcaModel`]).
+//!
+//! An *alive* mask (one flag per cell) models dead agents: a dead cell never updates and its
+//! state is held at zero, so its neighbours see zeros, as off-board cells.
+#![deny(missing_docs)]
+
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+mod driver;
+mod grad;
+pub mod inference;
+mod ops;
+mod packed;
+mod portable;
+mod real;
+mod simulation;
+pub mod speed;
+
+#[cfg(test)]
+mod tests_forward;
+#[cfg(test)]
+mod tests_grad;
+#[cfg(test)]
+mod tests_speed;
+
+use ncasense_agent::RuleError;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use self::driver::{Core, FireStep};
+use self::grad::Workspace;
+use ncasense_model::{NcaConfig, NcaModel};
+
+pub use self::driver::PARALLEL_MIN_CELLS;
+pub use self::simulation::Simulation;
+
+/// Which kernels the engine runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// Scalar Rust, any CPU.
+    Portable,
+    /// Hand-written AVX-512F kernels (x86-64 CPUs that have AVX-512F; checked at run time).
+    Avx512,
+}
+
+impl Backend {
+    /// The fastest backend this CPU runs.
+    pub fn detect() -> Backend {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return Backend::Avx512;
+        }
+        Backend::Portable
+    }
+
+    /// Whether this CPU can run the backend.
+    pub fn is_available(self) -> bool {
+        match self {
+            Backend::Portable => true,
+            #[cfg(target_arch = "x86_64")]
+            Backend::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            Backend::Avx512 => false,
+        }
+    }
+
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Portable => "portable",
+            Backend::Avx512 => "avx512",
+        }
+    }
+}
+
+/// The shape of a batch of boards.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct BoardShape {
+    /// Boards in the batch.
+    pub batch: usize,
+    /// Rows of each board.
+    pub rows: usize,
+    /// Columns of each board.
+    pub cols: usize,
+}
+
+impl BoardShape {
+    /// A batch of `batch` boards of `rows x cols` cells.
+    pub fn new(batch: usize, rows: usize, cols: usize) -> Self {
+        BoardShape { batch, rows, cols }
+    }
+    /// Cells of one board.
+    pub fn board_cells(&self) -> usize {
+        self.rows * self.cols
+    }
+    /// Cells of the whole batch.
+    pub fn cells(&self) -> usize {
+        self.batch * self.rows * self.cols
+    }
+}
+
+/// Which cells fire on each step.
+#[derive(Clone, Copy, Debug)]
+pub enum Fire<'a> {
+    /// Each cell fires with this probability (0..=1), a fresh draw per cell and step from the
+    /// run's RNG (the mask is per sample). `Rate(1.0)` draws nothing and is deterministic.
+    Rate(f32),
+    /// Given masks, `steps * batch * rows * cols` flags, step-major (for `Simulation::step`:
+    /// one step's `batch * rows * cols`).
+    Masks(&'a [bool]),
+}
+
+/// The training loss (SPEC §3). Both are averaged over every frame of a run and the counted
+/// cells (all cells for the absolute variant; contact cells for the relative one), per
+/// sample, then over the batch.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LossKind {
+    /// Mean squared error over both coordinates (the reference implementation's loss).
+    #[default]
+    Mse,
+    /// Mean Euclidean distance (the loss the paper's text names).
+    MeanDistance,
+}
+
+/// What [`Engine::forward`] should keep besides the final state.
+#[derive(Clone, Copy, Debug)]
+pub struct ForwardOptions<'a> {
+    /// Which cells fire.
+    pub fire: Fire<'a>,
+    /// `batch * rows * cols` flags, `false` = dead agent; `None` = all alive.
+    pub alive: Option<&'a [bool]>,
+    /// Keep every frame (the state after each step): memory grows with the steps.
+    pub record_frames: bool,
+    /// Keep the mean estimate of each sample after each step.
+    pub record_means: bool,
+}
+
+impl ForwardOptions<'static> {
+    /// Fire at `rate`, all alive, record nothing.
+    pub fn rate(rate: f32) -> Self {
+        ForwardOptions { fire: Fire::Rate(rate), alive: None, record_frames: false, record_means: false }
+    }
+}
+
+/// What [`Engine::forward`] kept.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ForwardOutput {
+    /// Every frame, `[steps][batch][rows][cols][channels]` (empty unless asked for).
+    pub frames: Vec<f32>,
+    /// The mean estimate of each sample after each step, `[steps][batch]` (empty unless asked
+    /// for; NaN where no agent counts, e.g. no contact in the relative variant).
+    pub means: Vec<[f32; 2]>,
+}
+
+/// Gradients of the batch loss, shaped and ordered as [`NcaModel`]'s tensors (PyTorch order).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Gradients {
+    /// `[hidden_units][3C]`.
+    pub w1: Vec<f32>,
+    /// `[hidden_units]`.
+    pub b1: Vec<f32>,
+    /// `[update_width][hidden_units]`.
+    pub w2: Vec<f32>,
+    /// `[update_width]`.
+    pub b2: Vec<f32>,
+}
+
+impl Gradients {
+    /// The four tensors in the order w1, b1, w2, b2.
+    pub fn tensors(&self) -> [&[f32]; 4] {
+        [&self.w1, &self.b1, &self.w2, &self.b2]
+    }
+    /// The four tensors, mutable.
+    pub fn tensors_mut(&mut self) -> [&mut Vec<f32>; 4] {
+        [&mut self.w1, &mut self.b1, &mut self.w2, &mut self.b2]
+    }
+}
+
+/// The result of a training pass.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LossAndGradients {
+    /// The batch loss: the mean of `per_sample`.
+    pub loss: f32,
+    /// Each sample's loss over all frames.
+    pub per_sample: Vec<f32>,
+    /// Gradient of `loss`.
+    pub gradients: Gradients,
+}
+
+/// Input the engine cannot run.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum EngineError {
+    /// The model's weights do not fit its configuration.
+    #[error("model: {0}")]
+    Rule(RuleError),
+    /// The estimate needs two channels (x, y).
+    #[error("state layout has {found} estimate channels; the engine needs at least 2 (x, y)")]
+    EstimateChannels {
+        /// Estimate channels of the layout.
+        found: usize,
+    },
+    /// A board needs at least one cell and a batch at least one board.
+    #[error("board shape {batch} x {rows} x {cols}: every dimension must be at least 1")]
+    EmptyShape {
+        /// Batch.
+        batch: usize,
+        /// Rows.
+        rows: usize,
+        /// Columns.
+        cols: usize,
+    },
+    /// A buffer has the wrong length.
+    #[error("{what} has {found} numbers; the shape needs {expected}")]
+    Length {
+        /// Which buffer.
+        what: &'static str,
+        /// What the shape implies.
+        expected: usize,
+        /// What was given.
+        found: usize,
+    },
+    /// A fire rate outside 0..=1.
+    #[error("fire rate {0}; accepted range is 0..=1")]
+    FireRate(f32),
+    /// A NaN or infinite number in an input.
+    #[error("{what} holds a non-finite value ({value}) at index {index}")]
+    NotFinite {
+        /// Which input.
+        what: &'static str,
+        /// Flat index of the value.
+        index: usize,
+        /// The value.
+        value: f32,
+    },
+}
+
+/// Check a buffer's length.
+fn check_len(what: &'static str, expected: usize, found: usize) -> Result<(), EngineError> {
+    if expected == found {
+        Ok(())
+    } else {
+        Err(EngineError::Length { what, expected, found })
+    }
+}
+
+/// Check that every value is finite.
+fn check_finite(what: &'static str, v: &[f32]) -> Result<(), EngineError> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(EngineError::NotFinite { what, index, value: v[index] }),
+        None => Ok(()),
+    }
+}
+
+/// The batched engine for one model. Cheap to build; holds the weights in the kernels'
+/// layouts (rebuild or call [`Engine::set_weights`] after changing the model).
+#[derive(Clone, Debug)]
+pub struct Engine {
+    core: Core<f32>,
+}
+
+/// Reusable buffers of [`Engine::loss_and_gradients`] (keep one across training steps).
+#[derive(Clone, Debug)]
+pub struct TrainWorkspace {
+    inner: Workspace<f32>,
+}
+
+impl Engine {
+    /// An engine on the fastest backend of this CPU.
+    pub fn new(model: &NcaModel) -> Result<Self, EngineError> {
+        Self::with_backend(model, Backend::detect())
+    }
+
+    /// An engine on a given backend (falls back to [`Backend::Portable`] when the CPU lacks
+    /// the one asked for, or the model's sizes do not suit it: AVX-512 needs at most 16
+    /// channels and 16 residual outputs and a hidden width that is a multiple of 16).
+    pub fn with_backend(model: &NcaModel, backend: Backend) -> Result<Self, EngineError> {
+        model.rule().map_err(EngineError::Rule)?;
+        let layout = model.config.layout;
+        if layout.estimate < 2 {
+            return Err(EngineError::EstimateChannels { found: layout.estimate });
+        }
+        let fits = layout.channels() <= 16 && layout.update_width() <= 16 && model.config.hidden_units % 16 == 0;
+        let backend = if backend == Backend::Avx512 && backend.is_available() && fits {
+            Backend::Avx512
+        } else {
+            Backend::Portable
+        };
+        Ok(Engine { core: Core::new(model, backend) })
+    }
+
+    /// Run forward steps of at least [`PARALLEL_MIN_CELLS`] firing cells on rayon's threads
+    /// (bands of whole cells; bit-identical results for any thread count). Off by default: on
+    /// the 2-vCPU development machine two threads were measured no faster than one (the two
+    /// vCPUs share the FMA throughput of about one core); turn it on where cores are real.
+    /// The training pass always runs on one thread (its batches are tiny).
+    pub fn set_parallel(&mut self, on: bool) {
+        self.core.parallel = on;
+    }
+
+    /// Whether large forward steps run on several threads (see [`Engine::set_parallel`]).
+    pub fn parallel(&self) -> bool {
+        self.core.parallel
+    }
+
+    /// The backend in use.
+    pub fn backend(&self) -> Backend {
+        self.core.backend
+    }
+
+    /// The model configuration.
+    pub fn config(&self) -> &NcaConfig {
+        &self.core.config
+    }
+
+    /// Take new weights of a model with the same configuration.
+    pub fn set_weights(&mut self, model: &NcaModel) -> Result<(), EngineError> {
+        model.rule().map_err(EngineError::Rule)?;
+        if model.config.layout != self.core.config.layout || model.config.hidden_units != self.core.config.hidden_units
+        {
+            return Err(EngineError::Length {
+                what: "model weights (layout or hidden width changed)",
+                expected: self.core.config.parameter_count(),
+                found: model.config.parameter_count(),
+            });
+        }
+        self.core.set_weights(model);
+        Ok(())
+    }
+
+    /// Multiply-adds of one cell update in the MLP (`3C * hidden + hidden * update_width`:
+    /// 7,296 for the paper). The fixed perception adds about `taps * 3C` more (405 for
+    /// Chebyshev), which [`ncasense_agent::UpdateRule::multiply_adds`] includes.
+    pub fn mlp_multiply_adds(&self) -> usize {
+        let d = &self.core.dims;
+        d.hu * d.pw + d.uw * d.hu
+    }
+
+    /// Initial states of a batch (SPEC §3): the estimate and constants get the cell's position
+    /// (absolute variant) or zero (relative), the sensor channel the reading, hidden zero.
+    /// `readings` is `batch * rows * cols * sensor` numbers, row-major per sample.
+    pub fn initial_states(&self, shape: BoardShape, readings: &[f32]) -> Result<Vec<f32>, EngineError> {
+        self.check_shape(shape)?;
+        let layout = self.core.config.layout;
+        let s = layout.sensor;
+        check_len("readings", shape.cells() * s, readings.len())?;
+        check_finite("readings", readings)?;
+        let c = layout.channels();
+        let mut out = vec![0.0f32; shape.cells() * c];
+        let cells = shape.board_cells();
+        for g in 0..shape.cells() {
+            let rc = g % cells;
+            let pos = ncasense_agent::cell_position(
+                shape.rows,
+                shape.cols,
+                self.core.config.pitch,
+                rc / shape.cols,
+                rc % shape.cols,
+            );
+            ncasense_agent::initial_state(
+                &layout,
+                self.core.config.variant,
+                pos,
+                &readings[g * s..(g + 1) * s],
+                &mut out[g * c..(g + 1) * c],
+            );
+        }
+        Ok(out)
+    }
+
+    /// Start a step-by-step run from `states` (see [`Simulation`]).
+    pub fn simulation(&self, shape: BoardShape, states: Vec<f32>) -> Result<Simulation<'_>, EngineError> {
+        Simulation::new(self, shape, states)
+    }
+
+    /// Run `steps` steps on `states` (overwritten with the final states).
+    pub fn forward<R: Rng + ?Sized>(
+        &self,
+        shape: BoardShape,
+        states: &mut [f32],
+        steps: usize,
+        options: &ForwardOptions<'_>,
+        rng: &mut R,
+    ) -> Result<ForwardOutput, EngineError> {
+        self.check_run(shape, states, steps, options.fire, options.alive)?;
+        let core = &self.core;
+        let geo = core.geo(shape.rows, shape.cols);
+        let n = shape.cells();
+        if let Some(a) = options.alive {
+            grad::zero_dead(states, a, core.dims.c);
+        }
+        // The caller's buffer and one more, used in turn: memory is two states, not more.
+        let mut other = vec![0.0f32; states.len()];
+        let mut scratch = driver::Scratch::default();
+        let mut fired = Vec::new();
+        let mut out = ForwardOutput::default();
+        let mut in_other = false;
+        for t in 0..steps {
+            let fire = match options.fire {
+                Fire::Rate(r) => FireStep::Rate(r),
+                Fire::Masks(m) => FireStep::Mask(&m[t * n..(t + 1) * n]),
+            };
+            let (cur, next): (&[f32], &mut [f32]) =
+                if in_other { (&other, &mut *states) } else { (&*states, &mut other) };
+            core.fired_cells(cur, fire, options.alive, rng, &mut fired);
+            core.step(&geo, cur, next, &fired, &mut scratch);
+            in_other = !in_other;
+            let now: &[f32] = if in_other { &other } else { states };
+            if options.record_frames {
+                out.frames.extend_from_slice(now);
+            }
+            if options.record_means {
+                let mut means = Vec::new();
+                core.mean_estimates(&geo, now, options.alive, &mut means);
+                out.means.extend(means);
+            }
+        }
+        if in_other {
+            states.copy_from_slice(&other);
+        }
+        Ok(out)
+    }
+
+    /// The mean estimate of each sample of a batch of states (absolute: the mean of `E` over
+    /// the alive cells; relative: the mean over alive contact cells of cell position + `E`, in
+    /// tiles). NaN where no cell counts.
+    pub fn mean_estimates(
+        &self,
+        shape: BoardShape,
+        states: &[f32],
+        alive: Option<&[bool]>,
+    ) -> Result<Vec<[f32; 2]>, EngineError> {
+        self.check_shape(shape)?;
+        check_len("states", shape.cells() * self.core.dims.c, states.len())?;
+        if let Some(a) = alive {
+            check_len("alive mask", shape.cells(), a.len())?;
+        }
+        let mut out = Vec::new();
+        self.core.mean_estimates(&self.core.geo(shape.rows, shape.cols), states, alive, &mut out);
+        Ok(out)
+    }
+
+    /// Every agent's estimate of the centre in the board frame, `[batch][rows][cols]`
+    /// (absolute: `E`; relative: cell position + `E`).
+    pub fn agent_estimates(&self, shape: BoardShape, states: &[f32]) -> Result<Vec<[f32; 2]>, EngineError> {
+        self.check_shape(shape)?;
+        check_len("states", shape.cells() * self.core.dims.c, states.len())?;
+        let geo = self.core.geo(shape.rows, shape.cols);
+        Ok((0..shape.cells())
+            .map(|g| {
+                let e = self.core.agent_estimate(&geo, states, g);
+                [e[0] as f32, e[1] as f32]
+            })
+            .collect())
+    }
+
+    /// A workspace for [`Engine::loss_and_gradients`].
+    pub fn workspace(&self) -> TrainWorkspace {
+        TrainWorkspace { inner: Workspace::new(&self.core) }
+    }
+
+    /// The training pass: run `steps` steps from `states` (overwritten with the final states),
+    /// take the loss of every frame against each sample's `centres` (absolute: the centre in
+    /// board units for every cell; relative: centre in tiles, board frame, so a contact cell's
+    /// target is centre − its position), and return the per-sample losses and the gradient of
+    /// their mean with respect to `w1, b1, w2, b2`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn loss_and_gradients<R: Rng + ?Sized>(
+        &self,
+        shape: BoardShape,
+        states: &mut [f32],
+        centres: &[[f32; 2]],
+        steps: usize,
+        fire: Fire<'_>,
+        loss: LossKind,
+        rng: &mut R,
+        workspace: &mut TrainWorkspace,
+    ) -> Result<LossAndGradients, EngineError> {
+        let mut out = LossAndGradients::default();
+        self.loss_and_gradients_into(shape, states, centres, steps, fire, loss, rng, workspace, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Engine::loss_and_gradients`] writing into `out` (reuses its buffers).
+    #[allow(clippy::too_many_arguments)]
+    pub fn loss_and_gradients_into<R: Rng + ?Sized>(
+        &self,
+        shape: BoardShape,
+        states: &mut [f32],
+        centres: &[[f32; 2]],
+        steps: usize,
+        fire: Fire<'_>,
+        loss: LossKind,
+        rng: &mut R,
+        workspace: &mut TrainWorkspace,
+        out: &mut LossAndGradients,
+    ) -> Result<(), EngineError> {
+        self.check_run(shape, states, steps, fire, None)?;
+        check_len("centres", shape.batch, centres.len())?;
+        check_finite("centres", centres.as_flattened())?;
+        let ws = &mut workspace.inner;
+        let per = self.core.loss_and_grad(shape.rows, shape.cols, states, centres, steps, fire, None, loss, rng, ws);
+        out.per_sample.clear();
+        out.per_sample.extend(per.iter().map(|&v| v as f32));
+        out.loss = (per.iter().sum::<f64>() / per.len() as f64) as f32;
+        let [w1, b1, w2, b2] = ws.grads.to_model_order(&self.core.dims);
+        out.gradients = Gradients { w1, b1, w2, b2 };
+        Ok(())
+    }
+
+    fn check_shape(&self, shape: BoardShape) -> Result<(), EngineError> {
+        if shape.batch == 0 || shape.rows == 0 || shape.cols == 0 {
+            return Err(EngineError::EmptyShape { batch: shape.batch, rows: shape.rows, cols: shape.cols });
+        }
+        if shape.cells() > u32::MAX as usize {
+            return Err(EngineError::Length {
+                what: "board batch (cells)",
+                expected: u32::MAX as usize,
+                found: shape.cells(),
+            });
+        }
+        Ok(())
+    }
+
+    fn check_run(
+        &self,
+        shape: BoardShape,
+        states: &[f32],
+        steps: usize,
+        fire: Fire<'_>,
+        alive: Option<&[bool]>,
+    ) -> Result<(), EngineError> {
+        self.check_shape(shape)?;
+        check_len("states", shape.cells() * self.core.dims.c, states.len())?;
+        check_finite("states", states)?;
+        match fire {
+            Fire::Rate(r) if !(0.0..=1.0).contains(&r) => return Err(EngineError::FireRate(r)),
+            Fire::Masks(m) => check_len("fire masks", steps * shape.cells(), m.len())?,
+            _ => {}
+        }
+        if let Some(a) = alive {
+            check_len("alive mask", shape.cells(), a.len())?;
+        }
+        Ok(())
+    }
+
+    pub(crate) fn core(&self) -> &Core<f32> {
+        &self.core
+    }
+}

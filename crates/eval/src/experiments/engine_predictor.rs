@@ -1,0 +1,165 @@
+//! The NCA as a [`Predictor`] on the batched [`Engine`]: the protocols' batches of perturbed
+//! maps run together, in chunks, with one step count drawn per map as in the paper's
+//! evaluation.
+
+use rand::RngCore;
+
+use super::predictor::Predictor;
+use ncasense_engine::{BoardShape, Engine, EngineError, Fire, ForwardOptions};
+use ncasense_model::NcaModel;
+
+/// Default maps per engine batch (bounds memory; large enough to amortise the per-step
+/// overhead).
+pub const DEFAULT_CHUNK: usize = 256;
+
+/// The NCA on the batched engine, for a fixed board.
+///
+/// Each map gets its own step count from the model's range; a chunk runs for its largest
+/// count and each map's estimate is read after its own count (a map's state after `t` steps
+/// does not depend on later steps, so this is the same as running it alone).
+#[derive(Clone, Debug)]
+pub struct EngineNca<'m> {
+    model: &'m NcaModel,
+    engine: Engine,
+    rows: usize,
+    cols: usize,
+    /// Fixed step count instead of the model's range.
+    pub steps: Option<usize>,
+    /// Fire rate instead of the model's.
+    pub fire_rate: Option<f32>,
+    /// Maps per engine batch ([`DEFAULT_CHUNK`]). The fire masks of a batch are drawn from
+    /// the random stream together, so the chunking is part of what a seed reproduces.
+    pub chunk: usize,
+}
+
+impl<'m> EngineNca<'m> {
+    /// An engine-backed predictor for `model` on a `rows x cols` board.
+    pub fn new(model: &'m NcaModel, rows: usize, cols: usize) -> Result<Self, EngineError> {
+        Ok(EngineNca {
+            model,
+            engine: Engine::new(model)?,
+            rows,
+            cols,
+            steps: None,
+            fire_rate: None,
+            chunk: DEFAULT_CHUNK,
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &NcaModel {
+        self.model
+    }
+
+    fn run_chunk(
+        &self,
+        readings: &[f32],
+        alive: Option<&[bool]>,
+        steps: &[usize],
+        rng: &mut dyn RngCore,
+    ) -> Result<Vec<[f32; 2]>, EngineError> {
+        let shape = BoardShape::new(steps.len(), self.rows, self.cols);
+        let mut states = self.engine.initial_states(shape, readings)?;
+        let max = steps.iter().copied().max().unwrap_or(0);
+        if max == 0 {
+            return self.engine.mean_estimates(shape, &states, alive);
+        }
+        let fire = Fire::Rate(self.fire_rate.unwrap_or(self.model.config.fire_rate));
+        let options = ForwardOptions { fire, alive, record_frames: false, record_means: true };
+        let out = self.engine.forward(shape, &mut states, max, &options, rng)?;
+        let b = steps.len();
+        Ok(steps
+            .iter()
+            .enumerate()
+            .map(|(s, &t)| if t == 0 { [f32::NAN; 2] } else { out.means[(t - 1) * b + s] })
+            .collect())
+    }
+}
+
+impl Predictor for EngineNca<'_> {
+    fn rows(&self) -> usize {
+        self.rows
+    }
+    fn cols(&self) -> usize {
+        self.cols
+    }
+    fn predict(&self, readings: &[f32], alive: Option<&[bool]>, rng: &mut dyn RngCore) -> Vec<[f32; 2]> {
+        let cells = self.rows * self.cols;
+        let n = readings.len() / cells;
+        let steps: Vec<usize> = (0..n)
+            .map(|_| match self.steps {
+                Some(s) => s,
+                None => self.model.config.steps.sample(&mut *rng),
+            })
+            .collect();
+        let mut out = Vec::with_capacity(n);
+        let chunk = self.chunk.max(1);
+        for start in (0..n).step_by(chunk) {
+            let end = (start + chunk).min(n);
+            let r = &readings[start * cells..end * cells];
+            let a = alive.map(|a| &a[start * cells..end * cells]);
+            match self.run_chunk(r, a, &steps[start..end], rng) {
+                Ok(v) => out.extend(v),
+                // A map the engine refuses (non-finite readings, e.g. from noise on an
+                // infinite value) has no estimate; the protocols count it as NaN error.
+                Err(_) => out.extend(std::iter::repeat_n([f32::NAN; 2], end - start)),
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiments::NcaPredictor;
+    use ncasense_model::NcaConfig;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// With fire rate 1 and fixed steps both predictors are deterministic and must agree.
+    #[test]
+    fn engine_predictor_matches_the_reference_stepping() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.05, &mut rng);
+        let readings: Vec<f32> = (0..5 * 16).map(|i| ((i * 13) % 9) as f32).collect();
+        let mut alive = [true; 5 * 16];
+        alive[3] = false;
+        alive[16 + 7] = false;
+        let e = EngineNca { steps: Some(6), fire_rate: Some(1.0), ..EngineNca::new(&model, 4, 4).unwrap() };
+        let r = NcaPredictor { steps: Some(6), fire_rate: Some(1.0), ..NcaPredictor::new(&model, 4, 4) };
+        for alive in [None, Some(&alive[..])] {
+            let a = e.predict(&readings, alive, &mut rng);
+            let b = r.predict(&readings, alive, &mut rng);
+            for (x, y) in a.iter().zip(&b) {
+                assert!((x[0] - y[0]).abs() < 1e-3 && (x[1] - y[1]).abs() < 1e-3, "{x:?} vs {y:?}");
+            }
+        }
+    }
+
+    /// One chunk for the whole batch is one engine run over it: the same fire masks from the
+    /// same seed, so the same estimates as stepping the batch directly; smaller chunks draw
+    /// the masks in another order (same model, different random run).
+    #[test]
+    fn one_chunk_is_one_engine_run_over_the_batch() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.05, &mut rng);
+        let n = 7;
+        let readings: Vec<f32> = (0..n * 16).map(|i| ((i * 7) % 11) as f32).collect();
+        let shape = BoardShape::new(n, 4, 4);
+        let engine = Engine::new(&model).unwrap();
+        let mut states = engine.initial_states(shape, &readings).unwrap();
+        let mut direct_rng = ChaCha8Rng::seed_from_u64(9);
+        engine.forward(shape, &mut states, 5, &ForwardOptions::rate(0.8), &mut direct_rng).unwrap();
+        let direct = engine.mean_estimates(shape, &states, None).unwrap();
+        let whole = EngineNca { steps: Some(5), chunk: n, ..EngineNca::new(&model, 4, 4).unwrap() };
+        assert_eq!(whole.predict(&readings, None, &mut ChaCha8Rng::seed_from_u64(9)), direct);
+        let split = EngineNca { chunk: 3, ..whole.clone() };
+        assert_ne!(split.predict(&readings, None, &mut ChaCha8Rng::seed_from_u64(9)), direct);
+        // At fire rate 1 the chunking does not matter.
+        let sync = EngineNca { fire_rate: Some(1.0), ..whole.clone() };
+        let sync_split = EngineNca { chunk: 3, ..sync.clone() };
+        let mut r = ChaCha8Rng::seed_from_u64(1);
+        assert_eq!(sync.predict(&readings, None, &mut r), sync_split.predict(&readings, None, &mut r));
+    }
+}

@@ -1,0 +1,305 @@
+//! What the protocols measure: anything that maps reading maps to centre estimates.
+//!
+//! [`Predictor`] is implemented by the NCA ([`NcaPredictor`]: the agents run their rule for a
+//! drawn number of steps with the paper's asynchrony, and the estimate is the mean of the live
+//! agents' `E`) and by the centralized CNN ([`CnnModel`]). A protocol hands a whole batch of
+//! perturbed maps to [`Predictor::predict`] at once, so a batched engine can run them together.
+
+use ncasense_agent::{cell_position, gather_block, initial_state, Variant, BLOCK_CELLS, MAX_CHANNELS};
+use rand::{Rng, RngCore};
+
+use ncasense_baseline::CnnModel;
+use ncasense_model::NcaModel;
+
+/// A model whose estimates the protocols measure.
+pub trait Predictor {
+    /// Board rows the model expects.
+    fn rows(&self) -> usize;
+    /// Board columns the model expects.
+    fn cols(&self) -> usize;
+    /// Estimates for `readings` (`[n][rows*cols]`, row-major maps), one `[x, y]` per map.
+    ///
+    /// `alive`, when given, is `[n][rows*cols]`: `false` marks a dead agent, which neither
+    /// updates nor passes on a state (its neighbours see zeros) and is left out of the mean.
+    /// A model without agents treats a dead cell as a zero reading.
+    fn predict(&self, readings: &[f32], alive: Option<&[bool]>, rng: &mut dyn RngCore) -> Vec<[f32; 2]>;
+}
+
+impl Predictor for CnnModel {
+    fn rows(&self) -> usize {
+        self.config.rows
+    }
+    fn cols(&self) -> usize {
+        self.config.cols
+    }
+    fn predict(&self, readings: &[f32], alive: Option<&[bool]>, _rng: &mut dyn RngCore) -> Vec<[f32; 2]> {
+        match alive {
+            None => self.predict_batch(readings),
+            Some(alive) => {
+                let masked: Vec<f32> = readings.iter().zip(alive).map(|(r, a)| if *a { *r } else { 0.0 }).collect();
+                self.predict_batch(&masked)
+            }
+        }
+    }
+}
+
+/// The same estimate for every map, whatever it reads: the floor a model has to beat (the
+/// board centre, `[0, 0]` in the board frame, for the "guess the centre" baseline).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ConstantGuess {
+    /// Board rows.
+    pub rows: usize,
+    /// Board columns.
+    pub cols: usize,
+    /// The estimate given for every map.
+    pub estimate: [f32; 2],
+}
+
+impl ConstantGuess {
+    /// The board centre (the origin of the board frame) on a `rows x cols` board.
+    pub fn board_centre(rows: usize, cols: usize) -> Self {
+        ConstantGuess { rows, cols, estimate: [0.0, 0.0] }
+    }
+}
+
+impl Predictor for ConstantGuess {
+    fn rows(&self) -> usize {
+        self.rows
+    }
+    fn cols(&self) -> usize {
+        self.cols
+    }
+    fn predict(&self, readings: &[f32], _alive: Option<&[bool]>, _rng: &mut dyn RngCore) -> Vec<[f32; 2]> {
+        let maps = readings.len().checked_div(self.rows * self.cols).unwrap_or(0);
+        vec![self.estimate; maps]
+    }
+}
+
+/// The NCA as a predictor on a fixed board, stepped cell by cell with the agent crate's rule.
+///
+/// Each map gets its own step count drawn from the model's step range and a fresh fire mask
+/// per step (probability `fire_rate`), as in the paper's evaluation. `steps` and `fire_rate`
+/// can be overridden (e.g. fixed steps and fire rate 1 for deterministic runs).
+#[derive(Clone, Debug)]
+pub struct NcaPredictor<'m> {
+    /// The model.
+    pub model: &'m NcaModel,
+    /// Board rows.
+    pub rows: usize,
+    /// Board columns.
+    pub cols: usize,
+    /// Fixed step count instead of the model's range.
+    pub steps: Option<usize>,
+    /// Fire rate instead of the model's.
+    pub fire_rate: Option<f32>,
+}
+
+impl<'m> NcaPredictor<'m> {
+    /// A predictor for `model` on a `rows x cols` board with the model's own step range and
+    /// fire rate.
+    pub fn new(model: &'m NcaModel, rows: usize, cols: usize) -> Self {
+        NcaPredictor { model, rows, cols, steps: None, fire_rate: None }
+    }
+
+    /// Run one map and return every frame's agent estimates: `frames[0]` is the initial state,
+    /// `frames[t]` the state after `t` steps; each frame is `[rows*cols]` estimates in the
+    /// board frame (absolute variant: mm; relative variant: the cell's position plus its
+    /// offset, in pitch units). Dead agents' entries are `NaN`.
+    ///
+    /// # Panics
+    /// If the model's weights do not fit its layout (a model from [`NcaModel::new`] or a
+    /// checked file always fits) or `reading` is shorter than the board.
+    pub fn trajectory(
+        &self,
+        reading: &[f32],
+        alive: Option<&[bool]>,
+        steps: usize,
+        rng: &mut dyn RngCore,
+    ) -> Vec<Vec<[f32; 2]>> {
+        let rule = self.model.rule().expect("model weights fit their layout");
+        let layout = self.model.config.layout;
+        let variant = self.model.config.variant;
+        let pitch = self.model.config.pitch;
+        let order = self.model.config.estimate_order;
+        let fire_rate = self.fire_rate.unwrap_or(self.model.config.fire_rate);
+        let (rows, cols) = (self.rows, self.cols);
+        let c = layout.channels();
+        let n = rows * cols;
+        let is_alive = |i: usize| alive.is_none_or(|a| a[i]);
+        let mut state = vec![0.0f32; n * c];
+        for i in 0..n {
+            if is_alive(i) {
+                let pos = cell_position(rows, cols, pitch, i / cols, i % cols);
+                initial_state(&layout, variant, pos, &reading[i..i + 1], &mut state[i * c..(i + 1) * c]);
+            }
+        }
+        let mut next = state.clone();
+        let mut block = [0.0f32; BLOCK_CELLS * MAX_CHANNELS];
+        let estimates = |state: &[f32]| -> Vec<[f32; 2]> {
+            (0..n)
+                .map(|i| {
+                    if !is_alive(i) {
+                        return [f32::NAN; 2];
+                    }
+                    let e = order.to_xy([state[i * c], state[i * c + 1]]);
+                    match variant {
+                        Variant::Absolute => e,
+                        Variant::Relative => {
+                            let p = cell_position(rows, cols, pitch, i / cols, i % cols);
+                            [p[0] + e[0] * pitch, p[1] + e[1] * pitch]
+                        }
+                    }
+                })
+                .collect()
+        };
+        let mut frames = Vec::with_capacity(steps + 1);
+        frames.push(estimates(&state));
+        for _ in 0..steps {
+            for i in 0..n {
+                let fires = rng.gen::<f32>() < fire_rate;
+                let at = i * c;
+                // A cell that does not fire, is dead, or (relative variant) is not in contact
+                // keeps its state; skipping the gather for those is exact.
+                if !fires || !is_alive(i) || !rule.is_active(&state[at..at + c]) {
+                    next[at..at + c].copy_from_slice(&state[at..at + c]);
+                    continue;
+                }
+                gather_block(&state, rows, cols, c, i / cols, i % cols, &mut block);
+                rule.step(&block[..BLOCK_CELLS * c], &mut next[at..at + c]);
+            }
+            std::mem::swap(&mut state, &mut next);
+            frames.push(estimates(&state));
+        }
+        frames
+    }
+
+    /// The global estimate of a frame: the mean over live agents (for the relative variant:
+    /// over live agents in contact, `reading > 0`; all live agents when none is).
+    pub fn global_estimate(&self, frame: &[[f32; 2]], reading: &[f32], alive: Option<&[bool]>) -> [f32; 2] {
+        let contact_only = self.model.config.variant == Variant::Relative && reading.iter().any(|&v| v > 0.0);
+        let mut sum = [0.0f64; 2];
+        let mut count = 0usize;
+        for (i, e) in frame.iter().enumerate() {
+            let live = alive.is_none_or(|a| a[i]);
+            if !live || (contact_only && reading[i] <= 0.0) {
+                continue;
+            }
+            sum[0] += e[0] as f64;
+            sum[1] += e[1] as f64;
+            count += 1;
+        }
+        if count == 0 {
+            return [f32::NAN; 2];
+        }
+        [(sum[0] / count as f64) as f32, (sum[1] / count as f64) as f32]
+    }
+}
+
+impl Predictor for NcaPredictor<'_> {
+    fn rows(&self) -> usize {
+        self.rows
+    }
+    fn cols(&self) -> usize {
+        self.cols
+    }
+    fn predict(&self, readings: &[f32], alive: Option<&[bool]>, rng: &mut dyn RngCore) -> Vec<[f32; 2]> {
+        let cells = self.rows * self.cols;
+        readings
+            .chunks_exact(cells)
+            .enumerate()
+            .map(|(s, reading)| {
+                let steps = match self.steps {
+                    Some(s) => s,
+                    None => self.model.config.steps.sample(rng),
+                };
+                let alive = alive.map(|a| &a[s * cells..(s + 1) * cells]);
+                let frames = self.trajectory(reading, alive, steps, rng);
+                self.global_estimate(frames.last().expect("at least the initial frame"), reading, alive)
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ncasense_agent::step_board;
+    use ncasense_model::NcaConfig;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn trajectory_matches_the_agent_crates_board_step() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.1, &mut rng);
+        let p = NcaPredictor { fire_rate: Some(1.0), ..NcaPredictor::new(&model, 4, 4) };
+        let reading: Vec<f32> = (0..16).map(|i| (i % 5) as f32 * 10.0).collect();
+        let frames = p.trajectory(&reading, None, 3, &mut rng);
+        // Reference: the crate's whole-board step, synchronous.
+        let rule = model.rule().unwrap();
+        let c = 15;
+        let mut s = vec![0.0; 16 * c];
+        for i in 0..16 {
+            let pos = cell_position(4, 4, 37.5, i / 4, i % 4);
+            initial_state(&model.config.layout, Variant::Absolute, pos, &reading[i..i + 1], &mut s[i * c..(i + 1) * c]);
+        }
+        let mut n = s.clone();
+        for _ in 0..3 {
+            step_board(&rule, 4, 4, &s, |_, _| true, &mut n);
+            std::mem::swap(&mut s, &mut n);
+        }
+        for i in 0..16 {
+            assert_eq!(frames[3][i], [s[i * c], s[i * c + 1]]);
+        }
+        // Frame 0 is every agent at its own cell.
+        assert_eq!(frames[0][0], [-56.25, -56.25]);
+    }
+
+    #[test]
+    fn dead_agents_pass_on_zeros_and_are_left_out() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.1, &mut rng);
+        let p = NcaPredictor { fire_rate: Some(1.0), steps: Some(4), ..NcaPredictor::new(&model, 4, 4) };
+        let reading = vec![5.0f32; 16];
+        let mut alive = vec![true; 16];
+        alive[5] = false;
+        let frames = p.trajectory(&reading, Some(&alive), 4, &mut rng);
+        assert!(frames[4][5][0].is_nan());
+        // Same run with the dead cell's reading zeroed but the agent alive differs: a dead agent
+        // is not the same as a zero reading (its neighbours see a zero state, not its position).
+        let mut zero = reading.clone();
+        zero[5] = 0.0;
+        let other = p.trajectory(&zero, None, 4, &mut rng);
+        assert_ne!(frames[4][0], other[4][0]);
+        let est = p.global_estimate(&frames[4], &reading, Some(&alive));
+        let mut sum = [0.0f32; 2];
+        for (_, e) in frames[4].iter().enumerate().filter(|(i, _)| *i != 5) {
+            sum[0] += e[0];
+            sum[1] += e[1];
+        }
+        assert!((est[0] - sum[0] / 15.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn constant_guess_ignores_the_readings() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let g = ConstantGuess { estimate: [3.0, -4.0], ..ConstantGuess::board_centre(2, 3) };
+        assert_eq!(g.predict(&[1.0; 12], None, &mut rng), vec![[3.0, -4.0]; 2]);
+        assert_eq!(ConstantGuess::board_centre(2, 3).predict(&[], None, &mut rng), Vec::<[f32; 2]>::new());
+        assert_eq!(ConstantGuess::board_centre(0, 3).predict(&[1.0; 6], None, &mut rng), Vec::<[f32; 2]>::new());
+    }
+
+    #[test]
+    fn cnn_treats_dead_cells_as_zero_readings() {
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let cnn = CnnModel::new(ncasense_baseline::CnnConfig::paper(), &mut rng);
+        let reading: Vec<f32> = (0..16).map(|i| i as f32).collect();
+        let mut alive = vec![true; 16];
+        alive[3] = false;
+        let mut zeroed = reading.clone();
+        zeroed[3] = 0.0;
+        let a = Predictor::predict(&cnn, &reading, Some(&alive), &mut rng);
+        let b = Predictor::predict(&cnn, &zeroed, None, &mut rng);
+        assert_eq!(a, b);
+    }
+}

@@ -1,0 +1,23 @@
+//! Training: the pool trainer of the paper ([`PoolTrainer`]), Adam with per-tensor gradient
+//! normalisation, the loss curve, the trainer's input type ([`TrainingData`]) and two built-in
+//! data sources: the scalability data of SPEC §3 ([`scalability`]) and a synthetic stand-in for
+//! real sensor maps ([`synthetic`]) until the board twin provides physically modelled ones.
+//!
+//! Training is seeded (ChaCha): the same seed, settings and data give bit-identical weights on
+//! the same machine and engine backend.
+#![deny(missing_docs)]
+
+mod adam;
+mod curve;
+mod data;
+mod pool;
+pub mod scalability;
+pub mod synthetic;
+
+#[cfg(test)]
+mod tests;
+
+pub use adam::{normalize_gradient, Adam, AdamConfig};
+pub use curve::{CurvePoint, LossCurve};
+pub use data::{DataError, TrainingData};
+pub use pool::{PoolTrainer, StepReport, TrainConfig, TrainError};

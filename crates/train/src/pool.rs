@@ -1,0 +1,319 @@
+//! The pool trainer of the paper (SPEC §3): a pool of persistent states, a random batch per
+//! step with fresh sensor values written into `V`, backward through all frames, per-tensor
+//! gradient normalisation, Adam, the worst samples reset, the batch written back.
+
+use std::time::Instant;
+
+use rand::seq::index::sample as sample_indices;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::adam::{normalize_gradient, Adam, AdamConfig};
+use super::curve::{CurvePoint, LossCurve};
+use super::data::{DataError, TrainingData};
+use ncasense_engine::{BoardShape, Engine, EngineError, Fire, LossAndGradients, LossKind, TrainWorkspace};
+use ncasense_model::{NcaConfig, NcaModel, StepRange};
+
+/// Everything the trainer does, settable (the defaults are the reference's settings).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrainConfig {
+    /// States kept in the pool (1000).
+    pub pool_size: usize,
+    /// States drawn per step (10).
+    pub batch_size: usize,
+    /// Optimisation steps (5000).
+    pub steps: usize,
+    /// Share of the batch with the highest loss reset to fresh states after each step (0.15;
+    /// `floor(share * batch)` samples).
+    pub reset_fraction: f32,
+    /// The loss.
+    pub loss: LossKind,
+    /// Divide each tensor's gradient by its L2 norm + 1e-8 (true).
+    pub normalize_gradients: bool,
+    /// Adam's settings.
+    pub adam: AdamConfig,
+    /// NCA steps per run; `None`: the model's step range.
+    pub nca_steps: Option<StepRange>,
+    /// Fire rate; `None`: the model's.
+    pub fire_rate: Option<f32>,
+    /// Seed of every random choice (model init, pool, batches, fire masks).
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            pool_size: 1000,
+            batch_size: 10,
+            steps: 5000,
+            reset_fraction: 0.15,
+            loss: LossKind::Mse,
+            normalize_gradients: true,
+            adam: AdamConfig::default(),
+            nca_steps: None,
+            fire_rate: None,
+            seed: 0,
+        }
+    }
+}
+
+/// Why training could not start or go on.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// The data were refused.
+    #[error(transparent)]
+    Data(#[from] DataError),
+    /// The engine refused the run.
+    #[error(transparent)]
+    Engine(#[from] EngineError),
+    /// A setting outside its range.
+    #[error("training setting {name} = {value}; accepted range is {range}")]
+    Setting {
+        /// The setting.
+        name: &'static str,
+        /// Its value.
+        value: String,
+        /// What is accepted.
+        range: &'static str,
+    },
+    /// The loss became NaN or infinite.
+    #[error("training diverged at step {step}: the loss is {loss}")]
+    Diverged {
+        /// The step.
+        step: usize,
+        /// The loss.
+        loss: f32,
+    },
+}
+
+/// What one training step did (for progress displays and curves).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepReport {
+    /// 1-based step number.
+    pub step: usize,
+    /// Of how many.
+    pub total: usize,
+    /// Batch loss (mean of `per_sample`).
+    pub loss: f32,
+    /// Each batch sample's loss over all frames.
+    pub per_sample: Vec<f32>,
+    /// NCA steps of this run.
+    pub nca_steps: usize,
+    /// Seconds since training started.
+    pub elapsed_s: f64,
+}
+
+/// The pool trainer.
+pub struct PoolTrainer<'d> {
+    config: TrainConfig,
+    model: NcaModel,
+    engine: Engine,
+    data: &'d TrainingData,
+    shape: BoardShape,
+    pool: Vec<f32>,
+    pool_targets: Vec<[f32; 2]>,
+    rng: ChaCha8Rng,
+    adam: Adam,
+    workspace: TrainWorkspace,
+    pass: LossAndGradients,
+    batch: Vec<f32>,
+    batch_targets: Vec<[f32; 2]>,
+    curve: LossCurve,
+    step: usize,
+    started: Instant,
+}
+
+impl<'d> PoolTrainer<'d> {
+    /// A trainer for a fresh model (paper initialisation, seeded by `train.seed`).
+    pub fn new(model_config: NcaConfig, train: TrainConfig, data: &'d TrainingData) -> Result<Self, TrainError> {
+        let mut init_rng = ChaCha8Rng::seed_from_u64(train.seed);
+        let model = NcaModel::new(model_config, &mut init_rng);
+        Self::with_model(model, train, data)
+    }
+
+    /// A trainer that goes on from a given model.
+    pub fn with_model(model: NcaModel, train: TrainConfig, data: &'d TrainingData) -> Result<Self, TrainError> {
+        data.validate()?;
+        let layout = model.config.layout;
+        if layout.sensor != 1 {
+            return Err(DataError::SensorChannels { rows: data.rows, cols: data.cols, sensor: layout.sensor }.into());
+        }
+        let setting = |name, value: String, range| Err(TrainError::Setting { name, value, range });
+        if train.pool_size == 0 {
+            return setting("pool_size", train.pool_size.to_string(), ">= 1");
+        }
+        if train.batch_size == 0 || train.batch_size > train.pool_size {
+            return setting("batch_size", train.batch_size.to_string(), "1..=pool_size");
+        }
+        if !(0.0..=1.0).contains(&train.reset_fraction) {
+            return setting("reset_fraction", train.reset_fraction.to_string(), "0..=1");
+        }
+        if let Some(r) = train.fire_rate {
+            if !(0.0..=1.0).contains(&r) {
+                return setting("fire_rate", r.to_string(), "0..=1");
+            }
+        }
+        let steps = train.nca_steps.unwrap_or(model.config.steps);
+        if steps.min == 0 || steps.max < steps.min {
+            return setting("nca_steps", format!("{}..{}", steps.min, steps.max), "min >= 1, max >= min");
+        }
+        let a = train.adam;
+        if !(a.learning_rate > 0.0) || !(0.0..1.0).contains(&a.beta1) || !(0.0..1.0).contains(&a.beta2) {
+            return setting("adam", format!("{a:?}"), "learning_rate > 0, betas in 0..1");
+        }
+        let engine = Engine::new(&model)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(train.seed);
+        rng.set_stream(1);
+        let pool_shape = BoardShape::new(train.pool_size, data.rows, data.cols);
+        let mut readings = Vec::with_capacity(pool_shape.cells());
+        let mut pool_targets = Vec::with_capacity(train.pool_size);
+        for _ in 0..train.pool_size {
+            let i = rng.gen_range(0..data.len());
+            readings.extend_from_slice(data.reading(i));
+            pool_targets.push(data.targets[i]);
+        }
+        let pool = engine.initial_states(pool_shape, &readings)?;
+        let lengths: Vec<usize> = model.parameters().iter().map(|t| t.len()).collect();
+        let workspace = engine.workspace();
+        Ok(PoolTrainer {
+            config: train,
+            adam: Adam::new(train.adam, &lengths),
+            shape: BoardShape::new(train.batch_size, data.rows, data.cols),
+            model,
+            engine,
+            data,
+            pool,
+            pool_targets,
+            rng,
+            workspace,
+            pass: LossAndGradients::default(),
+            batch: Vec::new(),
+            batch_targets: Vec::new(),
+            curve: LossCurve::default(),
+            step: 0,
+            started: Instant::now(),
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    /// The model as trained so far.
+    pub fn model(&self) -> &NcaModel {
+        &self.model
+    }
+
+    /// Take the trained model.
+    pub fn into_model(self) -> NcaModel {
+        self.model
+    }
+
+    /// The loss of every step so far.
+    pub fn curve(&self) -> &LossCurve {
+        &self.curve
+    }
+
+    /// Steps done.
+    pub fn steps_done(&self) -> usize {
+        self.step
+    }
+
+    /// One training step.
+    pub fn step(&mut self) -> Result<StepReport, TrainError> {
+        if self.step == 0 {
+            self.started = Instant::now();
+        }
+        let cfg = self.config;
+        let c = self.model.config.layout.channels();
+        let cells = self.data.cells();
+        let per = cells * c;
+        let v = self.model.config.layout.sensor_range().start;
+        let batch = cfg.batch_size;
+
+        // Draw the batch from the pool and write fresh samples' readings into V.
+        let idx = sample_indices(&mut self.rng, cfg.pool_size, batch).into_vec();
+        self.batch.clear();
+        self.batch_targets.clear();
+        for &p in &idx {
+            let s = self.rng.gen_range(0..self.data.len());
+            let start = self.batch.len();
+            self.batch.extend_from_slice(&self.pool[p * per..(p + 1) * per]);
+            for (cell, &r) in self.data.reading(s).iter().enumerate() {
+                self.batch[start + cell * c + v] = r;
+            }
+            self.batch_targets.push(self.data.targets[s]);
+        }
+
+        let nca_steps = cfg.nca_steps.unwrap_or(self.model.config.steps).sample(&mut self.rng);
+        let fire = Fire::Rate(cfg.fire_rate.unwrap_or(self.model.config.fire_rate));
+        self.engine.loss_and_gradients_into(
+            self.shape,
+            &mut self.batch,
+            &self.batch_targets,
+            nca_steps,
+            fire,
+            cfg.loss,
+            &mut self.rng,
+            &mut self.workspace,
+            &mut self.pass,
+        )?;
+        self.step += 1;
+        let loss = self.pass.loss;
+        if !loss.is_finite() {
+            return Err(TrainError::Diverged { step: self.step, loss });
+        }
+
+        // Update the weights.
+        if cfg.normalize_gradients {
+            for g in self.pass.gradients.tensors_mut() {
+                normalize_gradient(g);
+            }
+        }
+        self.adam.update(&mut self.model.parameters_mut(), &self.pass.gradients.tensors());
+        self.engine.set_weights(&self.model)?;
+
+        // Reset the worst samples to fresh initial states, then write the batch back.
+        let n_reset = ((cfg.reset_fraction as f64) * batch as f64 + 1e-9).floor() as usize;
+        if n_reset > 0 {
+            let mut order: Vec<usize> = (0..batch).collect();
+            let per_sample = &self.pass.per_sample;
+            order.sort_by(|&a, &b| per_sample[b].total_cmp(&per_sample[a]));
+            for &b in &order[..n_reset] {
+                let s = self.rng.gen_range(0..self.data.len());
+                let fresh = self
+                    .engine
+                    .initial_states(BoardShape::new(1, self.data.rows, self.data.cols), self.data.reading(s))?;
+                self.batch[b * per..(b + 1) * per].copy_from_slice(&fresh);
+                self.batch_targets[b] = self.data.targets[s];
+            }
+        }
+        for (b, &p) in idx.iter().enumerate() {
+            self.pool[p * per..(p + 1) * per].copy_from_slice(&self.batch[b * per..(b + 1) * per]);
+            self.pool_targets[p] = self.batch_targets[b];
+        }
+
+        let report = StepReport {
+            step: self.step,
+            total: cfg.steps,
+            loss,
+            per_sample: self.pass.per_sample.clone(),
+            nca_steps,
+            elapsed_s: self.started.elapsed().as_secs_f64(),
+        };
+        self.curve.points.push(CurvePoint { step: self.step, loss, nca_steps, elapsed_s: report.elapsed_s });
+        Ok(report)
+    }
+
+    /// Run the remaining steps up to `config.steps`, calling `progress` after each.
+    pub fn run(&mut self, mut progress: impl FnMut(&StepReport)) -> Result<(), TrainError> {
+        while self.step < self.config.steps {
+            let r = self.step()?;
+            progress(&r);
+        }
+        Ok(())
+    }
+}
