@@ -16,6 +16,7 @@
 //! On a micro-controller an agent is an [`Agent`]: a fixed-size state array ([`AgentState`]),
 //! the 3x3 neighbourhood as arrays ([`StateBlock`]), and the weights borrowed from a `static`
 //! (f32 [`MlpWeights`] or int8 [`QuantizedWeights`], see [`quant`] for the quantization).
+#![forbid(unsafe_code)]
 #![no_std]
 #![deny(missing_docs)]
 

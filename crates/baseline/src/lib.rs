@@ -10,6 +10,7 @@
 //! framework would cost more compile time than the maths); they are generic over the float type
 //! so the gradient can be checked against finite differences in `f64`. Training lives in
 //! [`train`], weight files (safetensors with the reference kit's PyTorch names) in [`io`].
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 use rand::Rng;

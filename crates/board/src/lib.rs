@@ -13,6 +13,7 @@
 //! - [`twin`]: [`BoardTwin`], sampling with noise, drift and faults;
 //! - [`polyfit`], [`calibration`]: indentation procedure, per-coil polynomial, apply to codes;
 //! - [`characterize`]: sensitivity, range, crosstalk, RMSE, hysteresis, repeatability.
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 use std::path::PathBuf;

@@ -9,6 +9,7 @@
 //! - [`kit_import`]: the reference kit's folder-per-placement layout (SPEC §2);
 //! - [`split`]: train/test by placement (seeded, no placement in both), thresholding, subsets;
 //! - [`stats`] and [`heatmap`]: counts, value ranges, a PNG coverage map.
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 use ncasense_board::{BoardGeometry, Polygon};

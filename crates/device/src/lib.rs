@@ -16,6 +16,7 @@
 //!   continuously;
 //! - [`record`]: frames written to disk as they arrive;
 //! - [`cobs`] and [`crc`]: the byte stuffing and the checksum.
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 pub mod cobs;

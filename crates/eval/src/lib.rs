@@ -9,6 +9,7 @@
 //!
 //! It sits at the top of the library's data flow: it reads data sets (`ncasense-data`), trains
 //! with `ncasense-train` and `ncasense-baseline`, and runs models with `ncasense-engine`.
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 pub mod experiments;

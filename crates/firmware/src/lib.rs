@@ -13,6 +13,7 @@
 //!   ready for the `no_std` agent crate;
 //! - the **footprint** ([`footprint`]): flash, RAM per agent, multiply-adds and an estimate of
 //!   the time per step on a 600 MHz Cortex-M7.
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 use std::fmt::Write;

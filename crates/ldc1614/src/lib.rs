@@ -16,6 +16,7 @@
 //!
 //! Registers are 16 bits, MSB first: a write is `[address, msb, lsb]`, a read is a write of
 //! `[address]` followed by a repeated-start read of two bytes.
+#![forbid(unsafe_code)]
 #![no_std]
 #![deny(missing_docs)]
 

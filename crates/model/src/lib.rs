@@ -5,6 +5,7 @@
 //! them to an [`UpdateRule`]. Weight files (safetensors with PyTorch names) are read and written
 //! by the [`io`] submodule; [`readings`] parses board readings as text (the `ncasense-engine` crate runs a
 //! model on them).
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 use ncasense_agent::{MlpWeights, Neighbourhood, RuleError, StateLayout, UpdateRule, Variant};

@@ -5,6 +5,7 @@
 //!
 //! Training is seeded (ChaCha): the same seed, settings and data give bit-identical weights on
 //! the same machine and engine backend.
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 mod adam;

@@ -22,6 +22,7 @@
 //!
 //! [`render`](mod@render) draws the twin's objects under a known pinhole camera (tilt, lighting gradient,
 //! blur, noise, anti-aliasing), so the whole chain is tested against exact truth.
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 pub mod homography;
