@@ -12,8 +12,8 @@
 //!   faults and wire damage; [`twin_source::TwinSource`] scans the board twin of
 //!   [`ncasense_board`];
 //! - [`link`]: serial ports and pseudo-terminals, read on a thread that survives unplugging;
-//! - [`live`]: frames to model readings (baseline, calibration, faults) and the agents run
-//!   continuously;
+//! - [`session`]: the live session: one frame-stream reader (link, decoder, readings with
+//!   baseline, calibration and faults) and the agents run continuously on it;
 //! - [`record`]: frames written to disk as they arrive;
 //! - [`cobs`] and [`crc`]: the byte stuffing and the checksum.
 #![forbid(unsafe_code)]
@@ -23,10 +23,10 @@ pub mod cobs;
 pub mod crc;
 pub mod decoder;
 pub mod link;
-pub mod live;
 pub mod motion;
 pub mod protocol;
 pub mod record;
+pub mod session;
 pub mod simulator;
 pub mod source;
 pub mod twin_source;

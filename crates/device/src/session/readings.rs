@@ -1,5 +1,4 @@
-//! Live sensing: turning frames into the readings a model was trained on, and running the
-//! agents continuously, their state carried from frame to frame.
+//! From frames to the readings a model was trained on.
 //!
 //! [`ReadingPipeline`] follows the data-set conventions of [`ncasense_board`]: a reading starts
 //! as the baseline-relative code `baseline - code` (positive under load; the baseline is the
@@ -7,18 +6,8 @@
 //! number of codes per unit (*uncalibrated*) or mapped through each coil's fitted curve to
 //! grams (*calibrated*). A channel whose frame carries error flags reads 0, the paper's model of
 //! a faulty sensor, and is counted.
-//!
-//! [`AgentSwarm`] holds the board of agents on the batched [`Engine`]: each frame writes the
-//! readings into the sensor channel and runs a settable number of asynchronous steps of the
-//! update rule; estimates and hidden state carry over.
 
 use ldc1614::ChannelReading;
-use ncasense_agent::{RuleError, Variant};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-
-use ncasense_engine::{BoardShape, Engine, EngineError, ForwardOptions};
-use ncasense_model::NcaModel;
 
 /// Maps one coil's baseline-relative code to grams.
 pub trait CoilCurve {
@@ -165,108 +154,10 @@ impl ReadingPipeline {
     }
 }
 
-/// A board of agents running one model on the batched [`Engine`], stepped a few times per
-/// frame; the state lives between frames.
-pub struct AgentSwarm {
-    model: NcaModel,
-    engine: Engine,
-    shape: BoardShape,
-    state: Vec<f32>,
-    rng: ChaCha8Rng,
-    steps: u64,
-}
-
-/// Why a swarm cannot be built or run.
-#[derive(Debug, thiserror::Error)]
-pub enum SwarmError {
-    /// The model's weights do not fit its configuration.
-    #[error("model does not fit its configuration: {0:?}")]
-    Rule(RuleError),
-    /// The engine refused the model or the board.
-    #[error("engine: {0}")]
-    Engine(#[from] EngineError),
-    /// Live sensing places agents in board millimetres.
-    #[error("live sensing needs an absolute-variant model (estimate in board mm); this one is relative")]
-    RelativeModel,
-    /// The model reads more than one sensor channel per cell.
-    #[error("the model has {0} sensor channels per cell; live sensing feeds 1")]
-    SensorChannels(usize),
-}
-
-impl AgentSwarm {
-    /// A `rows x cols` board running `model`, agents at their initial state; `seed` drives the
-    /// asynchronous fire mask.
-    pub fn new(model: NcaModel, rows: usize, cols: usize, seed: u64) -> Result<Self, SwarmError> {
-        model.rule().map_err(SwarmError::Rule)?;
-        if model.config.variant != Variant::Absolute {
-            return Err(SwarmError::RelativeModel);
-        }
-        if model.config.layout.sensor != 1 {
-            return Err(SwarmError::SensorChannels(model.config.layout.sensor));
-        }
-        let engine = Engine::new(&model)?;
-        let shape = BoardShape::new(1, rows, cols);
-        let state = engine.initial_states(shape, &vec![0.0; rows * cols])?;
-        Ok(AgentSwarm { model, engine, shape, state, rng: ChaCha8Rng::seed_from_u64(seed), steps: 0 })
-    }
-
-    /// Every agent back to its initial state with these readings (missing ones read 0).
-    pub fn reset(&mut self, readings: &[f32]) {
-        let n = self.shape.board_cells();
-        let r: Vec<f32> = (0..n).map(|k| readings.get(k).copied().filter(|v| v.is_finite()).unwrap_or(0.0)).collect();
-        self.state = self.engine.initial_states(self.shape, &r).expect("shape and readings checked");
-    }
-
-    /// Write the readings into each agent's sensor channel (row-major; missing or non-finite
-    /// ones read 0).
-    pub fn set_readings(&mut self, readings: &[f32]) {
-        let c = self.model.config.layout.channels();
-        let v = self.model.config.layout.sensor_range().start;
-        for k in 0..self.shape.board_cells() {
-            self.state[k * c + v] = readings.get(k).copied().filter(|x| x.is_finite()).unwrap_or(0.0);
-        }
-    }
-
-    /// Run `k` asynchronous steps (each cell fires with the model's fire rate).
-    pub fn step(&mut self, k: usize) {
-        let opts = ForwardOptions::rate(self.model.config.fire_rate.clamp(0.0, 1.0));
-        self.engine
-            .forward(self.shape, &mut self.state, k, &opts, &mut self.rng)
-            .expect("shape, state and fire rate checked at construction");
-        self.steps += k as u64;
-    }
-
-    /// Each agent's estimate (x, y), row-major.
-    pub fn estimates(&self) -> Vec<[f32; 2]> {
-        self.engine.agent_estimates(self.shape, &self.state).expect("shape checked")
-    }
-
-    /// The mean of all agents' estimates: the board's answer.
-    pub fn mean_estimate(&self) -> [f32; 2] {
-        self.engine.mean_estimates(self.shape, &self.state, None).expect("shape checked")[0]
-    }
-
-    /// The agents' full state, `[rows][cols][channels]`.
-    pub fn state(&self) -> &[f32] {
-        &self.state
-    }
-
-    /// Steps run so far.
-    pub fn steps_done(&self) -> u64 {
-        self.steps
-    }
-
-    /// The model.
-    pub fn model(&self) -> &NcaModel {
-        &self.model
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use ldc1614::ErrorFlags;
-    use ncasense_model::NcaConfig;
 
     fn reading(code: u32) -> ChannelReading {
         ChannelReading { code, flags: ErrorFlags::NONE }
@@ -308,61 +199,5 @@ mod tests {
         assert_eq!(r.agents, vec![0.0, 41.0]);
         assert_eq!(r.uncalibrated, vec![1.0, 2.0]);
         assert_eq!(r.calibrated, Some(vec![20.0, 41.0]));
-    }
-
-    fn model_with_rate(rate: f32) -> NcaModel {
-        let mut rng = ChaCha8Rng::seed_from_u64(8);
-        let mut m = NcaModel::random(NcaConfig::paper_absolute(), 0.1, &mut rng);
-        m.config.fire_rate = rate;
-        m
-    }
-
-    #[test]
-    fn swarm_carries_state_and_matches_the_reference_rule() {
-        let mut rng = ChaCha8Rng::seed_from_u64(4);
-        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.1, &mut rng);
-        let mut swarm = AgentSwarm::new(model.clone(), 4, 4, 1).unwrap();
-        assert_eq!(swarm.estimates()[0], [-56.25, -56.25]);
-        assert_eq!(swarm.mean_estimate(), [0.0, 0.0]);
-        let readings: Vec<f32> = (0..16).map(|k| k as f32).collect();
-        swarm.set_readings(&readings);
-        swarm.step(3);
-        let after3 = swarm.estimates();
-        assert_ne!(after3[5], [-18.75, -18.75]);
-        assert_eq!(swarm.steps_done(), 3);
-        // The same model and seed stepped 3 times in one go equal 1 + 2 steps: state carries.
-        let mut other = AgentSwarm::new(model, 4, 4, 1).unwrap();
-        other.set_readings(&readings);
-        other.step(1);
-        other.step(2);
-        assert_eq!(other.estimates(), after3);
-        // With every cell firing the engine must match the agent crate's reference rule.
-        let sure = model_with_rate(1.0);
-        let mut swarm = AgentSwarm::new(sure.clone(), 4, 4, 1).unwrap();
-        swarm.set_readings(&readings);
-        swarm.step(4);
-        let rule = sure.rule().unwrap();
-        let c = sure.config.layout.channels();
-        let mut state = vec![0.0; 16 * c];
-        for k in 0..16 {
-            let pos = ncasense_agent::cell_position(4, 4, 37.5, k / 4, k % 4);
-            ncasense_agent::initial_state(
-                &sure.config.layout,
-                Variant::Absolute,
-                pos,
-                &[readings[k]],
-                &mut state[k * c..(k + 1) * c],
-            );
-        }
-        let mut next = state.clone();
-        for _ in 0..4 {
-            ncasense_agent::step_board(&rule, 4, 4, &state, |_, _| true, &mut next);
-            std::mem::swap(&mut state, &mut next);
-        }
-        for (a, b) in swarm.state().iter().zip(&state) {
-            assert!((a - b).abs() <= 1e-4 * (1.0 + b.abs()), "{a} vs {b}");
-        }
-        let relative = NcaModel::new(NcaConfig::paper_relative(), &mut rng);
-        assert!(matches!(AgentSwarm::new(relative, 4, 4, 1), Err(SwarmError::RelativeModel)));
     }
 }

@@ -1,0 +1,174 @@
+//! The live session end to end over in-memory link events.
+
+use std::sync::mpsc;
+use std::time::Duration;
+
+use ldc1614::ChannelReading;
+use ncasense_model::{NcaConfig, NcaModel};
+use rand::SeedableRng;
+
+use super::*;
+use crate::protocol::{encode_frame, Frame};
+
+fn untrained() -> NcaModel {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    NcaModel::new(NcaConfig::paper_absolute(), &mut rng)
+}
+
+fn config(rows: usize, cols: usize) -> SessionConfig {
+    let mut stream = StreamConfig::new("in memory", rows, cols);
+    stream.baseline_frames = 1;
+    SessionConfig { steps_per_frame: 1, ..SessionConfig::new(stream, untrained()) }
+}
+
+/// A frame of `n` channels at the empty-board code, coil `pressed` lowered by `by` codes.
+fn frame_bytes(seq: u32, n: usize, pressed: usize, by: u32) -> Vec<u8> {
+    let channels = (0..n)
+        .map(|k| ChannelReading::from_word(if seq > 0 && k == pressed { 25_000_000 - by } else { 25_000_000 }))
+        .collect();
+    let mut bytes = Vec::new();
+    encode_frame(&Frame { sequence: seq, timestamp_us: seq * 50_000, channels }, &mut bytes).unwrap();
+    bytes
+}
+
+/// Open a session over `chunks` of bytes (the link then ends).
+fn session_over(config: SessionConfig, chunks: Vec<Vec<u8>>) -> LiveSession {
+    let (tx, rx) = mpsc::channel();
+    for c in chunks {
+        tx.send(LinkEvent::Data(c)).unwrap();
+    }
+    LiveSession::from_events(rx, config).unwrap()
+}
+
+/// Every update until the stream ends or fails.
+fn drain(session: &mut LiveSession) -> (Vec<FrameUpdate>, Option<SessionError>) {
+    let mut frames = Vec::new();
+    loop {
+        match session.next_update(Duration::from_millis(100)) {
+            Ok(Some(Update::Frame(f))) => frames.push(*f),
+            Ok(Some(Update::Ended)) => return (frames, None),
+            Ok(_) => {}
+            Err(e) => return (frames, Some(e)),
+        }
+    }
+}
+
+#[test]
+fn frames_become_readings_estimates_and_link_counters() {
+    let bytes: Vec<u8> = [0u32, 1, 3].into_iter().flat_map(|seq| frame_bytes(seq, 16, 6, 25_600)).collect();
+    let mut session = session_over(config(4, 4), vec![bytes]);
+    let (frames, failure) = drain(&mut session);
+    assert!(failure.is_none(), "{failure:?}");
+    assert_eq!(frames.len(), 3);
+    assert_eq!(frames[0].phase, Phase::Baseline);
+    assert!(frames[0].readings.is_none());
+    assert_eq!(frames[2].readings.as_ref().unwrap()[6], 100.0, "25,600 codes / 256");
+    assert_eq!(frames[2].dropped, 1, "one frame missing by sequence");
+    assert_eq!(frames[2].estimates.len(), 16);
+    let s = session.stats();
+    assert_eq!((s.stream.frames, s.stream.baseline_frames, s.stream.reading_frames), (3, 1, 2));
+    assert_eq!(s.stream.dropped, 1);
+    assert_eq!(s.agent_steps, 2);
+    // After the end, nothing more comes.
+    assert!(session.next_update(Duration::from_millis(1)).unwrap().is_none());
+    // The JSON form keeps the names `ncasense live --json` prints.
+    let json = serde_json::to_value(&frames[2]).unwrap();
+    assert_eq!(json["phase"], "live");
+    assert_eq!(json["stats"]["frames"], 3);
+}
+
+#[test]
+fn an_8x8_board_is_read_and_other_sizes_are_refused() {
+    let chunks = vec![frame_bytes(0, 64, 45, 12_800), frame_bytes(1, 64, 45, 12_800)];
+    let mut session = session_over(config(8, 8), chunks);
+    assert_eq!(session.board(), (8, 8));
+    let (frames, failure) = drain(&mut session);
+    assert!(failure.is_none(), "{failure:?}");
+    let r = &frames[1];
+    assert_eq!(r.readings.as_ref().unwrap().len(), 64);
+    assert_eq!(r.readings.as_ref().unwrap()[45], 50.0, "coil (5, 5) of the 8x8 board");
+    assert_eq!(r.estimates.len(), 64);
+    // The untrained agents start at their cells: the 8x8 board's corners are at +-131.25 mm.
+    assert_eq!(frames[0].estimates[0], [-131.25, -131.25]);
+
+    // A 4x4 sender to an 8x8 session: skipped, and after a few frames a clear error, after
+    // the good frames before them.
+    let mut chunks = vec![frame_bytes(0, 64, 0, 0)];
+    chunks.extend((1..1 + WRONG_SIZE_FRAMES as u32).map(|seq| frame_bytes(seq, 16, 0, 0)));
+    let mut session = session_over(config(8, 8), vec![chunks.concat()]);
+    let (frames, failure) = drain(&mut session);
+    assert_eq!(frames.len(), 1);
+    let e = failure.expect("a size mismatch").to_string();
+    assert!(e.contains("frames of 16 channels") && e.contains("8 x 8 board expects 64"), "{e}");
+    assert_eq!(session.stats().stream.wrong_size, WRONG_SIZE_FRAMES);
+
+    // One odd frame between good ones is only counted.
+    let mixed = [frame_bytes(0, 64, 0, 0), frame_bytes(1, 16, 0, 0), frame_bytes(2, 64, 0, 0)].concat();
+    let mut session = session_over(config(8, 8), vec![mixed]);
+    let (frames, failure) = drain(&mut session);
+    assert!(failure.is_none(), "{failure:?}");
+    assert_eq!(frames.len(), 2);
+    let s = session.stats().stream;
+    assert_eq!((s.malformed, s.wrong_size), (1, 1));
+
+    for (rows, cols) in [(0, 4), (16, 16)] {
+        let (_tx, rx) = mpsc::channel();
+        let e = LiveSession::from_events(rx, config(rows, cols)).err().unwrap().to_string();
+        assert!(e.contains("rows * cols <= 255"), "{e}");
+    }
+    let (_tx, rx) = mpsc::channel();
+    let e = LiveSession::from_events(rx, SessionConfig { steps_per_frame: 1001, ..config(4, 4) }).err().unwrap();
+    assert!(e.to_string().contains("accepted range is 0..=1000"), "{e}");
+}
+
+#[test]
+fn a_diverging_model_stops_the_session_with_an_error_and_a_restart_recovers() {
+    let model = agents::tests::diverging_model();
+    let chunks: Vec<Vec<u8>> = (0..60).map(|seq| frame_bytes(seq, 16, 5, 40_000)).collect();
+    let mut session = session_over(SessionConfig { steps_per_frame: 2, model, ..config(4, 4) }, chunks);
+    let (frames, failure) = drain(&mut session);
+    match failure {
+        Some(SessionError::Agents(AgentsError::Diverged { steps, .. })) => assert!(steps >= 2),
+        other => panic!("expected a divergence after {} frames, got {other:?}", frames.len()),
+    }
+    session.restart_agents().unwrap();
+    assert!(session.agents().state().iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn a_recording_holds_every_frame_and_the_baseline() {
+    let dir = std::env::temp_dir().join(format!("ncasense-session-rec-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let recording = RecordingConfig {
+        dir: dir.clone(),
+        source: "in memory".into(),
+        reading_scale: "uncalibrated".into(),
+        dataset: None,
+    };
+    let chunks: Vec<Vec<u8>> = (0..5).map(|seq| frame_bytes(seq, 16, 2, 2_560)).collect();
+    let mut session = session_over(SessionConfig { recording: Some(recording), ..config(4, 4) }, chunks);
+    let (frames, failure) = drain(&mut session);
+    assert!(failure.is_none(), "{failure:?}");
+    assert_eq!(frames.len(), 5);
+    let progress = session.stats().recording.unwrap();
+    assert_eq!((progress.frames, progress.dataset_samples), (5, None));
+    let csv = std::fs::read_to_string(dir.join(crate::record::FRAMES_FILE)).unwrap();
+    assert_eq!(csv.lines().count(), 6, "header and one line per frame");
+    let info = std::fs::read_to_string(dir.join(crate::record::INFO_FILE)).unwrap();
+    assert!(info.contains("25000000"), "the baseline is written: {info}");
+    // A data set needs calibrated readings.
+    let dataset = DatasetConfig {
+        label: crate::record::PlacementLabel::parse("A@0,0").unwrap(),
+        settle_frames: 0,
+        note: String::new(),
+    };
+    let recording = RecordingConfig { dir: dir.join("other"), dataset: Some(dataset), ..session_recording(&dir) };
+    let (_tx, rx) = mpsc::channel();
+    let e = LiveSession::from_events(rx, SessionConfig { recording: Some(recording), ..config(4, 4) }).err();
+    assert!(matches!(e, Some(SessionError::DatasetNeedsCalibration)), "{e:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn session_recording(dir: &std::path::Path) -> RecordingConfig {
+    RecordingConfig { dir: dir.to_path_buf(), source: String::new(), reading_scale: String::new(), dataset: None }
+}
