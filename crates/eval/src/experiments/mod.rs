@@ -4,11 +4,14 @@
 //! the centralized CNN are measured by the same code: accuracy on test samples, fault and noise
 //! tolerance, scalability across board sizes, and convergence over the NCA's steps.
 
+pub mod bench;
 pub mod engine_predictor;
+pub mod evaluate;
 pub mod faults;
 pub mod predictor;
 pub mod protocols;
 pub mod reproduce;
+pub mod results;
 pub mod scalability;
 pub mod stats;
 
