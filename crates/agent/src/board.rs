@@ -1,5 +1,6 @@
 //! Helpers to run a whole board of agents, one cell at a time, with nothing but this crate:
-//! the board frame, the initial state and a reference step. The batched engine of the
+//! the board frame ([`BoardGeometry`]), the initial state of a cell and of a board, and a
+//! reference step. The batched engine of the
 //! `ncasense` library is checked against [`step_board`].
 
 use crate::layout::{StateLayout, Variant};
@@ -13,6 +14,56 @@ pub fn cell_position(rows: usize, cols: usize, pitch: f32, row: usize, col: usiz
     let w = cols as f32 * pitch;
     let h = rows as f32 * pitch;
     [-w / 2.0 + (col as f32 + 0.5) * pitch, -h / 2.0 + (row as f32 + 0.5) * pitch]
+}
+
+/// The geometry of a board of agents: `rows x cols` cells, row-major, at `pitch` (in the
+/// estimate's units: mm for the absolute variant, tiles for the relative one).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoardGeometry {
+    /// Rows of cells.
+    pub rows: usize,
+    /// Columns of cells.
+    pub cols: usize,
+    /// Centre-to-centre distance of neighbouring cells.
+    pub pitch: f32,
+}
+
+impl BoardGeometry {
+    /// Number of cells, `rows * cols`.
+    pub const fn cells(&self) -> usize {
+        self.rows * self.cols
+    }
+
+    /// The board-frame centre of row-major cell `cell` ([`cell_position`]).
+    pub fn position(&self, cell: usize) -> [f32; 2] {
+        let cols = self.cols.max(1);
+        cell_position(self.rows, self.cols, self.pitch, cell / cols, cell % cols)
+    }
+}
+
+/// Write a whole board's initial state (SPEC §3) into `out` (`[rows][cols][channels]`,
+/// row-major): every cell as [`initial_state`] writes it at its [`BoardGeometry::position`],
+/// with its `layout.sensor` readings from `readings` (`cells * sensor` numbers, row-major).
+///
+/// # Panics
+/// If `readings` is shorter than `cells * sensor` or `out` shorter than `cells * channels`.
+pub fn initial_board(
+    layout: &StateLayout,
+    variant: Variant,
+    geometry: &BoardGeometry,
+    readings: &[f32],
+    out: &mut [f32],
+) {
+    let (c, s) = (layout.channels(), layout.sensor);
+    for cell in 0..geometry.cells() {
+        initial_state(
+            layout,
+            variant,
+            geometry.position(cell),
+            &readings[cell * s..(cell + 1) * s],
+            &mut out[cell * c..(cell + 1) * c],
+        );
+    }
 }
 
 /// Write a cell's initial state into `out` (`channels` long): for the absolute variant the
@@ -144,5 +195,22 @@ mod tests {
         let l = StateLayout::PAPER_RELATIVE;
         initial_state(&l, Variant::Relative, [1.0, 2.0], &[1.0], &mut s);
         assert_eq!(&s[..3], &[0.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn initial_boards_put_each_cell_at_its_position() {
+        let g = BoardGeometry { rows: 2, cols: 3, pitch: 37.5 };
+        assert_eq!(g.cells(), 6);
+        assert_eq!(g.position(4), cell_position(2, 3, 37.5, 1, 1));
+        let l = StateLayout::PAPER_ABSOLUTE;
+        let readings = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+        let mut board = [9.0f32; 6 * 15];
+        initial_board(&l, Variant::Absolute, &g, &readings, &mut board);
+        for cell in 0..6 {
+            let mut one = [0.0f32; 15];
+            initial_state(&l, Variant::Absolute, g.position(cell), &readings[cell..cell + 1], &mut one);
+            assert_eq!(&board[cell * 15..(cell + 1) * 15], &one);
+        }
+        assert_eq!(&board[5 * 15..5 * 15 + 5], &[37.5, 18.75, 37.5, 18.75, 6.0]);
     }
 }

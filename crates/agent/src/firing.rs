@@ -2,20 +2,12 @@
 //! state, skip an inactive cell, add the residual to the estimate and hidden channels. The
 //! f32 [`UpdateRule`](crate::UpdateRule) and the int8 [`QuantizedRule`](crate::QuantizedRule)
 //! differ only in how they compute the residual, which they pass in, and share the count of
-//! multiply-adds of a firing.
+//! multiply-adds of a firing ([`MultiplyAdds`]).
 
 use crate::layout::{StateLayout, Variant};
 use crate::perception::Neighbourhood;
-use crate::{BLOCK_CELLS, MAX_CHANNELS};
-
-/// Whether a cell with this state updates when it fires: always for the absolute variant;
-/// only at contact (first sensor channel `> 0`) for the relative one.
-pub(crate) fn is_active(layout: &StateLayout, variant: Variant, state: &[f32]) -> bool {
-    match variant {
-        Variant::Absolute => true,
-        Variant::Relative => state[layout.sensor_range().start] > 0.0,
-    }
-}
+use crate::readout::is_active;
+use crate::MAX_CHANNELS;
 
 /// One firing: `out[..channels]` becomes the centre state of `block` (`9 * channels` numbers,
 /// see [`crate::perceive`]) plus, when the cell is active, the residual that `residual` writes
@@ -41,20 +33,36 @@ pub(crate) fn fire(
     }
 }
 
-/// Multiply-adds of one firing of a rule with `hidden_units` hidden units: the perception
-/// (one per tap of the neighbourhood and perception feature) and the two dense layers.
-pub(crate) fn multiply_adds(layout: &StateLayout, neighbourhood: Neighbourhood, hidden_units: usize) -> usize {
-    let taps = match neighbourhood {
-        Neighbourhood::Chebyshev => BLOCK_CELLS,
-        Neighbourhood::Manhattan => 5,
-    };
-    let pw = layout.perception_width();
-    taps * pw + hidden_units * pw + layout.update_width() * hidden_units
+/// The multiply-adds of one firing (one cell update), by part.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct MultiplyAdds {
+    /// The fixed perception: one per tap of the neighbourhood and perception feature
+    /// (`taps * 3C`; 405 for the paper's Chebyshev rule).
+    pub perception: usize,
+    /// The two dense layers (`3C * hidden + hidden * update_width`; 7,296 for the paper).
+    pub dense: usize,
+}
+
+impl MultiplyAdds {
+    /// The multiply-adds of one firing of a rule with `hidden_units` hidden units.
+    pub const fn of(layout: &StateLayout, neighbourhood: Neighbourhood, hidden_units: usize) -> Self {
+        let pw = layout.perception_width();
+        MultiplyAdds {
+            perception: neighbourhood.taps() * pw,
+            dense: hidden_units * pw + layout.update_width() * hidden_units,
+        }
+    }
+
+    /// Perception plus both layers.
+    pub const fn total(&self) -> usize {
+        self.perception + self.dense
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::BLOCK_CELLS;
 
     /// A block whose centre cell (index 4) holds `centre` and every other number is -1.
     fn block_with_centre(layout: &StateLayout, centre: &[f32]) -> [f32; BLOCK_CELLS * MAX_CHANNELS] {
@@ -86,8 +94,10 @@ mod tests {
     fn multiply_adds_of_the_paper_rule() {
         // 45 features, 128 hidden units, 12 residual outputs.
         let l = StateLayout::PAPER_ABSOLUTE;
-        assert_eq!(multiply_adds(&l, Neighbourhood::Chebyshev, 128), 9 * 45 + 128 * 45 + 12 * 128);
-        assert_eq!(multiply_adds(&l, Neighbourhood::Manhattan, 128), 5 * 45 + 128 * 45 + 12 * 128);
+        let m = MultiplyAdds::of(&l, Neighbourhood::Chebyshev, 128);
+        assert_eq!((m.perception, m.dense), (405, 7296));
+        assert_eq!(m.total(), 9 * 45 + 128 * 45 + 12 * 128);
+        assert_eq!(MultiplyAdds::of(&l, Neighbourhood::Manhattan, 128).total(), 5 * 45 + 128 * 45 + 12 * 128);
     }
 
     #[test]

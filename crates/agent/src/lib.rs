@@ -16,6 +16,12 @@
 //! On a micro-controller an agent is an [`Agent`]: a fixed-size state array ([`AgentState`]),
 //! the 3x3 neighbourhood as arrays ([`StateBlock`]), and the weights borrowed from a `static`
 //! (f32 [`MlpWeights`] or int8 [`QuantizedWeights`], see [`quant`] for the quantization).
+//!
+//! The facts every runner of a board shares are defined here once: the board frame and the
+//! initial state ([`board`]: [`cell_position`], [`initial_state`], [`initial_board`]), the
+//! readout of an agent's estimate and of the board's ([`readout`]: [`Readout`],
+//! [`EstimateOrder`], the activity rule [`is_active`]), and the work of one cell update
+//! ([`MultiplyAdds`]).
 #![forbid(unsafe_code)]
 #![no_std]
 #![deny(missing_docs)]
@@ -25,13 +31,18 @@ mod firing;
 pub mod layout;
 pub mod perception;
 pub mod quant;
+pub mod readout;
 pub mod rule;
 pub mod state;
 
-pub use board::{cell_position, flip_rows, gather_block, initial_state, step_board, step_board_with};
+pub use board::{
+    cell_position, flip_rows, gather_block, initial_board, initial_state, step_board, step_board_with, BoardGeometry,
+};
+pub use firing::MultiplyAdds;
 pub use layout::{LayoutError, StateLayout, Variant};
 pub use perception::{perceive, Neighbourhood, PerceptionKernels};
 pub use quant::{QuantRuleError, QuantizedRule, QuantizedWeights};
+pub use readout::{is_active, is_active_reading, EstimateMean, EstimateOrder, Readout};
 pub use rule::{MlpWeights, RuleError, UpdateRule};
 pub use state::{
     assemble_block, Agent, AgentState, CellRule, StateBlock, StateSizeError, PAPER_ABSOLUTE_CHANNELS,

@@ -56,6 +56,15 @@ impl Neighbourhood {
         }
     }
 
+    /// Number of cells of the 3x3 block this neighbourhood sees (the taps of each perception
+    /// filter): 9 for Chebyshev, 5 for Manhattan.
+    pub const fn taps(self) -> usize {
+        match self {
+            Neighbourhood::Chebyshev => crate::BLOCK_CELLS,
+            Neighbourhood::Manhattan => 5,
+        }
+    }
+
     /// Whether the cell at offset (`dy`, `dx`), each in -1..=1, is seen.
     pub const fn sees(self, dy: i32, dx: i32) -> bool {
         match self {

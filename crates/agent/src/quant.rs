@@ -202,7 +202,7 @@ impl<'a> QuantizedRule<'a> {
     /// Whether a cell with this state updates when it fires (see
     /// [`UpdateRule::is_active`](crate::UpdateRule::is_active)).
     pub fn is_active(&self, state: &[f32]) -> bool {
-        crate::firing::is_active(&self.layout, self.variant, state)
+        crate::readout::is_active(&self.layout, self.variant, state)
     }
 
     /// The integer activations for a neighbourhood `block`: the int8 perception vector to
@@ -263,7 +263,7 @@ impl<'a> QuantizedRule<'a> {
 
     /// Multiply-adds of one firing: the f32 perception and the two integer layers.
     pub fn multiply_adds(&self) -> usize {
-        crate::firing::multiply_adds(&self.layout, self.neighbourhood, self.weights.hidden_units)
+        crate::MultiplyAdds::of(&self.layout, self.neighbourhood, self.weights.hidden_units).total()
     }
 }
 

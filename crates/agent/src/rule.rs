@@ -130,7 +130,7 @@ impl<'a> UpdateRule<'a> {
     /// Whether a cell with this state updates at all when it fires: always for the absolute
     /// variant; only at contact (first sensor channel `> 0`) for the relative one.
     pub fn is_active(&self, state: &[f32]) -> bool {
-        crate::firing::is_active(&self.layout, self.variant, state)
+        crate::readout::is_active(&self.layout, self.variant, state)
     }
 
     /// The first half of the MLP for a neighbourhood `block`: the perception vector goes to
@@ -184,7 +184,7 @@ impl<'a> UpdateRule<'a> {
 
     /// Number of multiply-adds of one firing (perception plus both layers).
     pub fn multiply_adds(&self) -> usize {
-        crate::firing::multiply_adds(&self.layout, self.neighbourhood, self.weights.hidden_units)
+        crate::MultiplyAdds::of(&self.layout, self.neighbourhood, self.weights.hidden_units).total()
     }
 }
 
