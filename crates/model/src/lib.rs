@@ -8,7 +8,7 @@
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
-use ncasense_agent::{MlpWeights, Neighbourhood, RuleError, StateLayout, UpdateRule, Variant};
+use ncasense_agent::{BoardGeometry, MlpWeights, Neighbourhood, Readout, RuleError, StateLayout, UpdateRule, Variant};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -41,55 +41,11 @@ impl StepRange {
     }
 }
 
-/// The order of a model's two estimate channels `E[0], E[1]`.
-///
-/// SPEC §3 orders them `(x, y)` in the board frame (`x` along the columns, `y` along the rows,
-/// growing with the row index), and every model this crate trains does. The reference kit's
-/// relative (`Scalability`) model instead outputs `(Δrow, Δcol)`: the offset along the row index
-/// first, then along the column index, in tiles (see `tests/fixtures/kit/README.md`). Since the
-/// board frame's `y` grows with the row index and `x` with the column index, such an estimate
-/// reads as `(x, y) = (E[1], E[0])`. Only the relative variant may be `RowCol`: an absolute
-/// estimate starts at the cell's `(x, y)` (SPEC §3), so its order is fixed.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum EstimateOrder {
-    /// `E = (x, y)` (SPEC §3).
-    #[default]
-    #[serde(rename = "x-y")]
-    XY,
-    /// `E = (Δrow, Δcol)`, the reference kit's relative models.
-    #[serde(rename = "row-col")]
-    RowCol,
-}
-
-impl EstimateOrder {
-    /// Every order with its name, for error messages.
-    pub const NAMES: &'static str = "x-y, row-col";
-
-    /// The name used in metadata and on the command line: `x-y` or `row-col`.
-    pub fn name(self) -> &'static str {
-        match self {
-            EstimateOrder::XY => "x-y",
-            EstimateOrder::RowCol => "row-col",
-        }
-    }
-
-    /// Parse a name (`x-y` or `row-col`; `xy` and `rowcol` are accepted too).
-    pub fn from_name(name: &str) -> Option<Self> {
-        match name.trim() {
-            "x-y" | "xy" => Some(EstimateOrder::XY),
-            "row-col" | "rowcol" => Some(EstimateOrder::RowCol),
-            _ => None,
-        }
-    }
-
-    /// The estimate `e = [E[0], E[1]]` as `(x, y)` (an offset for the relative variant).
-    pub fn to_xy(self, e: [f32; 2]) -> [f32; 2] {
-        match self {
-            EstimateOrder::XY => e,
-            EstimateOrder::RowCol => [e[1], e[0]],
-        }
-    }
-}
+/// The order of a model's two estimate channels (defined in the agent crate, with the swap
+/// [`EstimateOrder::to_xy`]); in configurations and metadata it is written `x-y` or `row-col`.
+/// SPEC §3 orders them `(x, y)` and every model this crate trains does; the reference kit's
+/// relative models write `(Δrow, Δcol)` (see `tests/fixtures/kit/README.md`).
+pub use ncasense_agent::EstimateOrder;
 
 /// Everything about a model except its trained numbers.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -114,7 +70,7 @@ pub struct NcaConfig {
     pub pitch: f32,
     /// How the two estimate channels are ordered ([`EstimateOrder::XY`] unless the model came
     /// from the reference kit's relative models); read wherever an estimate is read out.
-    #[serde(default)]
+    #[serde(default, with = "estimate_order_serde")]
     pub estimate_order: EstimateOrder,
 }
 
@@ -142,6 +98,17 @@ impl NcaConfig {
             pitch: 1.0,
             ..Self::paper_absolute()
         }
+    }
+
+    /// How the agents' estimate is read out of their states: layout, variant and estimate
+    /// order, for [`ncasense_agent::Readout`].
+    pub fn readout(&self) -> Readout {
+        Readout { layout: self.layout, variant: self.variant, order: self.estimate_order }
+    }
+
+    /// The geometry of a `rows x cols` board of this model's agents (the model's pitch).
+    pub fn board(&self, rows: usize, cols: usize) -> BoardGeometry {
+        BoardGeometry { rows, cols, pitch: self.pitch }
     }
 
     /// Number of trainable parameters: `pw*hu + hu + hu*uw + uw` (7,436 for the paper).
@@ -275,6 +242,21 @@ mod neighbourhood_serde {
     }
 }
 
+mod estimate_order_serde {
+    use ncasense_agent::EstimateOrder;
+    use serde::{de::Error, Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(o: &EstimateOrder, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(o.name())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<EstimateOrder, D::Error> {
+        let name = String::deserialize(d)?;
+        EstimateOrder::from_name(&name)
+            .ok_or_else(|| D::Error::custom(format!("estimate order {name:?}; accepted: {}", EstimateOrder::NAMES)))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -306,12 +288,16 @@ mod tests {
     }
 
     #[test]
-    fn estimate_orders_read_back_as_x_y() {
-        assert_eq!(EstimateOrder::XY.to_xy([1.0, 2.0]), [1.0, 2.0]);
-        assert_eq!(EstimateOrder::RowCol.to_xy([1.0, 2.0]), [2.0, 1.0]);
-        for o in [EstimateOrder::XY, EstimateOrder::RowCol] {
-            assert_eq!(EstimateOrder::from_name(o.name()), Some(o));
-        }
-        assert_eq!(EstimateOrder::from_name("y-x"), None);
+    fn estimate_orders_are_written_by_name() {
+        let mut c = NcaConfig::paper_relative();
+        c.estimate_order = EstimateOrder::RowCol;
+        let s = serde_json::to_string(&c).unwrap();
+        assert!(s.contains("\"estimate_order\":\"row-col\""), "{s}");
+        assert_eq!(serde_json::from_str::<NcaConfig>(&s).unwrap(), c);
+        let bad = s.replace("row-col", "y-x");
+        let err = serde_json::from_str::<NcaConfig>(&bad).unwrap_err().to_string();
+        assert!(err.contains("\"y-x\"") && err.contains("accepted: x-y, row-col"), "{err}");
+        assert_eq!(c.readout().order, EstimateOrder::RowCol);
+        assert_eq!(c.board(4, 5).cells(), 20);
     }
 }

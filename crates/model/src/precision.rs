@@ -3,7 +3,7 @@
 //! a micro-controller runs), and their global estimates are scored against the true centres
 //! and against each other.
 
-use ncasense_agent::{cell_position, step_board_with, CellRule, Variant};
+use ncasense_agent::{step_board_with, CellRule};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -75,33 +75,16 @@ impl PrecisionComparison {
     }
 }
 
-/// The global estimate of a board state: for the absolute variant the mean of all agents'
-/// estimates; for the relative variant the mean over contact cells of (cell position + offset),
-/// or `None` without contact.
+/// The global estimate of a board state (`[rows][cols][channels]`): the agent crate's
+/// [`Readout::board_estimate`](ncasense_agent::Readout::board_estimate) for the model's
+/// readout and pitch. For the absolute variant the mean of all agents' estimates; for the
+/// relative variant the mean over contact cells of (cell position + offset), or `None`
+/// without contact.
+///
+/// # Panics
+/// If `state` is shorter than `rows * cols * channels`.
 pub fn global_estimate(config: &NcaConfig, rows: usize, cols: usize, state: &[f32]) -> Option<[f32; 2]> {
-    let layout = config.layout;
-    let c = layout.channels();
-    let (mut sum, mut n) = ([0.0f64; 2], 0usize);
-    for row in 0..rows {
-        for col in 0..cols {
-            let cell = &state[(row * cols + col) * c..(row * cols + col + 1) * c];
-            let e = config.estimate_order.to_xy([cell[0], if layout.estimate > 1 { cell[1] } else { 0.0 }]);
-            let at = match config.variant {
-                Variant::Absolute => e,
-                Variant::Relative => {
-                    if cell[layout.sensor_range().start] <= 0.0 {
-                        continue;
-                    }
-                    let p = cell_position(rows, cols, config.pitch, row, col);
-                    [p[0] + e[0], p[1] + e[1]]
-                }
-            };
-            sum[0] += f64::from(at[0]);
-            sum[1] += f64::from(at[1]);
-            n += 1;
-        }
-    }
-    (n > 0).then(|| [(sum[0] / n as f64) as f32, (sum[1] / n as f64) as f32])
+    config.readout().board_estimate(&config.board(rows, cols), state, None)
 }
 
 /// Run a rule on a board for `masks.len()` steps; `masks[t][cell]` says who fires at step `t`.

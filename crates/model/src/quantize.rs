@@ -21,8 +21,7 @@
 //! quantizes sensibly if it moves later; an all-zero weight row gets the dequantization factor 0.
 
 use ncasense_agent::{
-    cell_position, gather_block, initial_state, step_board, QuantRuleError, QuantizedRule, QuantizedWeights, RuleError,
-    UpdateRule, BLOCK_CELLS,
+    gather_block, step_board, QuantRuleError, QuantizedRule, QuantizedWeights, RuleError, UpdateRule, BLOCK_CELLS,
 };
 use rand::Rng;
 
@@ -156,19 +155,14 @@ impl ActivationRanges {
 }
 
 /// The initial board state for one reading vector (`rows * cols * sensor` numbers, cells
-/// row-major, each cell's sensor channels together), as inference builds it.
+/// row-major, each cell's sensor channels together), as inference builds it: the agent
+/// crate's [`ncasense_agent::initial_board`] at the model's pitch, in a new vector.
+///
+/// # Panics
+/// If `readings` is shorter than `rows * cols * sensor` (see [`calibrate`], which checks it).
 pub fn initial_board(config: &NcaConfig, rows: usize, cols: usize, readings: &[f32]) -> Vec<f32> {
-    let layout = config.layout;
-    let c = layout.channels();
-    let mut state = vec![0.0f32; rows * cols * c];
-    for row in 0..rows {
-        for col in 0..cols {
-            let cell = row * cols + col;
-            let pos = cell_position(rows, cols, config.pitch, row, col);
-            let reading = &readings[cell * layout.sensor..(cell + 1) * layout.sensor];
-            initial_state(&layout, config.variant, pos, reading, &mut state[cell * c..(cell + 1) * c]);
-        }
-    }
+    let mut state = vec![0.0f32; rows * cols * config.layout.channels()];
+    ncasense_agent::initial_board(&config.layout, config.variant, &config.board(rows, cols), readings, &mut state);
     state
 }
 
