@@ -20,6 +20,7 @@ pub mod format;
 pub mod generate;
 pub mod heatmap;
 pub mod kit_import;
+pub mod load;
 pub mod split;
 pub mod stats;
 
@@ -190,6 +191,48 @@ pub struct Dataset {
     pub samples: Vec<Sample>,
 }
 
+/// How a [`Dataset`] disagrees with itself.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ConsistencyError {
+    /// The board geometry is not a board.
+    #[error(transparent)]
+    Geometry(#[from] ncasense_board::GeometryError),
+    /// A placement's id is not its index.
+    #[error("placement at index {index} has id {id}")]
+    PlacementId {
+        /// Its index in the placement list.
+        index: usize,
+        /// The id it holds.
+        id: u32,
+    },
+    /// A placement names an object that is not in the object list.
+    #[error("placement {placement} names object {object:?}, which is not in the object list")]
+    UnknownObject {
+        /// The placement's index.
+        placement: usize,
+        /// The object's name.
+        object: String,
+    },
+    /// A sample names a placement that does not exist.
+    #[error("sample {sample} names placement {placement} of {placements}")]
+    UnknownPlacement {
+        /// The sample's index.
+        sample: usize,
+        /// The placement it names.
+        placement: u32,
+        /// How many placements there are.
+        placements: usize,
+    },
+    /// A sample's reading vectors do not have one value per coil.
+    #[error("sample {sample} does not have {coils} values per reading")]
+    ReadingLength {
+        /// The sample's index.
+        sample: usize,
+        /// Coils of the board.
+        coils: usize,
+    },
+}
+
 /// What can go wrong with data sets.
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
@@ -225,6 +268,9 @@ pub enum DatasetError {
     /// A bad argument (fraction, threshold, empty data set...).
     #[error("{0}")]
     Invalid(String),
+    /// A data set disagrees with itself (see [`Dataset::validate`]).
+    #[error(transparent)]
+    Inconsistent(#[from] ConsistencyError),
     /// The board twin refused something.
     #[error(transparent)]
     Board(#[from] ncasense_board::BoardError),
@@ -284,24 +330,28 @@ impl Dataset {
 
     /// Check internal consistency: placement ids equal their index, objects named exist, each
     /// sample's placement exists and its vectors have one entry per coil.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConsistencyError> {
         self.info.geometry.validate()?;
         let n = self.coils();
         for (i, p) in self.info.placements.iter().enumerate() {
             if p.id as usize != i {
-                return Err(format!("placement at index {i} has id {}", p.id));
+                return Err(ConsistencyError::PlacementId { index: i, id: p.id });
             }
             if !self.info.objects.iter().any(|o| o.name == p.object) {
-                return Err(format!("placement {i} names object {:?}, which is not in the object list", p.object));
+                return Err(ConsistencyError::UnknownObject { placement: i, object: p.object.clone() });
             }
         }
         for (i, s) in self.samples.iter().enumerate() {
             if s.placement as usize >= self.info.placements.len() {
-                return Err(format!("sample {i} names placement {} of {}", s.placement, self.info.placements.len()));
+                return Err(ConsistencyError::UnknownPlacement {
+                    sample: i,
+                    placement: s.placement,
+                    placements: self.info.placements.len(),
+                });
             }
             let raw_ok = s.raw.as_ref().map_or(true, |r| r.len() == n);
             if s.calibrated.len() != n || s.uncalibrated.len() != n || s.flags.len() != n || !raw_ok {
-                return Err(format!("sample {i} does not have {n} values per reading"));
+                return Err(ConsistencyError::ReadingLength { sample: i, coils: n });
             }
         }
         Ok(())

@@ -22,11 +22,14 @@ use ncasense_model::quantize::QuantizedModel;
 use ncasense_model::{NcaConfig, NcaModel};
 
 mod c_header;
+pub mod compat;
 pub mod footprint;
+pub mod footprint_table;
 mod rust_module;
 
 pub use c_header::c_header;
 pub use footprint::{footprint, CortexM7Timing, Footprint};
+pub use footprint_table::footprint_report;
 pub use rust_module::rust_module;
 
 /// Numeric precision of exported weights.
