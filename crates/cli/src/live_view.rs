@@ -8,10 +8,10 @@
 //! bottom row of the heatmap.
 
 use std::io::IsTerminal;
-use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Result};
+use ncasense::device::session::{FrameUpdate, LiveSession, Phase, Update};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 use ratatui::layout::{Constraint, Direction, Layout, Rect};
 use ratatui::style::{Color, Style};
@@ -21,25 +21,35 @@ use ratatui::widgets::canvas::{Canvas, Points, Rectangle};
 use ratatui::widgets::{Block, Borders, Paragraph};
 use ratatui::Frame;
 
-use ncasense::device::link::LinkEvent;
-
-use crate::live::{next_input, start_link, FrameReport, Input, LiveArgs, LiveSession};
-
 const PITCH: f64 = 37.5;
 const COIL: f64 = 30.0;
 
-/// Run the interactive view until the user quits (or `--frames` / a replayed file ends).
-pub fn run_view(args: &LiveArgs, session: &mut LiveSession) -> Result<()> {
+/// What the header says about the session.
+pub struct Labels {
+    /// The model in use.
+    pub model: String,
+    /// How readings are made.
+    pub readings: String,
+}
+
+/// What the view shows besides the session: the labels and the link's latest status line.
+struct ViewState<'a> {
+    labels: &'a Labels,
+    status: String,
+}
+
+/// Run the interactive view on `session` (reading `port`) until the user quits, or after
+/// `frames` frames.
+pub fn run_view(session: &mut LiveSession, labels: &Labels, port: &str, frames: Option<u64>) -> Result<()> {
     if !std::io::stdout().is_terminal() {
         bail!("the live view needs a terminal; use --json to print one line per frame");
     }
-    let (rx, stop) = start_link(args);
+    let mut view = ViewState { labels, status: format!("opening {port}") };
     let mut terminal = ratatui::init();
     let result = (|| -> Result<()> {
-        let mut last: Option<FrameReport> = None;
-        let mut frames = 0u64;
+        let mut last: Option<FrameUpdate> = None;
+        let mut seen = 0u64;
         let mut last_draw = Instant::now() - Duration::from_secs(1);
-        let mut ended = false;
         loop {
             while event::poll(Duration::ZERO)? {
                 if let Event::Key(k) = event::read()? {
@@ -49,56 +59,42 @@ pub fn run_view(args: &LiveArgs, session: &mut LiveSession) -> Result<()> {
                     match k.code {
                         KeyCode::Char('q') | KeyCode::Esc => return Ok(()),
                         KeyCode::Char('c') if k.modifiers.contains(KeyModifiers::CONTROL) => return Ok(()),
-                        KeyCode::Char('z') => session.rezero(),
-                        KeyCode::Char('r') => session.reset_agents(),
+                        KeyCode::Char('z') => session.rebaseline()?,
+                        KeyCode::Char('r') => session.restart_agents()?,
                         _ => {}
                     }
                 }
             }
-            if !ended {
-                match next_input(&rx, Duration::from_millis(30)) {
-                    None => ended = true,
-                    Some(Input::Tick) => {}
-                    Some(Input::Link(LinkEvent::Data(bytes))) => {
-                        for report in session.on_bytes(&bytes)? {
-                            frames += 1;
-                            last = Some(report);
-                        }
-                        if args.frames.is_some_and(|n| frames >= n) {
-                            return Ok(());
-                        }
-                    }
-                    Some(Input::Link(LinkEvent::Connected(p))) => {
-                        session.status = format!("connected to {p}");
-                        session.decoder.reset_stream();
-                    }
-                    Some(Input::Link(LinkEvent::Lost(why))) => session.status = why,
-                    Some(Input::Link(LinkEvent::EndOfFile)) => {
-                        session.status = "end of file (press q)".into();
-                        ended = true;
+            match session.next_update(Duration::from_millis(30))? {
+                None => {}
+                Some(Update::Frame(report)) => {
+                    seen += 1;
+                    last = Some(*report);
+                    if frames.is_some_and(|n| seen >= n) {
+                        return Ok(());
                     }
                 }
-            } else {
-                std::thread::sleep(Duration::from_millis(30));
+                Some(Update::Connected(p)) => view.status = format!("connected to {p}"),
+                Some(Update::Lost(why)) => view.status = why,
+                Some(Update::Ended) => view.status = "end of file (press q)".into(),
             }
             if last_draw.elapsed() >= Duration::from_millis(50) {
-                terminal.draw(|f| draw(f, session, last.as_ref()))?;
+                terminal.draw(|f| draw(f, session, &view, last.as_ref()))?;
                 last_draw = Instant::now();
             }
         }
     })();
-    stop.store(true, Ordering::Relaxed);
     ratatui::restore();
     result
 }
 
-fn draw(f: &mut Frame, session: &LiveSession, report: Option<&FrameReport>) {
+fn draw(f: &mut Frame, session: &LiveSession, view: &ViewState, report: Option<&FrameUpdate>) {
     let rows = Layout::default()
         .direction(Direction::Vertical)
         .constraints([Constraint::Length(1), Constraint::Min(10), Constraint::Length(1)])
         .split(f.area());
     f.render_widget(
-        Paragraph::new(format!("ncasense live | model: {} | readings: {}", session.model_name, session.scale_name)),
+        Paragraph::new(format!("ncasense live | model: {} | readings: {}", view.labels.model, view.labels.readings)),
         rows[0],
     );
     f.render_widget(Paragraph::new("q quit | z new baseline (empty the board) | r restart agents"), rows[2]);
@@ -109,7 +105,7 @@ fn draw(f: &mut Frame, session: &LiveSession, report: Option<&FrameReport>) {
     let board = session.board();
     draw_heatmap(f, cols[0], board, report);
     draw_board(f, cols[1], board, report);
-    draw_stats(f, cols[2], session, report);
+    draw_stats(f, cols[2], session, view, report);
 }
 
 fn heat(v: f32, max: f32) -> Color {
@@ -121,7 +117,7 @@ fn heat(v: f32, max: f32) -> Color {
     Color::Rgb(r, g, b)
 }
 
-fn draw_heatmap(f: &mut Frame, area: Rect, (rows, cols): (usize, usize), report: Option<&FrameReport>) {
+fn draw_heatmap(f: &mut Frame, area: Rect, (rows, cols): (usize, usize), report: Option<&FrameUpdate>) {
     let block = Block::default().borders(Borders::ALL).title("readings (row 0 at bottom)");
     let inner = block.inner(area);
     f.render_widget(block, area);
@@ -164,7 +160,7 @@ fn draw_heatmap(f: &mut Frame, area: Rect, (rows, cols): (usize, usize), report:
     }
 }
 
-fn draw_board(f: &mut Frame, area: Rect, (rows, cols): (usize, usize), report: Option<&FrameReport>) {
+fn draw_board(f: &mut Frame, area: Rect, (rows, cols): (usize, usize), report: Option<&FrameUpdate>) {
     let title = match report {
         Some(r) => format!("estimates: mean ({:.1}, {:.1}) mm", r.mean[0], r.mean[1]),
         None => "estimates".into(),
@@ -203,35 +199,37 @@ fn draw_board(f: &mut Frame, area: Rect, (rows, cols): (usize, usize), report: O
     f.render_widget(canvas, area);
 }
 
-fn draw_stats(f: &mut Frame, area: Rect, session: &LiveSession, report: Option<&FrameReport>) {
-    let s = session.decoder.stats();
+fn draw_stats(f: &mut Frame, area: Rect, session: &LiveSession, view: &ViewState, report: Option<&FrameUpdate>) {
+    let stats = session.stats();
+    let s = stats.stream;
     let mut lines = vec![
-        Line::from(session.status.clone()),
+        Line::from(view.status.clone()),
         Line::from(""),
         Line::from(format!("frame rate   {:6.1} Hz", report.map(|r| r.fps).unwrap_or(0.0))),
         Line::from(format!("frames       {:8}", s.frames)),
-        Line::from(format!("dropped      {:8}", s.frames_missed)),
+        Line::from(format!("dropped      {:8}", s.dropped)),
         Line::from(format!("CRC errors   {:8}", s.crc_errors)),
         Line::from(format!("malformed    {:8}", s.malformed)),
+        Line::from(format!("wrong size   {:8}", s.wrong_size)),
         Line::from(format!("resyncs      {:8}", s.resyncs)),
         Line::from(format!("restarts     {:8}", s.sequence_restarts)),
-        Line::from(format!("flagged rdg  {:8}", session.pipeline.flagged())),
-        Line::from(format!("NCA steps    {:8}", session.swarm.steps_done())),
+        Line::from(format!("flagged rdg  {:8}", s.flagged)),
+        Line::from(format!("NCA steps    {:8}", stats.agent_steps)),
     ];
-    if let Some((dir, n, samples)) = session.recording() {
-        lines.push(Line::from(format!("recording    {n:8} -> {dir}")));
-        if let Some(s) = samples {
-            lines.push(Line::from(format!("data set     {s:8} samples")));
+    if let Some(rec) = &stats.recording {
+        lines.push(Line::from(format!("recording    {:8} -> {}", rec.frames, rec.dir.display())));
+        if let Some(samples) = rec.dataset_samples {
+            lines.push(Line::from(format!("data set     {samples:8} samples")));
         }
     }
     if let Some(r) = report {
         lines.push(Line::from(""));
         lines.push(Line::from(format!("seq {} at {:.2} s", r.seq, r.timestamp_us as f64 / 1e6)));
-        if r.phase == "baseline" {
+        if r.phase == Phase::Baseline {
             lines.push(Line::from("taking baseline: keep the board empty"));
         }
     }
-    if let Some(e) = session.decoder.last_error() {
+    if let Some(e) = session.last_bad_block() {
         lines.push(Line::from(""));
         lines.push(Line::from(format!("last bad block: {e}")));
     }
@@ -244,101 +242,71 @@ fn draw_stats(f: &mut Frame, area: Rect, session: &LiveSession, report: Option<&
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::device::WireArg;
     use ldc1614::ChannelReading;
+    use ncasense::device::link::LinkEvent;
     use ncasense::device::protocol::{encode_frame, Frame as WireFrame};
+    use ncasense::device::session::{SessionConfig, StreamConfig};
+    use ncasense::model::{NcaConfig, NcaModel};
+    use rand::SeedableRng;
     use ratatui::backend::TestBackend;
     use ratatui::Terminal;
 
-    fn args() -> LiveArgs {
-        LiveArgs {
-            port: "/dev/null".into(),
-            baud: 115_200,
-            rows: 4,
-            cols: 4,
-            model: None,
-            calibration: None,
-            codes_per_unit: 256.0,
-            threshold: None,
-            steps_per_frame: 1,
-            baseline_frames: 1,
-            wire: WireArg::Auto,
-            json: false,
-            record: None,
-            label: None,
-            settle_frames: 0,
-            frames: None,
-            seed: 1,
+    /// A session over in-memory frames of a `rows x cols` board, coil `pressed` lowered by `by`
+    /// codes from the second frame on, and every frame it yields.
+    fn session(rows: usize, cols: usize, seqs: &[u32], pressed: usize, by: u32) -> (LiveSession, Vec<FrameUpdate>) {
+        let (tx, rx) = std::sync::mpsc::channel();
+        for &seq in seqs {
+            let channels = (0..rows * cols)
+                .map(|k| ChannelReading::from_word(if seq > 0 && k == pressed { 25_000_000 - by } else { 25_000_000 }))
+                .collect();
+            let mut bytes = Vec::new();
+            encode_frame(&WireFrame { sequence: seq, timestamp_us: seq * 50_000, channels }, &mut bytes).unwrap();
+            tx.send(LinkEvent::Data(bytes)).unwrap();
         }
+        drop(tx);
+        let mut stream = StreamConfig::new("in memory", rows, cols);
+        stream.baseline_frames = 1;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let model = NcaModel::new(NcaConfig::paper_absolute(), &mut rng);
+        let config = SessionConfig { steps_per_frame: 1, ..SessionConfig::new(stream, model) };
+        let mut session = LiveSession::from_events(rx, config).unwrap();
+        let mut reports = Vec::new();
+        while let Some(update) = session.next_update(Duration::from_millis(100)).unwrap() {
+            match update {
+                Update::Frame(f) => reports.push(*f),
+                Update::Ended => break,
+                _ => {}
+            }
+        }
+        (session, reports)
+    }
+
+    fn screen(session: &LiveSession, report: Option<&FrameUpdate>, w: u16, h: u16) -> String {
+        let labels = Labels { model: "untrained".into(), readings: "uncalibrated".into() };
+        let view = ViewState { labels: &labels, status: "connected to test".into() };
+        let mut terminal = Terminal::new(TestBackend::new(w, h)).unwrap();
+        terminal.draw(|f| draw(f, session, &view, report)).unwrap();
+        terminal.backend().buffer().content().iter().map(|c| c.symbol()).collect()
     }
 
     #[test]
     fn the_view_shows_readings_estimates_and_link_health() {
-        let mut session = LiveSession::new(&args()).unwrap();
-        let mut bytes = Vec::new();
-        for seq in [0u32, 1, 3] {
-            let channels = (0..16)
-                .map(|k| ChannelReading::from_word(if seq > 0 && k == 6 { 25_000_000 - 25_600 } else { 25_000_000 }))
-                .collect();
-            encode_frame(&WireFrame { sequence: seq, timestamp_us: seq * 50_000, channels }, &mut bytes).unwrap();
-        }
-        let reports = session.on_bytes(&bytes).unwrap();
+        let (session, reports) = session(4, 4, &[0, 1, 3], 6, 25_600);
         assert_eq!(reports.len(), 3);
         assert_eq!(reports[2].readings.as_ref().unwrap()[6], 100.0);
-        let mut terminal = Terminal::new(TestBackend::new(120, 30)).unwrap();
-        terminal.draw(|f| draw(f, &session, reports.last())).unwrap();
-        let text: String = terminal.backend().buffer().content().iter().map(|c| c.symbol()).collect();
+        let text = screen(&session, reports.last(), 120, 30);
         assert!(text.contains("100.0"), "coil 6 reading in the heatmap");
         assert!(text.contains("dropped             1"), "one frame missing by sequence");
         assert!(text.contains("estimates: mean ("));
         assert!(text.contains("seq 3 at 0.15 s"));
+        assert!(text.contains("model: untrained | readings: uncalibrated"));
     }
 
     #[test]
-    fn an_8x8_board_is_read_and_drawn_and_other_sizes_are_refused() {
-        let mut session = LiveSession::new(&LiveArgs { rows: 8, cols: 8, ..args() }).unwrap();
-        assert_eq!(session.board(), (8, 8));
-        let frame = |seq: u32, n: usize| {
-            let channels = (0..n)
-                .map(|k| ChannelReading::from_word(if seq > 0 && k == 45 { 25_000_000 - 12_800 } else { 25_000_000 }))
-                .collect();
-            let mut bytes = Vec::new();
-            encode_frame(&WireFrame { sequence: seq, timestamp_us: seq * 50_000, channels }, &mut bytes).unwrap();
-            bytes
-        };
-        let mut bytes = frame(0, 64);
-        bytes.extend(frame(1, 64));
-        let reports = session.on_bytes(&bytes).unwrap();
+    fn an_8x8_board_is_drawn() {
+        let (session, reports) = session(8, 8, &[0, 1], 45, 12_800);
         assert_eq!(reports.len(), 2);
-        let r = &reports[1];
-        assert_eq!(r.readings.as_ref().unwrap().len(), 64);
-        assert_eq!(r.readings.as_ref().unwrap()[45], 50.0, "coil (5, 5) of the 8x8 board");
-        assert_eq!(r.estimates.len(), 64);
-        // The untrained agents start at their cells: the 8x8 board's corners are at +-131.25 mm.
-        assert_eq!(reports[0].estimates[0], [-131.25, -131.25]);
-        let mut terminal = Terminal::new(TestBackend::new(160, 40)).unwrap();
-        terminal.draw(|f| draw(f, &session, reports.last())).unwrap();
-        let text: String = terminal.backend().buffer().content().iter().map(|c| c.symbol()).collect();
+        let text = screen(&session, reports.last(), 160, 40);
         assert!(text.contains("50.0"), "coil (5, 5) reading in the heatmap");
-
-        // A 4x4 sender to an 8x8 session: skipped, and after a few frames a clear error.
-        let mut wrong = Vec::new();
-        for seq in 2..2 + crate::live::WRONG_SIZE_FRAMES as u32 {
-            wrong.extend(frame(seq, 16));
-        }
-        let e = session.on_bytes(&wrong).unwrap_err().to_string();
-        assert!(e.contains("frames of 16 channels") && e.contains("--rows 8 --cols 8 expects 64"), "{e}");
-        // One odd frame between good ones is only counted.
-        let mut session = LiveSession::new(&LiveArgs { rows: 8, cols: 8, ..args() }).unwrap();
-        let mut mixed = frame(0, 64);
-        mixed.extend(frame(1, 16));
-        mixed.extend(frame(2, 64));
-        assert_eq!(session.on_bytes(&mixed).unwrap().len(), 2);
-        assert_eq!(session.decoder.stats().malformed, 1);
-
-        for (rows, cols) in [(0, 4), (16, 16)] {
-            let e = LiveSession::new(&LiveArgs { rows, cols, ..args() }).err().unwrap().to_string();
-            assert!(e.contains("rows * cols <= 255"), "{e}");
-        }
     }
 }

@@ -12,6 +12,7 @@ mod export;
 mod infer;
 mod live;
 mod live_view;
+mod options;
 mod reproduce;
 mod swarm;
 mod train;

@@ -308,7 +308,7 @@ fn calibrated_readings_weigh_the_object() {
 
 #[test]
 fn a_saved_model_runs_live_exactly_as_the_agent_rule_does() {
-    use ncasense::device::live::AgentSwarm;
+    use ncasense::device::session::BatchedAgents;
     use ncasense::model::{NcaConfig, NcaModel};
     use rand::SeedableRng;
 
@@ -330,16 +330,16 @@ fn a_saved_model_runs_live_exactly_as_the_agent_rule_does() {
     let lines: Vec<Value> = common::json_lines(&live.stdout);
     assert_eq!(lines.len(), 30);
     // Replay the readings live printed through the agent rule with the same fire-mask seed.
-    let mut swarm = AgentSwarm::new(model, 4, 4, 9).unwrap();
+    let mut agents = BatchedAgents::new(model, 4, 4, 9).unwrap();
     let f32s = |v: &Value| -> Vec<f32> { v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap() as f32).collect() };
     let mut compared = 0;
     for l in &lines {
         let Some(readings) = l["readings"].as_array() else { continue };
         let readings: Vec<f32> = readings.iter().map(|x| x.as_f64().unwrap() as f32).collect();
-        swarm.set_readings(&readings);
-        swarm.step(3);
+        agents.set_readings(&readings);
+        agents.step(3).unwrap();
         let printed: Vec<f32> = l["estimates"].as_array().unwrap().iter().flat_map(f32s).collect();
-        let expected: Vec<f32> = swarm.estimates().into_iter().flatten().collect();
+        let expected: Vec<f32> = agents.estimates().unwrap().into_iter().flatten().collect();
         assert_eq!(printed, expected, "seq {}", l["seq"]);
         compared += 1;
     }

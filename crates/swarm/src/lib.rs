@@ -13,8 +13,9 @@
 //! channels, or zenoh with the cargo feature `zenoh`), or in virtual time ([`sim`]) for exact,
 //! reproducible experiments on large boards. Faults ([`fault`]) — agents killed, frozen or
 //! restarted, messages dropped or delayed — are the same plain data for both drivers.
-//! Readings come from a [`SensorFeed`]: fixed frames, the board twin, or a live board on a
-//! serial port ([`port`]).
+//! Readings come from a [`SensorFeed`]: schedules of fixed frames ([`schedule`]: reading lines,
+//! the board twin's placements), or a live board on a serial port ([`port`], through the
+//! frame-stream reader of `ncasense-device`).
 #![deny(missing_docs)]
 
 pub mod clock;
@@ -27,6 +28,7 @@ pub mod node;
 pub mod observe;
 pub mod port;
 pub mod runtime;
+pub mod schedule;
 pub mod sensor;
 pub mod sim;
 pub mod transport;

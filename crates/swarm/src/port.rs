@@ -1,23 +1,21 @@
 //! A live board as the agents' sensor: frames read from a serial port (the board's
 //! micro-controller, `ncasense device simulate`'s pseudo-terminal, or a captured stream replayed
-//! from a file), decoded with the wire protocol of [`ncasense_device`] and turned into readings
-//! the way `ncasense live` does (baseline, optional per-coil calibration, threshold, flagged
-//! channels read 0).
+//! from a file) by the frame-stream reader of [`ncasense_device::session::stream`], the same one
+//! `ncasense live` reads (baseline, optional per-coil calibration, threshold, flagged channels
+//! read 0).
 //!
-//! [`PortFeed`] owns one reader thread. Each good frame replaces the [`LatestFrame`] every node
-//! reads its own cell from, so a node always sees the newest reading of its coil, however fast
-//! it ticks. Until the baseline has been averaged every cell reads 0 (an empty board). Frames
-//! with another channel count than the board's cells are refused and counted, never applied.
+//! [`PortFeed`] runs that reader on one thread. Each good frame replaces the [`LatestFrame`]
+//! every node reads its own cell from, so a node always sees the newest reading of its coil,
+//! however fast it ticks. Until the baseline has been averaged every cell reads 0 (an empty
+//! board). Frames with another channel count than the board's cells are refused and counted,
+//! never applied.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use ncasense_device::link::{spawn_reader, LinkEvent};
-use ncasense_device::live::{CoilCurve, Processed, ReadingPipeline};
-use ncasense_device::{FrameDecoder, WireMode};
+use ncasense_device::session::{FrameStream, Processed, StreamConfig, StreamError, StreamEvent, StreamStats};
 
 use crate::message::CellId;
 use crate::node::BoardSpec;
@@ -25,20 +23,8 @@ use crate::sensor::{FeedError, Frame, LatestFrame, SensorFeed};
 
 /// How a port's frames become readings.
 pub struct PortSettings {
-    /// Serial port path, pseudo-terminal, or a file holding a captured stream.
-    pub path: String,
-    /// Baud rate (ignored by USB serial and pseudo-terminals).
-    pub baud: u32,
-    /// Wire form of the stream.
-    pub wire: WireMode,
-    /// Codes per unit of an uncalibrated reading (the data sets use 256).
-    pub codes_per_unit: f64,
-    /// Per-coil curve to grams; without it readings are uncalibrated.
-    pub curve: Option<Box<dyn CoilCurve + Send>>,
-    /// Frames averaged for the baseline at the start (board empty meanwhile).
-    pub baseline_frames: usize,
-    /// Readings below this are set to 0.
-    pub threshold: Option<f64>,
+    /// The port and its readings; its rows and columns must be the board's.
+    pub stream: StreamConfig,
     /// Hand the agent at row r the reading of row rows-1-r (models trained with row 0 at +y).
     pub flip_rows: bool,
     /// The true centre, when the user knows it (for the error over time).
@@ -51,103 +37,103 @@ pub enum PortError {
     /// The model reads more than one number per cell; the board gives one per coil.
     #[error("the board gives one reading per coil, but the model has {0} sensor channels")]
     SensorChannels(usize),
-    /// The calibration covers another number of coils than the board has cells.
-    #[error("the calibration covers {coils} coils, but the board has {cells} cells")]
-    CalibrationSize {
-        /// Coils of the calibration.
-        coils: usize,
-        /// Cells of the board.
-        cells: usize,
+    /// The stream is set up for another board size than the agents'.
+    #[error(
+        "the port's stream is set up for {stream_rows} x {stream_cols} coils, but the board has {rows} x {cols} cells"
+    )]
+    BoardMismatch {
+        /// Rows of the stream.
+        stream_rows: usize,
+        /// Columns of the stream.
+        stream_cols: usize,
+        /// Rows of the board.
+        rows: u16,
+        /// Columns of the board.
+        cols: u16,
     },
-    /// `codes_per_unit` is not a finite number > 0.
-    #[error("codes per unit {0}: accepted range is a finite number > 0")]
-    CodesPerUnit(f64),
+    /// The stream's settings are out of range.
+    #[error(transparent)]
+    Stream(#[from] StreamError),
     /// The empty first frame was refused.
     #[error(transparent)]
     Feed(#[from] FeedError),
+    /// The reader thread could not be started.
+    #[error("cannot start the port reader thread: {0}")]
+    Thread(String),
 }
 
 /// Counters of a port feed, readable while it runs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct PortStatus {
-    /// Good frames decoded.
-    pub frames: u64,
-    /// Frames that went into the baseline.
-    pub baseline_frames: u64,
+    /// The frame stream's counters.
+    pub stream: StreamStats,
     /// Frames whose readings reached the agents.
     pub applied: u64,
-    /// Damaged or malformed blocks (CRC errors, bad lengths, another channel count).
-    pub bad_blocks: u64,
-    /// Readings of flagged channels (set to 0).
-    pub flagged: u64,
-    /// Times the port was (re)connected.
-    pub connects: u64,
     /// Whether the reader has stopped (a replayed file ended).
     pub finished: bool,
 }
 
+impl PortStatus {
+    /// Damaged or malformed blocks (CRC errors, bad lengths, another channel count).
+    pub fn bad_blocks(&self) -> u64 {
+        self.stream.crc_errors + self.stream.malformed
+    }
+}
+
 #[derive(Default)]
-struct Counters {
-    frames: AtomicU64,
-    baseline: AtomicU64,
+struct Shared {
+    stream: Mutex<StreamStats>,
     applied: AtomicU64,
-    bad: AtomicU64,
-    flagged: AtomicU64,
-    connects: AtomicU64,
     finished: AtomicBool,
 }
 
 /// The latest frame of a serial port as a [`SensorFeed`]; see the module docs.
 pub struct PortFeed {
     latest: LatestFrame,
-    counters: Arc<Counters>,
+    shared: Arc<Shared>,
     stop: Arc<AtomicBool>,
     worker: Option<JoinHandle<()>>,
 }
 
 impl PortFeed {
-    /// Start reading `settings.path` for the cells of `board`.
-    pub fn open(board: &BoardSpec, settings: PortSettings) -> Result<Self, PortError> {
+    /// Start reading `settings.stream.path` for the cells of `board`.
+    pub fn open(board: &BoardSpec, mut settings: PortSettings) -> Result<Self, PortError> {
         if board.layout.sensor != 1 {
             return Err(PortError::SensorChannels(board.layout.sensor));
         }
-        let cells = board.cells();
-        if let Some(curve) = &settings.curve {
-            if curve.coils() != cells {
-                return Err(PortError::CalibrationSize { coils: curve.coils(), cells });
-            }
+        let s = &settings.stream;
+        if (s.rows, s.cols) != (board.rows as usize, board.cols as usize) {
+            return Err(PortError::BoardMismatch {
+                stream_rows: s.rows,
+                stream_cols: s.cols,
+                rows: board.rows,
+                cols: board.cols,
+            });
         }
-        if !(settings.codes_per_unit.is_finite() && settings.codes_per_unit > 0.0) {
-            return Err(PortError::CodesPerUnit(settings.codes_per_unit));
-        }
-        let empty = Frame { readings: vec![0.0; cells], truth: settings.truth };
+        // A sender of another size is counted, never applied, and does not end the run.
+        settings.stream.wrong_size_limit = None;
+        let empty = Frame { readings: vec![0.0; board.cells()], truth: settings.truth };
         let latest = LatestFrame::new(board.rows, board.cols, 1, empty)?;
-        let counters = Arc::new(Counters::default());
+        let stream = FrameStream::open(settings.stream)?;
+        let shared = Arc::new(Shared::default());
         let stop = Arc::new(AtomicBool::new(false));
-        let (tx, rx) = mpsc::channel();
-        let reader = spawn_reader(settings.path.clone(), settings.baud, tx, stop.clone());
         let worker = {
-            let (latest, counters, stop) = (latest.clone(), counters.clone(), stop.clone());
-            let (rows, cols) = (board.rows as usize, board.cols as usize);
+            let (latest, shared, stop) = (latest.clone(), shared.clone(), stop.clone());
+            let (cols, flip_rows, truth) = (board.cols as usize, settings.flip_rows, settings.truth);
             std::thread::Builder::new()
                 .name("port-feed".into())
-                .spawn(move || pump(rx, reader, settings, rows, cols, &latest, &counters, &stop))
-                .expect("spawning the port reader thread")
+                .spawn(move || pump(stream, cols, flip_rows, truth, &latest, &shared, &stop))
+                .map_err(|e| PortError::Thread(e.to_string()))?
         };
-        Ok(PortFeed { latest, counters, stop, worker: Some(worker) })
+        Ok(PortFeed { latest, shared, stop, worker: Some(worker) })
     }
 
     /// The counters so far.
     pub fn status(&self) -> PortStatus {
-        let c = &self.counters;
         PortStatus {
-            frames: c.frames.load(Ordering::Relaxed),
-            baseline_frames: c.baseline.load(Ordering::Relaxed),
-            applied: c.applied.load(Ordering::Relaxed),
-            bad_blocks: c.bad.load(Ordering::Relaxed),
-            flagged: c.flagged.load(Ordering::Relaxed),
-            connects: c.connects.load(Ordering::Relaxed),
-            finished: c.finished.load(Ordering::Relaxed),
+            stream: *self.shared.stream.lock().unwrap_or_else(|e| e.into_inner()),
+            applied: self.shared.applied.load(Ordering::Relaxed),
+            finished: self.shared.finished.load(Ordering::Relaxed),
         }
     }
 }
@@ -171,68 +157,38 @@ impl SensorFeed for PortFeed {
     }
 }
 
-/// The worker: link events in, readings out, until told to stop or the link ends.
-#[allow(clippy::too_many_arguments)]
+/// The worker: the stream's frames into the latest frame, until told to stop or the link ends.
 fn pump(
-    rx: mpsc::Receiver<LinkEvent>,
-    reader: JoinHandle<()>,
-    settings: PortSettings,
-    rows: usize,
+    mut stream: FrameStream,
     cols: usize,
+    flip_rows: bool,
+    truth: Option<[f32; 2]>,
     latest: &LatestFrame,
-    counters: &Counters,
+    shared: &Shared,
     stop: &AtomicBool,
 ) {
-    let cells = rows * cols;
-    let mut decoder = FrameDecoder::new(settings.wire).expect_channels(cells);
-    let mut pipeline = ReadingPipeline::new(
-        cells,
-        settings.codes_per_unit,
-        settings.curve,
-        settings.baseline_frames,
-        settings.threshold,
-    );
     while !stop.load(Ordering::Relaxed) {
-        let event = match rx.recv_timeout(Duration::from_millis(100)) {
-            Ok(e) => e,
-            Err(mpsc::RecvTimeoutError::Timeout) => continue,
-            Err(mpsc::RecvTimeoutError::Disconnected) => break,
-        };
-        match event {
-            LinkEvent::Connected(_) => {
-                counters.connects.fetch_add(1, Ordering::Relaxed);
-                decoder.reset_stream();
-            }
-            LinkEvent::Lost(_) => {}
-            LinkEvent::EndOfFile => break,
-            LinkEvent::Data(bytes) => {
-                decoder.push(&bytes);
-                while let Some(frame) = decoder.next_frame() {
-                    counters.frames.fetch_add(1, Ordering::Relaxed);
-                    match pipeline.process(&frame.channels) {
-                        Processed::Baseline { .. } => {
-                            counters.baseline.fetch_add(1, Ordering::Relaxed);
-                        }
-                        Processed::Readings(r) => {
-                            let mut readings = r.agents;
-                            if settings.flip_rows {
-                                ncasense_model::readings::flip_rows(&mut readings, cols);
-                            }
-                            if latest.set(Frame { readings, truth: settings.truth }) {
-                                counters.applied.fetch_add(1, Ordering::Relaxed);
-                            }
-                        }
-                    }
+        let event = stream.next(Duration::from_millis(100));
+        if let Ok(Some(StreamEvent::Frame(f))) = &event {
+            if let Processed::Readings(r) = &f.processed {
+                let mut readings = r.agents.clone();
+                if flip_rows {
+                    ncasense_model::readings::flip_rows(&mut readings, cols);
                 }
-                let s = decoder.stats();
-                counters.bad.store(s.crc_errors + s.malformed, Ordering::Relaxed);
-                counters.flagged.store(pipeline.flagged(), Ordering::Relaxed);
+                if latest.set(Frame { readings, truth }) {
+                    shared.applied.fetch_add(1, Ordering::Relaxed);
+                }
             }
+        }
+        *shared.stream.lock().unwrap_or_else(|e| e.into_inner()) = stream.stats();
+        // Without a wrong-size limit the stream cannot fail; it ends with the link.
+        if matches!(event, Ok(Some(StreamEvent::Ended)) | Err(_)) {
+            break;
         }
     }
     stop.store(true, Ordering::Relaxed);
-    let _ = reader.join();
-    counters.finished.store(true, Ordering::Relaxed);
+    drop(stream);
+    shared.finished.store(true, Ordering::Relaxed);
 }
 
 #[cfg(test)]
@@ -240,6 +196,7 @@ mod tests {
     use super::*;
     use ldc1614::{ChannelReading, ErrorFlags};
     use ncasense_agent::{StateLayout, Variant};
+    use ncasense_device::session::CoilCurve;
     use ncasense_device::{encode_frame, Frame as WireFrame};
 
     fn board() -> BoardSpec {
@@ -266,17 +223,9 @@ mod tests {
     }
 
     fn settings(path: &std::path::Path, flip_rows: bool) -> PortSettings {
-        PortSettings {
-            path: path.display().to_string(),
-            baud: 115_200,
-            wire: WireMode::Auto,
-            codes_per_unit: 256.0,
-            curve: None,
-            baseline_frames: 2,
-            threshold: None,
-            flip_rows,
-            truth: Some([1.0, 2.0]),
-        }
+        let mut stream = StreamConfig::new(path.display().to_string(), 2, 2);
+        stream.baseline_frames = 2;
+        PortSettings { stream, flip_rows, truth: Some([1.0, 2.0]) }
     }
 
     fn wait(feed: &PortFeed) -> PortStatus {
@@ -296,7 +245,8 @@ mod tests {
         for flip in [false, true] {
             let feed = PortFeed::open(&board(), settings(&path, flip)).unwrap();
             let s = wait(&feed);
-            assert_eq!((s.frames, s.baseline_frames, s.applied, s.bad_blocks), (3, 2, 1, 0), "{s:?}");
+            let counts = (s.stream.frames, s.stream.baseline_frames, s.applied, s.bad_blocks());
+            assert_eq!(counts, (3, 2, 1, 0), "{s:?}");
             let read = |r, c| {
                 let mut out = [f32::NAN];
                 feed.reading(CellId::new(r, c), Duration::ZERO, &mut out);
@@ -322,7 +272,7 @@ mod tests {
         std::fs::write(&path, bytes).unwrap();
         let feed = PortFeed::open(&board(), settings(&path, false)).unwrap();
         let s = wait(&feed);
-        assert_eq!((s.frames, s.applied, s.bad_blocks), (0, 0, 3), "{s:?}");
+        assert_eq!((s.stream.frames, s.applied, s.bad_blocks(), s.stream.wrong_size), (0, 0, 3, 3), "{s:?}");
         let mut out = [f32::NAN];
         feed.reading(CellId::new(1, 1), Duration::ZERO, &mut out);
         assert_eq!(out, [0.0]);
@@ -333,8 +283,11 @@ mod tests {
     fn bad_settings_are_refused() {
         let path = std::path::Path::new("/nonexistent/port");
         let mut s = settings(path, false);
-        s.codes_per_unit = 0.0;
-        assert!(matches!(PortFeed::open(&board(), s), Err(PortError::CodesPerUnit(_))));
+        s.stream.codes_per_unit = 0.0;
+        assert!(matches!(PortFeed::open(&board(), s), Err(PortError::Stream(StreamError::CodesPerUnit(_)))));
+        let mut s = settings(path, false);
+        s.stream.cols = 3;
+        assert!(matches!(PortFeed::open(&board(), s), Err(PortError::BoardMismatch { stream_cols: 3, .. })));
         struct NineCoils;
         impl CoilCurve for NineCoils {
             fn grams(&self, _: usize, delta: f64) -> f64 {
@@ -345,7 +298,8 @@ mod tests {
             }
         }
         let mut s = settings(path, false);
-        s.curve = Some(Box::new(NineCoils));
-        assert!(matches!(PortFeed::open(&board(), s), Err(PortError::CalibrationSize { coils: 9, cells: 4 })));
+        s.stream.curve = Some(Box::new(NineCoils));
+        let e = PortFeed::open(&board(), s).err();
+        assert!(matches!(e, Some(PortError::Stream(StreamError::CalibrationSize { curves: 9, coils: 4 }))), "{e:?}");
     }
 }

@@ -7,6 +7,8 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use ncasense_swarm::{CellId, ClockSpec, FaultKind, FaultPlan, LinkFaults};
 
+use crate::options::{BoardOptions, PortOptions};
+
 /// How the agents of `swarm run` talk.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum TransportKind {
@@ -52,35 +54,14 @@ pub struct CommonArgs {
     /// Weight file (safetensors, PyTorch names; see `ncasense::model::io`).
     #[arg(long)]
     pub model: PathBuf,
-    /// Board rows.
-    #[arg(long, default_value_t = 4)]
-    pub rows: usize,
-    /// Board columns.
-    #[arg(long, default_value_t = 4)]
-    pub cols: usize,
+    #[command(flatten)]
+    pub board: BoardOptions,
     /// Source of the readings: `file` (`--readings`), `twin` (the board twin), or `port PATH`
     /// (a live board on a serial port, a pseudo-terminal or a captured stream).
     #[arg(long = "sensor", num_args = 1..=2, value_names = ["KIND", "PATH"], default_value = "file")]
     pub sensor_values: Vec<String>,
-    /// Port: baud rate (ignored by USB serial and pseudo-terminals).
-    #[arg(long, default_value_t = 115_200)]
-    pub baud: u32,
-    /// Port: wire form of the stream.
-    #[arg(long, value_enum, default_value_t = crate::device::WireArg::Auto)]
-    pub wire: crate::device::WireArg,
-    /// Port: per-coil calibration file (readings are then grams); without it readings are
-    /// (baseline - code) / --codes-per-unit.
-    #[arg(long)]
-    pub calibration: Option<PathBuf>,
-    /// Port: codes per unit of an uncalibrated reading (the data sets use 256).
-    #[arg(long, default_value_t = 256.0)]
-    pub codes_per_unit: f64,
-    /// Port: frames averaged for the baseline at the start (keep the board empty meanwhile).
-    #[arg(long, default_value_t = 20)]
-    pub baseline_frames: usize,
-    /// Port: readings below this are set to 0.
-    #[arg(long)]
-    pub threshold: Option<f64>,
+    #[command(flatten)]
+    pub port: PortOptions,
     /// Twin: objects placed one after the other (default: 4).
     #[arg(long, default_value_t = 4)]
     pub placements: usize,
@@ -93,10 +74,6 @@ pub struct CommonArgs {
     /// Twin: use the uncalibrated readings instead of the calibrated grams.
     #[arg(long)]
     pub uncalibrated: bool,
-    /// Hand the agent at row r the reading of row rows-1-r: the reference kit's models were
-    /// trained on recordings whose row 0 lies at +y (see the kit fixtures' README).
-    #[arg(long)]
-    pub flip_rows: bool,
     /// Readings: one board reading per line (rows*cols numbers, row-major; `#` comments), the
     /// format of `ncasense infer`. Several lines are shown one after the other, each for
     /// `--hold` seconds. Without it every reading is 0.
@@ -176,6 +153,11 @@ impl CommonArgs {
     /// Where the readings come from.
     pub fn sensor(&self) -> Result<SensorKind> {
         SensorKind::parse(&self.sensor_values)
+    }
+
+    /// The hold time of `--hold`, when given.
+    pub fn hold(&self) -> Result<Option<Duration>> {
+        self.hold.map(|s| ncasense_swarm::schedule::hold_seconds(s).context("--hold")).transpose()
     }
 
     /// The clock settings; `model_fire_rate` is used when `--fire-rate` is not given.

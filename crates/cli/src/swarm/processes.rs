@@ -12,6 +12,7 @@ use anyhow::{Context, Result};
 use ncasense_swarm::transport::zenoh::{ZenohOptions, ZenohWatcher};
 use ncasense_swarm::{CellId, FaultKind, FaultPlan, GroupConfig, Observation, SensorFeed};
 
+use super::report::{print_json, RunSummary, Summary};
 use super::{feed, print_observation, CommonArgs, FaultArgs, RunArgs};
 
 struct Member {
@@ -19,7 +20,7 @@ struct Member {
     child: Option<Child>,
     stdout: Option<BufReader<ChildStdout>>,
     /// Summaries of the finished lives of this group's processes.
-    summaries: Vec<serde_json::Value>,
+    summaries: Vec<RunSummary>,
 }
 
 fn common_args(c: &CommonArgs, seed: u64, timeout: Duration) -> Vec<String> {
@@ -27,9 +28,9 @@ fn common_args(c: &CommonArgs, seed: u64, timeout: Duration) -> Vec<String> {
         "--model".to_string(),
         c.model.display().to_string(),
         "--rows".into(),
-        c.rows.to_string(),
+        c.board.rows.to_string(),
         "--cols".into(),
-        c.cols.to_string(),
+        c.board.cols.to_string(),
         "--rate".into(),
         c.rate.to_string(),
         "--jitter".into(),
@@ -51,7 +52,7 @@ fn common_args(c: &CommonArgs, seed: u64, timeout: Duration) -> Vec<String> {
     if c.uncalibrated {
         v.push("--uncalibrated".into());
     }
-    if c.flip_rows {
+    if c.board.flip_rows {
         v.push("--flip-rows".into());
     }
     if let Some(f) = c.fire_rate {
@@ -127,8 +128,8 @@ fn finish(m: &mut Member, deadline: Instant) {
         let _ = s.read_to_string(&mut out);
     }
     if let Some(line) = out.lines().rev().find(|l| l.starts_with("{\"summary\"")) {
-        if let Ok(v) = serde_json::from_str::<serde_json::Value>(line) {
-            m.summaries.push(v["summary"].clone());
+        if let Ok(s) = serde_json::from_str::<Summary<RunSummary>>(line) {
+            m.summaries.push(s.summary);
         }
     }
 }
@@ -237,40 +238,35 @@ pub(super) fn run(
     for m in members.iter_mut() {
         finish(m, deadline);
     }
-    let sum = |key: &str| -> u64 { members.iter().flat_map(|m| &m.summaries).filter_map(|s| s[key].as_u64()).sum() };
-    let agents = sum("agents");
-    let cpu_cores: f64 = members
-        .iter()
-        .flat_map(|m| &m.summaries)
-        .filter_map(|s| Some(s["cpu_per_agent"].as_f64()? * s["agents"].as_f64()?))
-        .sum();
-    let msgs: f64 = members
-        .iter()
-        .flat_map(|m| &m.summaries)
-        .filter_map(|s| Some(s["messages_per_agent_s"].as_f64()? * s["agents"].as_f64()?))
-        .sum();
+    let lives: Vec<&RunSummary> = members.iter().flat_map(|m| &m.summaries).collect();
+    let sum = |f: fn(&RunSummary) -> u64| -> u64 { lives.iter().map(|s| f(s)).sum() };
+    let agents = sum(|s| s.agents);
+    let cpu_cores: f64 = lives.iter().filter_map(|s| Some(s.cpu_per_agent? * s.agents as f64)).sum();
+    let msgs: f64 = lives.iter().map(|s| s.messages_per_agent_s * s.agents as f64).sum();
     let (frames, bad) = watcher.counts();
     let reported = members.iter().filter(|m| !m.summaries.is_empty()).count();
     let per_agent = |v: f64| if agents > 0 { v / agents as f64 } else { 0.0 };
+    let (published, delivered, dropped) = (sum(|s| s.published), sum(|s| s.delivered), sum(|s| s.dropped));
+    let decode_errors = sum(|s| s.decode_errors);
     if a.json {
-        println!(
-            "{{\"summary\":{{\"processes\":{n},\"processes_reporting\":{reported},\"agents_reporting\":{agents},\
-             \"published\":{},\"delivered\":{},\"dropped\":{},\"decode_errors\":{},\"messages_per_agent_s\":{:.3},\
-             \"cpu_per_agent\":{:.6},\"watcher_frames\":{frames},\"watcher_decode_errors\":{bad}}}}}",
-            sum("published"),
-            sum("delivered"),
-            sum("dropped"),
-            sum("decode_errors"),
-            per_agent(msgs),
-            per_agent(cpu_cores)
-        );
+        let summary = serde_json::json!({
+            "processes": n,
+            "processes_reporting": reported,
+            "agents_reporting": agents,
+            "published": published,
+            "delivered": delivered,
+            "dropped": dropped,
+            "decode_errors": decode_errors,
+            "messages_per_agent_s": per_agent(msgs),
+            "cpu_per_agent": per_agent(cpu_cores),
+            "watcher_frames": frames,
+            "watcher_decode_errors": bad,
+        });
+        print_json(&Summary { summary });
     } else {
         println!(
-            "processes {n} ({reported} reported)  agents reporting {agents}  published {}  delivered {}  dropped {}  decode errors {}",
-            sum("published"),
-            sum("delivered"),
-            sum("dropped"),
-            sum("decode_errors")
+            "processes {n} ({reported} reported)  agents reporting {agents}  published {published}  delivered \
+             {delivered}  dropped {dropped}  decode errors {decode_errors}"
         );
         println!(
             "messages {:.1}/agent/s  CPU per agent {:.3} % of a core (agent processes)  watcher heard {frames} frames ({bad} bad)",

@@ -1,0 +1,252 @@
+//! Which readings every node sees at which time: the [`FrameSchedule`]s of a run built from
+//! reading lines (a file, or one empty board) or from a board twin's placements.
+//!
+//! - [`lines_schedule`]: `n` board readings shown one after the other, each for `hold` (by
+//!   default the run's duration split evenly), with none, one, or one true centre per line;
+//! - [`PlacementPlan`] and [`placements_schedule`]: objects put down one after the other, each
+//!   held for `hold` and sampled at [`TWIN_SAMPLE_HZ`]; the samples come from a generator
+//!   (the board twin) in its order, object by object, and the plan interleaves them: placement
+//!   0 of every object in turn, then placement 1, ...
+//!
+//! Both flip the rows when asked (models trained with row 0 at +y, see
+//! [`ncasense_model::readings`]).
+
+use std::time::Duration;
+
+use crate::node::BoardSpec;
+use crate::sensor::{FeedError, Frame, FrameSchedule};
+
+/// Samples per second of a twin placement.
+pub const TWIN_SAMPLE_HZ: f64 = 20.0;
+
+/// Why a schedule cannot be built.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ScheduleError {
+    /// The readings give one number per cell, the model wants more.
+    #[error("the readings give one number per cell, but the model has {0} sensor channels")]
+    SensorChannels(usize),
+    /// A hold time that is not a positive number of seconds below 1e9.
+    #[error("hold {0} s; accepted range is > 0 and < 1e9 seconds")]
+    Hold(f64),
+    /// The true centres do not match the reading lines.
+    #[error("{truths} true centres for {lines} reading lines; give none, one, or one per line")]
+    TruthCount {
+        /// Centres given.
+        truths: usize,
+        /// Reading lines.
+        lines: usize,
+    },
+    /// No placements asked for.
+    #[error("0 placements; accepted range is >= 1")]
+    NoPlacements,
+    /// No objects to place.
+    #[error("no objects to place")]
+    NoObjects,
+    /// The generator returned another number of samples than the plan asks for.
+    #[error("the plan needs {expected} samples ({objects} objects x {per_object} placements x {per_placement}), got {found}")]
+    SampleCount {
+        /// Samples the plan needs.
+        expected: usize,
+        /// Samples given.
+        found: usize,
+        /// Objects of the plan.
+        objects: usize,
+        /// Placements per object.
+        per_object: usize,
+        /// Samples per placement.
+        per_placement: usize,
+    },
+    /// A frame does not fit the board.
+    #[error(transparent)]
+    Feed(#[from] FeedError),
+}
+
+/// A hold time in seconds, checked.
+pub fn hold_seconds(s: f64) -> Result<Duration, ScheduleError> {
+    if !(s > 0.0 && s < 1e9) {
+        return Err(ScheduleError::Hold(s));
+    }
+    Ok(Duration::from_secs_f64(s))
+}
+
+fn check_sensor(board: &BoardSpec) -> Result<(), ScheduleError> {
+    match board.layout.sensor {
+        1 => Ok(()),
+        n => Err(ScheduleError::SensorChannels(n)),
+    }
+}
+
+fn flip(frames: &mut [Frame], board: &BoardSpec, flip_rows: bool) {
+    if flip_rows {
+        for f in frames {
+            ncasense_model::readings::flip_rows(&mut f.readings, board.cols as usize);
+        }
+    }
+}
+
+/// `lines` (each `rows * cols` readings, row-major) shown one after the other, each for `hold`
+/// (default: `duration` split evenly over the lines); `truth` is empty, one centre for all
+/// lines, or one per line.
+pub fn lines_schedule(
+    board: &BoardSpec,
+    lines: Vec<Vec<f32>>,
+    truth: &[[f32; 2]],
+    hold: Option<Duration>,
+    duration: Duration,
+    flip_rows: bool,
+) -> Result<FrameSchedule, ScheduleError> {
+    check_sensor(board)?;
+    let n = lines.len();
+    if !(truth.is_empty() || truth.len() == 1 || truth.len() == n) {
+        return Err(ScheduleError::TruthCount { truths: truth.len(), lines: n });
+    }
+    let hold = hold.unwrap_or(duration / n.max(1) as u32);
+    let mut frames: Vec<Frame> = lines
+        .into_iter()
+        .enumerate()
+        .map(|(k, readings)| Frame { readings, truth: truth.get(if truth.len() == n { k } else { 0 }).copied() })
+        .collect();
+    flip(&mut frames, board, flip_rows);
+    Ok(FrameSchedule::new(board.rows, board.cols, 1, hold, frames)?)
+}
+
+/// How a run of twin placements is generated and ordered.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PlacementPlan {
+    /// Placements shown in the run.
+    pub placements: usize,
+    /// Objects the generator places.
+    pub objects: usize,
+    /// Placements the generator makes of each object.
+    pub per_object: usize,
+    /// Samples of each placement (at [`TWIN_SAMPLE_HZ`]).
+    pub samples_per_placement: usize,
+}
+
+impl PlacementPlan {
+    /// `placements` placements of `objects` objects in turn, each held for `hold` (default:
+    /// `duration` split evenly over the placements).
+    pub fn new(
+        placements: usize,
+        objects: usize,
+        hold: Option<Duration>,
+        duration: Duration,
+    ) -> Result<Self, ScheduleError> {
+        if placements == 0 {
+            return Err(ScheduleError::NoPlacements);
+        }
+        if objects == 0 {
+            return Err(ScheduleError::NoObjects);
+        }
+        let hold = hold.unwrap_or(duration / placements as u32);
+        Ok(PlacementPlan {
+            placements,
+            objects,
+            per_object: placements.div_ceil(objects),
+            samples_per_placement: ((hold.as_secs_f64() * TWIN_SAMPLE_HZ).ceil() as usize).max(1),
+        })
+    }
+
+    /// The generator's placement indices in the order they are shown: placement k of each
+    /// object in turn, then placement k + 1.
+    pub fn order(&self) -> impl Iterator<Item = usize> {
+        let (per, objects) = (self.per_object, self.objects);
+        (0..per).flat_map(move |k| (0..objects).map(move |o| o * per + k)).take(self.placements)
+    }
+}
+
+/// The schedule of `plan` from the generator's `samples` (readings and true centre, object by
+/// object, placement by placement, `samples_per_placement` each), one sample per
+/// 1 / [`TWIN_SAMPLE_HZ`] seconds.
+pub fn placements_schedule(
+    board: &BoardSpec,
+    plan: &PlacementPlan,
+    samples: &[(Vec<f32>, [f32; 2])],
+    flip_rows: bool,
+) -> Result<FrameSchedule, ScheduleError> {
+    check_sensor(board)?;
+    let spp = plan.samples_per_placement;
+    let expected = plan.objects * plan.per_object * spp;
+    if samples.len() != expected {
+        return Err(ScheduleError::SampleCount {
+            expected,
+            found: samples.len(),
+            objects: plan.objects,
+            per_object: plan.per_object,
+            per_placement: spp,
+        });
+    }
+    let mut frames: Vec<Frame> = plan
+        .order()
+        .flat_map(|p| &samples[p * spp..(p + 1) * spp])
+        .map(|(readings, centre)| Frame { readings: readings.clone(), truth: Some(*centre) })
+        .collect();
+    flip(&mut frames, board, flip_rows);
+    let step = Duration::from_secs_f64(1.0 / TWIN_SAMPLE_HZ);
+    Ok(FrameSchedule::new(board.rows, board.cols, 1, step, frames)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::message::CellId;
+    use crate::sensor::SensorFeed;
+    use ncasense_agent::{StateLayout, Variant};
+
+    fn board() -> BoardSpec {
+        BoardSpec {
+            rows: 2,
+            cols: 2,
+            pitch: 37.5,
+            layout: StateLayout::PAPER_ABSOLUTE,
+            variant: Variant::Absolute,
+            estimate_order: Default::default(),
+        }
+    }
+
+    fn read(s: &FrameSchedule, row: u16, col: u16, at_ms: u64) -> f32 {
+        let mut out = [f32::NAN];
+        s.reading(CellId::new(row, col), Duration::from_millis(at_ms), &mut out);
+        out[0]
+    }
+
+    #[test]
+    fn lines_split_the_run_and_carry_their_truth() {
+        let lines = vec![vec![1.0, 2.0, 3.0, 4.0], vec![5.0, 6.0, 7.0, 8.0]];
+        let truth = [[1.0, 1.0], [2.0, 2.0]];
+        let s = lines_schedule(&board(), lines.clone(), &truth, None, Duration::from_secs(4), false).unwrap();
+        assert_eq!((read(&s, 0, 1, 1999), read(&s, 0, 1, 2000)), (2.0, 6.0), "2 s per line");
+        assert_eq!(s.truth(Duration::from_secs(3)), Some([2.0, 2.0]));
+        // One centre for all lines; rows flipped; a given hold.
+        let hold = Some(Duration::from_secs(1));
+        let s = lines_schedule(&board(), lines.clone(), &truth[..1], hold, Duration::from_secs(9), true).unwrap();
+        assert_eq!((read(&s, 0, 0, 0), read(&s, 1, 0, 0), read(&s, 0, 0, 1000)), (3.0, 1.0, 7.0));
+        assert_eq!(s.truth(Duration::from_secs(5)), Some([1.0, 1.0]));
+        let three = [[0.0, 0.0]; 3];
+        let e = lines_schedule(&board(), lines, &three, None, Duration::from_secs(1), false).unwrap_err();
+        assert_eq!(e, ScheduleError::TruthCount { truths: 3, lines: 2 });
+        assert_eq!(hold_seconds(0.0).unwrap_err(), ScheduleError::Hold(0.0));
+        assert!(hold_seconds(f64::NAN).is_err());
+    }
+
+    #[test]
+    fn placements_interleave_the_objects_at_20_hz() {
+        // 3 placements of 2 objects held 0.1 s: 2 per object, 2 samples each.
+        let plan = PlacementPlan::new(3, 2, Some(Duration::from_millis(100)), Duration::from_secs(60)).unwrap();
+        assert_eq!((plan.per_object, plan.samples_per_placement), (2, 2));
+        assert_eq!(plan.order().collect::<Vec<_>>(), vec![0, 2, 1], "A0, B0, A1");
+        // Sample k reads k on every coil; its centre is (k, -k).
+        let samples: Vec<(Vec<f32>, [f32; 2])> = (0..8).map(|k| (vec![k as f32; 4], [k as f32, -(k as f32)])).collect();
+        let s = placements_schedule(&board(), &plan, &samples, false).unwrap();
+        let seen: Vec<f32> = (0..6).map(|k| read(&s, 1, 1, k * 50)).collect();
+        assert_eq!(seen, vec![0.0, 1.0, 4.0, 5.0, 2.0, 3.0]);
+        assert_eq!(s.truth(Duration::from_millis(100)), Some([4.0, -4.0]));
+        assert_eq!(read(&s, 0, 0, 10_000), 3.0, "the last sample stays");
+        let e = placements_schedule(&board(), &plan, &samples[..7], false).unwrap_err();
+        assert!(matches!(e, ScheduleError::SampleCount { expected: 8, found: 7, .. }), "{e:?}");
+        assert_eq!(PlacementPlan::new(0, 2, None, Duration::from_secs(1)).unwrap_err(), ScheduleError::NoPlacements);
+        // Without a hold the run is split over the placements: 4 s / 2 = 2 s = 40 samples.
+        let plan = PlacementPlan::new(2, 9, None, Duration::from_secs(4)).unwrap();
+        assert_eq!((plan.per_object, plan.samples_per_placement), (1, 40));
+    }
+}
