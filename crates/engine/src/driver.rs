@@ -10,7 +10,7 @@ use rand::Rng;
 
 use super::ops::Ops;
 use super::packed::{taps, AlignedBuf, Dims, Packed, Tap};
-use super::portable::{Epilogue, Geo};
+use super::portable::{Epilogue, Geo, Mat, MatMut};
 use super::Backend;
 use ncasense_model::{NcaConfig, NcaModel};
 
@@ -198,8 +198,10 @@ impl<T: Ops> Core<T> {
         let m = cells.len();
         let be = self.backend;
         T::perceive(be, geo, &self.taps, cur, cells, p, dims.kp);
-        T::gemm(be, m, dims.hu, dims.pw, p, dims.kp, &w.w1t, dims.hu, h, dims.hu, Epilogue::BiasRelu(&w.b1));
-        T::gemm(be, m, dims.up, dims.hu, h, dims.hu, &w.w2t, dims.up, d, dims.up, Epilogue::Bias(&w.b2));
+        let (a1, w1t) = (Mat::new(p, m, dims.pw, dims.kp), Mat::dense(&w.w1t, dims.pw, dims.hu));
+        T::gemm(be, a1, w1t, MatMut::dense(h, m, dims.hu), Epilogue::BiasRelu(&w.b1));
+        let (a2, w2t) = (Mat::dense(h, m, dims.hu), Mat::dense(&w.w2t, dims.hu, dims.up));
+        T::gemm(be, a2, w2t, MatMut::dense(d, m, dims.up), Epilogue::Bias(&w.b2));
     }
 
     /// Add the residual rows `d` to the listed cells of `next`, whose first cell is `first`.

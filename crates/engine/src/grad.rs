@@ -12,7 +12,7 @@ use rand::Rng;
 use super::driver::{Core, FireStep, StepRecord};
 use super::ops::Ops;
 use super::packed::{AlignedBuf, GradBuffers};
-use super::portable::Epilogue;
+use super::portable::{Epilogue, Mat, MatMut};
 use super::real::Real;
 use super::{Fire, LossKind};
 
@@ -250,14 +250,16 @@ impl<T: Ops> Core<T> {
         dz.resize(m * hu);
         dp.resize(m * kp);
         // dZ = (dD · W2) ⊙ [H > 0]
-        T::gemm(be, m, hu, uw, d, up, &w.w2, hu, dz, hu, Epilogue::ReluMask { h: &rec.h, ldh: hu });
+        let (dd, h) = (Mat::new(d, m, uw, up), Mat::dense(&rec.h, m, hu));
+        T::gemm(be, dd, Mat::dense(&w.w2, uw, hu), MatMut::dense(dz, m, hu), Epilogue::ReluMask(h));
         // dP = dZ · W1
-        T::gemm(be, m, kp, hu, dz, hu, &w.w1, kp, dp, kp, Epilogue::Plain);
+        T::gemm(be, Mat::dense(dz, m, hu), Mat::dense(&w.w1, hu, kp), MatMut::dense(dp, m, kp), Epilogue::Plain);
         // weight gradients
-        T::gemm_tn_acc(be, m, uw, hu, d, up, &rec.h, hu, &mut grads.w2, hu);
-        T::gemm_tn_acc(be, m, hu, kp, dz, hu, &rec.p, kp, &mut grads.w1, kp);
-        T::col_sum_acc(be, m, up, d, up, &mut grads.b2);
-        T::col_sum_acc(be, m, hu, dz, hu, &mut grads.b1);
+        let (dz, p) = (Mat::dense(dz, m, hu), Mat::dense(&rec.p, m, kp));
+        T::gemm_tn_acc(be, dd, h, MatMut::dense(&mut grads.w2, uw, hu));
+        T::gemm_tn_acc(be, dz, p, MatMut::dense(&mut grads.w1, hu, kp));
+        T::col_sum_acc(be, Mat::dense(d, m, up), &mut grads.b2);
+        T::col_sum_acc(be, dz, &mut grads.b1);
         // through the perception
         slot.clear();
         slot.resize(g.len() / c, u32::MAX);

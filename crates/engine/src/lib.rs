@@ -20,6 +20,7 @@
 //! An *alive* mask (one flag per cell) models dead agents: a dead cell never updates and its
 //! state is held at zero, so its neighbours see zeros, as off-board cells.
 #![deny(missing_docs)]
+#![deny(unsafe_op_in_unsafe_fn)]
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
@@ -227,6 +228,22 @@ pub enum EngineError {
         rows: usize,
         /// Columns.
         cols: usize,
+    },
+    /// A board shape whose numbers (`batch * rows * cols` cells of `channels` numbers) do
+    /// not fit the engine's indices: more than `u32::MAX` cells, or overflowing `usize`.
+    #[error(
+        "board shape {batch} x {rows} x {cols} with {channels} channels is too large: at most 4294967295 \
+         cells, and batch x rows x cols x channels must fit usize"
+    )]
+    ShapeTooLarge {
+        /// Batch.
+        batch: usize,
+        /// Rows.
+        rows: usize,
+        /// Columns.
+        cols: usize,
+        /// State channels of the model.
+        channels: usize,
     },
     /// A buffer has the wrong length.
     #[error("{what} has {found} numbers; the shape needs {expected}")]
@@ -530,14 +547,13 @@ impl Engine {
         if shape.batch == 0 || shape.rows == 0 || shape.cols == 0 {
             return Err(EngineError::EmptyShape { batch: shape.batch, rows: shape.rows, cols: shape.cols });
         }
-        if shape.cells() > u32::MAX as usize {
-            return Err(EngineError::Length {
-                what: "board batch (cells)",
-                expected: u32::MAX as usize,
-                found: shape.cells(),
-            });
+        // Overflow-safe: the kernels index cells with `u32` and numbers with `usize`.
+        let channels = self.core.dims.c;
+        let cells = shape.batch.checked_mul(shape.rows).and_then(|n| n.checked_mul(shape.cols));
+        match cells {
+            Some(cells) if cells <= u32::MAX as usize && cells.checked_mul(channels).is_some() => Ok(()),
+            _ => Err(EngineError::ShapeTooLarge { batch: shape.batch, rows: shape.rows, cols: shape.cols, channels }),
         }
-        Ok(())
     }
 
     fn check_run(

@@ -1,85 +1,38 @@
 //! Kernel dispatch: the same driver code runs the portable kernels (any [`Real`]) or, for
-//! `f32` on CPUs that have it, the AVX-512 kernels.
+//! `f32` on CPUs that have it, the AVX-512 kernels. The matrix kernels take their operands as
+//! [`Mat`] / [`MatMut`] views, whose constructors check the bounds.
 
 use super::packed::Tap;
-use super::portable::{self, Epilogue, Geo};
+use super::portable::{self, Epilogue, Geo, Mat, MatMut};
 use super::real::Real;
 use super::Backend;
 
 /// The kernels a number type can run, chosen by [`Backend`].
 pub(crate) trait Ops: Real {
     /// See [`portable::gemm`].
-    #[allow(clippy::too_many_arguments)]
-    fn gemm(
-        be: Backend,
-        m: usize,
-        n: usize,
-        k: usize,
-        a: &[Self],
-        lda: usize,
-        b: &[Self],
-        ldb: usize,
-        c: &mut [Self],
-        ldc: usize,
-        epi: Epilogue<'_, Self>,
-    );
+    fn gemm(be: Backend, a: Mat<'_, Self>, b: Mat<'_, Self>, c: MatMut<'_, Self>, epi: Epilogue<'_, Self>);
     /// See [`portable::gemm_tn_acc`].
-    #[allow(clippy::too_many_arguments)]
-    fn gemm_tn_acc(
-        be: Backend,
-        m: usize,
-        na: usize,
-        nb: usize,
-        a: &[Self],
-        lda: usize,
-        b: &[Self],
-        ldb: usize,
-        c: &mut [Self],
-        ldc: usize,
-    );
+    fn gemm_tn_acc(be: Backend, a: Mat<'_, Self>, b: Mat<'_, Self>, c: MatMut<'_, Self>);
     /// See [`portable::perceive`].
     fn perceive(be: Backend, geo: &Geo, taps: &[Tap<Self>], state: &[Self], cells: &[u32], p: &mut [Self], kp: usize);
     /// See [`portable::col_sum_acc`].
-    fn col_sum_acc(be: Backend, m: usize, n: usize, a: &[Self], lda: usize, out: &mut [Self]);
+    fn col_sum_acc(be: Backend, a: Mat<'_, Self>, out: &mut [Self]);
     /// See [`portable::gather_adjoint`].
     fn gather_adjoint(be: Backend, geo: &Geo, taps: &[Tap<Self>], slot: &[u32], dp: &[Self], kp: usize, g: &mut [Self]);
 }
 
 impl Ops for f64 {
-    fn gemm(
-        _: Backend,
-        m: usize,
-        n: usize,
-        k: usize,
-        a: &[f64],
-        lda: usize,
-        b: &[f64],
-        ldb: usize,
-        c: &mut [f64],
-        ldc: usize,
-        epi: Epilogue<'_, f64>,
-    ) {
-        portable::gemm(m, n, k, a, lda, b, ldb, c, ldc, epi)
+    fn gemm(_: Backend, a: Mat<'_, f64>, b: Mat<'_, f64>, c: MatMut<'_, f64>, epi: Epilogue<'_, f64>) {
+        portable::gemm(a, b, c, epi)
     }
-    fn gemm_tn_acc(
-        _: Backend,
-        m: usize,
-        na: usize,
-        nb: usize,
-        a: &[f64],
-        lda: usize,
-        b: &[f64],
-        ldb: usize,
-        c: &mut [f64],
-        ldc: usize,
-    ) {
-        portable::gemm_tn_acc(m, na, nb, a, lda, b, ldb, c, ldc)
+    fn gemm_tn_acc(_: Backend, a: Mat<'_, f64>, b: Mat<'_, f64>, c: MatMut<'_, f64>) {
+        portable::gemm_tn_acc(a, b, c)
     }
     fn perceive(_: Backend, geo: &Geo, taps: &[Tap<f64>], state: &[f64], cells: &[u32], p: &mut [f64], kp: usize) {
         portable::perceive(geo, taps, state, cells, p, kp)
     }
-    fn col_sum_acc(_: Backend, m: usize, n: usize, a: &[f64], lda: usize, out: &mut [f64]) {
-        portable::col_sum_acc(m, n, a, lda, out)
+    fn col_sum_acc(_: Backend, a: Mat<'_, f64>, out: &mut [f64]) {
+        portable::col_sum_acc(a, out)
     }
     fn gather_adjoint(_: Backend, geo: &Geo, taps: &[Tap<f64>], slot: &[u32], dp: &[f64], kp: usize, g: &mut [f64]) {
         portable::gather_adjoint(geo, taps, slot, dp, kp, g)
@@ -87,41 +40,18 @@ impl Ops for f64 {
 }
 
 impl Ops for f32 {
-    fn gemm(
-        be: Backend,
-        m: usize,
-        n: usize,
-        k: usize,
-        a: &[f32],
-        lda: usize,
-        b: &[f32],
-        ldb: usize,
-        c: &mut [f32],
-        ldc: usize,
-        epi: Epilogue<'_, f32>,
-    ) {
+    fn gemm(be: Backend, a: Mat<'_, f32>, b: Mat<'_, f32>, c: MatMut<'_, f32>, epi: Epilogue<'_, f32>) {
         match be {
             #[cfg(target_arch = "x86_64")]
-            Backend::Avx512 => super::avx512::gemm(m, n, k, a, lda, b, ldb, c, ldc, epi),
-            _ => portable::gemm(m, n, k, a, lda, b, ldb, c, ldc, epi),
+            Backend::Avx512 => super::avx512::gemm(a, b, c, epi),
+            _ => portable::gemm(a, b, c, epi),
         }
     }
-    fn gemm_tn_acc(
-        be: Backend,
-        m: usize,
-        na: usize,
-        nb: usize,
-        a: &[f32],
-        lda: usize,
-        b: &[f32],
-        ldb: usize,
-        c: &mut [f32],
-        ldc: usize,
-    ) {
+    fn gemm_tn_acc(be: Backend, a: Mat<'_, f32>, b: Mat<'_, f32>, c: MatMut<'_, f32>) {
         match be {
             #[cfg(target_arch = "x86_64")]
-            Backend::Avx512 => super::avx512::gemm_tn_acc(m, na, nb, a, lda, b, ldb, c, ldc),
-            _ => portable::gemm_tn_acc(m, na, nb, a, lda, b, ldb, c, ldc),
+            Backend::Avx512 => super::avx512::gemm_tn_acc(a, b, c),
+            _ => portable::gemm_tn_acc(a, b, c),
         }
     }
     fn perceive(be: Backend, geo: &Geo, taps: &[Tap<f32>], state: &[f32], cells: &[u32], p: &mut [f32], kp: usize) {
@@ -131,11 +61,11 @@ impl Ops for f32 {
             _ => portable::perceive(geo, taps, state, cells, p, kp),
         }
     }
-    fn col_sum_acc(be: Backend, m: usize, n: usize, a: &[f32], lda: usize, out: &mut [f32]) {
+    fn col_sum_acc(be: Backend, a: Mat<'_, f32>, out: &mut [f32]) {
         match be {
             #[cfg(target_arch = "x86_64")]
-            Backend::Avx512 => super::avx512::col_sum_acc(m, n, a, lda, out),
-            _ => portable::col_sum_acc(m, n, a, lda, out),
+            Backend::Avx512 => super::avx512::col_sum_acc(a, out),
+            _ => portable::col_sum_acc(a, out),
         }
     }
     fn gather_adjoint(be: Backend, geo: &Geo, taps: &[Tap<f32>], slot: &[u32], dp: &[f32], kp: usize, g: &mut [f32]) {

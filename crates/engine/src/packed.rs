@@ -65,18 +65,12 @@ pub(crate) struct Tap<T> {
 pub(crate) fn taps<T: Real>(neighbourhood: Neighbourhood) -> Vec<Tap<T>> {
     let kernels = neighbourhood.kernels();
     let mut out = Vec::new();
-    for dy in 0..3 {
-        for dx in 0..3 {
-            let k = [kernels[0][dy][dx], kernels[1][dy][dx], kernels[2][dy][dx]];
-            if k.iter().all(|&v| v == 0.0) {
-                continue;
-            }
-            out.push(Tap {
-                dy: dy as isize - 1,
-                dx: dx as isize - 1,
-                k: [T::from_f32(k[0]), T::from_f32(k[1]), T::from_f32(k[2])],
-            });
+    for (dy, dx) in (0..3).flat_map(|dy| (0..3).map(move |dx| (dy, dx))) {
+        let k = [0, 1, 2].map(|f| kernels[f][dy][dx]);
+        if k.iter().all(|&v| v == 0.0) {
+            continue;
         }
+        out.push(Tap { dy: dy as isize - 1, dx: dx as isize - 1, k: k.map(T::from_f32) });
     }
     out
 }

@@ -5,7 +5,7 @@ use ncasense_agent::{step_board, Neighbourhood, Variant};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{Backend, BoardShape, Engine, Fire, ForwardOptions};
+use super::{Backend, BoardShape, Engine, EngineError, Fire, ForwardOptions, LossKind};
 use ncasense_model::{NcaConfig, NcaModel};
 
 pub(crate) fn config(variant: Variant, neighbourhood: Neighbourhood) -> NcaConfig {
@@ -202,6 +202,32 @@ fn bad_input_is_refused() {
     s[3] = 0.0;
     assert!(engine.forward(shape, &mut s, 1, &ForwardOptions::rate(1.5), &mut rng).is_err());
     assert!(engine.forward(BoardShape::new(1, 0, 4), &mut [], 1, &ForwardOptions::rate(1.0), &mut rng).is_err());
+}
+
+#[test]
+fn a_board_shape_too_large_for_the_kernels_is_an_error_not_a_crash() {
+    let model = NcaModel::new(NcaConfig::paper_absolute(), &mut ChaCha8Rng::seed_from_u64(1));
+    let engine = Engine::new(&model).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    // rows * cols wraps to 16 (then the kernels walked off the 16 cells' buffer), wraps to 0,
+    // and (no overflow) more cells than a `u32` indexes.
+    for (batch, rows, cols) in [(1, (1usize << 63) + 1, 16), (1, 1 << 33, 1 << 31), (1 << 40, 1 << 20, 1)] {
+        let shape = BoardShape::new(batch, rows, cols);
+        let mut s = vec![0.0f32; 16 * 15];
+        let too_large = EngineError::ShapeTooLarge { batch, rows, cols, channels: 15 };
+        let e = engine.forward(shape, &mut s, 1, &ForwardOptions::rate(1.0), &mut rng).unwrap_err();
+        assert_eq!(e, too_large);
+        assert!(e.to_string().contains("too large"), "{e}");
+        let mut ws = engine.workspace();
+        let centres = vec![[0.0f32; 2]; batch.min(16)];
+        let fire = Fire::Rate(1.0);
+        let r = engine.loss_and_gradients(shape, &mut s, &centres, 1, fire, LossKind::Mse, &mut rng, &mut ws);
+        assert_eq!(r.unwrap_err(), too_large);
+        assert_eq!(engine.mean_estimates(shape, &s, None).unwrap_err(), too_large);
+        assert_eq!(engine.agent_estimates(shape, &s).unwrap_err(), too_large);
+        assert_eq!(engine.initial_states(shape, &s[..16]).unwrap_err(), too_large);
+        assert_eq!(engine.simulation(shape, s).err(), Some(too_large));
+    }
 }
 
 #[test]

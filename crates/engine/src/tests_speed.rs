@@ -5,7 +5,7 @@
 use super::driver::TILE;
 use super::ops::Ops;
 use super::packed::taps;
-use super::portable::{Epilogue, Geo};
+use super::portable::{Epilogue, Geo, Mat, MatMut};
 use super::Backend;
 
 fn cpu_ns() -> f64 {
@@ -69,8 +69,14 @@ fn kernel_timings() {
             / time(1, || {
                 std::hint::black_box(super::speed::fma_rate_one_thread(5_000_000));
             });
-        let l1 = time(20000, || f32::gemm(be, m, hu, pw, p, kp, w1t, hu, h, hu, Epilogue::BiasRelu(&b1)));
-        let l2 = time(20000, || f32::gemm(be, m, up, hu, h, hu, w2t, up, d, up, Epilogue::Bias(&b2)));
+        let l1 = time(20000, || {
+            let (a, b) = (Mat::new(p, m, pw, kp), Mat::dense(w1t, pw, hu));
+            f32::gemm(be, a, b, MatMut::dense(h, m, hu), Epilogue::BiasRelu(&b1))
+        });
+        let l2 = time(20000, || {
+            let (a, b) = (Mat::dense(h, m, hu), Mat::dense(w2t, hu, up));
+            f32::gemm(be, a, b, MatMut::dense(d, m, up), Epilogue::Bias(&b2))
+        });
         let pe = time(20000, || f32::perceive(be, &geo, &tp, &state, &cells, &mut pp, kp));
         println!(
             "round {round}: FMA peak {:.1} G/s; layer1 {:.1} G MAC/s ({:.0} ns/cell); layer2 {:.1} G MAC/s ({:.0} ns/cell); perceive {:.0} ns/cell",
@@ -112,12 +118,23 @@ fn training_kernel_timings() {
             / time(1, || {
                 std::hint::black_box(super::speed::fma_rate_one_thread(5_000_000));
             });
+        let (dd, hh) = (Mat::new(&d, m, uw, up), Mat::dense(&h, m, hu));
         let a = time(reps, || {
-            f32::gemm(be, m, hu, uw, &d, up, &w2, hu, &mut dz, hu, Epilogue::ReluMask { h: &h, ldh: hu })
+            f32::gemm(be, dd, Mat::dense(&w2, uw, hu), MatMut::dense(&mut dz, m, hu), Epilogue::ReluMask(hh))
         });
-        let b = time(reps, || f32::gemm(be, m, kp, hu, &dz, hu, &w1, kp, &mut dp, kp, Epilogue::Plain));
-        let c = time(reps, || f32::gemm_tn_acc(be, m, uw, hu, &d, up, &h, hu, &mut gw2, hu));
-        let e = time(reps, || f32::gemm_tn_acc(be, m, hu, kp, &dz, hu, &p, kp, &mut gw1, kp));
+        let b = time(reps, || {
+            f32::gemm(
+                be,
+                Mat::dense(&dz, m, hu),
+                Mat::dense(&w1, hu, kp),
+                MatMut::dense(&mut dp, m, kp),
+                Epilogue::Plain,
+            )
+        });
+        let c = time(reps, || f32::gemm_tn_acc(be, dd, hh, MatMut::dense(&mut gw2, uw, hu)));
+        let e = time(reps, || {
+            f32::gemm_tn_acc(be, Mat::dense(&dz, m, hu), Mat::dense(&p, m, kp), MatMut::dense(&mut gw1, hu, kp))
+        });
         let g = |ns: f64, macs: usize| (m * macs) as f64 / ns;
         println!(
             "round {round}: peak {peak:.0} G/s; dZ {:.0} G/s ({a:.0} ns); dP {:.0} G/s ({b:.0} ns); dW2 {:.0} G/s ({c:.0} ns); dW1 {:.0} G/s ({e:.0} ns)",
