@@ -104,7 +104,7 @@ impl CnnConfig {
     }
 
     /// Check that the network can be built: every size at least 1.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), CnnConfigError> {
         for (name, v) in [
             ("rows", self.rows),
             ("cols", self.cols),
@@ -112,11 +112,22 @@ impl CnnConfig {
             ("hidden_units", self.hidden_units),
         ] {
             if v == 0 {
-                return Err(format!("CNN {name} is 0; accepted range is 1 or more"));
+                return Err(CnnConfigError::ZeroSize { name });
             }
         }
         Ok(())
     }
+}
+
+/// Why a [`CnnConfig`] cannot be built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum CnnConfigError {
+    /// A size is 0.
+    #[error("CNN {name} is 0; accepted range is 1 or more")]
+    ZeroSize {
+        /// The size's field name.
+        name: &'static str,
+    },
 }
 
 /// A centralized CNN: its configuration and its ten tensors (PyTorch row-major layout:
@@ -189,6 +200,6 @@ mod tests {
     fn zero_sized_configs_are_refused() {
         let mut c = CnnConfig::paper();
         c.hidden_units = 0;
-        assert!(c.check().unwrap_err().contains("hidden_units"));
+        assert_eq!(c.check().unwrap_err().to_string(), "CNN hidden_units is 0; accepted range is 1 or more");
     }
 }

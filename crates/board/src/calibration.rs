@@ -168,7 +168,7 @@ pub fn write_records_csv(path: &Path, records: &[IndentationRecord]) -> Result<(
 pub fn read_records_csv(path: &Path, coils: usize) -> Result<Vec<IndentationRecord>, BoardError> {
     let text = std::fs::read_to_string(path).map_err(|e| BoardError::Io { path: path.into(), source: e })?;
     let err = |line: usize, message: String| BoardError::Csv { path: path.into(), line, message };
-    let table = parse_csv(&text).map_err(|(l, m)| err(l, m))?;
+    let table = parse_csv(&text).map_err(|e| err(e.line(), e.to_string()))?;
     let need = ["loaded_coil", "repetition", "phase", "load_g"];
     let idx: Vec<usize> = need
         .iter()
@@ -182,7 +182,7 @@ pub fn read_records_csv(path: &Path, coils: usize) -> Result<Vec<IndentationReco
         if f.len() != table.header.len() {
             return Err(err(*line, format!("{} fields, the header has {}", f.len(), table.header.len())));
         }
-        let num = |i: usize, name: &str| parse_number(&f[i], name).map_err(|m| err(*line, m));
+        let num = |i: usize, name: &str| parse_number(&f[i], name).map_err(|e| err(*line, e.to_string()));
         let coil = num(idx[0], "loaded_coil")?;
         if coil < 0.0 || coil.fract() != 0.0 || coil as usize >= coils {
             return Err(err(*line, format!("loaded_coil {} is not a coil index in 0..{coils}", f[idx[0]])));
@@ -250,7 +250,7 @@ impl Calibration {
                     ys.push(r.load_g);
                 }
                 let polynomial =
-                    fit_polynomial(&xs, &ys, degree).map_err(|m| BoardError::Calibration(format!("coil {k}: {m}")))?;
+                    fit_polynomial(&xs, &ys, degree).map_err(|e| BoardError::Calibration(format!("coil {k}: {e}")))?;
                 Ok(CoilCalibration { rmse_g: rmse(&polynomial, &xs, &ys), points: xs.len(), polynomial })
             })
             .collect::<Result<_, BoardError>>()?;

@@ -32,6 +32,30 @@ impl CoilGeometry {
     }
 }
 
+/// Why a [`BoardGeometry`] is not a board.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum GeometryError {
+    /// No row or no column.
+    #[error("board needs at least 1 row and 1 column, got {rows} x {cols}")]
+    NoCoils {
+        /// Rows given.
+        rows: usize,
+        /// Columns given.
+        cols: usize,
+    },
+    /// The pitch is not a positive number.
+    #[error("pitch must be a positive number of mm, got {0}")]
+    Pitch(f64),
+    /// The coil side is not in (0, pitch].
+    #[error("coil size must be in (0, pitch = {pitch}] mm, got {coil_size}")]
+    CoilSize {
+        /// The pitch, mm.
+        pitch: f64,
+        /// The coil side given, mm.
+        coil_size: f64,
+    },
+}
+
 /// The grid of coils: rows, columns, coil side and pitch.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BoardGeometry {
@@ -57,15 +81,15 @@ impl BoardGeometry {
 
     /// Check the numbers: at least one row and column, a positive coil size no larger than the
     /// pitch (coils must not overlap).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), GeometryError> {
         if self.rows == 0 || self.cols == 0 {
-            return Err(format!("board needs at least 1 row and 1 column, got {} x {}", self.rows, self.cols));
+            return Err(GeometryError::NoCoils { rows: self.rows, cols: self.cols });
         }
         if !(self.pitch.is_finite() && self.pitch > 0.0) {
-            return Err(format!("pitch must be a positive number of mm, got {}", self.pitch));
+            return Err(GeometryError::Pitch(self.pitch));
         }
         if !(self.coil_size.is_finite() && self.coil_size > 0.0 && self.coil_size <= self.pitch) {
-            return Err(format!("coil size must be in (0, pitch = {}] mm, got {}", self.pitch, self.coil_size));
+            return Err(GeometryError::CoilSize { pitch: self.pitch, coil_size: self.coil_size });
         }
         Ok(())
     }
@@ -169,6 +193,9 @@ mod tests {
     fn validation() {
         assert!(BoardGeometry::PAPER.validate().is_ok());
         assert!(BoardGeometry { rows: 0, ..BoardGeometry::PAPER }.validate().is_err());
-        assert!(BoardGeometry { coil_size: 40.0, ..BoardGeometry::PAPER }.validate().is_err());
+        assert_eq!(
+            BoardGeometry { coil_size: 40.0, ..BoardGeometry::PAPER }.validate().unwrap_err().to_string(),
+            "coil size must be in (0, pitch = 37.5] mm, got 40"
+        );
     }
 }

@@ -33,11 +33,11 @@ pub mod twin;
 
 pub use calibration::{Calibration, CoilCalibration, IndentationProtocol, IndentationRecord};
 pub use characterize::{characterize, CharacterizationReport};
-pub use geometry::{BoardGeometry, CoilGeometry};
+pub use geometry::{BoardGeometry, CoilGeometry, GeometryError};
 pub use ldc_codes::LdcReading;
 pub use objects::{ObjectShape, Placement};
-pub use physics::TwinParameters;
-pub use polygon::Polygon;
+pub use physics::{ParameterError, TwinParameters};
+pub use polygon::{Polygon, PolygonError};
 pub use twin::{BoardTwin, CoilFault, FaultSpec};
 
 /// What can go wrong in the board module.

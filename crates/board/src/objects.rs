@@ -52,7 +52,7 @@ impl ObjectShape {
     /// non-zero area) and the mass (finite, > 0) and re-centres the face on its centroid.
     pub fn new(name: &str, mass_g: f64, outer: Vec<Point>, holes: Vec<Vec<Point>>) -> Result<Self, BoardError> {
         let face = Polygon::new(outer, holes)
-            .map_err(|reason| BoardError::InvalidObject { name: name.to_string(), reason })?;
+            .map_err(|e| BoardError::InvalidObject { name: name.to_string(), reason: e.to_string() })?;
         if !(mass_g.is_finite() && mass_g > 0.0) {
             return Err(BoardError::InvalidObject {
                 name: name.to_string(),

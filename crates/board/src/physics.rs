@@ -141,7 +141,7 @@ impl TwinParameters {
 
     /// Check ranges: fractions in [0, 1) with the spread summing below 1, positive physical
     /// constants, non-negative spreads.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParameterError> {
         let pos = [
             ("gravity", self.gravity),
             ("saturation_n", self.saturation_n),
@@ -156,7 +156,7 @@ impl TwinParameters {
         ];
         for (name, v) in pos {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be a positive number, got {v}"));
+                return Err(ParameterError::NotPositive { name, value: v });
             }
         }
         let nonneg = [
@@ -175,20 +175,49 @@ impl TwinParameters {
         ];
         for (name, v) in nonneg {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{name} must be a number >= 0, got {v}"));
+                return Err(ParameterError::Negative { name, value: v });
             }
         }
         if 4.0 * (self.crosstalk_edge + self.crosstalk_diagonal) >= 1.0 {
-            return Err(format!(
-                "crosstalk shares must leave the coil most of its load: 4 * ({} + {}) must be < 1",
-                self.crosstalk_edge, self.crosstalk_diagonal
-            ));
+            return Err(ParameterError::Crosstalk { edge: self.crosstalk_edge, diagonal: self.crosstalk_diagonal });
         }
         if self.baseline_samples == 0 {
-            return Err("baseline_samples must be at least 1".into());
+            return Err(ParameterError::NoBaselineSamples);
         }
         Ok(())
     }
+}
+
+/// Which twin parameter is out of range, and what the range is.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum ParameterError {
+    /// A constant that must be positive is not.
+    #[error("{name} must be a positive number, got {value}")]
+    NotPositive {
+        /// The parameter's field name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A spread or share that must be at least 0 is not.
+    #[error("{name} must be a number >= 0, got {value}")]
+    Negative {
+        /// The parameter's field name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The crosstalk shares take most of the coil's own load.
+    #[error("crosstalk shares must leave the coil most of its load: 4 * ({edge} + {diagonal}) must be < 1")]
+    Crosstalk {
+        /// `crosstalk_edge`.
+        edge: f64,
+        /// `crosstalk_diagonal`.
+        diagonal: f64,
+    },
+    /// `baseline_samples` is 0.
+    #[error("baseline_samples must be at least 1")]
+    NoBaselineSamples,
 }
 
 /// Step 1: uniform contact pressure of a rigid flat face, N/mm² (`mass_g` in g, area in mm²).
@@ -323,6 +352,6 @@ mod tests {
         let bad = TwinParameters { crosstalk_edge: 0.3, ..TwinParameters::default() };
         assert!(bad.validate().is_err());
         let bad = TwinParameters { f_ref_hz: 0.0, ..TwinParameters::default() };
-        assert!(bad.validate().unwrap_err().contains("f_ref_hz"));
+        assert!(bad.validate().unwrap_err().to_string().contains("f_ref_hz"));
     }
 }

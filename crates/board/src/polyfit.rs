@@ -36,24 +36,49 @@ impl Polynomial {
     }
 }
 
+/// Why a least-squares fit could not be made.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum FitError {
+    /// `xs` and `ys` differ in length.
+    #[error("{xs} x values but {ys} y values")]
+    LengthMismatch {
+        /// Number of x values.
+        xs: usize,
+        /// Number of y values.
+        ys: usize,
+    },
+    /// A value is NaN or infinite.
+    #[error("fit data holds a value that is not a finite number")]
+    NotFinite,
+    /// Not more distinct x values than the degree.
+    #[error("a degree-{degree} fit needs at least {needed} distinct x values, got {got}")]
+    TooFewDistinct {
+        /// The degree asked for.
+        degree: usize,
+        /// Distinct x values needed.
+        needed: usize,
+        /// Distinct x values given.
+        got: usize,
+    },
+    /// The least-squares system is singular.
+    #[error("the fit is singular (degenerate x values)")]
+    Singular,
+}
+
 /// Fit a polynomial of `degree` to the points by least squares. Needs more distinct `x`
 /// values than `degree` and finite numbers; says why otherwise.
-pub fn fit_polynomial(xs: &[f64], ys: &[f64], degree: usize) -> Result<Polynomial, String> {
+pub fn fit_polynomial(xs: &[f64], ys: &[f64], degree: usize) -> Result<Polynomial, FitError> {
     if xs.len() != ys.len() {
-        return Err(format!("{} x values but {} y values", xs.len(), ys.len()));
+        return Err(FitError::LengthMismatch { xs: xs.len(), ys: ys.len() });
     }
     if xs.iter().chain(ys).any(|v| !v.is_finite()) {
-        return Err("fit data holds a value that is not a finite number".into());
+        return Err(FitError::NotFinite);
     }
     let mut distinct: Vec<f64> = xs.to_vec();
     distinct.sort_by(|a, b| a.total_cmp(b));
     distinct.dedup();
     if distinct.len() <= degree {
-        return Err(format!(
-            "a degree-{degree} fit needs at least {} distinct x values, got {}",
-            degree + 1,
-            distinct.len()
-        ));
+        return Err(FitError::TooFewDistinct { degree, needed: degree + 1, got: distinct.len() });
     }
     let x_scale = xs.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     let x_scale = if x_scale > 0.0 { x_scale } else { 1.0 };
@@ -73,7 +98,7 @@ pub fn fit_polynomial(xs: &[f64], ys: &[f64], degree: usize) -> Result<Polynomia
     for k in 0..n {
         let norm = (k..m).map(|r| a[k * m + r].powi(2)).sum::<f64>().sqrt();
         if norm == 0.0 {
-            return Err("the fit is singular (degenerate x values)".into());
+            return Err(FitError::Singular);
         }
         let alpha = if a[k * m + k] > 0.0 { -norm } else { norm };
         let mut v: Vec<f64> = (k..m).map(|r| a[k * m + r]).collect();
@@ -100,7 +125,7 @@ pub fn fit_polynomial(xs: &[f64], ys: &[f64], degree: usize) -> Result<Polynomia
     for k in (0..n).rev() {
         let rkk = a[k * m + k];
         if rkk.abs() < 1e-12 * a[0].abs().max(1.0) {
-            return Err("the fit is singular (degenerate x values)".into());
+            return Err(FitError::Singular);
         }
         let s: f64 = (k + 1..n).map(|c| a[c * m + k] * coeffs[c]).sum();
         coeffs[k] = (b[k] - s) / rkk;
@@ -145,7 +170,7 @@ mod tests {
     #[test]
     fn refuses_underdetermined() {
         assert!(fit_polynomial(&[1.0, 1.0, 1.0], &[1.0, 2.0, 3.0], 1).is_err());
-        assert!(fit_polynomial(&[1.0, 2.0], &[1.0], 1).is_err());
+        assert_eq!(fit_polynomial(&[1.0, 2.0], &[1.0], 1), Err(FitError::LengthMismatch { xs: 2, ys: 1 }));
         assert!(fit_polynomial(&[1.0, f64::NAN], &[1.0, 2.0], 0).is_err());
     }
 }

@@ -101,19 +101,95 @@ pub fn ring_bbox(ring: &[Point]) -> [f64; 4] {
     b
 }
 
+/// Why rings of points are not a polygon; `ring` is "outer ring" or "hole k".
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum PolygonError {
+    /// Fewer than 3 vertices.
+    #[error("{ring} has {vertices} vertices; a polygon needs at least 3")]
+    TooFewVertices {
+        /// Which ring.
+        ring: String,
+        /// Its vertex count.
+        vertices: usize,
+    },
+    /// A coordinate is NaN or infinite.
+    #[error("{ring} vertex {vertex} is not a finite number")]
+    NotFinite {
+        /// Which ring.
+        ring: String,
+        /// The vertex index.
+        vertex: usize,
+    },
+    /// The same vertex twice in a row.
+    #[error("{ring} repeats vertex {vertex} ({point:?}) consecutively")]
+    RepeatedVertex {
+        /// Which ring.
+        ring: String,
+        /// The vertex index.
+        vertex: usize,
+        /// The vertex.
+        point: Point,
+    },
+    /// Two adjacent edges fold back onto each other.
+    #[error("{ring} folds back on itself at edges {} and {}", edges.0, edges.1)]
+    FoldsBack {
+        /// Which ring.
+        ring: String,
+        /// The two edges.
+        edges: (usize, usize),
+    },
+    /// Two non-adjacent edges meet.
+    #[error("{ring} is not simple: edge {} meets edge {}", edges.0, edges.1)]
+    NotSimple {
+        /// Which ring.
+        ring: String,
+        /// The two edges.
+        edges: (usize, usize),
+    },
+    /// The ring encloses no area.
+    #[error("{ring} has zero area")]
+    ZeroArea {
+        /// Which ring.
+        ring: String,
+    },
+    /// Two rings touch or cross.
+    #[error("rings {} and {} touch or cross (0 = outer, k = hole k-1)", rings.0, rings.1)]
+    RingsTouch {
+        /// The two rings (0 = outer, k = hole k-1).
+        rings: (usize, usize),
+    },
+    /// A hole outside the outer ring.
+    #[error("hole {hole} lies outside the outer ring")]
+    HoleOutside {
+        /// The hole's index.
+        hole: usize,
+    },
+    /// The holes leave no area.
+    #[error("the face has zero area (the holes cover it)")]
+    HolesCoverFace,
+    /// A hole inside another hole.
+    #[error("hole {hole} lies inside hole {other}")]
+    HoleInHole {
+        /// The hole's index.
+        hole: usize,
+        /// The hole that holds it.
+        other: usize,
+    },
+}
+
 /// Check that a ring is simple: at least 3 vertices, finite, no repeated consecutive vertex,
 /// no two non-adjacent edges touching, and a non-zero area.
-fn check_ring(ring: &[Point], what: &str) -> Result<(), String> {
+fn check_ring(ring: &[Point], what: &str) -> Result<(), PolygonError> {
     let n = ring.len();
     if n < 3 {
-        return Err(format!("{what} has {n} vertices; a polygon needs at least 3"));
+        return Err(PolygonError::TooFewVertices { ring: what.into(), vertices: n });
     }
     if let Some(i) = ring.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
-        return Err(format!("{what} vertex {i} is not a finite number"));
+        return Err(PolygonError::NotFinite { ring: what.into(), vertex: i });
     }
     for i in 0..n {
         if ring[i] == ring[(i + 1) % n] {
-            return Err(format!("{what} repeats vertex {i} ({:?}) consecutively", ring[i]));
+            return Err(PolygonError::RepeatedVertex { ring: what.into(), vertex: i, point: ring[i] });
         }
     }
     for i in 0..n {
@@ -129,15 +205,15 @@ fn check_ring(ring: &[Point], what: &str) -> Result<(), String> {
                         + (other_a[1] - shared[1]) * (other_b[1] - shared[1])
                         > 0.0
                 {
-                    return Err(format!("{what} folds back on itself at edges {i} and {j}"));
+                    return Err(PolygonError::FoldsBack { ring: what.into(), edges: (i, j) });
                 }
             } else if segments_intersect(a, b, c, d) {
-                return Err(format!("{what} is not simple: edge {i} meets edge {j}"));
+                return Err(PolygonError::NotSimple { ring: what.into(), edges: (i, j) });
             }
         }
     }
     if ring_signed_area(ring).abs() < 1e-9 {
-        return Err(format!("{what} has zero area"));
+        return Err(PolygonError::ZeroArea { ring: what.into() });
     }
     Ok(())
 }
@@ -146,7 +222,7 @@ impl Polygon {
     /// Build and validate a polygon: every ring simple with non-zero area, holes inside the
     /// outer ring, rings not touching each other. Orients the outer ring counter-clockwise
     /// and the holes clockwise.
-    pub fn new(outer: Vec<Point>, holes: Vec<Vec<Point>>) -> Result<Self, String> {
+    pub fn new(outer: Vec<Point>, holes: Vec<Vec<Point>>) -> Result<Self, PolygonError> {
         check_ring(&outer, "outer ring")?;
         for (h, hole) in holes.iter().enumerate() {
             check_ring(hole, &format!("hole {h}"))?;
@@ -159,7 +235,7 @@ impl Polygon {
                 for a in 0..r.len() {
                     for c in 0..s.len() {
                         if segments_intersect(r[a], r[(a + 1) % r.len()], s[c], s[(c + 1) % s.len()]) {
-                            return Err(format!("rings {i} and {j} touch or cross (0 = outer, k = hole k-1)"));
+                            return Err(PolygonError::RingsTouch { rings: (i, j) });
                         }
                     }
                 }
@@ -167,11 +243,11 @@ impl Polygon {
         }
         for (h, hole) in holes.iter().enumerate() {
             if !point_in_ring(&outer, hole[0]) {
-                return Err(format!("hole {h} lies outside the outer ring"));
+                return Err(PolygonError::HoleOutside { hole: h });
             }
             for (g, other) in holes.iter().enumerate() {
                 if g != h && point_in_ring(other, hole[0]) {
-                    return Err(format!("hole {h} lies inside hole {g}"));
+                    return Err(PolygonError::HoleInHole { hole: h, other: g });
                 }
             }
         }
@@ -190,7 +266,7 @@ impl Polygon {
             .collect();
         let p = Polygon { outer, holes };
         if p.area() < 1e-9 {
-            return Err("the face has zero area (the holes cover it)".into());
+            return Err(PolygonError::HolesCoverFace);
         }
         Ok(p)
     }
@@ -323,12 +399,12 @@ mod tests {
     #[test]
     fn refuses_bad_polygons() {
         let bowtie = vec![[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]];
-        assert!(Polygon::new(bowtie, vec![]).unwrap_err().contains("not simple"));
+        assert!(Polygon::new(bowtie, vec![]).unwrap_err().to_string().contains("not simple"));
         let flat = vec![[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]];
         assert!(Polygon::new(flat, vec![]).is_err());
         assert!(Polygon::new(vec![[0.0, 0.0], [1.0, 0.0]], vec![]).is_err());
         let outside = Polygon::new(square(0.0, 0.0, 1.0), vec![square(5.0, 5.0, 1.0)]);
-        assert!(outside.unwrap_err().contains("outside"));
+        assert_eq!(outside.unwrap_err().to_string(), "hole 0 lies outside the outer ring");
         let crossing = Polygon::new(square(0.0, 0.0, 2.0), vec![square(1.0, 1.0, 2.0)]);
         assert!(crossing.is_err());
     }

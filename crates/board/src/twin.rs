@@ -74,8 +74,8 @@ impl BoardTwin {
     /// (sensitivity with manufacturing spread and the edge factor, saturation, nonlinearity,
     /// hysteresis, idle inductance) from `seed`.
     pub fn new(geometry: BoardGeometry, params: TwinParameters, seed: u64) -> Result<Self, BoardError> {
-        geometry.validate().map_err(BoardError::InvalidParameters)?;
-        params.validate().map_err(BoardError::InvalidParameters)?;
+        geometry.validate().map_err(|e| BoardError::InvalidParameters(e.to_string()))?;
+        params.validate().map_err(|e| BoardError::InvalidParameters(e.to_string()))?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let coils = (0..geometry.coils())
             .map(|k| {

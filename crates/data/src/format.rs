@@ -8,7 +8,7 @@
 //! bits, `board::ldc_codes::FLAG_*`). Full description: `docs/dataset-format.md`.
 
 use super::{Dataset, DatasetError, DatasetInfo, Sample};
-use ncasense_board::csv::{parse_csv, parse_number, split_line};
+use ncasense_board::csv::{parse_csv, parse_number};
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::Path;
@@ -36,18 +36,42 @@ pub fn encode_flags(flags: &[u8]) -> String {
     flags.iter().enumerate().filter(|(_, f)| **f != 0).map(|(k, f)| format!("{k}:{f:x}")).collect::<Vec<_>>().join(";")
 }
 
+/// Why a `flags` field is not [`encode_flags`]'s `coil:hex;...`.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum FlagsError {
+    /// An entry without the `:` between coil and flags.
+    #[error("flags entry {0:?} is not coil:hex")]
+    NotCoilHex(String),
+    /// The coil is not a whole number.
+    #[error("flags entry {0:?}: bad coil index")]
+    BadCoil(String),
+    /// The flags are not a hexadecimal byte.
+    #[error("flags entry {0:?}: bad hex flags")]
+    BadHex(String),
+    /// The coil is past the board's coils.
+    #[error("flags entry {entry:?}: coil {coil} not in 0..{coils}")]
+    CoilOutOfRange {
+        /// The entry as written.
+        entry: String,
+        /// The coil it names.
+        coil: usize,
+        /// Coils of the board.
+        coils: usize,
+    },
+}
+
 /// Decode [`encode_flags`] for `n` coils.
-pub fn decode_flags(s: &str, n: usize) -> Result<Vec<u8>, String> {
+pub fn decode_flags(s: &str, n: usize) -> Result<Vec<u8>, FlagsError> {
     let mut out = vec![0u8; n];
     if s.is_empty() {
         return Ok(out);
     }
     for part in s.split(';') {
-        let (c, f) = part.split_once(':').ok_or_else(|| format!("flags entry {part:?} is not coil:hex"))?;
-        let c: usize = c.trim().parse().map_err(|_| format!("flags entry {part:?}: bad coil index"))?;
-        let f = u8::from_str_radix(f.trim(), 16).map_err(|_| format!("flags entry {part:?}: bad hex flags"))?;
+        let (c, f) = part.split_once(':').ok_or_else(|| FlagsError::NotCoilHex(part.into()))?;
+        let c: usize = c.trim().parse().map_err(|_| FlagsError::BadCoil(part.into()))?;
+        let f = u8::from_str_radix(f.trim(), 16).map_err(|_| FlagsError::BadHex(part.into()))?;
         if c >= n {
-            return Err(format!("flags entry {part:?}: coil {c} not in 0..{n}"));
+            return Err(FlagsError::CoilOutOfRange { entry: part.into(), coil: c, coils: n });
         }
         out[c] = f;
     }
@@ -57,7 +81,7 @@ pub fn decode_flags(s: &str, n: usize) -> Result<Vec<u8>, String> {
 impl Dataset {
     /// Write the data set into folder `dir` (created if needed).
     pub fn save(&self, dir: &Path) -> Result<(), DatasetError> {
-        self.validate().map_err(DatasetError::Invalid)?;
+        self.validate()?;
         std::fs::create_dir_all(dir).map_err(|e| DatasetError::Io { path: dir.into(), source: e })?;
         let info_path = dir.join(INFO_FILE);
         let json = serde_json::to_string_pretty(&self.info)
@@ -107,8 +131,8 @@ impl Dataset {
         let path = dir.join(SAMPLES_FILE);
         let text = std::fs::read_to_string(&path).map_err(|e| DatasetError::Io { path: path.clone(), source: e })?;
         let err = |line: usize, message: String| DatasetError::Csv { path: path.clone(), line, message };
-        let table = parse_csv(&text).map_err(|(l, m)| err(l, m))?;
-        let expected: Vec<String> = split_line(&header(n)).expect("own header parses");
+        let table = parse_csv(&text).map_err(|e| err(e.line(), e.to_string()))?;
+        let expected: Vec<String> = header(n).split(',').map(str::to_string).collect();
         if table.header != expected {
             return Err(err(1, format!("header does not match a {n}-coil data set: expected {}", header(n))));
         }
@@ -118,7 +142,7 @@ impl Dataset {
             if f.len() != cols {
                 return Err(err(*line, format!("{} fields, expected {cols}", f.len())));
             }
-            let num = |i: usize| parse_number(&f[i], &expected[i]).map_err(|m| err(*line, m));
+            let num = |i: usize| parse_number(&f[i], &expected[i]).map_err(|e| err(*line, e.to_string()));
             let whole = |i: usize| -> Result<u32, DatasetError> {
                 f[i].parse::<u32>()
                     .map_err(|_| err(*line, format!("column {:?}: {:?} is not a whole number", expected[i], f[i])))
@@ -146,7 +170,7 @@ impl Dataset {
             });
         }
         let d = Dataset { info, samples };
-        d.validate().map_err(|m| DatasetError::Json { path: dir.join(INFO_FILE), message: m })?;
+        d.validate().map_err(|e| DatasetError::Json { path: dir.join(INFO_FILE), message: e.to_string() })?;
         Ok(d)
     }
 }
@@ -216,7 +240,7 @@ mod tests {
     fn flags_codec() {
         assert_eq!(encode_flags(&[0, 2, 0, 0x10]), "1:2;3:10");
         assert_eq!(decode_flags("1:2;3:10", 4).unwrap(), vec![0, 2, 0, 0x10]);
-        assert!(decode_flags("7:1", 4).is_err());
+        assert_eq!(decode_flags("7:1", 4).unwrap_err().to_string(), "flags entry \"7:1\": coil 7 not in 0..4");
         assert!(decode_flags("x", 4).is_err());
     }
 }

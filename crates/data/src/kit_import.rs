@@ -122,7 +122,7 @@ fn problem(path: &Path, line: Option<usize>, message: impl Into<String>) -> Impo
 
 fn read_table(path: &Path) -> Result<CsvTable, ImportProblem> {
     let text = std::fs::read_to_string(path).map_err(|e| problem(path, None, e.to_string()))?;
-    parse_csv(&text).map_err(|(l, m)| problem(path, Some(l), m))
+    parse_csv(&text).map_err(|e| problem(path, Some(e.line()), e.to_string()))
 }
 
 fn read_centre(path: &Path) -> Result<[f32; 2], ImportProblem> {
@@ -134,7 +134,7 @@ fn read_centre(path: &Path) -> Result<[f32; 2], ImportProblem> {
     let mut xy = [0.0f32; 2];
     for (k, (line, f)) in t.rows.iter().take(2).enumerate() {
         let v = f.get(c).ok_or_else(|| problem(path, Some(*line), "row is shorter than the header"))?;
-        xy[k] = parse_number(v, "CAMERA").map_err(|m| problem(path, Some(*line), m))? as f32;
+        xy[k] = parse_number(v, "CAMERA").map_err(|e| problem(path, Some(*line), e.to_string()))? as f32;
     }
     Ok(xy)
 }
@@ -164,7 +164,9 @@ fn read_readings(path: &Path, coils: usize) -> Result<Vec<Vec<f32>>, ImportProbl
             f[1..]
                 .iter()
                 .zip(&t.header[1..])
-                .map(|(v, h)| parse_number(v, h).map(|x| x as f32).map_err(|m| problem(path, Some(*line), m)))
+                .map(|(v, h)| {
+                    parse_number(v, h).map(|x| x as f32).map_err(|e| problem(path, Some(*line), e.to_string()))
+                })
                 .collect()
         })
         .collect()
@@ -212,7 +214,7 @@ pub fn import_kit(
     options: KitImportOptions,
 ) -> Result<(Dataset, ImportReport), DatasetError> {
     let policy = options.policy;
-    geometry.validate().map_err(DatasetError::Invalid)?;
+    geometry.validate().map_err(|e| DatasetError::Invalid(e.to_string()))?;
     if !root.is_dir() {
         return Err(DatasetError::Kit(format!("{} is not a folder", root.display())));
     }
