@@ -1,80 +1,15 @@
 //! `ncasense board ...`: the board twin from the command line: simulate one placement,
 //! calibrate by (simulated or recorded) indentation, characterize, list objects.
 
+use crate::args::{Seed, TwinArgs};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use ncasense::board::calibration::{read_records_csv, simulate_indentation, write_records_csv};
 use ncasense::board::ldc_codes::flag_names;
-use ncasense::board::objects::{all_catalogue, catalogue_object};
-use ncasense::board::{
-    characterize, BoardGeometry, BoardTwin, Calibration, CoilFault, FaultSpec, IndentationProtocol, ObjectShape,
-    Placement, TwinParameters,
-};
+use ncasense::board::objects::all_catalogue;
+use ncasense::board::{characterize, BoardTwin, Calibration, IndentationProtocol, ObjectShape, Placement};
+use ncasense::dataset::load::find_object;
 use std::path::PathBuf;
-
-/// The twin every board command builds.
-#[derive(Args, Clone, Debug)]
-pub struct TwinArgs {
-    /// Seed of the twin's manufacturing spread.
-    #[arg(long, default_value_t = 0)]
-    pub twin_seed: u64,
-    /// JSON file of twin parameters (any subset of the `TwinParameters` fields).
-    #[arg(long)]
-    pub params: Option<PathBuf>,
-    /// Coil rows.
-    #[arg(long, default_value_t = 4)]
-    pub rows: usize,
-    /// Coil columns.
-    #[arg(long, default_value_t = 4)]
-    pub cols: usize,
-    /// Faulty coil: `K:dead`, `K:stuck=CODE` or `K:flags=HEX` (repeatable).
-    #[arg(long = "fault")]
-    pub faults: Vec<String>,
-}
-
-impl TwinArgs {
-    /// The geometry.
-    pub fn geometry(&self) -> BoardGeometry {
-        BoardGeometry { rows: self.rows, cols: self.cols, ..BoardGeometry::PAPER }
-    }
-
-    /// The parameters (defaults, or the file's).
-    pub fn parameters(&self) -> Result<TwinParameters> {
-        match &self.params {
-            None => Ok(TwinParameters::default()),
-            Some(p) => {
-                let s = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-                serde_json::from_str(&s).with_context(|| format!("{}: not a TwinParameters JSON object", p.display()))
-            }
-        }
-    }
-
-    /// The faults.
-    pub fn fault_specs(&self) -> Result<Vec<FaultSpec>> {
-        self.faults.iter().map(|f| parse_fault(f)).collect()
-    }
-
-    /// The healthy twin.
-    pub fn twin(&self) -> Result<BoardTwin> {
-        Ok(BoardTwin::new(self.geometry(), self.parameters()?, self.twin_seed)?)
-    }
-}
-
-/// Parse `K:dead`, `K:stuck=CODE`, `K:flags=HEX`.
-pub fn parse_fault(s: &str) -> Result<FaultSpec> {
-    let (k, what) =
-        s.split_once(':').with_context(|| format!("fault {s:?}: expected COIL:dead|stuck=CODE|flags=HEX"))?;
-    let coil: usize = k.parse().with_context(|| format!("fault {s:?}: coil {k:?} is not a number"))?;
-    let fault = match what.split_once('=') {
-        None if what == "dead" => CoilFault::Dead,
-        Some(("stuck", c)) => CoilFault::Stuck { code: c.parse().with_context(|| format!("fault {s:?}: bad code"))? },
-        Some(("flags", f)) => {
-            CoilFault::ErrorFlags { flags: u8::from_str_radix(f, 16).with_context(|| format!("fault {s:?}: bad hex"))? }
-        }
-        _ => bail!("fault {s:?}: expected COIL:dead, COIL:stuck=CODE or COIL:flags=HEX"),
-    };
-    Ok(FaultSpec { coil, fault })
-}
 
 /// The indentation settings.
 #[derive(Args, Clone, Debug)]
@@ -97,9 +32,8 @@ pub struct ProtocolArgs {
     /// Samples averaged per level.
     #[arg(long, default_value_t = 10)]
     pub samples: usize,
-    /// Seed of the simulated run.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub seed: Seed,
 }
 
 impl ProtocolArgs {
@@ -112,7 +46,7 @@ impl ProtocolArgs {
         Ok(IndentationProtocol {
             repetitions: self.repetitions,
             samples_per_level: self.samples,
-            seed: self.seed,
+            seed: self.seed.seed,
             ..base
         })
     }
@@ -151,9 +85,8 @@ pub struct SimulateArgs {
     /// Rotation, degrees.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     rotation: f64,
-    /// Seed of the random placement and of the samples.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    #[command(flatten)]
+    seed: Seed,
     /// Samples to average.
     #[arg(long, default_value_t = 50)]
     samples: usize,
@@ -210,18 +143,6 @@ pub struct CharacterizeArgs {
     json: Option<PathBuf>,
 }
 
-fn find_object(name: &str, file: &Option<PathBuf>) -> Result<ObjectShape> {
-    if let Some(f) = file {
-        if let Some(o) = ObjectShape::from_json_file(f)?.into_iter().find(|o| o.name == name) {
-            return Ok(o);
-        }
-    }
-    catalogue_object(name).with_context(|| {
-        let names: Vec<String> = all_catalogue().into_iter().map(|o| o.name).collect();
-        format!("no object {name:?}; the catalogue has {} (or give --objects-file)", names.join(", "))
-    })
-}
-
 fn table(rows: usize, cols: usize, values: &[String]) -> String {
     let w = values.iter().map(|v| v.len()).max().unwrap_or(1).max(6);
     let mut s = String::new();
@@ -235,10 +156,11 @@ fn table(rows: usize, cols: usize, values: &[String]) -> String {
 
 fn simulate(a: SimulateArgs) -> Result<()> {
     let healthy = a.twin.twin()?;
-    let object = find_object(&a.object, &a.objects_file)?;
+    let user = a.objects_file.as_deref().map(ObjectShape::from_json_file).transpose()?.unwrap_or_default();
+    let object = find_object(&a.object, &user).context("--object (or give --objects-file)")?;
     let placement = match (a.x, a.y) {
         (Some(x), Some(y)) => Placement::new(x, y, a.rotation),
-        (None, None) => Placement::random_seeded(&object, healthy.geometry.extent(), a.seed),
+        (None, None) => Placement::random_seeded(&object, healthy.geometry.extent(), a.seed.seed),
         _ => bail!("give both --x and --y, or neither for a random placement"),
     };
     if a.samples == 0 {
@@ -254,9 +176,9 @@ fn simulate(a: SimulateArgs) -> Result<()> {
     if calibration.coils.len() != healthy.geometry.coils() {
         bail!("the calibration has {} coils, the board {}", calibration.coils.len(), healthy.geometry.coils());
     }
-    let twin = healthy.with_faults(a.twin.fault_specs()?)?;
+    let twin = healthy.with_faults(a.twin.build.fault_specs()?)?;
     let loads = twin.coil_loads(&object, &placement);
-    let rec = twin.record_placement(&object, &placement, a.samples, a.seed);
+    let rec = twin.record_placement(&object, &placement, a.samples, a.seed.seed);
     let n = twin.geometry.coils();
     let mean = |f: &dyn Fn(&[ncasense::board::LdcReading], usize) -> f64| -> Vec<f64> {
         (0..n).map(|k| rec.samples.iter().map(|s| f(s, k)).sum::<f64>() / rec.samples.len() as f64).collect()
@@ -313,7 +235,7 @@ fn records(
 }
 
 fn calibrate(a: CalibrateArgs) -> Result<()> {
-    let twin = a.twin.twin()?.with_faults(a.twin.fault_specs()?)?;
+    let twin = a.twin.twin()?.with_faults(a.twin.build.fault_specs()?)?;
     let recs = records(&twin, &a.protocol, &a.from_records)?;
     if let Some(p) = &a.records_out {
         write_records_csv(p, &recs)?;
@@ -342,7 +264,7 @@ fn characterize_cmd(a: CharacterizeArgs) -> Result<()> {
             repetitions: 1,
             unloading: false,
             samples_per_level: a.protocol.samples,
-            seed: a.protocol.seed ^ 0x5EED,
+            seed: a.protocol.seed.seed ^ 0x5EED,
             ..IndentationProtocol::stepped(25.0, a.overload_g, 25.0)?
         };
         Some(simulate_indentation(&twin, &p)?)
@@ -380,19 +302,5 @@ pub fn run(cmd: BoardCommand) -> Result<()> {
             }
             Ok(())
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn faults_parse() {
-        assert_eq!(parse_fault("3:dead").unwrap(), FaultSpec { coil: 3, fault: CoilFault::Dead });
-        assert_eq!(parse_fault("1:stuck=77").unwrap().fault, CoilFault::Stuck { code: 77 });
-        assert_eq!(parse_fault("2:flags=a").unwrap().fault, CoilFault::ErrorFlags { flags: 10 });
-        assert!(parse_fault("x:dead").is_err());
-        assert!(parse_fault("1:melted").is_err());
     }
 }

@@ -1,12 +1,12 @@
 //! `ncasense data ...`: data sets from the command line: generate from the twin, import the
 //! reference kit, split by placement, threshold, statistics and coverage map.
 
-use crate::board::{parse_fault, TwinArgs};
-use anyhow::{bail, Context, Result};
+use crate::args::{Seed, TwinBuild};
+use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
-use ncasense::board::objects::{all_catalogue, paper_objects};
 use ncasense::board::{BoardGeometry, ObjectShape};
 use ncasense::dataset::heatmap::write_coverage_png;
+use ncasense::dataset::load::choose_objects;
 use ncasense::dataset::{generate, import_kit, Dataset, GenerateOptions, ImportPolicy, KitImportOptions, ReadingKind};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -35,6 +35,8 @@ pub struct GenerateArgs {
     /// Seed of the twin, the calibration run and the placements.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    #[command(flatten)]
+    twin: TwinBuild,
     /// Small and fast (CI): a tenth of the placements, 10 samples each.
     #[arg(long)]
     quick: bool,
@@ -59,18 +61,6 @@ pub struct GenerateArgs {
     /// Also save the calibration used for the calibrated readings.
     #[arg(long)]
     calibration_out: Option<PathBuf>,
-    /// JSON file of twin parameters.
-    #[arg(long)]
-    params: Option<PathBuf>,
-    /// Coil rows.
-    #[arg(long, default_value_t = 4)]
-    rows: usize,
-    /// Coil columns.
-    #[arg(long, default_value_t = 4)]
-    cols: usize,
-    /// Faulty coil while recording: `K:dead`, `K:stuck=CODE`, `K:flags=HEX` (repeatable).
-    #[arg(long = "fault")]
-    faults: Vec<String>,
 }
 
 /// `data import`.
@@ -107,9 +97,8 @@ pub struct SplitArgs {
     /// Fraction of placements for the test side.
     #[arg(long, default_value_t = 0.5)]
     test_fraction: f64,
-    /// Seed of the shuffle.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    #[command(flatten)]
+    seed: Seed,
 }
 
 /// `data threshold`.
@@ -146,41 +135,18 @@ pub struct StatsArgs {
     json: bool,
 }
 
-fn choose_objects(names: &Option<Vec<String>>, file: &Option<PathBuf>) -> Result<Vec<ObjectShape>> {
-    let user = match file {
-        Some(f) => ObjectShape::from_json_file(f)?,
-        None => Vec::new(),
-    };
-    match names {
-        None if user.is_empty() => Ok(paper_objects()),
-        None => Ok(user),
-        Some(names) => {
-            let cat = all_catalogue();
-            names
-                .iter()
-                .map(|n| {
-                    user.iter().chain(&cat).find(|o| &o.name == n).cloned().with_context(|| {
-                        let known: Vec<&str> = cat.iter().chain(&user).map(|o| o.name.as_str()).collect();
-                        format!("no object {n:?}; known: {}", known.join(", "))
-                    })
-                })
-                .collect()
-        }
-    }
-}
-
 fn generate_cmd(a: GenerateArgs) -> Result<()> {
-    let twin = TwinArgs { twin_seed: a.seed, params: a.params.clone(), rows: a.rows, cols: a.cols, faults: vec![] };
     let base = if a.quick { GenerateOptions::quick(a.seed) } else { GenerateOptions::paper(a.seed) };
+    let user = a.objects_file.as_deref().map(ObjectShape::from_json_file).transpose()?.unwrap_or_default();
     let opts = GenerateOptions {
-        geometry: BoardGeometry { rows: a.rows, cols: a.cols, ..BoardGeometry::PAPER },
-        params: twin.parameters()?,
-        objects: choose_objects(&a.objects, &a.objects_file)?,
+        geometry: a.twin.board.geometry(),
+        params: a.twin.parameters()?,
+        objects: choose_objects(a.objects.as_deref(), user)?,
         placements_scale: a.placements_scale.unwrap_or(base.placements_scale),
         placements_per_object: a.placements,
         samples_per_placement: a.samples.unwrap_or(base.samples_per_placement),
         calibration_degree: a.degree,
-        faults: a.faults.iter().map(|f| parse_fault(f)).collect::<Result<_>>()?,
+        faults: a.twin.fault_specs()?,
         ..base
     };
     let t0 = Instant::now();
@@ -223,7 +189,7 @@ fn import_cmd(a: ImportArgs) -> Result<()> {
 
 fn split_cmd(a: SplitArgs) -> Result<()> {
     let d = Dataset::load(&a.data)?;
-    let (train, test) = d.split_by_placement(a.test_fraction, a.seed)?;
+    let (train, test) = d.split_by_placement(a.test_fraction, a.seed.seed)?;
     if a.train_out == a.test_out {
         bail!("--train-out and --test-out must differ");
     }

@@ -12,7 +12,7 @@ use ncasense::device::simulator::{Impairments, Simulator, WireForm};
 use ncasense::device::source::{OverlapModel, ReadingSource};
 use ncasense::device::twin_source::TwinSource;
 
-use crate::board::TwinArgs;
+use crate::args::TwinArgs;
 use ncasense::device::protocol::MAX_CHANNELS;
 use ncasense::device::{FrameDecoder, WireMode};
 
@@ -161,7 +161,7 @@ fn simulate(args: SimulateArgs) -> Result<()> {
             bail!("--noise {noise}: must be a finite number of codes >= 0");
         }
     }
-    let (rows, cols) = (args.twin.rows, args.twin.cols);
+    let (rows, cols) = (args.twin.build.board.rows, args.twin.build.board.cols);
     let channels = rows.saturating_mul(cols);
     if rows == 0 || cols == 0 || channels > MAX_CHANNELS {
         bail!(
@@ -174,20 +174,20 @@ fn simulate(args: SimulateArgs) -> Result<()> {
             if (rows, cols) != (4, 4) {
                 bail!("--source overlap models the paper's 4 x 4 board; use --source twin for --rows {rows} --cols {cols}");
             }
-            if !args.twin.faults.is_empty() || args.objects.is_some() {
+            if !args.twin.build.faults.is_empty() || args.objects.is_some() {
                 bail!("--fault and --objects need --source twin (use --dead-coils with the overlap model)");
             }
             let source = OverlapModel::paper(args.seed, args.noise.unwrap_or(40.0));
             stream(source, &args)
         }
         SourceArg::Twin => {
-            let mut params = args.twin.parameters()?;
+            let mut params = args.twin.build.parameters()?;
             if let Some(noise) = args.noise {
                 params.noise_codes = noise;
             }
             params.sample_rate_hz = args.rate;
-            let twin = ncasense::board::BoardTwin::new(args.twin.geometry(), params, args.twin.twin_seed)?
-                .with_faults(args.twin.fault_specs()?)?;
+            let twin = ncasense::board::BoardTwin::new(args.twin.build.board.geometry(), params, args.twin.twin_seed)?
+                .with_faults(args.twin.build.fault_specs()?)?;
             let extra = match &args.objects {
                 Some(p) => ncasense::board::ObjectShape::from_json_file(p)?,
                 None => Vec::new(),

@@ -4,12 +4,14 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::args::{write_output, ReadingsArgs, Seed};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
-use ncasense::dataset::{Dataset, ReadingKind};
-use ncasense::firmware::{c_header, footprint, rust_module, CortexM7Timing, FirmwareWeights, Footprint, Precision};
+use ncasense::dataset::Dataset;
+use ncasense::firmware::compat::{check_calibration_board, quantize_from_readings, CalibrationBoard};
+use ncasense::firmware::{c_header, footprint_report, rust_module, FirmwareWeights};
 use ncasense::model::precision::{compare_precision, DistanceStats, EvalSample};
-use ncasense::model::quantize::{calibrate, quantize, QuantizedModel};
+use ncasense::model::quantize::QuantizedModel;
 use ncasense::model::{NcaConfig, NcaModel};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -33,39 +35,16 @@ pub enum PrecisionArg {
     Int8,
 }
 
-/// Readings to use from a data set.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum ReadingArg {
-    /// Grams through each coil's fitted curve.
-    Calibrated,
-    /// Raw baseline-relative readings.
-    Uncalibrated,
-}
-
-impl From<ReadingArg> for ReadingKind {
-    fn from(r: ReadingArg) -> Self {
-        match r {
-            ReadingArg::Calibrated => ReadingKind::Calibrated,
-            ReadingArg::Uncalibrated => ReadingKind::Uncalibrated,
-        }
-    }
-}
-
 /// Where calibration readings come from (shared by both commands).
 #[derive(Args, Debug, Clone)]
 pub struct CalibrationArgs {
-    /// Which readings of the data sets feed the model.
-    #[arg(long, value_enum, default_value = "calibrated")]
-    pub reading: ReadingArg,
-    /// Readings below this value are set to 0 (as for a model trained on thresholded data).
-    #[arg(long)]
-    pub threshold: Option<f32>,
+    #[command(flatten)]
+    pub readings: ReadingsArgs,
     /// How many calibration samples (drawn at random) the int8 activation ranges are taken from.
     #[arg(long, default_value_t = 200)]
     pub calibration_samples: usize,
-    /// Seed for sample selection, step counts and fire masks.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub seed: Seed,
 }
 
 /// `ncasense export`: the model as firmware code, or its footprint on a micro-controller.
@@ -88,9 +67,9 @@ pub struct ExportArgs {
     #[arg(long)]
     pub footprint: bool,
     /// Data set (folder) whose readings calibrate the int8 activation ranges; required for
-    /// --precision int8 (use the training set).
-    #[arg(long)]
-    pub calibration: Option<PathBuf>,
+    /// --precision int8 (use the training set). `--calibration` is an old name for it.
+    #[arg(long, alias = "calibration")]
+    pub activation_data: Option<PathBuf>,
     #[command(flatten)]
     pub calib: CalibrationArgs,
 }
@@ -105,10 +84,11 @@ pub struct Int8ReportArgs {
     /// Test data set (folder).
     #[arg(long)]
     pub data: PathBuf,
-    /// Calibration data set (folder; use the training set). Without it, the calibration samples
-    /// are drawn from the test set's samples that are not evaluated.
-    #[arg(long)]
-    pub calibration: Option<PathBuf>,
+    /// Data set (folder; use the training set) whose readings calibrate the int8 activation
+    /// ranges. Without it, they are drawn from the test set's samples that are not evaluated.
+    /// `--calibration` is an old name for it.
+    #[arg(long, alias = "calibration")]
+    pub activation_data: Option<PathBuf>,
     /// Test samples to evaluate (drawn at random; all when fewer).
     #[arg(long, default_value_t = 1000)]
     pub samples: usize,
@@ -126,49 +106,30 @@ fn load_dataset(path: &Path) -> Result<Dataset> {
 
 /// The board a data set was recorded on, checked against the model.
 fn board_of(data: &Dataset, config: &NcaConfig, path: &Path) -> Result<(usize, usize)> {
-    let (rows, cols) = (data.info.geometry.rows, data.info.geometry.cols);
-    if config.layout.sensor != 1 {
-        bail!(
-            "{}: data sets hold one reading per coil; the model has {} sensor channels",
-            path.display(),
-            config.layout.sensor
-        );
-    }
-    if data.samples.is_empty() {
-        bail!("{}: the data set has no samples", path.display());
-    }
-    let pitch = data.info.geometry.pitch;
-    if config.variant == ncasense::agent::Variant::Absolute && (pitch - f64::from(config.pitch)).abs() > 1e-6 {
-        bail!(
-            "{}: the board's pitch is {pitch} mm but the model's is {} mm; the model's positions would not match",
-            path.display(),
-            config.pitch
-        );
-    }
-    Ok((rows, cols))
+    let g = &data.info.geometry;
+    let board = CalibrationBoard { rows: g.rows, cols: g.cols, pitch_mm: g.pitch, samples: data.samples.len() };
+    check_calibration_board(config, &board).with_context(|| format!("{}", path.display()))?;
+    Ok((g.rows, g.cols))
 }
 
 /// Per-sample reading vectors of a data set (thresholded when asked).
 fn sample_readings(data: &Dataset, calib: &CalibrationArgs) -> Vec<Vec<f32>> {
-    let (flat, _) = data.readings_and_targets(calib.reading.into(), calib.threshold);
+    let (flat, _) = data.readings_and_targets(calib.readings.kind(), calib.readings.threshold);
     flat.chunks(data.coils()).map(<[f32]>::to_vec).collect()
 }
 
-/// Quantize `model` with activation ranges from `readings` (a random `count` of them).
+/// Quantize `model` with activation ranges from a random `--calibration-samples` of `readings`.
 fn quantize_with(
     model: &NcaModel,
-    rows: usize,
-    cols: usize,
+    board: (usize, usize),
     readings: &[&[f32]],
-    count: usize,
+    calib: &CalibrationArgs,
     rng: &mut ChaCha8Rng,
 ) -> Result<QuantizedModel> {
-    if count == 0 {
+    if calib.calibration_samples == 0 {
         bail!("--calibration-samples must be at least 1");
     }
-    let chosen: Vec<&[f32]> = readings.choose_multiple(rng, count.min(readings.len())).copied().collect();
-    let ranges = calibrate(model, rows, cols, chosen, rng).context("calibrating the int8 activation ranges")?;
-    Ok(quantize(model, &ranges)?)
+    Ok(quantize_from_readings(model, board.0, board.1, readings, calib.calibration_samples, rng)?)
 }
 
 /// Run `ncasense export`.
@@ -187,15 +148,15 @@ pub fn run_export(args: ExportArgs) -> Result<()> {
     let quantized = match args.precision {
         PrecisionArg::F32 => None,
         PrecisionArg::Int8 => {
-            let path = args.calibration.as_deref().context(
-                "--precision int8 needs --calibration DATASET (the training set) to calibrate the activation ranges",
+            let path = args.activation_data.as_deref().context(
+                "--precision int8 needs --activation-data DATASET (the training set) to calibrate the activation ranges",
             )?;
             let data = load_dataset(path)?;
-            let (rows, cols) = board_of(&data, &model.config, path)?;
+            let board = board_of(&data, &model.config, path)?;
             let readings = sample_readings(&data, &args.calib);
             let refs: Vec<&[f32]> = readings.iter().map(Vec::as_slice).collect();
-            let mut rng = ChaCha8Rng::seed_from_u64(args.calib.seed);
-            Some(quantize_with(&model, rows, cols, &refs, args.calib.calibration_samples, &mut rng)?)
+            let mut rng = ChaCha8Rng::seed_from_u64(args.calib.seed.seed);
+            Some(quantize_with(&model, board, &refs, &args.calib, &mut rng)?)
         }
     };
     let weights = match &quantized {
@@ -207,85 +168,6 @@ pub fn run_export(args: ExportArgs) -> Result<()> {
         ExportFormat::Rust => rust_module(&weights, &source)?,
     };
     write_output(args.out.as_deref(), &text)
-}
-
-fn write_output(out: Option<&Path>, text: &str) -> Result<()> {
-    match out {
-        Some(path) => std::fs::write(path, text).with_context(|| format!("writing {}", path.display())),
-        None => print_stdout(text),
-    }
-}
-
-/// Write to standard output; a closed pipe (`| head`) ends quietly.
-fn print_stdout(text: &str) -> Result<()> {
-    use std::io::Write;
-    match std::io::stdout().lock().write_all(text.as_bytes()) {
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        other => Ok(other.context("writing to standard output")?),
-    }
-}
-
-fn bytes(n: usize) -> String {
-    format!("{n} B")
-}
-
-/// The footprint table for f32 and int8 with the cycle model's assumptions.
-pub fn footprint_report(config: &NcaConfig, what: &str) -> String {
-    let t = CortexM7Timing::M7_600MHZ;
-    let f = footprint(config, Precision::F32, &t);
-    let q = footprint(config, Precision::Int8, &t);
-    let l = config.layout;
-    let mut s = format!(
-        "Footprint of one agent: {what}\n  layout E{} / constants {} / sensor {} / hidden {} ({} channels), {} hidden units, {}, {}\n\n",
-        l.estimate,
-        l.constants,
-        l.sensor,
-        l.hidden,
-        l.channels(),
-        config.hidden_units,
-        config.neighbourhood.name(),
-        config.variant.name()
-    );
-    type Row = (&'static str, fn(&Footprint) -> String);
-    let rows: [Row; 11] = [
-        ("flash: weights, biases, scales", |x| bytes(x.flash_bytes)),
-        ("RAM per agent (C reference)", |x| bytes(x.ram_bytes())),
-        ("  own state", |x| bytes(x.state_bytes)),
-        ("  3x3 neighbourhood block", |x| bytes(x.block_bytes)),
-        ("  scratch of one step", |x| bytes(x.scratch_bytes)),
-        ("  (Rust agent crate stack scratch)", |x| bytes(x.rust_scratch_bytes)),
-        ("multiply-adds per step", |x| x.multiply_adds().to_string()),
-        ("  perception (f32)", |x| x.perception_macs.to_string()),
-        ("  dense layers", |x| x.dense_macs.to_string()),
-        ("est. cycles per step", |x| format!("{:.0}", x.cycles)),
-        ("est. time per step, 600 MHz M7", |x| format!("{:.1} us", x.micros_per_step)),
-    ];
-    s.push_str(&format!("  {:<38} {:>10} {:>10}\n", "", "f32", "int8"));
-    for (name, value) in rows {
-        s.push_str(&format!("  {:<38} {:>10} {:>10}\n", name, value(&f), value(&q)));
-    }
-    let steps = config.steps.max.saturating_sub(1).max(config.steps.min);
-    s.push_str(&format!(
-        "  {:<38} {:>10} {:>10}\n",
-        format!("est. time per estimate ({steps} steps)"),
-        format!("{:.2} ms", f.micros_per_step * steps as f64 / 1e3),
-        format!("{:.2} ms", q.micros_per_step * steps as f64 / 1e3)
-    ));
-    s.push_str(&format!(
-        "\nCycle model (an estimate, not a measurement): Cortex-M7 at {:.0} MHz, weights in TCM or cache (1-cycle loads).\n\
-         f32: one VFMA.F32 per cycle plus the weight load, {} cycles per multiply-add (dense loops interleaved over\n\
-         several rows to hide the FMA latency; a naive single-accumulator loop is about 2x slower).\n\
-         int8: SMLAD does two 16-bit multiply-adds per cycle; unpacking int8 weights with SXTB16 and the loads bring it\n\
-         to {} cycle per multiply-add; perception stays f32; {} cycles to quantize each feature, {} to finish each\n\
-         hidden unit, {} per output.\n",
-        t.clock_hz / 1e6,
-        t.f32_cycles_per_mac,
-        t.int8_cycles_per_mac,
-        t.quantize_feature_cycles,
-        t.int8_hidden_cycles,
-        t.output_cycles
-    ));
-    s
 }
 
 fn stats_line(name: &str, s: &DistanceStats, unit: &str) -> String {
@@ -303,12 +185,13 @@ pub fn run_int8_report(args: Int8ReportArgs) -> Result<()> {
     if args.samples == 0 {
         bail!("--samples must be at least 1");
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(args.calib.seed);
+    let seed = args.calib.seed.seed;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let readings = sample_readings(&test, &args.calib);
     let mut order: Vec<usize> = (0..readings.len()).collect();
     order.shuffle(&mut rng);
     let (eval_idx, rest) = order.split_at(args.samples.min(order.len()));
-    let quantized = match &args.calibration {
+    let quantized = match &args.activation_data {
         Some(path) => {
             let data = load_dataset(path)?;
             let board = board_of(&data, &model.config, path)?;
@@ -317,19 +200,19 @@ pub fn run_int8_report(args: Int8ReportArgs) -> Result<()> {
             }
             let calib = sample_readings(&data, &args.calib);
             let refs: Vec<&[f32]> = calib.iter().map(Vec::as_slice).collect();
-            quantize_with(&model, rows, cols, &refs, args.calib.calibration_samples, &mut rng)?
+            quantize_with(&model, board, &refs, &args.calib, &mut rng)?
         }
         None => {
             if rest.is_empty() {
-                bail!("every test sample is evaluated, none is left to calibrate on: pass --calibration or fewer --samples");
+                bail!("every test sample is evaluated, none is left to calibrate on: pass --activation-data or fewer --samples");
             }
             let refs: Vec<&[f32]> = rest.iter().map(|&i| readings[i].as_slice()).collect();
-            quantize_with(&model, rows, cols, &refs, args.calib.calibration_samples, &mut rng)?
+            quantize_with(&model, (rows, cols), &refs, &args.calib, &mut rng)?
         }
     };
     let samples: Vec<EvalSample> =
         eval_idx.iter().map(|&i| EvalSample { readings: &readings[i], centre: Some(test.samples[i].centre) }).collect();
-    let cmp = compare_precision(&model, &quantized, rows, cols, &samples, args.calib.seed)?;
+    let cmp = compare_precision(&model, &quantized, rows, cols, &samples, seed)?;
     let unit = if model.config.variant == ncasense::agent::Variant::Absolute { "mm" } else { "tiles" };
     let mut s = format!(
         "int8 accuracy cost: {} on {} ({} samples, {} calibration samples, seed {})\n",
@@ -337,7 +220,7 @@ pub fn run_int8_report(args: Int8ReportArgs) -> Result<()> {
         args.data.display(),
         cmp.samples,
         args.calib.calibration_samples,
-        args.calib.seed
+        seed
     );
     if let (Some(ef), Some(ei)) = (&cmp.f32_error, &cmp.int8_error) {
         s.push_str(&stats_line("f32 error", ef, unit));
@@ -356,5 +239,5 @@ pub fn run_int8_report(args: Int8ReportArgs) -> Result<()> {
         };
         s.push_str(&format!("  int8 mean error - f32 mean error: {d:+.3} {unit}{verdict}\n"));
     }
-    print_stdout(&s)
+    write_output(None, &s)
 }

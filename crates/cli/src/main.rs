@@ -4,10 +4,12 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod args;
 mod bench;
 mod board;
 mod data;
 mod device;
+mod eval;
 mod export;
 mod infer;
 mod live;
@@ -34,6 +36,8 @@ enum Command {
     Infer(infer::InferArgs),
     /// Train an NCA with the pool trainer of the paper.
     Train(train::TrainArgs),
+    /// The accuracy protocol's figures for a saved model on a data set (mean, median, sd, quartiles, per object).
+    Eval(eval::EvalArgs),
     /// Measure the engine's speed (training step, whole training, forward) and memory.
     Bench(bench::BenchArgs),
     /// The sensor board twin: simulate, calibrate, characterize.
@@ -67,6 +71,7 @@ fn main() -> Result<()> {
         }
         Command::Infer(args) => infer::run(args)?,
         Command::Train(args) => train::run(args)?,
+        Command::Eval(args) => eval::run(args)?,
         Command::Bench(args) => bench::run(args)?,
         Command::Board(cmd) => board::run(cmd)?,
         Command::Data(cmd) => data::run(cmd)?,

@@ -2,11 +2,15 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::args::{ReadingsArgs, Seed};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
+use ncasense::dataset::load::{load_training_arrays, quick_twin_split};
+use ncasense::dataset::Dataset;
 use ncasense::engine::LossKind;
-use ncasense::model::{NcaConfig, NcaModel, StepRange};
+use ncasense::experiments::evaluate::{evaluate, EvaluateOptions};
+use ncasense::model::{NcaConfig, StepRange};
 use ncasense::train::scalability::{scalability_data, ScalabilityConfig};
 use ncasense::train::synthetic::{disc_press, DiscPressConfig};
 use ncasense::train::{PoolTrainer, TrainConfig, TrainingData};
@@ -66,23 +70,18 @@ pub struct TrainArgs {
     /// simple disc-press stand-in.
     #[arg(long, value_enum, default_value = "twin")]
     pub builtin: BuiltinArg,
-    /// Which readings of a data-set folder to train on: calibrated or uncalibrated.
-    #[arg(long, default_value = "calibrated")]
-    pub readings: String,
-    /// Set readings of a data-set folder below this value to 0 (the kit's 25 g / 40 g copies).
-    #[arg(long)]
-    pub threshold: Option<f32>,
+    #[command(flatten)]
+    pub readings: ReadingsArgs,
     /// Model variant.
     #[arg(long, value_enum, default_value = "absolute")]
     pub variant: VariantArg,
     /// Training steps.
     #[arg(long, default_value_t = 5000)]
     pub steps: usize,
-    /// Seed of every random choice.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub seed: Seed,
     /// Where to write the model: safetensors with the PyTorch names and self-describing
-    /// metadata (SPEC §6); a path ending in `.json` gets JSON (configuration and weights).
+    /// metadata (SPEC §6).
     #[arg(long, default_value = "model.safetensors")]
     pub out: PathBuf,
     /// Where to write the loss curve as CSV (a JSON copy is written beside it); default:
@@ -121,8 +120,40 @@ pub struct TrainArgs {
     pub quiet: bool,
 }
 
+/// Samples to evaluate on, with their objects when they come from a data-set folder.
+struct Scored {
+    set: TrainingData,
+    objects: Option<Vec<String>>,
+    what: String,
+}
+
+impl Scored {
+    fn of_dataset(d: &Dataset, readings: &ReadingsArgs, what: String) -> Result<Self> {
+        let set = TrainingData::from(d.training_arrays(readings.kind(), readings.threshold));
+        set.validate().with_context(|| what.clone())?;
+        Ok(Scored { set, objects: Some(d.sample_objects().into_iter().map(String::from).collect()), what })
+    }
+
+    /// A data-set folder or a training data JSON file.
+    fn read(path: &Path, readings: &ReadingsArgs) -> Result<Self> {
+        let what = format!("samples of {}", path.display());
+        if path.is_dir() {
+            return Self::of_dataset(&Dataset::load(path)?, readings, what);
+        }
+        let set = TrainingData::from(load_training_arrays(path, readings.kind(), readings.threshold)?);
+        set.validate().with_context(|| format!("{}", path.display()))?;
+        Ok(Scored { set, objects: None, what })
+    }
+}
+
 /// Run `ncasense train`.
 pub fn run(args: TrainArgs) -> Result<()> {
+    if args.out.extension().is_some_and(|e| e != "safetensors") {
+        bail!(
+            "--out {}: models are written as safetensors (the format every command reads); use a path ending in .safetensors",
+            args.out.display()
+        );
+    }
     let mut config = match args.variant {
         VariantArg::Absolute => NcaConfig::paper_absolute(),
         VariantArg::Relative => NcaConfig::paper_relative(),
@@ -135,22 +166,27 @@ pub fn run(args: TrainArgs) -> Result<()> {
         bail!("--min-steps {} --max-steps {}: need 1 <= min <= max", args.min_steps, args.max_steps);
     }
     config.steps = StepRange { min: args.min_steps, max: args.max_steps };
-    let mut held_out: Option<(TrainingData, String)> = None;
+    let seed = args.seed.seed;
+    let mut held_out: Option<Scored> = None;
     let data = match &args.data {
-        Some(path) => read_data(path, &args.readings, args.threshold)?,
+        Some(path) => Scored::read(path, &args.readings)?,
         None => match args.variant {
             VariantArg::Absolute if matches!(args.builtin, BuiltinArg::Twin) => {
-                let (train, test) = twin_split(&args.readings, args.threshold, args.seed)?;
-                held_out =
-                    Some((test, "test samples of the twin's quick data set (placements unseen in training)".into()));
-                train
+                let (train, test) = quick_twin_split(seed)?;
+                let what = "test samples of the twin's quick data set (placements unseen in training)";
+                held_out = Some(Scored::of_dataset(&test, &args.readings, what.into())?);
+                Scored::of_dataset(&train, &args.readings, "training samples".into())?
             }
-            VariantArg::Absolute => {
-                disc_press(&DiscPressConfig { samples: args.samples, seed: args.seed, ..Default::default() })
-            }
-            VariantArg::Relative => {
-                scalability_data(&ScalabilityConfig { samples: args.samples, seed: args.seed, ..Default::default() })
-            }
+            VariantArg::Absolute => Scored {
+                set: disc_press(&DiscPressConfig { samples: args.samples, seed, ..Default::default() }),
+                objects: None,
+                what: "training samples".into(),
+            },
+            VariantArg::Relative => Scored {
+                set: scalability_data(&ScalabilityConfig { samples: args.samples, seed, ..Default::default() }),
+                objects: None,
+                what: "training samples".into(),
+            },
         },
     };
     let train = TrainConfig {
@@ -163,10 +199,10 @@ pub fn run(args: TrainArgs) -> Result<()> {
         },
         adam: ncasense::train::AdamConfig { learning_rate: args.lr, ..Default::default() },
         fire_rate: args.fire_rate,
-        seed: args.seed,
+        seed,
         ..Default::default()
     };
-    let mut trainer = PoolTrainer::new(config, train, &data)?;
+    let mut trainer = PoolTrainer::new(config, train, &data.set)?;
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(args.steps as u64) };
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} [{elapsed_precise}<{eta_precise}] {msg}")
@@ -181,30 +217,19 @@ pub fn run(args: TrainArgs) -> Result<()> {
     })?;
     bar.finish();
     let curve = trainer.curve().clone();
-    let trainer_config = &trainer.config().clone();
+    let mut extra = std::collections::BTreeMap::new();
+    extra.insert("ncasense_training".to_string(), serde_json::to_string(trainer.config())?);
     let secs = curve.points.last().map_or(0.0, |p| p.elapsed_s);
     let model = trainer.into_model();
-    if args.out.extension().is_some_and(|e| e == "json") {
-        write_model_json(&model, &args.out)?;
-    } else {
-        let mut extra = std::collections::BTreeMap::new();
-        extra.insert("ncasense_training".to_string(), serde_json::to_string(trainer_config)?);
-        ncasense::model::io::save_with_metadata(&model, &args.out, &extra)
-            .with_context(|| format!("writing {}", args.out.display()))?;
-    }
+    ncasense::model::io::save_with_metadata(&model, &args.out, &extra)
+        .with_context(|| format!("writing {}", args.out.display()))?;
     if let Some(path) = &args.test {
-        held_out = Some((read_data(path, &args.readings, args.threshold)?, format!("samples of {}", path.display())));
+        held_out = Some(Scored::read(path, &args.readings)?);
     }
-    let (eval_data, what) = match &held_out {
-        Some((d, what)) => (d, what.as_str()),
-        None => (&data, "training samples"),
-    };
-    let (err, centre_err) = evaluate(&model, eval_data, args.seed)?;
-    eprintln!(
-        "mean distance of the agents' mean estimate from the true centre on {} {what}: {err:.3} (guessing the board centre: {centre_err:.3}) {}",
-        eval_data.len().min(1000),
-        if model.config.variant == ncasense_agent::Variant::Absolute { "mm" } else { "tiles" }
-    );
+    let scored = held_out.as_ref().unwrap_or(&data);
+    let objects: Option<Vec<&str>> = scored.objects.as_ref().map(|o| o.iter().map(String::as_str).collect());
+    let ev = evaluate(&model, &scored.set, objects.as_deref(), &EvaluateOptions { max_samples: 1000, seed })?;
+    eprint!("{}: {}", scored.what, ev.to_text());
     let csv = args.loss_curve.clone().unwrap_or_else(|| with_suffix(&args.out, ".loss.csv"));
     curve.write_csv(&csv).with_context(|| format!("writing {}", csv.display()))?;
     let json = csv.with_extension("json");
@@ -220,72 +245,10 @@ pub fn run(args: TrainArgs) -> Result<()> {
     Ok(())
 }
 
-/// Mean distance between the agents' mean estimate and the target over (at most 1000 of) the
-/// samples, after a run of the model's mean step count at its fire rate (the library's accuracy
-/// protocol, all samples in one engine batch); and the same for the constant guess "board
-/// centre".
-fn evaluate(model: &NcaModel, data: &TrainingData, seed: u64) -> Result<(f64, f64)> {
-    use ncasense::experiments::{protocols::accuracy, ConstantGuess, EngineNca};
-    use rand::SeedableRng;
-    let n = data.len().min(1000);
-    let indices: Vec<usize> = (0..n).collect();
-    let mut nca = EngineNca::new(model, data.rows, data.cols)?;
-    nca.steps = Some((model.config.steps.min + model.config.steps.max) / 2);
-    nca.chunk = n;
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
-    let pitch = model.config.pitch;
-    let err = accuracy(&nca, data, &indices, pitch, &mut rng)?.summary.mean;
-    let centre = accuracy(&ConstantGuess::board_centre(data.rows, data.cols), data, &indices, pitch, &mut rng)?;
-    Ok((err, centre.summary.mean))
-}
-
-/// The board twin's quick data set (`ncasense data generate --quick`), split 50/50 by placement:
-/// (train, test).
-fn twin_split(readings: &str, threshold: Option<f32>, seed: u64) -> Result<(TrainingData, TrainingData)> {
-    let kind: ncasense::dataset::ReadingKind =
-        readings.parse().map_err(|e: String| anyhow::anyhow!("--readings {readings:?}: {e}"))?;
-    let generated = ncasense::dataset::generate(&ncasense::dataset::GenerateOptions::quick(seed))?;
-    let (train, test) = generated.dataset.split_by_placement(0.5, seed)?;
-    let train = TrainingData::from(train.training_arrays(kind, threshold));
-    let test = TrainingData::from(test.training_arrays(kind, threshold));
-    train.validate()?;
-    test.validate()?;
-    Ok((train, test))
-}
-
 fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
     let mut s = path.as_os_str().to_owned();
     s.push(suffix);
     PathBuf::from(s)
-}
-
-/// Read training data: a data-set folder or a JSON file.
-fn read_data(path: &Path, readings: &str, threshold: Option<f32>) -> Result<TrainingData> {
-    if path.is_dir() {
-        let kind: ncasense::dataset::ReadingKind =
-            readings.parse().map_err(|e: String| anyhow::anyhow!("--readings {readings:?}: {e}"))?;
-        let set = ncasense::dataset::Dataset::load(path)?;
-        let data = TrainingData::from(set.training_arrays(kind, threshold));
-        data.validate().with_context(|| format!("{}", path.display()))?;
-        return Ok(data);
-    }
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let data: TrainingData =
-        serde_json::from_str(&text).with_context(|| format!("{}: not a training data JSON file", path.display()))?;
-    data.validate().with_context(|| format!("{}", path.display()))?;
-    Ok(data)
-}
-
-/// Save a model as JSON (`{"config": ..., "w1": [...], "b1", "w2", "b2"}`, PyTorch order).
-pub fn write_model_json(model: &NcaModel, path: &Path) -> Result<()> {
-    let value = serde_json::json!({
-        "config": model.config,
-        "w1": model.w1,
-        "b1": model.b1,
-        "w2": model.w2,
-        "b2": model.b2,
-    });
-    std::fs::write(path, serde_json::to_string(&value)?).with_context(|| format!("writing {}", path.display()))
 }
 
 #[cfg(test)]
@@ -299,53 +262,28 @@ mod tests {
         args: TrainArgs,
     }
 
+    fn quick(out: &Path, steps: &str) -> TrainArgs {
+        let small = ["--pool", "20", "--samples", "20", "--min-steps", "2", "--max-steps", "4", "--quiet"];
+        let mut argv = vec!["x", "--builtin", "disc", "--steps", steps];
+        argv.extend(small);
+        argv.extend(["--out", out.to_str().unwrap()]);
+        Wrap::parse_from(argv).args
+    }
+
     #[test]
-    fn train_writes_model_and_curves() {
+    fn train_writes_model_and_curves_and_refuses_json_models() {
         let dir = std::env::temp_dir().join(format!("ncasense-train-cli-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let out = dir.join("m.json");
         let st = dir.join("m.safetensors");
-        let w = Wrap::parse_from([
-            "x",
-            "--steps",
-            "3",
-            "--pool",
-            "20",
-            "--samples",
-            "20",
-            "--min-steps",
-            "2",
-            "--max-steps",
-            "4",
-            "--quiet",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        run(w.args).unwrap();
-        let model: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-        assert_eq!(model["w1"].as_array().unwrap().len(), 128 * 45);
-        let w = Wrap::parse_from([
-            "x",
-            "--steps",
-            "2",
-            "--pool",
-            "20",
-            "--samples",
-            "20",
-            "--min-steps",
-            "2",
-            "--max-steps",
-            "4",
-            "--quiet",
-            "--out",
-            st.to_str().unwrap(),
-        ]);
-        run(w.args).unwrap();
+        run(quick(&st, "3")).unwrap();
         let back = ncasense::model::io::load(&st, &Default::default()).unwrap().model;
         assert_eq!(back.w1.len(), 128 * 45);
-        let csv = std::fs::read_to_string(dir.join("m.json.loss.csv")).unwrap();
+        let csv = std::fs::read_to_string(dir.join("m.safetensors.loss.csv")).unwrap();
         assert_eq!(csv.lines().count(), 4);
-        assert!(dir.join("m.json.loss.json").exists());
+        assert!(dir.join("m.safetensors.loss.json").exists());
+        let e = run(quick(&dir.join("m.json"), "1")).unwrap_err();
+        assert!(format!("{e:#}").contains("use a path ending in .safetensors"), "{e:#}");
+        assert!(!dir.join("m.json").exists());
         let bad =
             Wrap::parse_from(["x", "--steps", "1", "--data", dir.join("missing.json").to_str().unwrap(), "--quiet"]);
         let e = run(bad.args).unwrap_err();

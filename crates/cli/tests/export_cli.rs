@@ -36,7 +36,7 @@ fn exports_c_and_rust_and_refuses_int8_without_calibration() {
     assert!(out.contains("pub static WEIGHTS: MlpWeights<'static>") && out.contains("static W1: [f32; 5760]"));
 
     let (ok, _, err) = ncasense(&["export", "--model", &kit_model(), "--format", "rust", "--precision", "int8"]);
-    assert!(!ok && err.contains("--precision int8 needs --calibration"), "{err}");
+    assert!(!ok && err.contains("--precision int8 needs --activation-data"), "{err}");
     let (ok, _, err) = ncasense(&["export", "--model", "/nonexistent/model.safetensors", "--format", "rust"]);
     assert!(!ok && err.contains("/nonexistent/model.safetensors"), "{err}");
     let (ok, _, err) = ncasense(&["export", "--model", &kit_model()]);
@@ -57,13 +57,37 @@ fn int8_export_and_accuracy_report_on_twin_data() {
         "c-header",
         "--precision",
         "int8",
-        "--calibration",
+        "--activation-data",
         data.to_str().unwrap(),
         "--calibration-samples",
         "5",
     ]);
     assert!(ok, "{err}");
     assert!(out.contains("#define NCA_PRECISION_INT8 1") && out.contains("static const int8_t nca_w1["));
+    // The old name of --activation-data still works and gives the same header.
+    let d = data.to_str().unwrap();
+    let old = ["--format", "c-header", "--precision", "int8", "--calibration", d, "--calibration-samples", "5"];
+    let (ok, old_out, err) = ncasense(&[&["export", "--model", &kit_model()][..], &old[..]].concat());
+    assert!(ok && old_out == out, "{err}");
+    // A data set of another pitch is refused, naming the folder.
+    let wide = dir.join("wide");
+    let json = std::fs::read_to_string(data.join("dataset.json")).unwrap().replace("37.5", "40.0");
+    std::fs::create_dir_all(&wide).unwrap();
+    std::fs::write(wide.join("dataset.json"), json).unwrap();
+    std::fs::copy(data.join("samples.csv"), wide.join("samples.csv")).unwrap();
+    let w = wide.to_str().unwrap();
+    let (ok, _, err) = ncasense(&[
+        "export",
+        "--model",
+        &kit_model(),
+        "--format",
+        "rust",
+        "--precision",
+        "int8",
+        "--activation-data",
+        w,
+    ]);
+    assert!(!ok && err.contains("wide") && err.contains("pitch is 40 mm"), "{err}");
 
     let (ok, out, err) = ncasense(&[
         "int8-report",

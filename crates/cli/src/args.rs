@@ -1,0 +1,153 @@
+//! Option groups that several commands share (flattened into each with `#[command(flatten)]`),
+//! so that one flag name has one meaning: the board size, the twin, a data set's readings, the
+//! seed.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
+use ncasense::board::{BoardGeometry, BoardTwin, CoilFault, FaultSpec, TwinParameters};
+use ncasense::dataset::ReadingKind;
+
+/// `--rows`, `--cols`: the board's coil grid (the paper's pitch, 37.5 mm).
+#[derive(Args, Clone, Copy, Debug)]
+pub struct BoardSize {
+    /// Coil rows.
+    #[arg(long, default_value_t = 4)]
+    pub rows: usize,
+    /// Coil columns.
+    #[arg(long, default_value_t = 4)]
+    pub cols: usize,
+}
+
+impl BoardSize {
+    /// The geometry: this grid at the paper's pitch and coil size.
+    pub fn geometry(&self) -> BoardGeometry {
+        BoardGeometry { rows: self.rows, cols: self.cols, ..BoardGeometry::PAPER }
+    }
+}
+
+/// `--seed`: the seed of every random choice of a command (default 0).
+#[derive(Args, Clone, Copy, Debug)]
+pub struct Seed {
+    /// Seed of every random choice (placements, shuffles, step counts, fire masks).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// A data set's readings on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ReadingArg {
+    /// Grams through each coil's fitted curve.
+    Calibrated,
+    /// Raw baseline-relative readings.
+    Uncalibrated,
+}
+
+/// `--readings`, `--threshold`: which readings of a data-set folder a model sees.
+#[derive(Args, Clone, Copy, Debug)]
+pub struct ReadingsArgs {
+    /// Which readings of the data set feed the model.
+    #[arg(long, visible_alias = "reading", value_enum, default_value = "calibrated")]
+    pub readings: ReadingArg,
+    /// Readings below this value are set to 0 (the kit's 25 g / 40 g copies; as for a model
+    /// trained on thresholded data).
+    #[arg(long)]
+    pub threshold: Option<f32>,
+}
+
+impl ReadingsArgs {
+    /// The data set's reading kind.
+    pub fn kind(&self) -> ReadingKind {
+        match self.readings {
+            ReadingArg::Calibrated => ReadingKind::Calibrated,
+            ReadingArg::Uncalibrated => ReadingKind::Uncalibrated,
+        }
+    }
+}
+
+/// The twin's build: board size, parameters and faults (its seed is the command's).
+#[derive(Args, Clone, Debug)]
+pub struct TwinBuild {
+    #[command(flatten)]
+    pub board: BoardSize,
+    /// JSON file of twin parameters (any subset of the `TwinParameters` fields).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    /// Faulty coil: `K:dead`, `K:stuck=CODE` or `K:flags=HEX` (repeatable).
+    #[arg(long = "fault")]
+    pub faults: Vec<String>,
+}
+
+impl TwinBuild {
+    /// The parameters (defaults, or the file's).
+    pub fn parameters(&self) -> Result<TwinParameters> {
+        let Some(p) = &self.params else { return Ok(TwinParameters::default()) };
+        let s = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+        serde_json::from_str(&s).with_context(|| format!("{}: not a TwinParameters JSON object", p.display()))
+    }
+
+    /// The faults.
+    pub fn fault_specs(&self) -> Result<Vec<FaultSpec>> {
+        self.faults.iter().map(|f| parse_fault(f)).collect()
+    }
+}
+
+/// The twin every board command builds: `--twin-seed` and its build.
+#[derive(Args, Clone, Debug)]
+pub struct TwinArgs {
+    /// Seed of the twin's manufacturing spread.
+    #[arg(long, default_value_t = 0)]
+    pub twin_seed: u64,
+    #[command(flatten)]
+    pub build: TwinBuild,
+}
+
+impl TwinArgs {
+    /// The healthy twin.
+    pub fn twin(&self) -> Result<BoardTwin> {
+        Ok(BoardTwin::new(self.build.board.geometry(), self.build.parameters()?, self.twin_seed)?)
+    }
+}
+
+/// Parse `K:dead`, `K:stuck=CODE`, `K:flags=HEX`.
+pub fn parse_fault(s: &str) -> Result<FaultSpec> {
+    let (k, what) =
+        s.split_once(':').with_context(|| format!("fault {s:?}: expected COIL:dead|stuck=CODE|flags=HEX"))?;
+    let coil: usize = k.parse().with_context(|| format!("fault {s:?}: coil {k:?} is not a number"))?;
+    let fault = match what.split_once('=') {
+        None if what == "dead" => CoilFault::Dead,
+        Some(("stuck", c)) => CoilFault::Stuck { code: c.parse().with_context(|| format!("fault {s:?}: bad code"))? },
+        Some(("flags", f)) => {
+            CoilFault::ErrorFlags { flags: u8::from_str_radix(f, 16).with_context(|| format!("fault {s:?}: bad hex"))? }
+        }
+        _ => bail!("fault {s:?}: expected COIL:dead, COIL:stuck=CODE or COIL:flags=HEX"),
+    };
+    Ok(FaultSpec { coil, fault })
+}
+
+/// Write `text` to `out`, or to standard output where a closed pipe (`| head`) ends quietly.
+pub fn write_output(out: Option<&std::path::Path>, text: &str) -> Result<()> {
+    use std::io::Write;
+    if let Some(path) = out {
+        return std::fs::write(path, text).with_context(|| format!("writing {}", path.display()));
+    }
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => Ok(other.context("writing to standard output")?),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn faults_parse() {
+        assert_eq!(parse_fault("3:dead").unwrap(), FaultSpec { coil: 3, fault: CoilFault::Dead });
+        assert_eq!(parse_fault("1:stuck=77").unwrap().fault, CoilFault::Stuck { code: 77 });
+        assert_eq!(parse_fault("2:flags=a").unwrap().fault, CoilFault::ErrorFlags { flags: 10 });
+        assert!(parse_fault("x:dead").is_err());
+        assert!(parse_fault("1:melted").is_err());
+    }
+}

@@ -1,0 +1,50 @@
+//! `ncasense eval` end to end: a twin data set, a short training, the figures as JSON and text.
+
+mod common;
+
+use common::{ncasense, temp_dir};
+
+#[test]
+fn eval_scores_a_trained_model_on_a_data_set() {
+    let dir = temp_dir("eval");
+    let (all, train, test) = (dir.join("all"), dir.join("train"), dir.join("test"));
+    let path = |p: &std::path::Path| p.to_str().unwrap().to_string();
+    let (ok, _, err) = ncasense(&["data", "generate", "--quick", "--seed", "0", "--out", &path(&all)]);
+    assert!(ok, "{err}");
+    let (ok, _, err) =
+        ncasense(&["data", "split", "--data", &path(&all), "--train-out", &path(&train), "--test-out", &path(&test)]);
+    assert!(ok, "{err}");
+    let model = dir.join("model.safetensors");
+    let args = ["--steps", "300", "--pool", "200", "--seed", "1", "--quiet", "--out", &path(&model)];
+    let (ok, _, err) = ncasense(&[&["train", "--data", &path(&train), "--test", &path(&test)][..], &args].concat());
+    assert!(ok, "{err}");
+    // train reports its test figures through the same evaluation as eval.
+    assert!(err.contains("guessing the board centre") && err.contains("object T"), "{err}");
+
+    let train_err = err;
+    let (ok, out, err) = ncasense(&["eval", "--model", &path(&model), "--data", &path(&test), "--seed", "1", "--json"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out}"));
+    let (mean, centre) = (v["error"]["mean"].as_f64().unwrap(), v["board_centre"]["mean"].as_f64().unwrap());
+    assert!(mean.is_finite() && mean < centre, "mean {mean} mm, board centre {centre} mm");
+    for key in ["median", "sd", "q1", "q3"] {
+        assert!(v["error"][key].as_f64().unwrap().is_finite(), "{key}: {v}");
+    }
+    assert_eq!(v["unit"], "mm");
+    let objects = v["per_object"].as_array().unwrap();
+    assert_eq!(objects.len(), 9, "the paper's nine objects: {v}");
+    let samples = v["samples"].as_u64().unwrap();
+    assert_eq!(objects.iter().map(|o| o["samples"].as_u64().unwrap()).sum::<u64>(), samples);
+    // The same figures as train printed for the test set (same protocol, same seed).
+    assert!(train_err.contains(&format!("mean {mean:.3} mm")), "eval's mean {mean}; train said {train_err}");
+    let (ok, text, err) = ncasense(&["eval", "--model", &path(&model), "--data", &path(&test), "--seed", "1"]);
+    assert!(ok && text.contains(&format!("mean {mean:.3} mm")) && text.contains("object A"), "{text}{err}");
+
+    let (ok, _, err) =
+        ncasense(&["eval", "--model", &path(&model), "--data", &path(&test), "--readings", "uncalibrated"]);
+    assert!(ok, "{err}");
+    let (ok, _, err) = ncasense(&["eval", "--model", &path(&model), "--data", &path(&dir.join("missing"))]);
+    assert!(!ok && err.contains("missing"), "{err}");
+    let (ok, _, err) = ncasense(&["eval", "--model", &path(&model), "--data", &path(&test), "--samples", "0"]);
+    assert!(!ok && err.contains("at least 1 sample"), "{err}");
+}
