@@ -25,6 +25,7 @@ pub mod group;
 pub mod mailbox;
 pub mod message;
 pub mod node;
+pub mod notation;
 pub mod observe;
 pub mod port;
 pub mod runtime;

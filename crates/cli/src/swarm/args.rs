@@ -8,6 +8,9 @@ use clap::{Args, ValueEnum};
 use ncasense_swarm::{CellId, ClockSpec, FaultKind, FaultPlan, LinkFaults};
 
 use crate::options::{BoardOptions, PortOptions};
+pub use ncasense_swarm::notation::{
+    parse_cell, parse_cells, parse_event, parse_freeze, parse_point, parse_restart, CellList,
+};
 
 /// How the agents of `swarm run` talk.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -138,7 +141,8 @@ pub struct FaultArgs {
     pub restarts: Vec<(CellId, f64)>,
 }
 
-fn secs(what: &str, s: f64) -> Result<Duration> {
+/// `s` seconds, checked (0..1e9).
+pub fn secs(what: &str, s: f64) -> Result<Duration> {
     if !(0.0..1e9).contains(&s) {
         bail!("{what} {s}; accepted range is 0..1e9 seconds");
     }
@@ -243,102 +247,10 @@ impl FaultArgs {
             (l.jitter.as_secs_f64() * 1000.0).to_string(),
         ];
         for e in &plan.events {
-            let kind = match e.kind {
-                FaultKind::Kill => "kill",
-                FaultKind::Freeze => "freeze",
-                FaultKind::Thaw => "thaw",
-                FaultKind::Restart => "restart",
-            };
+            let kind = ncasense_swarm::notation::kind_name(e.kind);
             out.push("--event".to_string());
             out.push(format!("{kind}:{}:{}@{}", e.cell.row, e.cell.col, e.at.as_secs_f64()));
         }
         out
-    }
-}
-
-/// Parse `ROW:COL`.
-pub fn parse_cell(s: &str) -> Result<CellId, String> {
-    let (r, c) = s.split_once(':').ok_or_else(|| format!("cell {s:?}; expected ROW:COL, e.g. 2:3"))?;
-    let r: u16 = r.trim().parse().map_err(|_| format!("cell {s:?}: row {r:?} is not a number in 0..=65535"))?;
-    let c: u16 = c.trim().parse().map_err(|_| format!("cell {s:?}: column {c:?} is not a number in 0..=65535"))?;
-    Ok(CellId::new(r, c))
-}
-
-/// A comma-separated list of cells, `ROW:COL,ROW:COL,...`.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct CellList(pub Vec<CellId>);
-
-/// Parse a comma-separated list of `ROW:COL`.
-pub fn parse_cells(s: &str) -> Result<CellList, String> {
-    s.split(',').filter(|p| !p.trim().is_empty()).map(parse_cell).collect::<Result<_, _>>().map(CellList)
-}
-
-fn parse_time(s: &str, what: &str) -> Result<f64, String> {
-    let v: f64 = s.trim().parse().map_err(|_| format!("{what} {s:?} is not a number of seconds"))?;
-    if !(v.is_finite() && v >= 0.0) {
-        return Err(format!("{what} {s:?}; accepted range is >= 0 seconds"));
-    }
-    Ok(v)
-}
-
-/// Parse `ROW:COL@START+LENGTH`.
-pub fn parse_freeze(s: &str) -> Result<(CellId, f64, f64), String> {
-    let (cell, when) = s.split_once('@').ok_or_else(|| format!("freeze {s:?}; expected ROW:COL@START+LENGTH"))?;
-    let (start, len) = when.split_once('+').ok_or_else(|| format!("freeze {s:?}; expected ROW:COL@START+LENGTH"))?;
-    Ok((parse_cell(cell)?, parse_time(start, "freeze start")?, parse_time(len, "freeze length")?))
-}
-
-/// Parse `ROW:COL@TIME`.
-pub fn parse_restart(s: &str) -> Result<(CellId, f64), String> {
-    let (cell, at) = s.split_once('@').ok_or_else(|| format!("restart {s:?}; expected ROW:COL@TIME"))?;
-    Ok((parse_cell(cell)?, parse_time(at, "restart time")?))
-}
-
-/// Parse `KIND:ROW:COL@TIME` (kind: kill, freeze, thaw, restart).
-pub fn parse_event(s: &str) -> Result<(FaultKind, CellId, f64), String> {
-    let (kind, rest) = s.split_once(':').ok_or_else(|| format!("event {s:?}; expected KIND:ROW:COL@TIME"))?;
-    let kind = match kind {
-        "kill" => FaultKind::Kill,
-        "freeze" => FaultKind::Freeze,
-        "thaw" => FaultKind::Thaw,
-        "restart" => FaultKind::Restart,
-        other => return Err(format!("event kind {other:?}; accepted: kill, freeze, thaw, restart")),
-    };
-    let (cell, at) = parse_restart(rest).map_err(|e| format!("event {s:?}: {e}"))?;
-    Ok((kind, cell, at))
-}
-
-/// Parse `X,Y`.
-pub fn parse_point(s: &str) -> Result<[f32; 2], String> {
-    let (x, y) = s.split_once(',').ok_or_else(|| format!("point {s:?}; expected X,Y"))?;
-    let p = |v: &str| -> Result<f32, String> {
-        let f: f32 = v.trim().parse().map_err(|_| format!("point {s:?}: {v:?} is not a number"))?;
-        if f.is_finite() {
-            Ok(f)
-        } else {
-            Err(format!("point {s:?}: {v:?} is not finite"))
-        }
-    };
-    Ok([p(x)?, p(y)?])
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn parsers_accept_and_name_errors() {
-        assert_eq!(parse_cell("2:3"), Ok(CellId::new(2, 3)));
-        assert!(parse_cell("2").unwrap_err().contains("ROW:COL"));
-        assert!(parse_cell("a:3").unwrap_err().contains("row"));
-        assert_eq!(parse_cells("0:0, 1:2").unwrap().0, vec![CellId::new(0, 0), CellId::new(1, 2)]);
-        assert_eq!(parse_freeze("1:1@2+0.5"), Ok((CellId::new(1, 1), 2.0, 0.5)));
-        assert!(parse_freeze("1:1@2").is_err());
-        assert_eq!(parse_restart("0:3@1.5"), Ok((CellId::new(0, 3), 1.5)));
-        assert!(parse_restart("0:3@-1").is_err());
-        assert_eq!(parse_event("thaw:1:2@3"), Ok((FaultKind::Thaw, CellId::new(1, 2), 3.0)));
-        assert!(parse_event("melt:1:2@3").unwrap_err().contains("accepted"));
-        assert_eq!(parse_point("-1.5, 2"), Ok([-1.5, 2.0]));
-        assert!(parse_point("1").is_err());
     }
 }
