@@ -216,11 +216,15 @@ impl<T: Ops> Core<T> {
         }
     }
 
-    /// Whether flat cell `g` counts for the estimate: alive, and in contact for the relative
-    /// variant.
+    /// Whether flat cell `g` counts for the estimate: alive, and active by the agent crate's
+    /// rule ([`ncasense_agent::is_active_reading`]: in contact for the relative variant).
     pub(crate) fn counts(&self, state: &[T], alive: Option<&[bool]>, g: usize) -> bool {
+        // The sensor channel holds readings given as f32, so the conversion is exact.
         alive.is_none_or(|a| a[g])
-            && (self.config.variant == Variant::Absolute || state[g * self.dims.c + self.sensor] > T::ZERO)
+            && ncasense_agent::is_active_reading(
+                self.config.variant,
+                state[g * self.dims.c + self.sensor].to_f64() as f32,
+            )
     }
 
     /// The position of a board cell in the estimate's units (board frame, the model's pitch).
@@ -228,42 +232,30 @@ impl<T: Ops> Core<T> {
         let p = cell_position(geo.rows, geo.cols, self.config.pitch, rc / geo.cols, rc % geo.cols);
         [p[0] as f64, p[1] as f64]
     }
+}
 
-    /// One agent's estimate of the centre in the board frame: `E` for the absolute variant,
-    /// the cell's position plus `E` for the relative one (`E` read in the model's estimate
-    /// order, see [`EstimateOrder`](ncasense_model::EstimateOrder)).
-    pub(crate) fn agent_estimate(&self, geo: &Geo, state: &[T], g: usize) -> [f64; 2] {
+impl Core<f32> {
+    /// One agent's estimate of the centre in the board frame, flat cell `g` of a batch: the
+    /// agent crate's [`Readout::agent_estimate`](ncasense_agent::Readout::agent_estimate).
+    pub(crate) fn agent_estimate(&self, geo: &Geo, state: &[f32], g: usize) -> [f32; 2] {
         let c = self.dims.c;
-        let e = [state[g * c].to_f64(), state[g * c + 1].to_f64()];
-        let e = match self.config.estimate_order {
-            ncasense_model::EstimateOrder::XY => e,
-            ncasense_model::EstimateOrder::RowCol => [e[1], e[0]],
-        };
-        match self.config.variant {
-            Variant::Absolute => e,
-            Variant::Relative => {
-                let p = self.position(geo, g % geo.cells());
-                [p[0] + e[0], p[1] + e[1]]
-            }
-        }
+        let board = self.config.board(geo.rows, geo.cols);
+        self.config.readout().agent_estimate(board.position(g % geo.cells()), &state[g * c..(g + 1) * c])
     }
 
-    /// The mean of the counting agents' estimates of each sample (NaN where none counts).
-    pub(crate) fn mean_estimates(&self, geo: &Geo, state: &[T], alive: Option<&[bool]>, out: &mut Vec<[f32; 2]>) {
+    /// The board estimate of each sample: the agent crate's
+    /// [`Readout::board_estimate`](ncasense_agent::Readout::board_estimate), NaN where it is
+    /// `None` (no agent counts).
+    pub(crate) fn mean_estimates(&self, geo: &Geo, state: &[f32], alive: Option<&[bool]>, out: &mut Vec<[f32; 2]>) {
         let cells = geo.cells();
-        let batch = state.len() / (cells * self.dims.c);
+        let c = self.dims.c;
+        let batch = state.len() / (cells * c);
+        let (readout, board) = (self.config.readout(), self.config.board(geo.rows, geo.cols));
         out.clear();
         for b in 0..batch {
-            let (mut sx, mut sy, mut n) = (0.0f64, 0.0f64, 0usize);
-            for g in b * cells..(b + 1) * cells {
-                if self.counts(state, alive, g) {
-                    let e = self.agent_estimate(geo, state, g);
-                    sx += e[0];
-                    sy += e[1];
-                    n += 1;
-                }
-            }
-            out.push(if n == 0 { [f32::NAN; 2] } else { [(sx / n as f64) as f32, (sy / n as f64) as f32] });
+            let states = &state[b * cells * c..(b + 1) * cells * c];
+            let alive = alive.map(|a| &a[b * cells..(b + 1) * cells]);
+            out.push(readout.board_estimate(&board, states, alive).unwrap_or([f32::NAN; 2]));
         }
     }
 }

@@ -103,10 +103,7 @@ impl<T: Ops> Core<T> {
                     }
                 };
                 // The target in the model's estimate order (a row-col model's E is (Δy, Δx)).
-                let tgt = match self.config.estimate_order {
-                    ncasense_model::EstimateOrder::XY => tgt,
-                    ncasense_model::EstimateOrder::RowCol => [tgt[1], tgt[0]],
-                };
+                let tgt = self.config.estimate_order.from_xy(tgt);
                 ws.target[2 * g] = tgt[0];
                 ws.target[2 * g + 1] = tgt[1];
                 ws.weight[g] = if counted > 0 && self.counts(states, alive, g) {

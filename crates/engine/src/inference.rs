@@ -27,7 +27,7 @@
 //! [`Inference::run_masked_reference`] runs the same steps through the cell-by-cell
 //! [`ncasense_agent::step_board`], the reference the engine is tested against.
 
-use ncasense_agent::{cell_position, initial_state, step_board, RuleError, UpdateRule, Variant};
+use ncasense_agent::{initial_board, step_board, RuleError, UpdateRule, Variant};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -214,15 +214,8 @@ impl<'m> Inference<'m> {
 
     fn initial_state_unchecked(&self, reading: &[f32]) -> Vec<f32> {
         let cfg = &self.model.config;
-        let c = cfg.layout.channels();
-        let mut state = vec![0.0; self.rows * self.cols * c];
-        for row in 0..self.rows {
-            for col in 0..self.cols {
-                let i = row * self.cols + col;
-                let p = cell_position(self.rows, self.cols, cfg.pitch, row, col);
-                initial_state(&cfg.layout, cfg.variant, p, &reading[i..i + 1], &mut state[i * c..(i + 1) * c]);
-            }
-        }
+        let mut state = vec![0.0; self.rows * self.cols * cfg.layout.channels()];
+        initial_board(&cfg.layout, cfg.variant, &cfg.board(self.rows, self.cols), reading, &mut state);
         state
     }
 
@@ -287,34 +280,19 @@ impl<'m> Inference<'m> {
         Ok(state)
     }
 
-    /// Read the agents' estimates from a board state (see the module docs).
+    /// Read the agents' estimates from a board state (see the module docs): every agent's by
+    /// the agent crate's [`Readout::agent_estimate`](ncasense_agent::Readout::agent_estimate),
+    /// the mean by its [`Readout::board_estimate`](ncasense_agent::Readout::board_estimate).
+    ///
+    /// # Panics
+    /// If `state` is shorter than `rows * cols * channels`.
     pub fn estimate(&self, state: &[f32], steps: usize) -> BoardEstimate {
         let cfg = &self.model.config;
-        let l = cfg.layout;
-        let c = l.channels();
-        let sensor = l.sensor_range().start;
-        let mut agents = Vec::with_capacity(self.rows * self.cols);
-        let (mut sum, mut n) = ([0.0f64; 2], 0usize);
-        for row in 0..self.rows {
-            for col in 0..self.cols {
-                let s = &state[(row * self.cols + col) * c..][..c];
-                let e = cfg.estimate_order.to_xy([s[0], s[1]]);
-                let a = match cfg.variant {
-                    Variant::Absolute => e,
-                    Variant::Relative => {
-                        let p = cell_position(self.rows, self.cols, cfg.pitch, row, col);
-                        [p[0] + e[0], p[1] + e[1]]
-                    }
-                };
-                if cfg.variant == Variant::Absolute || s[sensor] > 0.0 {
-                    sum[0] += a[0] as f64;
-                    sum[1] += a[1] as f64;
-                    n += 1;
-                }
-                agents.push(a);
-            }
-        }
-        let mean = (n > 0).then(|| [(sum[0] / n as f64) as f32, (sum[1] / n as f64) as f32]);
+        let c = cfg.layout.channels();
+        let (readout, board) = (cfg.readout(), cfg.board(self.rows, self.cols));
+        let agents =
+            (0..board.cells()).map(|i| readout.agent_estimate(board.position(i), &state[i * c..(i + 1) * c])).collect();
+        let mean = readout.board_estimate(&board, state, None);
         BoardEstimate { agents, mean, steps }
     }
 
@@ -391,7 +369,7 @@ mod tests {
         let (xy, rc) = (a.estimate(&state, 4), b.estimate(&state, 4));
         let c = m.config.layout.channels();
         for (k, (p, q)) in xy.agents.iter().zip(&rc.agents).enumerate() {
-            let cell = cell_position(3, 4, 1.0, k / 4, k % 4);
+            let cell = ncasense_agent::cell_position(3, 4, 1.0, k / 4, k % 4);
             let e = &state[k * c..k * c + 2];
             assert_eq!(*p, [cell[0] + e[0], cell[1] + e[1]]);
             assert_eq!(*q, [cell[0] + e[1], cell[1] + e[0]], "row-col: x takes E[1], y takes E[0]");

@@ -39,6 +39,8 @@ mod tests_forward;
 #[cfg(test)]
 mod tests_grad;
 #[cfg(test)]
+mod tests_readout;
+#[cfg(test)]
 mod tests_speed;
 
 use ncasense_agent::RuleError;
@@ -364,41 +366,29 @@ impl Engine {
     }
 
     /// Multiply-adds of one cell update in the MLP (`3C * hidden + hidden * update_width`:
-    /// 7,296 for the paper). The fixed perception adds about `taps * 3C` more (405 for
+    /// 7,296 for the paper): the agent crate's [`ncasense_agent::MultiplyAdds::dense`]. The
+    /// fixed perception adds [`ncasense_agent::MultiplyAdds::perception`] more (405 for
     /// Chebyshev), which [`ncasense_agent::UpdateRule::multiply_adds`] includes.
     pub fn mlp_multiply_adds(&self) -> usize {
-        let d = &self.core.dims;
-        d.hu * d.pw + d.uw * d.hu
+        let cfg = &self.core.config;
+        ncasense_agent::MultiplyAdds::of(&cfg.layout, cfg.neighbourhood, cfg.hidden_units).dense
     }
 
-    /// Initial states of a batch (SPEC §3): the estimate and constants get the cell's position
-    /// (absolute variant) or zero (relative), the sensor channel the reading, hidden zero.
-    /// `readings` is `batch * rows * cols * sensor` numbers, row-major per sample.
+    /// Initial states of a batch (SPEC §3), each sample's board as the agent crate's
+    /// [`ncasense_agent::initial_board`] writes it: the estimate and constants get the cell's
+    /// position (absolute variant) or zero (relative), the sensor channel the reading, hidden
+    /// zero. `readings` is `batch * rows * cols * sensor` numbers, row-major per sample.
     pub fn initial_states(&self, shape: BoardShape, readings: &[f32]) -> Result<Vec<f32>, EngineError> {
         self.check_shape(shape)?;
-        let layout = self.core.config.layout;
-        let s = layout.sensor;
+        let cfg = &self.core.config;
+        let (s, c) = (cfg.layout.sensor, cfg.layout.channels());
         check_len("readings", shape.cells() * s, readings.len())?;
         check_finite("readings", readings)?;
-        let c = layout.channels();
         let mut out = vec![0.0f32; shape.cells() * c];
         let cells = shape.board_cells();
-        for g in 0..shape.cells() {
-            let rc = g % cells;
-            let pos = ncasense_agent::cell_position(
-                shape.rows,
-                shape.cols,
-                self.core.config.pitch,
-                rc / shape.cols,
-                rc % shape.cols,
-            );
-            ncasense_agent::initial_state(
-                &layout,
-                self.core.config.variant,
-                pos,
-                &readings[g * s..(g + 1) * s],
-                &mut out[g * c..(g + 1) * c],
-            );
+        let board = cfg.board(shape.rows, shape.cols);
+        for (reading, state) in readings.chunks_exact(cells * s).zip(out.chunks_exact_mut(cells * c)) {
+            ncasense_agent::initial_board(&cfg.layout, cfg.variant, &board, reading, state);
         }
         Ok(out)
     }
@@ -456,9 +446,11 @@ impl Engine {
         Ok(out)
     }
 
-    /// The mean estimate of each sample of a batch of states (absolute: the mean of `E` over
-    /// the alive cells; relative: the mean over alive contact cells of cell position + `E`, in
-    /// tiles). NaN where no cell counts.
+    /// The board estimate of each sample of a batch of states, by the agent crate's
+    /// [`Readout::board_estimate`](ncasense_agent::Readout::board_estimate) (absolute: the
+    /// mean of `E` over the alive cells; relative: the mean over alive contact cells of cell
+    /// position + `E`, in the estimate's units). NaN where no cell counts (the agent crate's
+    /// `None`), so that a batch stays one flat vector.
     pub fn mean_estimates(
         &self,
         shape: BoardShape,
@@ -475,18 +467,14 @@ impl Engine {
         Ok(out)
     }
 
-    /// Every agent's estimate of the centre in the board frame, `[batch][rows][cols]`
-    /// (absolute: `E`; relative: cell position + `E`).
+    /// Every agent's estimate of the centre in the board frame, `[batch][rows][cols]`, by the
+    /// agent crate's [`Readout::agent_estimate`](ncasense_agent::Readout::agent_estimate)
+    /// (absolute: `E`; relative: cell position + `E`), whether or not the agent counts.
     pub fn agent_estimates(&self, shape: BoardShape, states: &[f32]) -> Result<Vec<[f32; 2]>, EngineError> {
         self.check_shape(shape)?;
         check_len("states", shape.cells() * self.core.dims.c, states.len())?;
         let geo = self.core.geo(shape.rows, shape.cols);
-        Ok((0..shape.cells())
-            .map(|g| {
-                let e = self.core.agent_estimate(&geo, states, g);
-                [e[0] as f32, e[1] as f32]
-            })
-            .collect())
+        Ok((0..shape.cells()).map(|g| self.core.agent_estimate(&geo, states, g)).collect())
     }
 
     /// A workspace for [`Engine::loss_and_gradients`].
