@@ -60,9 +60,11 @@ impl<'m> EngineNca<'m> {
     ) -> Result<Vec<[f32; 2]>, EngineError> {
         let shape = BoardShape::new(steps.len(), self.rows, self.cols);
         let mut states = self.engine.initial_states(shape, readings)?;
+        // A map run for 0 steps is read from its initial state (dead agents left out).
+        let initial = self.engine.mean_estimates(shape, &states, alive)?;
         let max = steps.iter().copied().max().unwrap_or(0);
         if max == 0 {
-            return self.engine.mean_estimates(shape, &states, alive);
+            return Ok(initial);
         }
         let fire = Fire::Rate(self.fire_rate.unwrap_or(self.model.config.fire_rate));
         let options = ForwardOptions { fire, alive, record_frames: false, record_means: true };
@@ -71,7 +73,7 @@ impl<'m> EngineNca<'m> {
         Ok(steps
             .iter()
             .enumerate()
-            .map(|(s, &t)| if t == 0 { [f32::NAN; 2] } else { out.means[(t - 1) * b + s] })
+            .map(|(s, &t)| if t == 0 { initial[s] } else { out.means[(t - 1) * b + s] })
             .collect())
     }
 }
@@ -135,6 +137,52 @@ mod tests {
                 assert!((x[0] - y[0]).abs() < 1e-3 && (x[1] - y[1]).abs() < 1e-3, "{x:?} vs {y:?}");
             }
         }
+    }
+
+    /// At 0 steps both predictors give the initial state's estimate (absolute: the board
+    /// centre, where the cell positions average; relative: the mean of the contact cells'
+    /// positions), also when the other maps of the batch run for some steps.
+    #[test]
+    fn zero_steps_read_the_initial_state() {
+        let mut rng = ChaCha8Rng::seed_from_u64(10);
+        for config in [NcaConfig::paper_absolute(), NcaConfig::paper_relative()] {
+            let model = NcaModel::random(config, 0.05, &mut rng);
+            let mut readings = vec![0.0f32; 3 * 16];
+            readings[1] = 2.0; // map 0: contact at cells 1 and 2
+            readings[2] = 1.0;
+            readings[16 + 15] = 1.0; // map 1: contact at cell 15
+            readings[32..].fill(1.0); // map 2: contact everywhere
+            let board = config.board(4, 4);
+            let want = |map: usize| -> [f32; 2] {
+                config
+                    .readout()
+                    .board_estimate(&board, &model_initial(&model, &readings[map * 16..(map + 1) * 16]), None)
+                    .unwrap()
+            };
+            let e = EngineNca { steps: Some(0), ..EngineNca::new(&model, 4, 4).unwrap() };
+            let r = NcaPredictor { steps: Some(0), ..NcaPredictor::new(&model, 4, 4) };
+            let got = e.predict(&readings, None, &mut rng);
+            assert_eq!(got, r.predict(&readings, None, &mut rng));
+            for (map, g) in got.iter().enumerate() {
+                assert_eq!(*g, want(map), "{:?} map {map}", config.variant);
+            }
+            if config.variant == ncasense_agent::Variant::Absolute {
+                assert_eq!(got[0], [0.0, 0.0]);
+            } else {
+                assert_eq!(got[1], board.position(15));
+            }
+            // Mixed with maps that step: a chunk runs for 5 steps, map 1 is still read at 0.
+            let mut steps = vec![5, 0, 5];
+            let mixed = e.run_chunk(&readings, None, &steps, &mut rng).unwrap();
+            assert_eq!(mixed[1], want(1));
+            assert!(mixed.iter().all(|m| m[0].is_finite()), "{mixed:?}");
+            steps[1] = 5;
+            assert_ne!(e.run_chunk(&readings, None, &steps, &mut rng).unwrap()[1], want(1), "the steps move it");
+        }
+    }
+
+    fn model_initial(model: &NcaModel, reading: &[f32]) -> Vec<f32> {
+        ncasense_model::quantize::initial_board(&model.config, 4, 4, reading)
     }
 
     /// One chunk for the whole batch is one engine run over it: the same fire masks from the

@@ -1,11 +1,12 @@
 //! What the protocols measure: anything that maps reading maps to centre estimates.
 //!
 //! [`Predictor`] is implemented by the NCA ([`NcaPredictor`]: the agents run their rule for a
-//! drawn number of steps with the paper's asynchrony, and the estimate is the mean of the live
-//! agents' `E`) and by the centralized CNN ([`CnnModel`]). A protocol hands a whole batch of
+//! drawn number of steps with the paper's asynchrony, and the estimate is the agent crate's
+//! board estimate, [`ncasense_agent::Readout::board_estimate`], over the live agents) and by
+//! the centralized CNN ([`CnnModel`]). A protocol hands a whole batch of
 //! perturbed maps to [`Predictor::predict`] at once, so a batched engine can run them together.
 
-use ncasense_agent::{cell_position, gather_block, initial_state, Variant, BLOCK_CELLS, MAX_CHANNELS};
+use ncasense_agent::{gather_block, initial_board, is_active_reading, EstimateMean, BLOCK_CELLS, MAX_CHANNELS};
 use rand::{Rng, RngCore};
 
 use ncasense_baseline::CnnModel;
@@ -17,7 +18,8 @@ pub trait Predictor {
     fn rows(&self) -> usize;
     /// Board columns the model expects.
     fn cols(&self) -> usize;
-    /// Estimates for `readings` (`[n][rows*cols]`, row-major maps), one `[x, y]` per map.
+    /// Estimates for `readings` (`[n][rows*cols]`, row-major maps), one `[x, y]` per map;
+    /// `[NaN, NaN]` for a map without an estimate (no agent counts, or the model refused it).
     ///
     /// `alive`, when given, is `[n][rows*cols]`: `false` marks a dead agent, which neither
     /// updates nor passes on a state (its neighbours see zeros) and is left out of the mean.
@@ -101,59 +103,36 @@ impl<'m> NcaPredictor<'m> {
         NcaPredictor { model, rows, cols, steps: None, fire_rate: None }
     }
 
-    /// Run one map and return every frame's agent estimates: `frames[0]` is the initial state,
-    /// `frames[t]` the state after `t` steps; each frame is `[rows*cols]` estimates in the
-    /// board frame (absolute variant: mm; relative variant: the cell's position plus its
-    /// offset, in pitch units). Dead agents' entries are `NaN`.
+    /// Run one map from its initial state for `steps` steps and hand every frame's states
+    /// (`[rows*cols][channels]`) to `frame`: first the initial state, then the state after each
+    /// step. Dead agents' states are zeros. Each step draws one number per cell, row-major.
     ///
     /// # Panics
     /// If the model's weights do not fit its layout (a model from [`NcaModel::new`] or a
     /// checked file always fits) or `reading` is shorter than the board.
-    pub fn trajectory(
+    fn run(
         &self,
         reading: &[f32],
         alive: Option<&[bool]>,
         steps: usize,
         rng: &mut dyn RngCore,
-    ) -> Vec<Vec<[f32; 2]>> {
+        mut frame: impl FnMut(&[f32]),
+    ) {
         let rule = self.model.rule().expect("model weights fit their layout");
-        let layout = self.model.config.layout;
-        let variant = self.model.config.variant;
-        let pitch = self.model.config.pitch;
-        let order = self.model.config.estimate_order;
-        let fire_rate = self.fire_rate.unwrap_or(self.model.config.fire_rate);
+        let config = &self.model.config;
+        let fire_rate = self.fire_rate.unwrap_or(config.fire_rate);
         let (rows, cols) = (self.rows, self.cols);
-        let c = layout.channels();
+        let c = config.layout.channels();
         let n = rows * cols;
         let is_alive = |i: usize| alive.is_none_or(|a| a[i]);
         let mut state = vec![0.0f32; n * c];
-        for i in 0..n {
-            if is_alive(i) {
-                let pos = cell_position(rows, cols, pitch, i / cols, i % cols);
-                initial_state(&layout, variant, pos, &reading[i..i + 1], &mut state[i * c..(i + 1) * c]);
-            }
+        initial_board(&config.layout, config.variant, &config.board(rows, cols), reading, &mut state);
+        for i in (0..n).filter(|&i| !is_alive(i)) {
+            state[i * c..(i + 1) * c].fill(0.0);
         }
         let mut next = state.clone();
         let mut block = [0.0f32; BLOCK_CELLS * MAX_CHANNELS];
-        let estimates = |state: &[f32]| -> Vec<[f32; 2]> {
-            (0..n)
-                .map(|i| {
-                    if !is_alive(i) {
-                        return [f32::NAN; 2];
-                    }
-                    let e = order.to_xy([state[i * c], state[i * c + 1]]);
-                    match variant {
-                        Variant::Absolute => e,
-                        Variant::Relative => {
-                            let p = cell_position(rows, cols, pitch, i / cols, i % cols);
-                            [p[0] + e[0] * pitch, p[1] + e[1] * pitch]
-                        }
-                    }
-                })
-                .collect()
-        };
-        let mut frames = Vec::with_capacity(steps + 1);
-        frames.push(estimates(&state));
+        frame(&state);
         for _ in 0..steps {
             for i in 0..n {
                 let fires = rng.gen::<f32>() < fire_rate;
@@ -168,30 +147,85 @@ impl<'m> NcaPredictor<'m> {
                 rule.step(&block[..BLOCK_CELLS * c], &mut next[at..at + c]);
             }
             std::mem::swap(&mut state, &mut next);
-            frames.push(estimates(&state));
+            frame(&state);
         }
+    }
+
+    /// Run one map and return every frame's agent estimates: `frames[0]` is the initial state,
+    /// `frames[t]` the state after `t` steps; each frame is `[rows*cols]` estimates in the
+    /// board frame, the agent crate's
+    /// [`Readout::agent_estimate`](ncasense_agent::Readout::agent_estimate) (absolute variant:
+    /// `E`; relative variant: the cell's position plus its offset, both in the estimate's
+    /// units). Dead agents' entries are `NaN`.
+    ///
+    /// # Panics
+    /// If the model's weights do not fit its layout (a model from [`NcaModel::new`] or a
+    /// checked file always fits) or `reading` is shorter than the board.
+    pub fn trajectory(
+        &self,
+        reading: &[f32],
+        alive: Option<&[bool]>,
+        steps: usize,
+        rng: &mut dyn RngCore,
+    ) -> Vec<Vec<[f32; 2]>> {
+        let (readout, board) = (self.model.config.readout(), self.model.config.board(self.rows, self.cols));
+        let c = self.model.config.layout.channels();
+        let mut frames = Vec::with_capacity(steps + 1);
+        self.run(reading, alive, steps, rng, |state| {
+            frames.push(
+                (0..board.cells())
+                    .map(|i| {
+                        if alive.is_none_or(|a| a[i]) {
+                            readout.agent_estimate(board.position(i), &state[i * c..(i + 1) * c])
+                        } else {
+                            [f32::NAN; 2]
+                        }
+                    })
+                    .collect(),
+            )
+        });
         frames
     }
 
-    /// The global estimate of a frame: the mean over live agents (for the relative variant:
-    /// over live agents in contact, `reading > 0`; all live agents when none is).
+    /// The global estimate of a frame of agent estimates (from [`NcaPredictor::trajectory`]):
+    /// the mean over the agents that count by the agent crate's rules (alive, and for the
+    /// relative variant in contact, `reading > 0`, [`ncasense_agent::is_active_reading`]);
+    /// `[NaN, NaN]` when none counts (the agent crate's `None`).
     pub fn global_estimate(&self, frame: &[[f32; 2]], reading: &[f32], alive: Option<&[bool]>) -> [f32; 2] {
-        let contact_only = self.model.config.variant == Variant::Relative && reading.iter().any(|&v| v > 0.0);
-        let mut sum = [0.0f64; 2];
-        let mut count = 0usize;
+        let variant = self.model.config.variant;
+        let mut mean = EstimateMean::new();
         for (i, e) in frame.iter().enumerate() {
-            let live = alive.is_none_or(|a| a[i]);
-            if !live || (contact_only && reading[i] <= 0.0) {
-                continue;
+            if alive.is_none_or(|a| a[i]) && is_active_reading(variant, reading[i]) {
+                mean.add(*e);
             }
-            sum[0] += e[0] as f64;
-            sum[1] += e[1] as f64;
-            count += 1;
         }
-        if count == 0 {
-            return [f32::NAN; 2];
-        }
-        [(sum[0] / count as f64) as f32, (sum[1] / count as f64) as f32]
+        mean.mean().unwrap_or([f32::NAN; 2])
+    }
+
+    /// The board estimate after `steps` steps: the agent crate's
+    /// [`Readout::board_estimate`](ncasense_agent::Readout::board_estimate) of the final
+    /// state, `None` when no agent counts. Draws the same numbers from `rng` as
+    /// [`NcaPredictor::trajectory`].
+    ///
+    /// # Panics
+    /// As [`NcaPredictor::trajectory`].
+    pub fn board_estimate(
+        &self,
+        reading: &[f32],
+        alive: Option<&[bool]>,
+        steps: usize,
+        rng: &mut dyn RngCore,
+    ) -> Option<[f32; 2]> {
+        let (readout, board) = (self.model.config.readout(), self.model.config.board(self.rows, self.cols));
+        let mut last = None;
+        let mut t = 0;
+        self.run(reading, alive, steps, rng, |state| {
+            if t == steps {
+                last = readout.board_estimate(&board, state, alive);
+            }
+            t += 1;
+        });
+        last
     }
 }
 
@@ -213,8 +247,7 @@ impl Predictor for NcaPredictor<'_> {
                     None => self.model.config.steps.sample(rng),
                 };
                 let alive = alive.map(|a| &a[s * cells..(s + 1) * cells]);
-                let frames = self.trajectory(reading, alive, steps, rng);
-                self.global_estimate(frames.last().expect("at least the initial frame"), reading, alive)
+                self.board_estimate(reading, alive, steps, rng).unwrap_or([f32::NAN; 2])
             })
             .collect()
     }
@@ -223,8 +256,8 @@ impl Predictor for NcaPredictor<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ncasense_agent::step_board;
-    use ncasense_model::NcaConfig;
+    use ncasense_agent::{cell_position, initial_state, step_board, Variant};
+    use ncasense_model::{EstimateOrder, NcaConfig};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
@@ -278,6 +311,48 @@ mod tests {
             sum[1] += e[1];
         }
         assert!((est[0] - sum[0] / 15.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn relative_readout_is_the_agent_crates_unscaled_and_without_fallback() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for order in [EstimateOrder::XY, EstimateOrder::RowCol] {
+            let mut config = NcaConfig::paper_relative();
+            config.pitch = 2.0; // the pitch is in the estimate's units: E is added unscaled
+            config.estimate_order = order;
+            let model = NcaModel::random(config, 0.2, &mut rng);
+            let p = NcaPredictor { fire_rate: Some(1.0), ..NcaPredictor::new(&model, 3, 4) };
+            let mut reading = vec![0.0f32; 12];
+            reading[5] = 1.0;
+            reading[6] = 1.0;
+            let frames = p.trajectory(&reading, None, 3, &mut rng);
+            // The reference: the agent crate's board step and readout.
+            let (readout, board) = (config.readout(), config.board(3, 4));
+            let mut s = vec![0.0f32; 12 * 13];
+            ncasense_agent::initial_board(&config.layout, config.variant, &board, &reading, &mut s);
+            let rule = model.rule().unwrap();
+            let mut next = s.clone();
+            for _ in 0..3 {
+                step_board(&rule, 3, 4, &s, |_, _| true, &mut next);
+                std::mem::swap(&mut s, &mut next);
+            }
+            for i in 0..12 {
+                assert_eq!(frames[3][i], readout.agent_estimate(board.position(i), &s[i * 13..(i + 1) * 13]));
+            }
+            assert_ne!(frames[3][5], frames[0][5], "the contact agents moved");
+            let want = readout.board_estimate(&board, &s, None).unwrap();
+            let g = p.global_estimate(&frames[3], &reading, None);
+            assert!((g[0] - want[0]).abs() < 1e-6 && (g[1] - want[1]).abs() < 1e-6, "{g:?} vs {want:?}");
+            assert_eq!(p.board_estimate(&reading, None, 3, &mut rng), Some(want));
+            // 0 steps: the contact cells' own positions.
+            let zero = p.board_estimate(&reading, None, 0, &mut rng).unwrap();
+            assert_eq!(zero, [(board.position(5)[0] + board.position(6)[0]) / 2.0, board.position(5)[1]]);
+            // No contact: no estimate (not the mean of every agent, the board centre).
+            assert_eq!(p.board_estimate(&[0.0; 12], None, 3, &mut rng), None);
+            let none = p.global_estimate(&frames[3], &[0.0; 12], None);
+            assert!(none[0].is_nan() && none[1].is_nan());
+            assert!(Predictor::predict(&p, &[0.0; 12], None, &mut rng)[0][0].is_nan());
+        }
     }
 
     #[test]
