@@ -7,7 +7,9 @@
 
 use std::time::Duration;
 
-use ncasense_agent::{cell_position, initial_state, StateLayout, UpdateRule, Variant, BLOCK_CELLS, MAX_CHANNELS};
+use ncasense_agent::{
+    initial_state, BoardGeometry, Readout, StateLayout, UpdateRule, Variant, BLOCK_CELLS, MAX_CHANNELS,
+};
 
 use crate::mailbox::{Mailbox, Receipt};
 use crate::message::{CellId, StateMessage};
@@ -51,9 +53,19 @@ impl BoardSpec {
         cell.row < self.rows && cell.col < self.cols
     }
 
+    /// The board's geometry for the agent crate's board functions.
+    pub fn geometry(&self) -> BoardGeometry {
+        BoardGeometry { rows: self.rows as usize, cols: self.cols as usize, pitch: self.pitch }
+    }
+
+    /// How an agent's estimate is read out of its state (the agent crate's [`Readout`]).
+    pub fn readout(&self) -> Readout {
+        Readout { layout: self.layout, variant: self.variant, order: self.estimate_order }
+    }
+
     /// Centre of `cell` in the board frame (SPEC §1).
     pub fn position(&self, cell: CellId) -> [f32; 2] {
-        cell_position(self.rows as usize, self.cols as usize, self.pitch, cell.row as usize, cell.col as usize)
+        self.geometry().position(self.index(cell))
     }
 
     /// The on-board neighbours of `cell` (up to 8; the cell itself excluded).

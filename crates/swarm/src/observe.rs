@@ -1,13 +1,14 @@
 //! What an onlooker sees of a swarm: the agents' mean estimate, how far the agents disagree
 //! (spread), how many speak, and the error against a known centre, over time.
 //!
-//! The estimate follows the engine's convention: absolute variant, the mean of every counted
-//! agent's `E`; relative variant, the mean over counted contact agents (first sensor channel
-//! `> 0`) of the cell's position in the board frame plus `E`.
+//! The estimate is the agent crate's ([`ncasense_agent::Readout`]), as in the engine and
+//! inference: absolute variant, the mean of every counted agent's `E`; relative variant, the
+//! mean over counted contact agents (first sensor channel `> 0`) of the cell's position in the
+//! board frame plus `E`.
 
 use std::time::Duration;
 
-use ncasense_agent::Variant;
+use ncasense_agent::EstimateMean;
 
 use crate::message::CellId;
 use crate::node::BoardSpec;
@@ -23,23 +24,12 @@ pub struct BoardEstimate {
     pub agents: usize,
 }
 
-/// One agent's own estimate of the centre in the board frame, or `None` when it does not
-/// count (a relative-variant agent without contact).
+/// One agent's own estimate of the centre in the board frame
+/// ([`Readout::agent_estimate`](ncasense_agent::Readout::agent_estimate)), or `None` when it
+/// does not count (a relative-variant agent without contact, [`ncasense_agent::is_active`]).
 pub fn agent_estimate(board: &BoardSpec, cell: CellId, state: &[f32]) -> Option<[f32; 2]> {
-    let l = board.layout;
-    let e = &state[l.estimate_range()];
-    let e = board.estimate_order.to_xy([e[0], e.get(1).copied().unwrap_or(0.0)]);
-    match board.variant {
-        Variant::Absolute => Some(e),
-        Variant::Relative => {
-            if state[l.sensor_range().start] > 0.0 {
-                let p = board.position(cell);
-                Some([p[0] + e[0], p[1] + e[1]])
-            } else {
-                None
-            }
-        }
-    }
+    let readout = board.readout();
+    readout.counts(state).then(|| readout.agent_estimate(board.position(cell), state))
 }
 
 /// The estimate of the agents in `states` (each its cell and state); `None` when none counts.
@@ -48,12 +38,11 @@ pub fn board_estimate<'a>(
     states: impl IntoIterator<Item = (CellId, &'a [f32])>,
 ) -> Option<BoardEstimate> {
     let points: Vec<[f32; 2]> = states.into_iter().filter_map(|(c, s)| agent_estimate(board, c, s)).collect();
-    if points.is_empty() {
-        return None;
-    }
+    let mut mean = EstimateMean::new();
+    points.iter().for_each(|p| mean.add(*p));
+    let [mx, my] = mean.mean()?;
+    let (mx, my) = (f64::from(mx), f64::from(my));
     let n = points.len() as f64;
-    let mx = points.iter().map(|p| p[0] as f64).sum::<f64>() / n;
-    let my = points.iter().map(|p| p[1] as f64).sum::<f64>() / n;
     let var = points.iter().map(|p| (p[0] as f64 - mx).powi(2) + (p[1] as f64 - my).powi(2)).sum::<f64>() / n;
     Some(BoardEstimate { mean: [mx as f32, my as f32], spread: var.sqrt() as f32, agents: points.len() })
 }
@@ -109,7 +98,7 @@ impl Observation {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ncasense_agent::StateLayout;
+    use ncasense_agent::{StateLayout, Variant};
 
     #[test]
     fn absolute_and_relative_estimates() {
@@ -143,6 +132,14 @@ mod tests {
         let kit = BoardSpec { estimate_order: ncasense_model::EstimateOrder::RowCol, ..rel };
         let k = board_estimate(&kit, [(CellId::new(1, 0), &touching[..])]).unwrap();
         assert_eq!(k.mean, [-1.0, 0.75]);
+        // The same numbers as the agent crate's board estimate of the whole board.
+        let mut board = [0.0f32; 4 * 13];
+        board[2 * 13..3 * 13].copy_from_slice(&touching);
+        for spec in [rel, kit] {
+            let whole = spec.readout().board_estimate(&spec.geometry(), &board, None);
+            let cells = (0..4).map(|i| (CellId::new(i / 2, i % 2), &board[i as usize * 13..(i as usize + 1) * 13]));
+            assert_eq!(board_estimate(&spec, cells).map(|e| e.mean), whole);
+        }
         let o = Observation::new(Duration::from_millis(1500), Some(e), Some([0.75, 0.0]), 3);
         assert_eq!(o.error, Some(1.0));
         let line = o.to_json_line();

@@ -9,7 +9,7 @@
 
 use std::time::Duration;
 
-use ncasense_agent::{initial_state, step_board, MAX_CHANNELS};
+use ncasense_agent::{initial_board, step_board};
 use ncasense_model::NcaModel;
 use rand::Rng;
 
@@ -103,19 +103,14 @@ pub fn synchronous_reference<R: Rng + ?Sized>(
     let rule = model.rule()?;
     let c = board.layout.channels();
     let (rows, cols) = (board.rows as usize, board.cols as usize);
-    let mut state = vec![0.0f32; rows * cols * c];
-    let mut reading = [0.0f32; MAX_CHANNELS];
+    let s = board.layout.sensor;
+    let mut readings = vec![0.0f32; rows * cols * s];
     for cell in board.all_cells() {
-        feed.reading(cell, Duration::ZERO, &mut reading[..board.layout.sensor]);
-        let at = board.index(cell) * c;
-        initial_state(
-            &board.layout,
-            board.variant,
-            board.position(cell),
-            &reading[..board.layout.sensor],
-            &mut state[at..at + c],
-        );
+        let at = board.index(cell) * s;
+        feed.reading(cell, Duration::ZERO, &mut readings[at..at + s]);
     }
+    let mut state = vec![0.0f32; rows * cols * c];
+    initial_board(&board.layout, board.variant, &board.geometry(), &readings, &mut state);
     let mut next = state.clone();
     for _ in 0..steps {
         step_board(&rule, rows, cols, &state, |_, _| rng.gen::<f64>() < fire_rate, &mut next);
