@@ -7,7 +7,7 @@
 //! [`Footprint::rust_scratch_bytes`]). The time is an *estimate* from a cycle model, not a
 //! measurement; [`CortexM7Timing`] states every assumption.
 
-use ncasense_agent::{Neighbourhood, BLOCK_CELLS, FILTERS_PER_CHANNEL, MAX_CHANNELS, MAX_HIDDEN_UNITS};
+use ncasense_agent::{MultiplyAdds, BLOCK_CELLS, FILTERS_PER_CHANNEL, MAX_CHANNELS, MAX_HIDDEN_UNITS};
 
 use super::Precision;
 use ncasense_model::NcaConfig;
@@ -77,9 +77,10 @@ pub struct Footprint {
     /// Stack scratch of one step in the Rust agent crate (buffers sized for
     /// `MAX_CHANNELS` / `MAX_HIDDEN_UNITS`).
     pub rust_scratch_bytes: usize,
-    /// Multiply-adds of the perception (f32 in both precisions).
+    /// Multiply-adds of the perception (f32 in both precisions), the agent crate's
+    /// [`MultiplyAdds::perception`].
     pub perception_macs: usize,
-    /// Multiply-adds of the two dense layers.
+    /// Multiply-adds of the two dense layers, the agent crate's [`MultiplyAdds::dense`].
     pub dense_macs: usize,
     /// Estimated cycles of one step under the cycle model.
     pub cycles: f64,
@@ -103,12 +104,8 @@ impl Footprint {
 pub fn footprint(config: &NcaConfig, precision: Precision, timing: &CortexM7Timing) -> Footprint {
     let layout = config.layout;
     let (c, pw, uw, hu) = (layout.channels(), layout.perception_width(), layout.update_width(), config.hidden_units);
-    let taps = match config.neighbourhood {
-        Neighbourhood::Chebyshev => BLOCK_CELLS,
-        Neighbourhood::Manhattan => 5,
-    };
-    let perception_macs = taps * pw;
-    let dense_macs = hu * pw + uw * hu;
+    let MultiplyAdds { perception: perception_macs, dense: dense_macs } =
+        MultiplyAdds::of(&layout, config.neighbourhood, hu);
     let f32_bytes = std::mem::size_of::<f32>();
     let max_pw = FILTERS_PER_CHANNEL * MAX_CHANNELS;
     let (flash_bytes, scratch_bytes, rust_scratch_bytes, cycles) = match precision {
@@ -151,6 +148,7 @@ pub fn footprint(config: &NcaConfig, precision: Precision, timing: &CortexM7Timi
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ncasense_agent::Neighbourhood;
     use ncasense_model::quantize::{calibrate, quantize};
     use ncasense_model::NcaModel;
     use rand::SeedableRng;
