@@ -1,12 +1,13 @@
 //! All numbers of a reproduction run in one serialisable value (written as `results.json`;
 //! a value that is not a number, such as the sd of a single value, is written as `null`),
-//! and the paper's published numbers they are set beside (SPEC §5).
+//! the paper's published numbers they are set beside (SPEC §5), and the one test sample's run
+//! that the report draws as a GIF. The `report` module reads these; nothing here knows it.
 
 use serde::{Deserialize, Serialize};
 
-use crate::experiments::protocols::{Accuracy, ConvergencePoint, Curve};
-use crate::experiments::scalability::ScalePoint;
-use crate::experiments::stats::TestResult;
+use super::protocols::{Accuracy, ConvergencePoint, Curve};
+use super::scalability::ScalePoint;
+use super::stats::TestResult;
 
 /// The paper's published numbers (SPEC §5, from the reference kit's saved results).
 pub mod paper {
@@ -316,4 +317,27 @@ impl ReproduceResults {
     pub fn curve_of<'a>(&'a self, curves: &'a [ModelCurve], model: ModelId, kind: &str) -> Option<&'a Curve> {
         curves.iter().find(|c| c.model == model && c.curve.kind == kind).map(|c| &c.curve)
     }
+}
+
+/// Everything needed to draw one sample's run (`report::animation` draws it).
+#[derive(Clone, Debug)]
+pub struct SampleAnimation {
+    /// Board rows.
+    pub rows: usize,
+    /// Board columns.
+    pub cols: usize,
+    /// Pitch in the estimates' units.
+    pub pitch: f32,
+    /// Coil side in the same units (30 mm on the paper's board).
+    pub coil: f32,
+    /// The reading map, row-major.
+    pub reading: Vec<f32>,
+    /// Agents' estimates per frame (`frames[t][cell]`; `NaN` for a dead agent).
+    pub frames: Vec<Vec<[f32; 2]>>,
+    /// The global estimate per frame.
+    pub means: Vec<[f32; 2]>,
+    /// The true centre.
+    pub truth: [f32; 2],
+    /// Title prefix.
+    pub title: String,
 }

@@ -5,10 +5,11 @@
 //! the Mann–Whitney U test (rank-based; normal approximation with the tie correction and the
 //! continuity correction, two-sided, as SciPy's `mannwhitneyu(method="asymptotic")`) and
 //! Welch's t-test (unequal variances; Welch–Satterthwaite degrees of freedom; two-sided P from
-//! the regularized incomplete beta function, implemented here by its continued fraction).
-//! Quantiles interpolate linearly between order statistics (NumPy's default).
+//! Student's t distribution). The distributions come from `statrs`. Quantiles interpolate
+//! linearly between order statistics (NumPy's default).
 
 use serde::{Deserialize, Serialize};
+use statrs::distribution::{ContinuousCDF, StudentsT};
 
 /// Arithmetic mean (`NaN` for an empty slice).
 pub fn mean(xs: &[f64]) -> f64 {
@@ -141,7 +142,8 @@ pub fn mann_whitney_u(x: &[f64], y: &[f64]) -> TestResult {
         return TestResult { statistic: u1, df_or_z: 0.0, p_value: 1.0 };
     }
     let z = (u - mu - 0.5) / var.sqrt();
-    let p = (libm::erfc(z / std::f64::consts::SQRT_2)).min(1.0);
+    // Two-sided normal tail: 2 (1 - Phi(z)) = erfc(z / sqrt 2).
+    let p = statrs::function::erf::erfc(z / std::f64::consts::SQRT_2).min(1.0);
     TestResult { statistic: u1, df_or_z: z, p_value: p }
 }
 
@@ -170,74 +172,21 @@ pub fn welch_t(x: &[f64], y: &[f64]) -> TestResult {
 }
 
 /// Two-sided P-value of Student's t distribution with `df` degrees of freedom:
-/// `P(|T| >= |t|) = I_{df/(df+t²)}(df/2, 1/2)`.
+/// `P(|T| >= |t|)`. `NaN` for a `NaN` t or a `df` that is not positive.
 pub fn student_t_two_sided_p(t: f64, df: f64) -> f64 {
     if !t.is_finite() {
         return if t.is_nan() { f64::NAN } else { 0.0 };
     }
-    regularized_incomplete_beta(df / 2.0, 0.5, df / (df + t * t))
+    match StudentsT::new(0.0, 1.0, df) {
+        Ok(dist) => (2.0 * dist.sf(t.abs())).min(1.0),
+        Err(_) => f64::NAN,
+    }
 }
 
 /// The regularized incomplete beta function `I_x(a, b)` for `a, b > 0`, `x` in `[0, 1]`
-/// (`NaN` outside), by the continued fraction of Numerical Recipes (modified Lentz), using
-/// the symmetry `I_x(a, b) = 1 - I_{1-x}(b, a)` where that converges faster.
+/// (`NaN` outside), from `statrs`.
 pub fn regularized_incomplete_beta(a: f64, b: f64, x: f64) -> f64 {
-    if !(a > 0.0 && b > 0.0 && (0.0..=1.0).contains(&x)) {
-        return f64::NAN;
-    }
-    if x == 0.0 || x == 1.0 {
-        return x;
-    }
-    let ln_front = libm::lgamma(a + b) - libm::lgamma(a) - libm::lgamma(b) + a * x.ln() + b * (1.0 - x).ln();
-    if x < (a + 1.0) / (a + b + 2.0) {
-        ln_front.exp() * beta_continued_fraction(a, b, x) / a
-    } else {
-        1.0 - ln_front.exp() * beta_continued_fraction(b, a, 1.0 - x) / b
-    }
-}
-
-fn beta_continued_fraction(a: f64, b: f64, x: f64) -> f64 {
-    const TINY: f64 = 1e-300;
-    const EPS: f64 = 1e-15;
-    let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
-    let mut c = 1.0;
-    let mut d = 1.0 - qab * x / qap;
-    if d.abs() < TINY {
-        d = TINY;
-    }
-    d = 1.0 / d;
-    let mut h = d;
-    for m in 1..=10_000 {
-        let m = m as f64;
-        let m2 = 2.0 * m;
-        let aa = m * (b - m) * x / ((qam + m2) * (a + m2));
-        d = 1.0 + aa * d;
-        if d.abs() < TINY {
-            d = TINY;
-        }
-        c = 1.0 + aa / c;
-        if c.abs() < TINY {
-            c = TINY;
-        }
-        d = 1.0 / d;
-        h *= d * c;
-        let aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2));
-        d = 1.0 + aa * d;
-        if d.abs() < TINY {
-            d = TINY;
-        }
-        c = 1.0 + aa / c;
-        if c.abs() < TINY {
-            c = TINY;
-        }
-        d = 1.0 / d;
-        let del = d * c;
-        h *= del;
-        if (del - 1.0).abs() < EPS {
-            break;
-        }
-    }
-    h
+    statrs::function::beta::checked_beta_reg(a, b, x).unwrap_or(f64::NAN)
 }
 
 #[cfg(test)]

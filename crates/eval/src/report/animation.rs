@@ -9,29 +9,7 @@ use plotters::prelude::*;
 
 use super::figures::{render_rgb, write_png, Plot};
 use super::ReportError;
-
-/// Everything needed to draw one sample's run.
-#[derive(Clone, Debug)]
-pub struct SampleAnimation {
-    /// Board rows.
-    pub rows: usize,
-    /// Board columns.
-    pub cols: usize,
-    /// Pitch in the estimates' units.
-    pub pitch: f32,
-    /// Coil side in the same units (30 mm on the paper's board).
-    pub coil: f32,
-    /// The reading map, row-major.
-    pub reading: Vec<f32>,
-    /// Agents' estimates per frame (`frames[t][cell]`; `NaN` for a dead agent).
-    pub frames: Vec<Vec<[f32; 2]>>,
-    /// The global estimate per frame.
-    pub means: Vec<[f32; 2]>,
-    /// The true centre.
-    pub truth: [f32; 2],
-    /// Title prefix.
-    pub title: String,
-}
+pub use crate::experiments::results::SampleAnimation;
 
 /// A viridis-like colour for `t` in `[0, 1]`.
 pub fn heat_colour(t: f64) -> RGBColor {

@@ -4,9 +4,9 @@
 use std::path::Path;
 
 use super::figures::{save, BoxPlot, CurvePlot, CurveSeries, Histogram};
-use super::results::{paper, Architecture, DataKind, ModelId, ReproduceResults};
 use super::ReportError;
 use crate::experiments::protocols::Curve;
+use crate::experiments::results::{paper, Architecture, DataKind, ModelId, ReproduceResults};
 
 const FIG: (u32, u32) = (760, 460);
 

@@ -7,8 +7,8 @@ use std::path::Path;
 use super::animation::{write_frame_png, write_gif, SampleAnimation};
 use super::figure_set::io_err;
 pub use super::figure_set::write_figures;
-use super::results::{paper, targets, Architecture, DataKind, ModelId, ReproduceResults};
 use super::ReportError;
+use crate::experiments::results::{paper, targets, Architecture, DataKind, ModelId, ReproduceResults};
 
 fn f2(v: f64) -> String {
     if v.is_finite() {
@@ -56,14 +56,38 @@ fn paper_accuracy(m: ModelId) -> String {
 }
 
 /// The text of `report.md`; `figures` are (caption, stem) as [`write_figures`] returns;
-/// `gif` names the animation files (GIF, still PNG), if written.
+/// `gif` names the animation files (GIF, still PNG), if written. One function per section.
 pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: Option<(&str, &str)>) -> String {
+    let figures = FigureLinks(figures);
     let mut s = String::new();
-    let fig = |s: &mut String, stem: &str| {
-        if let Some((cap, st)) = figures.iter().find(|f| f.1 == stem) {
+    write_title(&mut s, r);
+    write_targets(&mut s, r);
+    write_data_and_settings(&mut s, r);
+    write_training(&mut s, r);
+    write_accuracy(&mut s, r, &figures);
+    write_faults(&mut s, r, &figures);
+    write_noise(&mut s, r, &figures);
+    write_scalability(&mut s, r, &figures);
+    write_convergence(&mut s, r, &figures);
+    write_animation(&mut s, gif);
+    write_footer(&mut s);
+    s
+}
+
+/// The figures written, as (caption, stem).
+struct FigureLinks<'a>(&'a [(String, String)]);
+
+impl FigureLinks<'_> {
+    /// Embed the figure `stem` (PNG, with a link to its SVG) if it was written.
+    fn embed(&self, s: &mut String, stem: &str) {
+        if let Some((cap, st)) = self.0.iter().find(|f| f.1 == stem) {
             let _ = writeln!(s, "\n![{cap}]({st}.png)\n\n*{cap}* ([SVG]({st}.svg))\n");
         }
-    };
+    }
+}
+
+/// The title, how the run was made, and the quick-run warning.
+fn write_title(s: &mut String, r: &ReproduceResults) {
     let total: f64 = r.timings.iter().map(|t| t.seconds).sum();
     let _ = writeln!(s, "# ncasense: reproduction of the paper's experiments\n");
     let _ = writeln!(
@@ -83,8 +107,10 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
              pipeline works, not what the models can do. Run `ncasense reproduce` for the full protocol.\n"
         );
     }
+}
 
-    // Targets first: the headline.
+/// The headline: the targets table, and why any was missed.
+fn write_targets(s: &mut String, r: &ReproduceResults) {
     let _ = writeln!(s, "## Targets\n\n| target | measured | limit | met |\n|---|---|---|---|");
     for t in &r.targets {
         let _ = writeln!(
@@ -102,56 +128,61 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
     } else if r.settings.quick {
         let _ = writeln!(s, "\nMissed: {}. This is expected of a quick run (short training).\n", missed.join("; "));
     } else {
-        let _ = writeln!(s, "\nMissed: {}. Why, as far as this run shows:\n", missed.join("; "));
-        let val: Vec<f64> = r
-            .training
-            .iter()
-            .filter(|t| t.model.starts_with("NCA") && !t.model.contains("scalability"))
-            .filter_map(|t| t.validation_error)
-            .collect();
-        if missed.iter().any(|m| m.contains("mean error (mm)")) {
-            let spread = if val.len() > 1 {
-                format!(
-                    " The NCA's runs with different seeds reach {}–{} mm on the validation placements, so one 5000-step \
-                     run lands within about a millimetre of the target either way.",
-                    f2(val.iter().copied().fold(f64::INFINITY, f64::min)),
-                    f2(val.iter().copied().fold(0.0, f64::max))
-                )
-            } else {
-                String::new()
-            };
-            let _ = writeln!(
-                s,
-                "- NCA accuracy: the training loss is still falling at {} steps (see the table below).{spread} The \
-                 uncalibrated readings keep each coil's own gain, which identical agents can only correct through \
-                 their position channels. More steps help: `ncasense reproduce --nca-steps 15000`.",
-                r.settings.nca_train_steps
-            );
-        }
-        if let Some(c) = r.faults.iter().find(|c| c.curve.kind == "zeroed") {
-            if missed.iter().any(|m| m.contains("zeroed")) {
-                if let Some(p) = c.curve.points.iter().find(|p| p.level == 3.0) {
-                    let _ = writeln!(
-                        s,
-                        "- 3 faulty coils: each point of the fault curve is the mean of {} trials, with a standard error of \
-                         about {} mm (for the {}); the error without faults sets the floor the faults add to.",
-                        p.summary.n,
-                        f2(p.summary.sd / (p.summary.n as f64).sqrt()),
-                        c.model.label()
-                    );
-                }
+        write_missed_targets(s, r, &missed);
+    }
+}
+
+/// Why the missed targets of a full run were missed, as far as the run shows.
+fn write_missed_targets(s: &mut String, r: &ReproduceResults, missed: &[&str]) {
+    let _ = writeln!(s, "\nMissed: {}. Why, as far as this run shows:\n", missed.join("; "));
+    let val: Vec<f64> = r
+        .training
+        .iter()
+        .filter(|t| t.model.starts_with("NCA") && !t.model.contains("scalability"))
+        .filter_map(|t| t.validation_error)
+        .collect();
+    if missed.iter().any(|m| m.contains("mean error (mm)")) {
+        let spread = if val.len() > 1 {
+            format!(
+                " The NCA's runs with different seeds reach {}–{} mm on the validation placements, so one 5000-step \
+                 run lands within about a millimetre of the target either way.",
+                f2(val.iter().copied().fold(f64::INFINITY, f64::min)),
+                f2(val.iter().copied().fold(0.0, f64::max))
+            )
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            s,
+            "- NCA accuracy: the training loss is still falling at {} steps (see the table below).{spread} The \
+             uncalibrated readings keep each coil's own gain, which identical agents can only correct through \
+             their position channels. More steps help: `ncasense reproduce --nca-steps 15000`.",
+            r.settings.nca_train_steps
+        );
+    }
+    if let Some(c) = r.faults.iter().find(|c| c.curve.kind == "zeroed") {
+        if missed.iter().any(|m| m.contains("zeroed")) {
+            if let Some(p) = c.curve.points.iter().find(|p| p.level == 3.0) {
+                let _ = writeln!(
+                    s,
+                    "- 3 faulty coils: each point of the fault curve is the mean of {} trials, with a standard error of \
+                     about {} mm (for the {}); the error without faults sets the floor the faults add to.",
+                    p.summary.n,
+                    f2(p.summary.sd / (p.summary.n as f64).sqrt()),
+                    c.model.label()
+                );
             }
         }
-        if missed.iter().any(|m| m.contains("tiles")) {
-            let _ = writeln!(
-                s,
-                "- Scalability: see the scalability section; the error is measured on 50 samples per size."
-            );
-        }
-        let _ = writeln!(s);
     }
+    if missed.iter().any(|m| m.contains("tiles")) {
+        let _ =
+            writeln!(s, "- Scalability: see the scalability section; the error is measured on 50 samples per size.");
+    }
+    let _ = writeln!(s);
+}
 
-    // Data and settings.
+/// The data, the settings and the seconds per stage.
+fn write_data_and_settings(s: &mut String, r: &ReproduceResults) {
     let d = &r.data;
     let _ = writeln!(s, "## Data and settings\n");
     let _ = writeln!(
@@ -208,6 +239,10 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
     for t in &r.timings {
         let _ = writeln!(s, "| {} | {:.1} |", t.stage, t.seconds);
     }
+}
+
+/// The training runs and the training times beside the paper's.
+fn write_training(s: &mut String, r: &ReproduceResults) {
     let _ = writeln!(
         s,
         "\n### Training\n\n{} run(s) per model with different seeds; with several, the run with the lowest mean error on \
@@ -240,8 +275,10 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
         paper::CNN_TRAIN_SECONDS,
         f2(r.cnn_train_step_ms)
     );
+}
 
-    // Accuracy.
+/// Accuracy of the four models, the significance tests and their figures.
+fn write_accuracy(s: &mut String, r: &ReproduceResults, figures: &FigureLinks<'_>) {
     let _ = writeln!(
         s,
         "## Accuracy and the centralized baseline\n\n| model | mean (mm) | median | sd | mean / pitch | paper: mean / median / sd |\n|---|---|---|---|---|---|"
@@ -272,7 +309,7 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
         p3(sig.welch.p_value),
         paper::CALIBRATED_VS_UNCALIBRATED_P
     );
-    fig(&mut s, "accuracy_histogram");
+    figures.embed(s, "accuracy_histogram");
     let _ = writeln!(s, "| model | min | Q1 | median | Q3 | max |\n|---|---|---|---|---|---|");
     for a in &r.accuracy {
         let m = &a.accuracy.summary;
@@ -287,14 +324,16 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
             f2(m.max)
         );
     }
-    fig(&mut s, "models_boxplot");
+    figures.embed(s, "models_boxplot");
+}
 
-    // Faults.
+/// The fault curves: zeroed readings for every model, every fault kind for the NCAs.
+fn write_faults(s: &mut String, r: &ReproduceResults, figures: &FigureLinks<'_>) {
     let _ = writeln!(s, "## Fault tolerance\n");
     let _ = writeln!(
         s,
         "k of the {} readings are set to 0, a new random choice of coils and a random test sample per trial.\n",
-        d.rows * d.cols
+        r.data.rows * r.data.cols
     );
     let zeroed: Vec<_> = r.faults.iter().filter(|c| c.curve.kind == "zeroed").collect();
     if let Some(first) = zeroed.first() {
@@ -315,7 +354,7 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
             let _ = writeln!(s, " {pp} |");
         }
     }
-    fig(&mut s, "faults_zeroed");
+    figures.embed(s, "faults_zeroed");
     let _ = writeln!(
         s,
         "Faults the paper does not test: a coil **stuck** at a constant value, a coil whose baseline **drifts** (a \
@@ -342,10 +381,12 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
             }
             let _ = writeln!(s);
         }
-        fig(&mut s, &format!("faults_kinds_{}", nca.slug()));
+        figures.embed(s, &format!("faults_kinds_{}", nca.slug()));
     }
+}
 
-    // Noise.
+/// The noise curves, multiplicative and additive.
+fn write_noise(s: &mut String, r: &ReproduceResults, figures: &FigureLinks<'_>) {
     let _ = writeln!(s, "## Noise tolerance\n");
     for (kind, what, scale) in [
         ("multiplicative", "reading + N(0,1) × reading × level (the paper's protocol); level in %", 100.0),
@@ -370,10 +411,12 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
             }
             let _ = writeln!(s);
         }
-        fig(&mut s, &format!("noise_{kind}"));
+        figures.embed(s, &format!("noise_{kind}"));
     }
+}
 
-    // Scalability.
+/// The scalability table and figures (nothing when not measured).
+fn write_scalability(s: &mut String, r: &ReproduceResults, figures: &FigureLinks<'_>) {
     if !r.scalability.is_empty() {
         let _ = writeln!(
             s,
@@ -407,11 +450,13 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
                 p.samples
             );
         }
-        fig(&mut s, "scalability");
-        fig(&mut s, "scalability_steps");
+        figures.embed(s, "scalability");
+        figures.embed(s, "scalability_steps");
     }
+}
 
-    // Convergence.
+/// The convergence table and figure (nothing when not measured).
+fn write_convergence(s: &mut String, r: &ReproduceResults, figures: &FigureLinks<'_>) {
     if !r.convergence.is_empty() {
         let _ = writeln!(
             s,
@@ -428,8 +473,12 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
             }
             let _ = writeln!(s);
         }
-        fig(&mut s, "convergence");
+        figures.embed(s, "convergence");
     }
+}
+
+/// The animation of one test sample, if written: `gif` names the GIF and its last frame.
+fn write_animation(s: &mut String, gif: Option<(&str, &str)>) {
     if let Some((g, still)) = gif {
         let _ = writeln!(
             s,
@@ -437,6 +486,10 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
              (green) and the true centre (blue cross).\n\n![one sample's run]({g})\n\nLast frame: ![last frame]({still})\n"
         );
     }
+}
+
+/// The project's targets for a full run, in words.
+fn write_footer(s: &mut String) {
     let _ = writeln!(
         s,
         "---\nTargets of the project for a full run: NCA mean error ≤ {} mm (0.2 pitch) on both variants, scalability \
@@ -445,7 +498,6 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
         targets::SCALABILITY_TILES,
         targets::FAULTS_3_MM
     );
-    s
 }
 
 /// Write `results.json`, every figure, the animation (if given) and `report.md` into `dir`.

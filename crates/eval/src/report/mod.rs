@@ -3,7 +3,8 @@
 //! Figures are drawn with `plotters` and written as PNG and SVG ([`figures`]); text in PNGs is
 //! rendered with DejaVu Sans, committed in `assets/fonts/` with its licence, so no system font
 //! library is needed. [`animation`] draws one sample's run as a GIF, one frame per NCA step.
-//! [`results`] holds every number of a reproduction run beside the paper's, [`figure_set`] draws
+//! [`crate::experiments::results`] holds every number of a reproduction run beside the paper's
+//! (this module reads it; `experiments` never imports `report`), [`figure_set`] draws
 //! all of its figures, and [`markdown`] writes the report directory (`report.md`,
 //! `results.json`, figures, GIF).
 
@@ -15,13 +16,12 @@ pub mod animation;
 pub mod figure_set;
 pub mod figures;
 pub mod markdown;
-pub mod results;
 
+pub use crate::experiments::results::{ModelId, ReproduceResults, ReproduceSettings};
 pub use animation::SampleAnimation;
 pub use figure_set::write_figures;
 pub use figures::{save, BoxPlot, CurvePlot, CurveSeries, FigureFiles, Histogram, Plot};
 pub use markdown::{render_markdown, write_report};
-pub use results::{ModelId, ReproduceResults, ReproduceSettings};
 
 /// DejaVu Sans (Bitstream Vera licence; see `assets/fonts/DejaVuSans-LICENSE.txt`).
 pub static FONT_DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
@@ -67,6 +67,54 @@ pub enum ReportError {
 
 #[cfg(test)]
 mod tests {
+    use crate::experiments::reproduce::{reproduce, Silent};
+    use crate::experiments::results::ReproduceSettings;
+
+    /// The whole reproduction pipeline on the tiny configuration, then its report (here, so
+    /// that `experiments` never imports `report`): every stage runs, the
+    /// split does not leak, every number the report needs is there.
+    #[test]
+    fn tiny_pipeline_runs_end_to_end() {
+        let settings = ReproduceSettings::tiny(3);
+        let run = reproduce(&settings, &mut Silent).unwrap();
+        let r = &run.results;
+        assert_eq!((run.ncas.len(), run.cnns.len()), (2, 2));
+        assert_eq!(r.data.shared_placements, 0, "no placement in both splits");
+        assert!(r.data.train_samples > 0 && r.data.test_samples > 0);
+        assert!(r.data.validation_samples > 0, "restarts hold out validation placements");
+        assert_eq!(r.training.len(), 2 * 5, "two runs of each of the four models and of the scalability model");
+        assert_eq!(r.training.iter().filter(|t| t.selected).count(), 5, "one run kept per model");
+        assert_eq!(r.accuracy.len(), 4);
+        assert!(r.accuracy.iter().all(|a| a.accuracy.errors.len() == settings.accuracy_samples));
+        assert!(r.accuracy.iter().all(|a| a.accuracy.summary.mean.is_finite()));
+        // 4 fault kinds for each NCA, zeroed readings for each CNN, every k from 0 to 16.
+        assert_eq!(r.faults.len(), 4 + 4 + 1 + 1);
+        assert!(r.faults.iter().all(|c| c.curve.points.len() == 17));
+        assert_eq!(r.noise.len(), 8);
+        assert_eq!(r.scalability.len(), settings.scale_sizes.len());
+        assert_eq!(r.scalability[2].mode, crate::experiments::ScaleMode::Window);
+        assert_eq!(r.convergence.len(), 2);
+        assert_eq!(r.convergence[0].points.len(), settings.max_steps + 1);
+        assert!(r.significance.mann_whitney.p_value >= 0.0 && r.significance.mann_whitney.p_value <= 1.0);
+        let names: Vec<&str> = r.timings.iter().map(|t| t.stage.as_str()).collect();
+        assert!(names.contains(&"accuracy") && names.contains(&"scalability"));
+        let dir = std::env::temp_dir().join(format!("ncasense-reproduce-{}", std::process::id()));
+        super::write_report(r, &dir, Some(&run.animation)).unwrap();
+        let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+        for needle in ["## Targets", "7.19", "12.7", "accuracy_histogram.png", "sample_run.gif", "Mann–Whitney"] {
+            assert!(md.contains(needle), "report.md lacks {needle}");
+        }
+        for f in ["results.json", "models_boxplot.svg", "faults_zeroed.png", "scalability.png", "convergence.png"] {
+            assert!(dir.join(f).exists(), "{f} written");
+        }
+        // results.json is plain JSON (a value that is not a number, e.g. the sd of one value, is null).
+        let back: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();
+        assert_eq!(back["accuracy"].as_array().unwrap().len(), 4);
+        assert!(back["accuracy"][0]["accuracy"]["summary"]["mean"].is_f64());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
     #[test]
     fn the_committed_font_parses() {
         assert!(plotters::style::register_font(

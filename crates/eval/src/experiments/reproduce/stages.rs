@@ -8,9 +8,9 @@ use rand_chacha::ChaCha8Rng;
 
 use super::ReproduceError;
 use crate::experiments::protocols::SampleSet;
+use crate::experiments::results::{StageTiming, TrainingSummary};
 use crate::experiments::scalability::ContactSample;
 use crate::experiments::stats;
-use crate::report::results::{StageTiming, TrainingSummary};
 use ncasense_baseline::{train_cnn, CnnConfig, CnnModel, CnnTrainSettings};
 use ncasense_data::{Dataset, ReadingKind};
 use ncasense_model::{NcaConfig, NcaModel};
