@@ -10,27 +10,17 @@
 
 /// COBS-encode `data` and append the result to `out` (no delimiter is written).
 pub fn encode_into(data: &[u8], out: &mut Vec<u8>) {
-    let mut code_at = out.len();
-    out.push(0); // placeholder for the first code byte
-    let mut code: u8 = 1;
-    for &byte in data {
-        if byte == 0 {
-            out[code_at] = code;
-            code_at = out.len();
-            out.push(0);
-            code = 1;
-        } else {
-            out.push(byte);
-            code += 1;
-            if code == 0xFF {
-                out[code_at] = code;
-                code_at = out.len();
-                out.push(0);
-                code = 1;
-            }
-        }
+    let start = out.len();
+    out.resize(start + max_encoded_len(data.len()), 0);
+    let written = ::cobs::encode(data, &mut out[start..]);
+    out.truncate(start + written);
+    // The crate leaves out the closing code byte (0x01, an empty last block) after a final run
+    // of 254 non-zero bytes; this protocol has always sent it, so the wire bytes stay the same
+    // (both forms decode to the same packet).
+    let final_run = data.iter().rev().take_while(|&&b| b != 0).count();
+    if final_run > 0 && final_run % 254 == 0 {
+        out.push(0x01);
     }
-    out[code_at] = code;
 }
 
 /// COBS-encode `data` into a new vector.
@@ -40,7 +30,9 @@ pub fn encode(data: &[u8]) -> Vec<u8> {
     out
 }
 
-/// The longest encoding of a packet of `len` bytes (without delimiter).
+/// The longest encoding of a packet of `len` bytes (without delimiter). A run of exactly 254
+/// non-zero bytes at the end still gets its closing code byte, so this is one more than
+/// `cobs::max_encoding_length` for such lengths.
 pub fn max_encoded_len(len: usize) -> usize {
     len + len / 254 + 1
 }
@@ -67,33 +59,44 @@ pub enum CobsError {
 }
 
 /// Decode one COBS block (the bytes between two 0x00 delimiters) into `out` (cleared first).
+///
+/// The `cobs` crate decodes; a block it rejects is walked code by code only to say where it
+/// went wrong.
 pub fn decode_into(encoded: &[u8], out: &mut Vec<u8>) -> Result<(), CobsError> {
     out.clear();
     if encoded.is_empty() {
         return Err(CobsError::Empty);
     }
-    let mut at = 0;
-    while at < encoded.len() {
-        let code = encoded[at];
-        if code == 0 {
-            return Err(CobsError::ZeroByte(at));
+    // The crate treats a zero as the end of the frame; inside one block it is an error.
+    if let Some(z) = encoded.iter().position(|&b| b == 0) {
+        return Err(CobsError::ZeroByte(z));
+    }
+    out.resize(encoded.len(), 0);
+    match ::cobs::decode(encoded, out) {
+        Ok(report) => {
+            out.truncate(report.frame_size());
+            Ok(())
         }
-        let run = code as usize - 1;
-        let left = encoded.len() - at - 1;
-        if run > left {
-            return Err(CobsError::Truncated { at, announced: run, left });
-        }
-        let block = &encoded[at + 1..at + 1 + run];
-        if let Some(z) = block.iter().position(|&b| b == 0) {
-            return Err(CobsError::ZeroByte(at + 1 + z));
-        }
-        out.extend_from_slice(block);
-        at += 1 + run;
-        if code != 0xFF && at < encoded.len() {
-            out.push(0);
+        Err(_) => {
+            out.clear();
+            Err(locate_truncation(encoded))
         }
     }
-    Ok(())
+}
+
+/// The code byte of a zero-free block that announces more bytes than remain.
+fn locate_truncation(encoded: &[u8]) -> CobsError {
+    let mut at = 0;
+    while at < encoded.len() {
+        let announced = encoded[at] as usize - 1;
+        let left = encoded.len() - at - 1;
+        if announced > left {
+            return CobsError::Truncated { at, announced, left };
+        }
+        at += 1 + announced;
+    }
+    // Every code fits: the crate rejected the block for a reason the walk cannot see.
+    CobsError::Truncated { at: 0, announced: encoded[0] as usize - 1, left: encoded.len() - 1 }
 }
 
 /// Decode one COBS block into a new vector.
@@ -134,5 +137,22 @@ mod tests {
         assert_eq!(decode(&[]), Err(CobsError::Empty));
         assert_eq!(decode(&[0x05, 0x11]), Err(CobsError::Truncated { at: 0, announced: 4, left: 1 }));
         assert_eq!(decode(&[0x03, 0x00, 0x11]), Err(CobsError::ZeroByte(1)));
+        assert_eq!(decode(&[0x02, 0x11, 0x04, 0x22]), Err(CobsError::Truncated { at: 2, announced: 3, left: 1 }));
+    }
+
+    #[test]
+    fn exact_254_run_keeps_its_closing_code() {
+        let run = vec![9u8; 254];
+        let enc = encode(&run);
+        assert_eq!(enc.len(), 256);
+        assert_eq!((enc[0], enc[255]), (0xFF, 0x01));
+        assert_eq!(decode(&enc).unwrap(), run);
+        let long: Vec<u8> = (0..508).map(|i| (i % 200 + 1) as u8).collect();
+        let enc = encode(&long);
+        assert_eq!((enc.len(), enc[255], enc[510]), (511, 0xFF, 0x01));
+        assert_eq!(decode(&enc).unwrap(), long);
+        let mut both = vec![0xAA, 0x01];
+        encode_into(&[0x00], &mut both);
+        assert_eq!(both, [0xAA, 0x01, 0x01, 0x01]);
     }
 }

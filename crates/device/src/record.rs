@@ -162,18 +162,40 @@ pub struct PlacementLabel {
     pub rotation_deg: Option<f32>,
 }
 
+/// Why a text is not a [`PlacementLabel`].
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum LabelError {
+    /// Not `OBJECT@X,Y` or `OBJECT@X,Y,DEG`.
+    #[error("label {text:?}: expected OBJECT@X,Y[,DEG]")]
+    Shape {
+        /// The label as given.
+        text: String,
+    },
+    /// A number that is not a position (or rotation) in range.
+    #[error("label {text:?}: {field:?} is not a position in -10000..=10000 mm (or a rotation in degrees)")]
+    Number {
+        /// The label as given.
+        text: String,
+        /// The field that is not a number in range.
+        field: String,
+    },
+}
+
 impl PlacementLabel {
     /// Parse `OBJECT@X,Y` or `OBJECT@X,Y,DEG`.
-    pub fn parse(text: &str) -> Result<Self, String> {
-        let (object, at) = text.split_once('@').ok_or_else(|| format!("label {text:?}: expected OBJECT@X,Y[,DEG]"))?;
+    pub fn parse(text: &str) -> Result<Self, LabelError> {
+        let shape = || LabelError::Shape { text: text.to_string() };
+        let (object, at) = text.split_once('@').ok_or_else(shape)?;
         let nums: Vec<&str> = at.split(',').collect();
-        let num = |s: &str| -> Result<f32, String> {
-            s.trim().parse::<f32>().ok().filter(|v| v.is_finite() && v.abs() <= 1e4).ok_or_else(|| {
-                format!("label {text:?}: {s:?} is not a position in -10000..=10000 mm (or a rotation in degrees)")
-            })
+        let num = |s: &str| -> Result<f32, LabelError> {
+            s.trim()
+                .parse::<f32>()
+                .ok()
+                .filter(|v| v.is_finite() && v.abs() <= 1e4)
+                .ok_or_else(|| LabelError::Number { text: text.to_string(), field: s.to_string() })
         };
         if object.is_empty() || !(2..=3).contains(&nums.len()) {
-            return Err(format!("label {text:?}: expected OBJECT@X,Y[,DEG]"));
+            return Err(shape());
         }
         Ok(PlacementLabel {
             object: object.to_string(),

@@ -34,9 +34,30 @@ pub struct Impairments {
     pub drop_rate: f64,
 }
 
+/// Which impairment is out of range, and what the range is.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum ImpairmentError {
+    /// A probability outside 0..=1.
+    #[error("{name} {rate}: accepted range is 0..=1")]
+    Rate {
+        /// Which rate ("flag rate", "drop rate", ...).
+        name: &'static str,
+        /// Its value.
+        rate: f64,
+    },
+    /// A dead coil past the board's coils.
+    #[error("dead coil {coil}: accepted range is 0..={}", channels.saturating_sub(1))]
+    DeadCoil {
+        /// The coil index given.
+        coil: usize,
+        /// Coils of the board.
+        channels: usize,
+    },
+}
+
 impl Impairments {
     /// Check the probabilities (0..=1) and coil indices (< `channels`).
-    pub fn validate(&self, channels: usize) -> Result<(), String> {
+    pub fn validate(&self, channels: usize) -> Result<(), ImpairmentError> {
         for (name, p) in [
             ("flag rate", self.flag_rate),
             ("corrupt rate", self.corrupt_rate),
@@ -44,11 +65,11 @@ impl Impairments {
             ("drop rate", self.drop_rate),
         ] {
             if !(0.0..=1.0).contains(&p) {
-                return Err(format!("{name} {p}: accepted range is 0..=1"));
+                return Err(ImpairmentError::Rate { name, rate: p });
             }
         }
         if let Some(&c) = self.dead_coils.iter().find(|&&c| c >= channels) {
-            return Err(format!("dead coil {c}: accepted range is 0..={}", channels - 1));
+            return Err(ImpairmentError::DeadCoil { coil: c, channels });
         }
         Ok(())
     }
@@ -196,6 +217,9 @@ mod tests {
         assert!(got >= clean, "{got} < {clean}");
         assert!(s.crc_errors + s.malformed > 20 && s.frames_missed > 10, "{s:?}");
         assert!(Impairments { drop_rate: 1.5, ..Default::default() }.validate(16).is_err());
-        assert!(Impairments { dead_coils: vec![16], ..Default::default() }.validate(16).is_err());
+        assert_eq!(
+            Impairments { dead_coils: vec![16], ..Default::default() }.validate(16).unwrap_err().to_string(),
+            "dead coil 16: accepted range is 0..=15"
+        );
     }
 }

@@ -11,7 +11,7 @@
 //! | `update.3.bias` | `[U]` | |
 //!
 //! All tensors are little-endian `F32`. The [`metadata`] block records the rest of the
-//! [`NcaConfig`]; files are written with sorted header keys, so the same model always gives the
+//! [`NcaConfig`](crate::NcaConfig); files are written with sorted header keys, so the same model always gives the
 //! same bytes.
 //!
 //! Loading checks every tensor's presence, dtype and shape, rejects NaN and infinite weights and
@@ -42,21 +42,23 @@
 
 mod error;
 pub mod metadata;
+mod read;
 #[cfg(test)]
 mod tests;
 
 use std::borrow::Cow;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use ncasense_agent::{Neighbourhood, StateLayout, Variant, FILTERS_PER_CHANNEL};
 use safetensors::tensor::{Dtype, SafeTensorError, View};
 use safetensors::SafeTensors;
+use serde::{Deserialize, Serialize};
 
 pub use error::{ModelFileError, RuleErrorDisplay};
 pub use metadata::{format_layout, parse_layout, LayoutParseError, LayoutSource, FORMAT_VERSION};
 
-use super::{EstimateOrder, NcaConfig, NcaModel, StepRange};
+use super::{EstimateOrder, NcaModel, StepRange};
 
 /// Name of the fixed perception filters.
 pub const PERCEPTION: &str = "update.0.weight";
@@ -158,189 +160,12 @@ pub fn to_bytes(model: &NcaModel, extra: &BTreeMap<String, String>) -> Result<Ve
     encode(model, extra, Path::new("<memory>"))
 }
 
-/// Read a weight file from memory; `origin` names it in errors.
+/// Read a weight file from memory; `origin` names it in errors. Three stages: parse the
+/// container and its metadata, validate the tensors against the layout, build the model.
 pub fn from_bytes(bytes: &[u8], origin: &Path, options: &LoadOptions) -> Result<LoadedModel, ModelFileError> {
-    let path = origin;
-    let tensors = parse(bytes, path)?;
-    let raw_meta: BTreeMap<String, String> = SafeTensors::read_metadata(bytes)
-        .ok()
-        .and_then(|(_, m)| m.metadata().clone())
-        .map(|m| m.into_iter().collect())
-        .unwrap_or_default();
-    let stated = metadata::read(&raw_meta, path)?;
-    check_overrides(options, path)?;
-
-    // Presence, no strangers, dtype.
-    let names: Vec<String> = {
-        let mut n: Vec<String> = tensors.names().into_iter().map(String::from).collect();
-        n.sort();
-        n
-    };
-    let mut views = HashMap::new();
-    for name in TENSOR_NAMES {
-        let view = tensors.tensor(name).map_err(|_| ModelFileError::MissingTensor {
-            tensor: name,
-            found: names.clone(),
-            path: path.to_path_buf(),
-        })?;
-        if view.dtype() != Dtype::F32 {
-            return Err(ModelFileError::WrongDtype {
-                tensor: name,
-                expected: "F32",
-                found: format!("{:?}", view.dtype()),
-                path: path.to_path_buf(),
-            });
-        }
-        views.insert(name, view);
-    }
-    if let Some(extra) = names.iter().find(|n| !TENSOR_NAMES.contains(&n.as_str())) {
-        return Err(ModelFileError::UnexpectedTensor { tensor: extra.clone(), path: path.to_path_buf() });
-    }
-    let shape = |name: &str| views[name].shape().to_vec();
-
-    // Layout and hidden width: stated, or inferred from the shapes.
-    let (layout, layout_from) = match (options.layout, stated.layout) {
-        (Some(l), _) => (l, LayoutSource::Override),
-        (None, Some((l, from))) => (l, from),
-        (None, None) => (infer_layout(&shape(W1), &shape(W2), path)?, LayoutSource::Shapes),
-    };
-    let w1_shape = shape(W1);
-    let hidden_units = match stated.hidden_units {
-        Some(h) => h,
-        None => match w1_shape.as_slice() {
-            [h, _, 1, 1] if *h >= 1 => *h,
-            _ => {
-                return Err(ModelFileError::UnusableShape {
-                    tensor: W1,
-                    found: w1_shape,
-                    reason: "expected [hidden_units, 3*channels, 1, 1] with hidden_units >= 1".into(),
-                    path: path.to_path_buf(),
-                })
-            }
-        },
-    };
-    let c = layout.channels();
-    let pw = layout.perception_width();
-    let uw = layout.update_width();
-    let because = format!(
-        "layout {} from {}, {hidden_units} hidden units",
-        format_layout(&layout),
-        match layout_from {
-            LayoutSource::Override => "the caller",
-            LayoutSource::Metadata => "the metadata",
-            LayoutSource::KitMetadata => "the kit's metadata",
-            LayoutSource::Shapes => "the shapes",
-        }
-    );
-    for (name, expected) in [
-        (PERCEPTION, vec![FILTERS_PER_CHANNEL * c, 1, 3, 3]),
-        (W1, vec![hidden_units, pw, 1, 1]),
-        (B1, vec![hidden_units]),
-        (W2, vec![uw, hidden_units, 1, 1]),
-        (B2, vec![uw]),
-    ] {
-        let found = shape(name);
-        if found != expected {
-            return Err(ModelFileError::WrongShape {
-                tensor: name,
-                expected,
-                found,
-                because: because.clone(),
-                path: path.to_path_buf(),
-            });
-        }
-    }
-
-    // Numbers: little-endian f32, all finite.
-    let mut values = HashMap::new();
-    for name in TENSOR_NAMES {
-        let v: Vec<f32> =
-            views[name].data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
-        if let Some((index, &value)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-            return Err(ModelFileError::NonFinite { tensor: name, index, value, path: path.to_path_buf() });
-        }
-        values.insert(name, v);
-    }
-
-    // The fixed perception bank, and with it the neighbourhood when not stated.
-    let mut defaulted = Vec::new();
-    if layout_from == LayoutSource::Shapes {
-        defaulted.push("layout");
-    }
-    let bank = &values[PERCEPTION];
-    let neighbourhood = match options.neighbourhood.or(stated.neighbourhood) {
-        Some(n) if filter_mismatch(bank, c, n).is_none() => n,
-        Some(n) => return Err(wrong_filters(bank, c, n, path)),
-        None => {
-            defaulted.push("neighbourhood");
-            if filter_mismatch(bank, c, Neighbourhood::Manhattan).is_none() {
-                Neighbourhood::Manhattan
-            } else if filter_mismatch(bank, c, Neighbourhood::Chebyshev).is_none() {
-                Neighbourhood::Chebyshev
-            } else {
-                return Err(wrong_filters(bank, c, Neighbourhood::Chebyshev, path));
-            }
-        }
-    };
-
-    let variant = options.variant.or(stated.variant).unwrap_or_else(|| {
-        defaulted.push("variant");
-        if layout.constants == 0 {
-            Variant::Relative
-        } else {
-            Variant::Absolute
-        }
-    });
-    let paper = match variant {
-        Variant::Absolute => NcaConfig::paper_absolute(),
-        Variant::Relative => NcaConfig::paper_relative(),
-    };
-    let fire_rate = options.fire_rate.or(stated.fire_rate).unwrap_or_else(|| {
-        defaulted.push("fire_rate");
-        paper.fire_rate
-    });
-    let steps = options.steps.or(stated.steps).unwrap_or_else(|| {
-        defaulted.push("steps");
-        paper.steps
-    });
-    let pitch = options.pitch.or(stated.pitch).unwrap_or_else(|| {
-        defaulted.push("pitch");
-        paper.pitch
-    });
-
-    let (estimate_order, estimate_order_from) = match (options.estimate_order, stated.estimate_order) {
-        (Some(o), _) => (o, SettingSource::Override),
-        (None, Some(o)) => (o, SettingSource::Metadata),
-        (None, None) if layout_from == LayoutSource::KitMetadata && variant == Variant::Relative => {
-            (EstimateOrder::RowCol, SettingSource::KitConvention)
-        }
-        (None, None) => (EstimateOrder::XY, SettingSource::Default),
-    };
-    if estimate_order == EstimateOrder::RowCol && variant == Variant::Absolute {
-        let reason = "row-col is accepted only with the relative variant (an absolute estimate starts at the \
-                      cell's (x, y)); accepted here: x-y"
-            .to_string();
-        return Err(match estimate_order_from {
-            SettingSource::Override => ModelFileError::BadOverride {
-                option: "estimate_order",
-                value: estimate_order.name().into(),
-                reason,
-                path: path.to_path_buf(),
-            },
-            _ => ModelFileError::BadMetadata {
-                key: metadata::ESTIMATE_ORDER,
-                value: estimate_order.name().into(),
-                reason,
-                path: path.to_path_buf(),
-            },
-        });
-    }
-
-    let config = NcaConfig { layout, variant, neighbourhood, hidden_units, fire_rate, steps, pitch, estimate_order };
-    let mut take = |name| values.remove(name).unwrap_or_default();
-    let model = NcaModel { config, w1: take(W1), b1: take(B1), w2: take(W2), b2: take(B2) };
-    model.rule().map_err(|e| ModelFileError::Rule { source: RuleErrorDisplay(e), path: path.to_path_buf() })?;
-    Ok(LoadedModel { model, info: ModelFileInfo { metadata: raw_meta, layout_from, defaulted, estimate_order_from } })
+    let file = read::parse_file(bytes, origin, options)?;
+    let tensors = read::validate_tensors(&file, options, origin)?;
+    read::build_model(file, tensors, options, origin)
 }
 
 impl NcaModel {
@@ -550,50 +375,35 @@ fn encode(model: &NcaModel, extra: &BTreeMap<String, String>, path: &Path) -> Re
     canonical_header(bytes).map_err(|reason| ModelFileError::Serialize { reason, path: p() })
 }
 
+/// One entry of a safetensors JSON header: a tensor's place in the data section, or the
+/// `__metadata__` table of strings. Field order is alphabetical, as the sorted header has it.
+#[derive(Serialize, Deserialize)]
+#[serde(untagged)]
+enum HeaderEntry {
+    /// A tensor.
+    Tensor {
+        /// Start and end in the data section.
+        data_offsets: [u64; 2],
+        /// Element type, e.g. `F32`.
+        dtype: String,
+        /// Dimensions.
+        shape: Vec<usize>,
+    },
+    /// The `__metadata__` strings.
+    Metadata(BTreeMap<String, String>),
+}
+
 /// Rewrite the JSON header with sorted keys (the writer's hash maps give a random order), so a
-/// model always gives the same bytes. The data section is unchanged.
+/// model always gives the same bytes: the header is read into a `BTreeMap`, whose serialisation
+/// is sorted. The data section is unchanged.
 fn canonical_header(bytes: Vec<u8>) -> Result<Vec<u8>, String> {
     let n = u64::from_le_bytes(bytes[..8].try_into().map_err(|_| "short buffer".to_string())?) as usize;
-    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).map_err(|e| e.to_string())?;
-    let mut json = Vec::new();
-    write_sorted(&header, &mut json)?;
+    let header: BTreeMap<String, HeaderEntry> = serde_json::from_slice(&bytes[8..8 + n]).map_err(|e| e.to_string())?;
+    let mut json = serde_json::to_vec(&header).map_err(|e| e.to_string())?;
     json.resize(json.len().next_multiple_of(8), b' ');
     let mut out = Vec::with_capacity(8 + json.len() + bytes.len() - 8 - n);
     out.extend_from_slice(&(json.len() as u64).to_le_bytes());
     out.extend_from_slice(&json);
     out.extend_from_slice(&bytes[8 + n..]);
     Ok(out)
-}
-
-/// Compact JSON with every object's keys sorted, whatever map type serde_json was built with.
-fn write_sorted(value: &serde_json::Value, out: &mut Vec<u8>) -> Result<(), String> {
-    use serde_json::Value;
-    match value {
-        Value::Object(map) => {
-            let mut entries: Vec<_> = map.iter().collect();
-            entries.sort_by(|a, b| a.0.cmp(b.0));
-            out.push(b'{');
-            for (i, (k, v)) in entries.into_iter().enumerate() {
-                if i > 0 {
-                    out.push(b',');
-                }
-                out.extend(serde_json::to_vec(k).map_err(|e| e.to_string())?);
-                out.push(b':');
-                write_sorted(v, out)?;
-            }
-            out.push(b'}');
-        }
-        Value::Array(items) => {
-            out.push(b'[');
-            for (i, v) in items.iter().enumerate() {
-                if i > 0 {
-                    out.push(b',');
-                }
-                write_sorted(v, out)?;
-            }
-            out.push(b']');
-        }
-        other => out.extend(serde_json::to_vec(other).map_err(|e| e.to_string())?),
-    }
-    Ok(())
 }

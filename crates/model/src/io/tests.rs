@@ -7,6 +7,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::*;
+use crate::NcaConfig;
 
 fn model(config: NcaConfig) -> NcaModel {
     NcaModel::random(config, 0.3, &mut ChaCha8Rng::seed_from_u64(11))
