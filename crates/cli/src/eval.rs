@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use crate::args::{ReadingsArgs, Seed};
+use crate::args::{write_output, ReadingsArgs, Seed};
 use anyhow::{Context, Result};
 use clap::Args;
 use ncasense::dataset::Dataset;
@@ -39,10 +39,10 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let options = EvaluateOptions { max_samples: args.samples, seed: args.seed.seed };
     let ev = evaluate_dataset(&model, &data, args.readings.kind(), args.readings.threshold, &options)
         .with_context(|| format!("evaluating {} on {}", args.model.display(), args.data.display()))?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&ev)?);
+    let text = if args.json {
+        serde_json::to_string_pretty(&ev)? + "\n"
     } else {
-        print!("{} on {}: {}", args.model.display(), args.data.display(), ev.to_text());
-    }
-    Ok(())
+        format!("{} on {}: {}", args.model.display(), args.data.display(), ev.to_text())
+    };
+    write_output(None, &text)
 }
