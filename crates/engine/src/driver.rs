@@ -5,7 +5,7 @@
 //! the MLP at all: the others copy their state, so the fire rate and the contact mask save work
 //! instead of multiplying results by zero.
 
-use ncasense_agent::{cell_position, Variant};
+use ncasense_agent::cell_position;
 use rand::Rng;
 
 use super::ops::Ops;
@@ -105,10 +105,8 @@ impl<T: Ops> Core<T> {
         let c = self.dims.c;
         let n = state.len() / c;
         out.clear();
-        let relative = self.config.variant == Variant::Relative;
-        let sensor = self.sensor;
-        let active =
-            |g: usize| -> bool { alive.is_none_or(|a| a[g]) && (!relative || state[g * c + sensor] > T::ZERO) };
+        // Alive and active by the agent crate's rule (in contact, for the relative variant).
+        let active = |g: usize| self.counts(state, alive, g);
         match fire {
             FireStep::Rate(rate) if rate >= 1.0 => out.extend((0..n).filter(|&g| active(g)).map(|g| g as u32)),
             FireStep::Rate(rate) => {
