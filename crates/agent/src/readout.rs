@@ -154,7 +154,7 @@ impl Readout {
         let mut mean = EstimateMean::new();
         for cell in 0..geometry.cells() {
             let state = &states[cell * c..(cell + 1) * c];
-            if alive.map_or(true, |a| a[cell]) && self.counts(state) {
+            if alive.is_none_or(|a| a[cell]) && self.counts(state) {
                 mean.add(self.agent_estimate(geometry.position(cell), state));
             }
         }
