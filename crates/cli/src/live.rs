@@ -1,5 +1,5 @@
 //! `ncasense live`: read frames from a board (or the simulator), turn them into readings, run the
-//! agents continuously and show them: a terminal view (`live_view.rs`) or one JSON line per
+//! agents continuously and show them: a terminal view (the `ncasense-tui` crate) or one JSON line per
 //! frame (`--json`), optionally recording every frame to disk. The session itself is the
 //! library's [`LiveSession`]; this module parses the options and wires them up.
 //!
@@ -21,8 +21,8 @@ use ncasense::device::session::{
 use ncasense::model::{NcaConfig, NcaModel};
 use rand::SeedableRng;
 
-use crate::live_view::Labels;
 use crate::options::{BoardOptions, PortOptions};
+use ncasense_tui::Labels;
 
 /// Options of `ncasense live`.
 #[derive(Args)]
@@ -138,7 +138,7 @@ pub fn run(args: LiveArgs) -> Result<()> {
     let result = if args.json {
         run_json(&args, &mut session)
     } else {
-        crate::live_view::run_view(&mut session, &labels, &args.port, args.frames)
+        ncasense_tui::run_view(&mut session, &labels, &args.port, args.frames).map_err(Into::into)
     };
     result.map_err(|e| explain(e, &args.board))
 }

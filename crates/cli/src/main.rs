@@ -13,7 +13,6 @@ mod eval;
 mod export;
 mod infer;
 mod live;
-mod live_view;
 mod options;
 mod reproduce;
 mod swarm;

@@ -1,4 +1,8 @@
-//! The terminal view of `ncasense live` (ratatui over crossterm): the board's readings
+//! # ncasense-tui: the terminal view of a live session
+//!
+//! A consumer of the device crate's [`LiveSession`], like the JSON lines of `ncasense live` and
+//! the swarm's `--sensor port`: it draws what the session reads, and sends the user's keys back
+//! as session commands. The terminal view of `ncasense live` (ratatui over crossterm): the board's readings
 //! (`--rows` x `--cols`, 4x4 by default) as a heatmap (values written in the cells when they
 //! fit), every agent's estimate and their mean drawn on the board, and the link's health.
 //! Keys: `q`/Esc/Ctrl-C quit, `z` takes a new baseline (empty the board first), `r` restarts
@@ -7,11 +11,14 @@
 //! Both panels show the board frame of SPEC §1 with y pointing up, so row 0 (y < 0) is the
 //! bottom row of the heatmap.
 
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Result};
-use ncasense::device::session::{FrameUpdate, LiveSession, Phase, Update};
+use ncasense_board::BoardGeometry;
+use ncasense_device::session::{FrameUpdate, LiveSession, Phase, SessionError, Update};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 use ratatui::layout::{Constraint, Direction, Layout, Rect};
 use ratatui::style::{Color, Style};
@@ -21,8 +28,27 @@ use ratatui::widgets::canvas::{Canvas, Points, Rectangle};
 use ratatui::widgets::{Block, Borders, Paragraph};
 use ratatui::Frame;
 
-const PITCH: f64 = 37.5;
-const COIL: f64 = 30.0;
+/// Coil pitch of the drawing, mm (the paper's board).
+const PITCH: f64 = BoardGeometry::PAPER.pitch;
+/// Coil side of the drawing, mm (the paper's board).
+const COIL: f64 = BoardGeometry::PAPER.coil_size;
+
+/// Why the view stopped before the user quit.
+#[derive(Debug, thiserror::Error)]
+pub enum ViewError {
+    /// Standard output is not a terminal.
+    #[error("the live view needs a terminal; use --json to print one line per frame")]
+    NotATerminal,
+    /// The terminal could not be read or drawn.
+    #[error("terminal: {0}")]
+    Terminal(#[from] std::io::Error),
+    /// The session failed (link, agents or recording).
+    #[error(transparent)]
+    Session(#[from] SessionError),
+}
+
+/// What the view returns.
+pub type Result<T> = std::result::Result<T, ViewError>;
 
 /// What the header says about the session.
 pub struct Labels {
@@ -42,7 +68,7 @@ struct ViewState<'a> {
 /// `frames` frames.
 pub fn run_view(session: &mut LiveSession, labels: &Labels, port: &str, frames: Option<u64>) -> Result<()> {
     if !std::io::stdout().is_terminal() {
-        bail!("the live view needs a terminal; use --json to print one line per frame");
+        return Err(ViewError::NotATerminal);
     }
     let mut view = ViewState { labels, status: format!("opening {port}") };
     let mut terminal = ratatui::init();
@@ -243,10 +269,10 @@ fn draw_stats(f: &mut Frame, area: Rect, session: &LiveSession, view: &ViewState
 mod tests {
     use super::*;
     use ldc1614::ChannelReading;
-    use ncasense::device::link::LinkEvent;
-    use ncasense::device::protocol::{encode_frame, Frame as WireFrame};
-    use ncasense::device::session::{SessionConfig, StreamConfig};
-    use ncasense::model::{NcaConfig, NcaModel};
+    use ncasense_device::link::LinkEvent;
+    use ncasense_device::protocol::{encode_frame, Frame as WireFrame};
+    use ncasense_device::session::{SessionConfig, StreamConfig};
+    use ncasense_model::{NcaConfig, NcaModel};
     use rand::SeedableRng;
     use ratatui::backend::TestBackend;
     use ratatui::Terminal;
