@@ -21,6 +21,7 @@
 pub mod clock;
 pub mod cpu;
 pub mod fault;
+pub mod fault_options;
 pub mod group;
 pub mod mailbox;
 pub mod message;
@@ -28,10 +29,12 @@ pub mod node;
 pub mod notation;
 pub mod observe;
 pub mod port;
+pub mod processes;
 pub mod runtime;
 pub mod schedule;
 pub mod sensor;
 pub mod sim;
+pub mod summary;
 pub mod transport;
 pub mod view;
 
