@@ -1,11 +1,16 @@
 //! The batched engine equals the agent crate run agent by agent: a whole batch of boards,
 //! random weights and states, fire rate 1, every step compared at every cell (within 1e-5,
 //! relative to the value's size where it exceeds 1), for both neighbourhoods, both variants
-//! and every backend this CPU runs.
+//! and every backend this CPU runs. And every runner reads the estimate out as the agent
+//! crate's [`Readout`](ncasense::agent::Readout) defines it: the engine, inference and both
+//! experiment predictors, for the relative variant in both estimate orders, at 0 steps and
+//! after some.
 
-use ncasense::agent::{step_board, Neighbourhood, Variant};
+use ncasense::agent::{initial_board, step_board, Neighbourhood, Variant};
+use ncasense::engine::inference::Inference;
 use ncasense::engine::{Backend, BoardShape, Engine, Fire};
-use ncasense::model::{NcaConfig, NcaModel};
+use ncasense::experiments::{EngineNca, NcaPredictor, Predictor};
+use ncasense::model::{EstimateOrder, NcaConfig, NcaModel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -71,4 +76,79 @@ fn engine_equals_agents_relative_chebyshev() {
 #[test]
 fn engine_equals_agents_relative_manhattan() {
     check(Variant::Relative, Neighbourhood::Manhattan, 4);
+}
+
+fn close(a: [f32; 2], b: [f32; 2]) -> bool {
+    (0..2).all(|k| (a[k] - b[k]).abs() <= 1e-5 * b[k].abs().max(1.0))
+}
+
+/// A relative model on a 5x6 board with contact at a few cells: the agent crate's board step
+/// and readout against the engine's estimates, inference's and both predictors', at 0 and 6
+/// steps, fire rate 1.
+fn relative_readout(order: EstimateOrder, seed: u64) {
+    let config = NcaConfig { estimate_order: order, ..NcaConfig::paper_relative() };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let model = NcaModel::random(config, 0.1, &mut rng);
+    let rule = model.rule().unwrap();
+    let (readout, board) = (config.readout(), config.board(5, 6));
+    let (cells, c) = (board.cells(), config.layout.channels());
+    let mut reading = vec![0.0f32; cells];
+    for i in [7, 8, 13, 14, 20] {
+        reading[i] = 1.0;
+    }
+    let engine = Engine::new(&model).unwrap();
+    let shape = BoardShape::new(1, 5, 6);
+    let inf = Inference::new(&model, 5, 6).unwrap();
+    let mut reference = vec![0.0f32; cells * c];
+    initial_board(&config.layout, config.variant, &board, &reading, &mut reference);
+    let mut sim = engine.simulation(shape, engine.initial_states(shape, &reading).unwrap()).unwrap();
+    let mut next = reference.clone();
+    for steps in 0..=6 {
+        if steps > 0 {
+            step_board(&rule, 5, 6, &reference, |_, _| true, &mut next);
+            std::mem::swap(&mut reference, &mut next);
+            sim.step(Fire::Rate(1.0), &mut rng).unwrap();
+        }
+        if steps != 0 && steps != 6 {
+            continue;
+        }
+        let want = readout.board_estimate(&board, &reference, None).expect("the board has contact");
+        let agents: Vec<[f32; 2]> =
+            (0..cells).map(|i| readout.agent_estimate(board.position(i), &reference[i * c..(i + 1) * c])).collect();
+        let what = format!("{order:?} at {steps} steps");
+        assert!(close(sim.mean_estimates()[0], want), "{what}: engine {:?}, agent {want:?}", sim.mean_estimates());
+        for (e, a) in sim.agent_estimates().iter().zip(&agents) {
+            assert!(close(*e, *a), "{what}: engine agent {e:?}, agent crate {a:?}");
+        }
+        let e = inf.estimate(&inf.run_masked(&reading, steps, |_, _, _| true).unwrap(), steps);
+        assert!(close(e.mean.unwrap(), want), "{what}: inference {:?}, agent {want:?}", e.mean);
+        for (e, a) in e.agents.iter().zip(&agents) {
+            assert!(close(*e, *a), "{what}: inference agent {e:?}, agent crate {a:?}");
+        }
+        let nca = NcaPredictor { steps: Some(steps), fire_rate: Some(1.0), ..NcaPredictor::new(&model, 5, 6) };
+        let mut eng = EngineNca::new(&model, 5, 6).unwrap();
+        (eng.steps, eng.fire_rate) = (Some(steps), Some(1.0));
+        let (p, q) = (nca.predict(&reading, None, &mut rng)[0], eng.predict(&reading, None, &mut rng)[0]);
+        assert!(close(p, want) && close(q, want), "{what}: NcaPredictor {p:?}, EngineNca {q:?}, agent {want:?}");
+        if steps == 0 {
+            // The contact cells' own positions: E starts at zero.
+            let mean = [7, 8, 13, 14, 20].iter().fold([0.0f32; 2], |m, &i| {
+                let p = board.position(i);
+                [m[0] + p[0] / 5.0, m[1] + p[1] / 5.0]
+            });
+            assert!(close(want, mean), "{want:?} vs {mean:?}");
+        } else {
+            assert!(!close(want, agents[7]), "the agents moved off their cells");
+        }
+    }
+}
+
+#[test]
+fn every_runner_reads_a_relative_estimate_as_the_agent_crate() {
+    relative_readout(EstimateOrder::XY, 5);
+}
+
+#[test]
+fn every_runner_reads_a_row_col_estimate_as_the_agent_crate() {
+    relative_readout(EstimateOrder::RowCol, 6);
 }
