@@ -53,6 +53,9 @@ pub enum CobsError {
         /// Bytes left in the block.
         left: usize,
     },
+    /// A block whose codes all fit but that the decoder still refused.
+    #[error("COBS block refused by the decoder")]
+    Rejected,
     /// An empty block (two delimiters in a row are not a packet).
     #[error("empty COBS block")]
     Empty,
@@ -95,8 +98,8 @@ fn locate_truncation(encoded: &[u8]) -> CobsError {
         }
         at += 1 + announced;
     }
-    // Every code fits: the crate rejected the block for a reason the walk cannot see.
-    CobsError::Truncated { at: 0, announced: encoded[0] as usize - 1, left: encoded.len() - 1 }
+    // Every code fits, yet the crate refused the block: say so rather than guess an offset.
+    CobsError::Rejected
 }
 
 /// Decode one COBS block into a new vector.

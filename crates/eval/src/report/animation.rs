@@ -7,7 +7,7 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::figures::{render_rgb, write_png, Plot};
+use super::figures::{render_rgb, write_png, DrawError, Plot};
 use super::ReportError;
 pub use crate::experiments::results::SampleAnimation;
 
@@ -39,9 +39,9 @@ struct FramePlot<'a> {
 }
 
 impl Plot for FramePlot<'_> {
-    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), DrawError> {
         let a = self.anim;
-        let e = |e: DrawingAreaErrorKind<DB::ErrorType>| format!("{e:?}");
+        let e = |e: DrawingAreaErrorKind<DB::ErrorType>| DrawError(format!("{e:?}"));
         area.fill(&WHITE).map_err(e)?;
         let hw = a.cols as f64 * a.pitch as f64 / 2.0;
         let hh = a.rows as f64 * a.pitch as f64 / 2.0;
@@ -129,7 +129,7 @@ pub fn write_gif(anim: &SampleAnimation, path: &Path, size: u32, delay_cs: u16) 
     let io = |source| ReportError::Io { path: path.display().to_string(), source };
     let enc_err =
         |e: gif::EncodingError| ReportError::Encode { path: path.display().to_string(), message: e.to_string() };
-    let draw_err = |message| ReportError::Draw { path: path.display().to_string(), message };
+    let draw_err = |e: DrawError| ReportError::Draw { path: path.display().to_string(), message: e.0 };
     let file = std::fs::File::create(path).map_err(io)?;
     let side = u16::try_from(size).unwrap_or(u16::MAX);
     let mut enc = gif::Encoder::new(std::io::BufWriter::new(file), side, side, &[]).map_err(enc_err)?;
@@ -148,7 +148,7 @@ pub fn write_gif(anim: &SampleAnimation, path: &Path, size: u32, delay_cs: u16) 
 pub fn write_frame_png(anim: &SampleAnimation, index: usize, path: &Path, size: u32) -> Result<(), ReportError> {
     let index = index.min(anim.frames.len().saturating_sub(1));
     let rgb = render_rgb(&FramePlot { anim, index }, (size, size))
-        .map_err(|message| ReportError::Draw { path: path.display().to_string(), message })?;
+        .map_err(|e| ReportError::Draw { path: path.display().to_string(), message: e.0 })?;
     write_png(path, size, size, &rgb)
 }
 

@@ -26,7 +26,7 @@ pub const PALETTE: [RGBColor; 6] = [
 /// Something that can draw itself on any plotters backend.
 pub trait Plot {
     /// Draw on `area` (already sized).
-    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String>;
+    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), DrawError>;
 }
 
 /// The two files a figure is written to.
@@ -38,8 +38,14 @@ pub struct FigureFiles {
     pub svg: PathBuf,
 }
 
-fn draw_err<E: std::fmt::Debug>(e: E) -> String {
-    format!("{e:?}")
+/// Why plotters could not draw a figure: its error, in words (plotters' errors are generic
+/// over the backend, so the message is what survives).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct DrawError(pub String);
+
+fn draw_err<E: std::fmt::Debug>(e: E) -> DrawError {
+    DrawError(format!("{e:?}"))
 }
 
 /// Encode an RGB buffer as a PNG file.
@@ -56,7 +62,7 @@ pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(),
 }
 
 /// Draw `plot` into an RGB buffer of `size` pixels.
-pub fn render_rgb<P: Plot>(plot: &P, size: (u32, u32)) -> Result<Vec<u8>, String> {
+pub fn render_rgb<P: Plot>(plot: &P, size: (u32, u32)) -> Result<Vec<u8>, DrawError> {
     ensure_font();
     let mut buf = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
@@ -73,7 +79,7 @@ pub fn save<P: Plot>(plot: &P, stem: &Path, size: (u32, u32)) -> Result<FigureFi
     ensure_font();
     let png_path = stem.with_extension("png");
     let svg_path = stem.with_extension("svg");
-    let fail = |path: &Path, message: String| ReportError::Draw { path: path.display().to_string(), message };
+    let fail = |path: &Path, e: DrawError| ReportError::Draw { path: path.display().to_string(), message: e.0 };
     {
         let root = SVGBackend::new(&svg_path, size).into_drawing_area();
         plot.draw(&root).map_err(|m| fail(&svg_path, m))?;
@@ -113,7 +119,7 @@ pub struct Histogram {
 }
 
 impl Plot for Histogram {
-    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), DrawError> {
         area.fill(&WHITE).map_err(draw_err)?;
         let mut all: Vec<f64> =
             self.series.iter().flat_map(|s| s.1.iter().copied()).filter(|v| v.is_finite()).collect();
@@ -192,7 +198,7 @@ pub struct BoxPlot {
 }
 
 impl Plot for BoxPlot {
-    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), DrawError> {
         area.fill(&WHITE).map_err(draw_err)?;
         let n = self.boxes.len().max(1);
         let y_max = nice_max(self.boxes.iter().map(|b| b.1.max).fold(0.0, f64::max) * 1.05);
@@ -278,7 +284,7 @@ pub struct CurvePlot {
 }
 
 impl Plot for CurvePlot {
-    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), DrawError> {
         area.fill(&WHITE).map_err(draw_err)?;
         let xs = self.series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
         let xr = self.reference.iter().flat_map(|r| r.1.iter().map(|p| p.0));
@@ -434,7 +440,7 @@ mod tests {
         // A caption-only plot: the PNG must have ink where the caption is (text rendered).
         struct Caption;
         impl Plot for Caption {
-            fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String> {
+            fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), DrawError> {
                 area.fill(&WHITE).map_err(draw_err)?;
                 area.draw(&Text::new("ncasense", (10, 10), ("sans-serif", 30))).map_err(draw_err)?;
                 Ok(())

@@ -20,7 +20,7 @@ pub mod markdown;
 pub use crate::experiments::results::{ModelId, ReproduceResults, ReproduceSettings};
 pub use animation::SampleAnimation;
 pub use figure_set::write_figures;
-pub use figures::{save, BoxPlot, CurvePlot, CurveSeries, FigureFiles, Histogram, Plot};
+pub use figures::{save, BoxPlot, CurvePlot, CurveSeries, DrawError, FigureFiles, Histogram, Plot};
 pub use markdown::{render_markdown, write_report};
 
 /// DejaVu Sans (Bitstream Vera licence; see `assets/fonts/DejaVuSans-LICENSE.txt`).
