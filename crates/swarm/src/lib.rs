@@ -18,6 +18,7 @@
 //! frame-stream reader of `ncasense-device`).
 #![deny(missing_docs)]
 
+pub mod board_run;
 pub mod clock;
 pub mod cpu;
 pub mod fault;
