@@ -2,19 +2,19 @@
 
 use std::io::Write;
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::{Args, Subcommand, ValueEnum};
+use ncasense::device::capture::DecodedCapture;
 use ncasense::device::link::{available_ports, PtySender};
-use ncasense::device::motion::{Motion, MotionScript, RandomWalk};
+use ncasense::device::playback::{motion_for, stream_paced, write_capture};
 use ncasense::device::simulator::{Impairments, Simulator, WireForm};
 use ncasense::device::source::{OverlapModel, ReadingSource};
 use ncasense::device::twin_source::TwinSource;
 
 use crate::args::TwinArgs;
 use ncasense::device::protocol::MAX_CHANNELS;
-use ncasense::device::{FrameDecoder, WireMode};
+use ncasense::device::WireMode;
 
 /// Hardware link commands.
 #[derive(Subcommand)]
@@ -205,109 +205,35 @@ fn stream<S: ReadingSource>(source: S, args: &SimulateArgs) -> Result<()> {
         garbage_rate: args.garbage_rate,
         drop_rate: args.drop_rate,
     };
-    impairments.validate(source.channels()).map_err(anyhow::Error::msg)?;
-    let motion = match &args.script {
-        Some(path) => Motion::Script(MotionScript::load(path, |n| source.knows_object(n))?.looped(args.looped)),
-        None => {
-            if !source.knows_object(&args.walk) {
-                bail!(
-                    "--walk {:?}: unknown object; accepted: the catalogue (A B H J L S T Z X O I ...) or --objects",
-                    args.walk
-                );
-            }
-            Motion::Walk(Box::new(RandomWalk::new(&args.walk, args.walk_speed, 45.0, args.seed)))
-        }
-    };
+    impairments.validate(source.channels())?;
+    let motion = motion_for(&source, args.script.as_deref(), args.looped, &args.walk, args.walk_speed, args.seed)?;
     let wire = match args.wire {
         WireArg::Binary => WireForm::Binary,
         WireArg::Csv => WireForm::Csv,
         WireArg::Auto => bail!("--wire auto is for receivers; a sender writes binary or csv"),
     };
     let mut sim = Simulator::new(source, motion, args.rate, wire, impairments, args.seed);
-    let stdout = std::io::stdout();
+    let mut stdout = std::io::stdout();
+    let truth = args.truth.then_some(&mut stdout as &mut dyn Write);
     if let Some(path) = &args.to_file {
         let Some(frames) = args.frames else { bail!("--to-file needs --frames N") };
-        let mut file = std::io::BufWriter::new(
-            std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?,
-        );
-        for _ in 0..frames {
-            let tick = sim.tick();
-            file.write_all(&tick.bytes).with_context(|| format!("writing {}", path.display()))?;
-            if args.truth {
-                print_truth(&mut stdout.lock(), &tick)?;
-            }
-        }
-        file.flush().with_context(|| format!("writing {}", path.display()))?;
-        return Ok(());
+        return Ok(write_capture(&mut sim, path, frames, truth)?);
     }
     let mut pty = PtySender::open()?;
     {
-        let mut out = stdout.lock();
+        let mut out = std::io::stdout().lock();
         writeln!(out, "{}", pty.path())?;
         out.flush()?;
     }
     eprintln!("simulated board on {} at {} Hz; stop with Ctrl-C", pty.path(), args.rate);
-    let period = Duration::from_secs_f64(1.0 / args.rate);
-    let start = Instant::now();
-    let mut unread = 0u64;
-    let mut next_note = 1u64;
-    let mut sent = 0u64;
-    let limit = args.frames.unwrap_or(u64::MAX);
-    while sent < limit {
-        let tick = sim.tick();
-        if !pty.send(&tick.bytes).context("writing to the pseudo-terminal")? {
-            unread += 1;
-            if unread >= next_note {
-                next_note = next_note.saturating_mul(10);
-                eprintln!("nobody is reading {} ({unread} frames discarded so far)", pty.path());
-            }
-        }
-        if args.truth {
-            print_truth(&mut stdout.lock(), &tick)?;
-        }
-        sent += 1;
-        let due = start + period.mul_f64(sent as f64);
-        if let Some(wait) = due.checked_duration_since(Instant::now()) {
-            std::thread::sleep(wait);
-        }
-    }
-    // Give a reader a moment to drain the last frames before the terminal disappears.
-    std::thread::sleep(Duration::from_millis(200));
-    Ok(())
-}
-
-fn print_truth(out: &mut impl Write, tick: &ncasense::device::simulator::Tick) -> Result<()> {
-    let line = serde_json::json!({
-        "seq": tick.frame.sequence,
-        "timestamp_us": tick.frame.timestamp_us,
-        "sent": !tick.bytes.is_empty(),
-        "damaged": tick.damaged,
-        "object": tick.truth,
-    });
-    writeln!(out, "{line}")?;
-    out.flush()?;
+    stream_paced(&mut sim, &mut pty, args.frames, truth, &mut std::io::stderr())?;
     Ok(())
 }
 
 fn decode(args: DecodeArgs) -> Result<()> {
-    let bytes = std::fs::read(&args.file).with_context(|| format!("cannot read {}", args.file.display()))?;
-    let mut decoder = FrameDecoder::new(args.wire.mode());
-    let frames = decoder.decode(&bytes);
-    let stdout = std::io::stdout();
-    let mut out = stdout.lock();
-    if args.frames {
-        for f in &frames {
-            let codes: Vec<u32> = f.channels.iter().map(|r| r.code).collect();
-            let flags: Vec<u8> = f.channels.iter().map(|r| r.flags.bits()).collect();
-            let line =
-                serde_json::json!({"seq": f.sequence, "timestamp_us": f.timestamp_us, "codes": codes, "flags": flags});
-            writeln!(out, "{line}")?;
-        }
-    }
-    let stats = decoder.stats();
-    let mode = decoder.detected_mode().map(|m| m.name()).unwrap_or("undetected");
-    writeln!(out, "{}", serde_json::json!({"file": args.file.display().to_string(), "wire": mode, "stats": stats}))?;
-    if let Some(e) = decoder.last_error() {
+    let capture = DecodedCapture::read(&args.file, args.wire.mode())?;
+    capture.write_json_lines(&mut std::io::stdout().lock(), args.frames)?;
+    if let Some(e) = &capture.last_error {
         eprintln!("last rejected block: {e}");
     }
     Ok(())

@@ -15,15 +15,19 @@
 //! - [`session`]: the live session: one frame-stream reader (link, decoder, readings with
 //!   baseline, calibration and faults) and the agents run continuously on it;
 //! - [`record`]: frames written to disk as they arrive;
+//! - [`playback`]: a simulated board played out to a capture file or, paced, to a terminal;
+//!   [`capture`]: a captured byte stream decoded back into frames and counts;
 //! - [`cobs`] and [`crc`]: the byte stuffing and the checksum.
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
+pub mod capture;
 pub mod cobs;
 pub mod crc;
 pub mod decoder;
 pub mod link;
 pub mod motion;
+pub mod playback;
 pub mod protocol;
 pub mod record;
 pub mod session;
