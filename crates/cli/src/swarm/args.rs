@@ -5,7 +5,10 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
-use ncasense_swarm::{CellId, ClockSpec, FaultKind, FaultPlan, LinkFaults};
+use ncasense_swarm::fault_options::{FaultOptions, PlannedFaults};
+#[cfg(feature = "zenoh")]
+use ncasense_swarm::FaultPlan;
+use ncasense_swarm::{BoardSpec, CellId, ClockSpec, LinkFaults};
 
 use crate::options::{BoardOptions, PortOptions};
 pub use ncasense_swarm::notation::{
@@ -199,38 +202,24 @@ impl FaultArgs {
         })
     }
 
-    /// The whole plan for a `rows x cols` board and a run of `duration`; random kills are
-    /// drawn with `rng`. Returns the plan and the cells it kills.
-    pub fn plan<R: rand::Rng>(
-        &self,
-        board: &ncasense_swarm::BoardSpec,
-        duration: Duration,
-        rng: &mut R,
-    ) -> Result<(FaultPlan, Vec<CellId>)> {
-        let mut plan = FaultPlan { link: self.link()?, ..FaultPlan::none() };
-        let kill_at = match self.kill_at {
-            Some(s) => secs("--kill-at", s)?,
-            None => duration / 2,
+    /// The whole plan for `board` and a run of `duration`; random kills are drawn from the
+    /// run's `seed`. Returns the plan and the cells it kills.
+    pub fn plan(&self, board: &BoardSpec, duration: Duration, seed: u64) -> Result<PlannedFaults> {
+        let options = FaultOptions {
+            kill: self.kill,
+            kill_cells: self.kill_cells.clone(),
+            kill_at: self.kill_at.map(|s| secs("--kill-at", s)).transpose()?,
+            link: self.link()?,
+            freezes: (self.freezes.iter())
+                .map(|&(c, from, length)| Ok((c, secs("--freeze start", from)?, secs("--freeze length", length)?)))
+                .collect::<Result<_>>()?,
+            restarts: self
+                .restarts
+                .iter()
+                .map(|&(c, at)| Ok((c, secs("--restart time", at)?)))
+                .collect::<Result<_>>()?,
         };
-        let mut killed = plan.kill_random(board, self.kill, kill_at, rng).context("--kill")?;
-        for &c in &self.kill_cells {
-            if !killed.contains(&c) {
-                plan.events.push(ncasense_swarm::FaultEvent { at: kill_at, cell: c, kind: FaultKind::Kill });
-                killed.push(c);
-            }
-        }
-        for &(cell, from, length) in &self.freezes {
-            plan.freeze(cell, secs("--freeze start", from)?, secs("--freeze length", length)?);
-        }
-        for &(cell, at) in &self.restarts {
-            plan.events.push(ncasense_swarm::FaultEvent {
-                at: secs("--restart time", at)?,
-                cell,
-                kind: FaultKind::Restart,
-            });
-        }
-        plan.check(board).context("fault options")?;
-        Ok((plan, killed))
+        options.plan(board, duration, seed).context("fault options")
     }
 
     #[cfg(feature = "zenoh")]

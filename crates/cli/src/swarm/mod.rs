@@ -20,12 +20,12 @@ use clap::{Args, Subcommand};
 use ncasense::model::io::{self, LoadOptions};
 use ncasense::model::readings::read_readings;
 use ncasense::model::NcaModel;
+use ncasense_swarm::board_run::{self, Driver};
+use ncasense_swarm::fault_options::PlannedFaults;
 use ncasense_swarm::schedule::{lines_schedule, placements_schedule, PlacementPlan, ScheduleError};
-use ncasense_swarm::{
-    simulate, BoardSpec, CellId, FrameSchedule, GroupConfig, PortFeed, PortSettings, RunStats, SensorFeed, SimConfig,
-    Swarm,
-};
-use rand::SeedableRng;
+#[cfg(feature = "zenoh")]
+use ncasense_swarm::{board_run::report_swarm, processes::announce_ready, Swarm};
+use ncasense_swarm::{BoardSpec, CellId, FrameSchedule, GroupConfig, PortFeed, PortSettings, SensorFeed};
 
 pub use args::{CommonArgs, FaultArgs, SensorKind, TransportKind};
 pub(crate) use report::{print_observation, print_stats};
@@ -288,8 +288,7 @@ fn run_board(a: RunArgs) -> Result<()> {
     let duration = args::secs("--duration", a.duration)?;
     let every = args::secs("--every", a.every)?;
     let clock = a.common.clock(model.config.fire_rate)?;
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.common.seed ^ 0x5eed_fa17);
-    let (faults, killed) = a.faults.plan(&board, duration, &mut rng)?;
+    let PlannedFaults { plan: faults, killed } = a.faults.plan(&board, duration, a.common.seed)?;
     let timeout = a.common.timeout(&clock, &faults.link)?;
     let port = matches!(a.common.sensor()?, SensorKind::Port(_));
     if port && a.transport == TransportKind::Sim {
@@ -304,73 +303,46 @@ fn run_board(a: RunArgs) -> Result<()> {
         let list: Vec<String> = killed.iter().map(|c| format!("{}:{}", c.row, c.col)).collect();
         println!("killing {} agents: {}", killed.len(), list.join(" "));
     }
+    let driver = match a.transport {
+        TransportKind::Sim => Driver::Sim,
+        TransportKind::Inproc => Driver::Inproc { threads: a.threads },
+        TransportKind::Zenoh => match zenoh_driver(&a, &config, readings.feed.as_ref(), duration, every)? {
+            Some(driver) => driver,
+            None => return Ok(()),
+        },
+    };
     let total = board.cells();
-    match a.transport {
-        TransportKind::Sim => {
-            let sim = SimConfig { group: config, duration, report_every: every };
-            let report = simulate(&model, readings.feed.as_ref(), &sim)?;
-            for o in &report.observations {
-                print_observation(o, total, a.json);
-            }
-            let stats = RunStats { stats: report.stats, wall: duration, process_cpu: None, worker_cpu: None };
-            print_stats(&stats, a.json);
-        }
-        TransportKind::Inproc => {
-            let threads = a
-                .threads
-                .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
-                .clamp(1, total);
-            let swarm = Swarm::start_inproc(Arc::new(model), readings.feed.clone(), config, threads)?;
-            swarm.watch(duration, every, |o| print_observation(o, total, a.json));
-            print_stats(&swarm.stop()?, a.json);
-        }
-        TransportKind::Zenoh => run_zenoh(&a, model, readings.feed.clone(), config, duration, every)?,
-    }
+    let stats = board_run::run_board(model, readings.feed.clone(), config, driver, duration, every, |o| {
+        print_observation(o, total, a.json)
+    })?;
+    print_stats(&stats, a.json);
     readings.report(a.json);
     Ok(())
 }
 
 #[cfg(not(feature = "zenoh"))]
-fn run_zenoh(_: &RunArgs, _: NcaModel, _: Arc<dyn SensorFeed>, _: GroupConfig, _: Duration, _: Duration) -> Result<()> {
+fn zenoh_driver(_: &RunArgs, _: &GroupConfig, _: &dyn SensorFeed, _: Duration, _: Duration) -> Result<Option<Driver>> {
     bail!("this ncasense was built without the zenoh transport; rebuild with `--features zenoh`")
 }
 
+/// The zenoh sessions of `swarm run`: in this process (a driver for `run_board`), or one child
+/// process per group (run here; `None`).
 #[cfg(feature = "zenoh")]
-fn run_zenoh(
+fn zenoh_driver(
     a: &RunArgs,
-    model: NcaModel,
-    feed: Arc<dyn SensorFeed>,
-    config: GroupConfig,
+    config: &GroupConfig,
+    feed: &dyn SensorFeed,
     duration: Duration,
     every: Duration,
-) -> Result<()> {
-    use ncasense_swarm::runtime::split_cells;
-    use ncasense_swarm::transport::zenoh::{free_loopback_ports, neighbour_mesh, open_groups};
-    if a.group_size == 0 {
-        bail!("--group-size 0; accepted range is >= 1");
-    }
-    let board = config.board;
-    let cells: Vec<CellId> = board.all_cells().collect();
-    let groups = split_cells(&cells, cells.len().div_ceil(a.group_size));
-    // One port per group, plus one for the watcher of a multi-process run.
-    let n_ports = groups.len() + usize::from(a.processes);
-    let ports: Vec<u16> = match a.port_base {
-        Some(p) => (0..n_ports)
-            .map(|k| u16::try_from(p as usize + k).ok().filter(|&q| q != 0))
-            .collect::<Option<_>>()
-            .with_context(|| format!("--port-base {p}: {n_ports} ports do not fit below 65536"))?,
-        None => free_loopback_ports(n_ports)?,
-    };
-    let options = neighbour_mesh(&a.board, &board, &groups, &ports)?;
+) -> Result<Option<Driver>> {
+    let layout =
+        ncasense_swarm::board_run::ZenohLayout::new(&a.board, &config.board, a.group_size, a.port_base, a.processes)
+            .context("--group-size or --port-base")?;
     if a.processes {
-        return processes::run(a, &config, groups, &options, duration, every);
+        processes::run(a, config, &layout, feed, duration, every)?;
+        return Ok(None);
     }
-    let total = board.cells();
-    let transports = open_groups(&board, groups, &options)?;
-    let swarm = Swarm::start(Arc::new(model), feed, config, transports)?;
-    swarm.watch(duration, every, |o| print_observation(o, total, a.json));
-    print_stats(&swarm.stop()?, a.json);
-    Ok(())
+    Ok(Some(Driver::Zenoh(layout)))
 }
 
 #[cfg(not(feature = "zenoh"))]
@@ -391,48 +363,29 @@ fn run_agent(a: AgentArgs) -> Result<()> {
     };
     let duration = args::secs("--duration", a.duration)?;
     let clock = a.common.clock(model.config.fire_rate)?;
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.common.seed ^ 0x5eed_fa17);
     let horizon = if duration.is_zero() { Duration::from_secs(3600) } else { duration };
-    let (mut faults, _) = a.faults.plan(&board, horizon, &mut rng)?;
+    let mut faults = a.faults.plan(&board, horizon, a.common.seed)?.plan;
     for &(kind, cell, at) in &a.events {
         faults.events.push(FaultEvent { at: args::secs("--event time", at)?, cell, kind });
     }
     faults.check(&board).context("--event")?;
     let timeout = a.common.timeout(&clock, &faults.link)?;
     let readings = readings(&a.common, &board, horizon)?;
-    let options = ZenohOptions {
-        board: a.board.clone(),
-        listen: a.listen.clone(),
-        connect: a.connect.clone(),
-        multicast_scouting: a.multicast,
-        gossip: !a.no_gossip,
-    };
+    let (listen, connect) = (a.listen.clone(), a.connect.clone());
+    let options =
+        ZenohOptions { board: a.board.clone(), listen, connect, multicast_scouting: a.multicast, gossip: !a.no_gossip };
     let endpoint = ZenohEndpoint::open(&board, &cells, &options)?;
     let config = GroupConfig { board, clock, timeout, faults, seed: a.common.seed };
     let transports = vec![(cells.clone(), Box::new(endpoint) as Box<dyn Transport>)];
     if a.wait_for_go {
         // Everything is loaded and the session is open: say so, then wait for the go line.
-        report::print_json(&serde_json::json!({ "ready": cells.len() }));
-        std::io::Write::flush(&mut std::io::stdout())?;
-        let mut line = String::new();
-        std::io::stdin().read_line(&mut line).context("waiting for the go line on standard input")?;
+        let (mut stdout, mut stdin) = (std::io::stdout(), std::io::stdin().lock());
+        announce_ready(cells.len(), &mut stdout, &mut stdin).context("waiting for the go line on standard input")?;
     }
     let swarm = Swarm::start(Arc::new(model), readings.feed.clone(), config, transports)?;
-    let every = args::secs("--every", a.every)?;
+    let every = Some(args::secs("--every", a.every)?).filter(|e| !e.is_zero());
     let total = cells.len();
-    if duration.is_zero() {
-        loop {
-            std::thread::sleep(if every.is_zero() { Duration::from_secs(1) } else { every });
-            if !every.is_zero() {
-                print_observation(&swarm.observe(), total, a.json);
-            }
-        }
-    }
-    if every.is_zero() {
-        std::thread::sleep(duration);
-    } else {
-        swarm.watch(duration, every, |o| print_observation(o, total, a.json));
-    }
+    report_swarm(&swarm, Some(duration).filter(|d| !d.is_zero()), every, |o| print_observation(o, total, a.json));
     print_stats(&swarm.stop()?, a.json);
     readings.report(a.json);
     Ok(())
@@ -452,30 +405,16 @@ fn run_watch(a: WatchArgs) -> Result<()> {
         bail!("--timeout-ms {}; accepted range is > 0", a.timeout_ms);
     }
     let timeout = Duration::from_secs_f64(a.timeout_ms / 1000.0);
-    let options = ZenohOptions {
-        board: a.board.clone(),
-        listen: a.listen,
-        connect: a.connect,
-        multicast_scouting: a.multicast,
-        gossip: !a.no_gossip,
-    };
+    let (listen, connect) = (a.listen, a.connect);
+    let options =
+        ZenohOptions { board: a.board.clone(), listen, connect, multicast_scouting: a.multicast, gossip: !a.no_gossip };
     let watcher = ZenohWatcher::open(&board, &options)?;
-    let every = args::secs("--every", a.every)?.max(Duration::from_millis(10));
-    let duration = args::secs("--duration", a.duration)?;
-    loop {
-        std::thread::sleep(every);
-        let at = watcher.elapsed();
-        let (est, publishing) = watcher.view().estimate(at, timeout);
-        print_observation(&ncasense_swarm::Observation::new(at, est, a.truth, publishing), board.cells(), a.json);
-        if !duration.is_zero() && at >= duration {
-            break;
-        }
-    }
-    let (frames, bad) = watcher.counts();
-    if a.json {
-        report::print_json(&serde_json::json!({ "summary": { "frames": frames, "decode_errors": bad } }));
-    } else {
-        println!("frames {frames}  decode errors {bad}");
-    }
+    let every = args::secs("--every", a.every)?;
+    let duration = Some(args::secs("--duration", a.duration)?).filter(|d| !d.is_zero());
+    let on = |o: &_| print_observation(o, board.cells(), a.json);
+    report::print_summary(
+        ncasense_swarm::board_run::watch_board(&watcher, duration, every, timeout, a.truth, on),
+        a.json,
+    );
     Ok(())
 }
