@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 /// The layers of the data flow, lowest first. A crate may depend only on crates of a lower
 /// layer (same layer: no dependency either way).
 const LAYERS: &[&[&str]] = &[
-    &["ncasense-agent", "ldc1614"],
+    &["ncasense-agent", "ldc1614", "ncasense-fsio"],
     &["ncasense-model", "ncasense-board"],
     &["ncasense-engine", "ncasense-data", "ncasense-baseline", "ncasense-vision", "ncasense-firmware"],
     &["ncasense-train", "ncasense-device"],
