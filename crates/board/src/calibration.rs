@@ -166,7 +166,7 @@ pub fn write_records_csv(path: &Path, records: &[IndentationRecord]) -> Result<(
 /// Read indentation records from CSV for a board of `coils` coils; names the line and column
 /// of anything malformed.
 pub fn read_records_csv(path: &Path, coils: usize) -> Result<Vec<IndentationRecord>, BoardError> {
-    let text = std::fs::read_to_string(path).map_err(|e| BoardError::Io { path: path.into(), source: e })?;
+    let text = ncasense_fsio::limits::CALIBRATION_RECORDS.read_to_string(path)?;
     let err = |line: usize, message: String| BoardError::Csv { path: path.into(), line, message };
     let table = parse_csv(&text).map_err(|e| err(e.line(), e.to_string()))?;
     let need = ["loaded_coil", "repetition", "phase", "load_g"];
@@ -206,6 +206,7 @@ pub fn read_records_csv(path: &Path, coils: usize) -> Result<Vec<IndentationReco
 
 /// One coil's curve: grams from the baseline-relative code.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CoilCalibration {
     /// `grams = polynomial(baseline - code)`.
     pub polynomial: Polynomial,
@@ -217,6 +218,7 @@ pub struct CoilCalibration {
 
 /// A whole board's calibration, as saved to JSON.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Calibration {
     /// Coil rows.
     pub rows: usize,
@@ -282,7 +284,7 @@ impl Calibration {
 
     /// Load from JSON, checking that there is one curve per coil.
     pub fn load(path: &Path) -> Result<Self, BoardError> {
-        let s = std::fs::read_to_string(path).map_err(|e| BoardError::Io { path: path.into(), source: e })?;
+        let s = ncasense_fsio::limits::CALIBRATION.read_to_string(path)?;
         let c: Calibration =
             serde_json::from_str(&s).map_err(|e| BoardError::Json { path: path.into(), message: e.to_string() })?;
         if c.coils.len() != c.rows * c.cols {
@@ -356,6 +358,17 @@ mod tests {
             assert!((back.grams(k, 5000.0) - cal.grams(k, 5000.0)).abs() < 1e-9);
         }
         assert!(Calibration::fit(&recs, 4, 4, 9).is_err());
+
+        let text = std::fs::read_to_string(&cp).unwrap().replacen("\"degree\"", "\"degre\": 1, \"degree\"", 1);
+        std::fs::write(&cp, text).unwrap();
+        let e = Calibration::load(&cp).unwrap_err().to_string();
+        assert!(e.contains("cal.json") && e.contains("unknown field `degre`"), "{e}");
+    }
+
+    #[test]
+    fn files_past_their_limit_are_refused_naming_the_limit() {
+        let e = Calibration::load(Path::new("/dev/zero")).unwrap_err().to_string();
+        assert!(e.contains("/dev/zero") && e.contains("16 MiB") && e.contains("calibration file"), "{e}");
     }
 
     #[test]

@@ -83,4 +83,16 @@ pub enum BoardError {
     /// A calibration cannot be fitted or does not fit the board.
     #[error("calibration: {0}")]
     Calibration(String),
+    /// A file is past its size limit or is not text.
+    #[error(transparent)]
+    Read(ncasense_fsio::ReadError),
+}
+
+impl From<ncasense_fsio::ReadError> for BoardError {
+    fn from(e: ncasense_fsio::ReadError) -> Self {
+        match e {
+            ncasense_fsio::ReadError::Io { path, source } => BoardError::Io { path, source },
+            other => BoardError::Read(other),
+        }
+    }
 }

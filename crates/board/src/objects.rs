@@ -79,7 +79,7 @@ impl ObjectShape {
 
     /// Read user objects from a JSON file holding one [`ObjectSpec`] or an array of them.
     pub fn from_json_file(path: &Path) -> Result<Vec<ObjectShape>, BoardError> {
-        let text = std::fs::read_to_string(path).map_err(|e| BoardError::Io { path: path.into(), source: e })?;
+        let text = ncasense_fsio::limits::OBJECTS.read_to_string(path)?;
         Self::from_json_str(&text).map_err(|e| match e {
             BoardError::Json { message, .. } => BoardError::Json { path: path.into(), message },
             BoardError::InvalidObject { name, reason } => {

@@ -27,7 +27,7 @@ pub const STANDARD_GRAVITY: f64 = 9.80665;
 
 /// Every number of the twin, defaults from the paper (SPEC §1) or stated choices.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TwinParameters {
     /// Gravity, m/s².
     pub gravity: f64,
@@ -137,6 +137,18 @@ impl TwinParameters {
             seating_offset_sd_n: 0.0,
             ..Self::default()
         }
+    }
+
+    /// Read parameters from a JSON file holding any subset of the fields (the rest keep their
+    /// defaults); an unknown key is refused by name, a file past
+    /// [`ncasense_fsio::limits::TWIN_PARAMETERS`] by size. The ranges are not checked here
+    /// ([`TwinParameters::validate`]; the twin checks them when it is built).
+    pub fn from_json_file(path: &std::path::Path) -> Result<Self, crate::BoardError> {
+        let text = ncasense_fsio::limits::TWIN_PARAMETERS.read_to_string(path)?;
+        serde_json::from_str(&text).map_err(|e| crate::BoardError::Json {
+            path: path.into(),
+            message: format!("not a twin parameters JSON object: {e}"),
+        })
     }
 
     /// Check ranges: fractions in [0, 1) with the spread summing below 1, positive physical
@@ -291,6 +303,19 @@ pub fn inductance(coil: &CoilProperties, fractional_change: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn parameter_files_refuse_unknown_keys_and_huge_files() {
+        let path = std::env::temp_dir().join(format!("ncasense-physics-params-{}.json", std::process::id()));
+        std::fs::write(&path, r#"{"gravity": 9.0}"#).unwrap();
+        assert_eq!(TwinParameters::from_json_file(&path).unwrap().gravity, 9.0);
+        std::fs::write(&path, r#"{"gravity": 9.0, "gravitty": 1.0}"#).unwrap();
+        let e = TwinParameters::from_json_file(&path).unwrap_err().to_string();
+        assert!(e.contains("ncasense-physics-params") && e.contains("unknown field `gravitty`"), "{e}");
+        std::fs::remove_file(&path).ok();
+        let e = TwinParameters::from_json_file(std::path::Path::new("/dev/zero")).unwrap_err().to_string();
+        assert!(e.contains("16 MiB") && e.contains("twin parameters file"), "{e}");
+    }
 
     #[test]
     fn pressure_by_hand() {
