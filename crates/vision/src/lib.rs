@@ -20,6 +20,9 @@
 //!    folder of placements and writes the kit's `center_of_mass_estimate.csv`; [`overlay`] draws
 //!    the result on the photo for checking by eye.
 //!
+//! [`notation`] reads the text forms of points, regions and thresholds; [`reports`] holds what
+//! the tool reports (located photo, labelled folder, rendered truth) as serializable records.
+//!
 //! [`render`](mod@render) draws the twin's objects under a known pinhole camera (tilt, lighting gradient,
 //! blur, noise, anti-aliasing), so the whole chain is tested against exact truth.
 #![forbid(unsafe_code)]
@@ -30,8 +33,10 @@ pub mod label;
 pub mod locate;
 pub mod markers;
 pub mod moments;
+pub mod notation;
 pub mod overlay;
 pub mod render;
+pub mod reports;
 pub mod segment;
 pub mod shapes;
 
@@ -43,8 +48,10 @@ pub use label::{
 pub use locate::{locate, ConfidenceFlags, LocateOptions, Location};
 pub use markers::{detect_markers, mark_markers_at_points, marker_candidates, DetectedMarker, MarkerOptions};
 pub use moments::{board_moments, BoardMoments};
+pub use notation::{footprint_by_name, NotationError, Point, PointList, RegionMm, KIT_MARKER_POINTS};
 pub use overlay::{draw_overlay, save_image, BoardGrid};
 pub use render::{render, PinholeCamera, Scene, SceneObject};
+pub use reports::{render_kit_photo, KitPhoto, LabelSummary, LocateReport, PhotoTruth, RenderReport};
 pub use segment::{Channel, Connectivity, Mask, OtsuSplit, Polarity, SegmentOptions, Threshold};
 pub use shapes::Footprint;
 
