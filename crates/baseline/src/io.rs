@@ -27,6 +27,10 @@ pub enum CnnFileError {
         /// The underlying error.
         source: std::io::Error,
     },
+    /// The file is larger than [`ncasense_fsio::limits::CNN_FILE`] (nothing past the limit
+    /// was read).
+    #[error(transparent)]
+    TooLarge(ncasense_fsio::ReadError),
     /// The bytes are not a safetensors file.
     #[error("{path}: not a safetensors file: {message}")]
     Format {
@@ -111,7 +115,10 @@ pub fn save_cnn(model: &CnnModel, path: &Path) -> Result<(), CnnFileError> {
 /// Read a model from `path` (see [`cnn_from_bytes`]).
 pub fn load_cnn(path: &Path) -> Result<CnnModel, CnnFileError> {
     let p = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| CnnFileError::Io { path: p.clone(), source })?;
+    let bytes = ncasense_fsio::limits::CNN_FILE.read(path).map_err(|e| match e {
+        ncasense_fsio::ReadError::Io { source, .. } => CnnFileError::Io { path: p.clone(), source },
+        other => CnnFileError::TooLarge(other),
+    })?;
     cnn_from_bytes(&bytes, &p)
 }
 
@@ -284,5 +291,7 @@ mod tests {
             "narrow.safetensors: tensor conv.2.weight has shape [16, 8, 3, 3], expected [16, 16, 3, 3]"
         );
         assert!(load_cnn(Path::new("/nonexistent/x.safetensors")).unwrap_err().to_string().contains("/nonexistent"));
+        let e = load_cnn(Path::new("/dev/zero")).unwrap_err();
+        assert!(matches!(e, CnnFileError::TooLarge(_)) && e.to_string().contains("256 MiB"), "{e}");
     }
 }

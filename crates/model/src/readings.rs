@@ -84,6 +84,9 @@ pub enum ReadingsFileError {
         /// What the operating system said.
         source: std::io::Error,
     },
+    /// The file is larger than [`ncasense_fsio::limits::READINGS_FILE`] or is not text.
+    #[error(transparent)]
+    Read(ncasense_fsio::ReadError),
     /// The file's text is not valid readings.
     #[error("{}: {source}", path.display())]
     Parse {
@@ -130,14 +133,16 @@ pub fn parse_readings(text: &str, cells: usize) -> Result<Vec<ReadingLine>, Read
 
 /// Read and parse a readings file; `-` reads standard input.
 pub fn read_readings(path: &Path, cells: usize) -> Result<Vec<ReadingLine>, ReadingsFileError> {
+    let limit = ncasense_fsio::limits::READINGS_FILE;
     let text = if path == Path::new("-") {
-        let mut s = String::new();
-        std::io::Read::read_to_string(&mut std::io::stdin(), &mut s)
-            .map_err(|source| ReadingsFileError::Io { path: path.to_path_buf(), source })?;
-        s
+        ncasense_fsio::read_stream_to_string_limited(std::io::stdin().lock(), path, limit)
     } else {
-        std::fs::read_to_string(path).map_err(|source| ReadingsFileError::Io { path: path.to_path_buf(), source })?
-    };
+        limit.read_to_string(path)
+    }
+    .map_err(|e| match e {
+        ncasense_fsio::ReadError::Io { path, source } => ReadingsFileError::Io { path, source },
+        other => ReadingsFileError::Read(other),
+    })?;
     parse_readings(&text, cells).map_err(|source| ReadingsFileError::Parse { path: path.to_path_buf(), source })
 }
 
@@ -215,5 +220,8 @@ mod tests {
     fn file_errors_name_the_file() {
         let e = read_readings(Path::new("/nonexistent/readings.csv"), 16).unwrap_err();
         assert!(e.to_string().contains("/nonexistent/readings.csv"), "{e}");
+        let e = read_readings(Path::new("/dev/zero"), 16).unwrap_err();
+        assert!(matches!(e, ReadingsFileError::Read(_)), "{e:?}");
+        assert!(e.to_string().contains("/dev/zero") && e.to_string().contains("256 MiB"), "{e}");
     }
 }

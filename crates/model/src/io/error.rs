@@ -16,6 +16,10 @@ pub enum ModelFileError {
         /// What the operating system said.
         source: std::io::Error,
     },
+    /// The file is larger than [`ncasense_fsio::limits::MODEL_FILE`] (nothing past the limit
+    /// was read).
+    #[error(transparent)]
+    TooLarge(ncasense_fsio::ReadError),
     /// The bytes are not a well-formed safetensors file (truncated, bad header, bad offsets).
     #[error("{}: not a readable safetensors file: {reason}", path.display())]
     Corrupt {
@@ -231,5 +235,14 @@ fn why(because: &str) -> String {
         String::new()
     } else {
         format!(" ({because})")
+    }
+}
+
+impl From<ncasense_fsio::ReadError> for ModelFileError {
+    fn from(e: ncasense_fsio::ReadError) -> Self {
+        match e {
+            ncasense_fsio::ReadError::Io { path, source } => ModelFileError::Io { path, source },
+            other => ModelFileError::TooLarge(other),
+        }
     }
 }

@@ -134,7 +134,7 @@ pub struct LoadedModel {
 /// Read a weight file (see the module docs for what is checked and the order of precedence).
 pub fn load(path: impl AsRef<Path>, options: &LoadOptions) -> Result<LoadedModel, ModelFileError> {
     let path = path.as_ref();
-    let bytes = std::fs::read(path).map_err(|source| ModelFileError::Io { path: path.to_path_buf(), source })?;
+    let bytes = ncasense_fsio::limits::MODEL_FILE.read(path)?;
     from_bytes(&bytes, path, options)
 }
 

@@ -208,6 +208,9 @@ fn truncated_and_corrupt_files_give_clear_errors() {
     assert!(e.to_string().contains("not a valid JSON"), "{e}");
     let e = load("/nonexistent/m.safetensors", &LoadOptions::default()).unwrap_err();
     assert!(matches!(e, ModelFileError::Io { .. }), "{e}");
+    let e = load("/dev/zero", &LoadOptions::default()).unwrap_err();
+    assert!(matches!(e, ModelFileError::TooLarge(_)), "{e:?}");
+    assert!(e.to_string().contains("256 MiB limit for model file"), "{e}");
 }
 
 #[test]
