@@ -20,6 +20,16 @@ pub const SAMPLES_FILE: &str = "samples.csv";
 /// The format version this code writes and reads.
 pub const FORMAT_VERSION: u32 = 1;
 
+/// What a value that is finite as f64 but not as f32 is told.
+pub(crate) const F32_RANGE_MESSAGE: &str =
+    "is outside the range a data set stores (f32: magnitude at most 3.4e38); it would read back as infinity";
+
+/// `v` as f32 when it stays finite.
+pub(crate) fn finite_f32(v: f64) -> Option<f32> {
+    let x = v as f32;
+    x.is_finite().then_some(x)
+}
+
 fn header(n: usize) -> String {
     let mut h = String::from("object,placement,sample,x_mm,y_mm");
     for prefix in ["raw", "unc", "cal"] {
@@ -78,8 +88,45 @@ pub fn decode_flags(s: &str, n: usize) -> Result<Vec<u8>, FlagsError> {
     Ok(out)
 }
 
+/// Check, before any work, that a data set may be written to `dir`: `dir` is none of `inputs`
+/// nor a folder holding one (canonical paths), and nothing but an empty folder lies there
+/// unless `force`; even with `force` only a data set folder (one holding `dataset.json`) is
+/// replaced, never another folder or a file.
+pub fn check_output(dir: &Path, inputs: &[&Path], force: bool) -> Result<(), DatasetError> {
+    ncasense_fsio::check_output(dir, inputs, force)?;
+    let occupied = match std::fs::symlink_metadata(dir) {
+        Err(_) => false,
+        Ok(m) if m.is_dir() => std::fs::read_dir(dir).map_or(true, |mut d| d.next().is_some()),
+        Ok(_) => true,
+    };
+    if occupied && !dir.join(INFO_FILE).is_file() {
+        return Err(DatasetError::Invalid(format!(
+            "{} is not a data set folder (it holds no {INFO_FILE}): not replaced, even with --force",
+            dir.display()
+        )));
+    }
+    Ok(())
+}
+
 impl Dataset {
-    /// Write the data set into folder `dir` (created if needed).
+    /// Write the data set as the new folder `dir`, safely: [`check_output`] first (never onto
+    /// one of `inputs`; an existing data set replaced only with `force`), then written into a
+    /// temporary sibling folder, loaded back there with [`Dataset::load`] (what is written is
+    /// what every later command can read), synced and renamed into place. An interrupted or
+    /// refused write leaves what was at `dir` as it was.
+    pub fn save_new(&self, dir: &Path, inputs: &[&Path], force: bool) -> Result<(), DatasetError> {
+        check_output(dir, inputs, force)?;
+        let temp = ncasense_fsio::AtomicDir::create(dir, inputs, force)?;
+        self.save(temp.path())?;
+        Dataset::load(temp.path()).map_err(|e| {
+            DatasetError::Invalid(format!("refusing to write {}: the data set would not load back: {e}", dir.display()))
+        })?;
+        temp.commit()?;
+        Ok(())
+    }
+
+    /// Write the data set into folder `dir` (created if needed), in place: files of the same
+    /// names are overwritten. Commands writing a user's output use [`Dataset::save_new`].
     pub fn save(&self, dir: &Path) -> Result<(), DatasetError> {
         self.validate()?;
         std::fs::create_dir_all(dir).map_err(|e| DatasetError::Io { path: dir.into(), source: e })?;
@@ -117,8 +164,7 @@ impl Dataset {
     /// of anything malformed.
     pub fn load(dir: &Path) -> Result<Dataset, DatasetError> {
         let info_path = dir.join(INFO_FILE);
-        let text =
-            std::fs::read_to_string(&info_path).map_err(|e| DatasetError::Io { path: info_path.clone(), source: e })?;
+        let text = ncasense_fsio::limits::DATASET_INFO.read_to_string(&info_path)?;
         let info: DatasetInfo = serde_json::from_str(&text)
             .map_err(|e| DatasetError::Json { path: info_path.clone(), message: e.to_string() })?;
         if info.format_version != FORMAT_VERSION {
@@ -129,7 +175,7 @@ impl Dataset {
         }
         let n = info.geometry.coils();
         let path = dir.join(SAMPLES_FILE);
-        let text = std::fs::read_to_string(&path).map_err(|e| DatasetError::Io { path: path.clone(), source: e })?;
+        let text = ncasense_fsio::limits::DATASET_SAMPLES.read_to_string(&path)?;
         let err = |line: usize, message: String| DatasetError::Csv { path: path.clone(), line, message };
         let table = parse_csv(&text).map_err(|e| err(e.line(), e.to_string()))?;
         let expected: Vec<String> = header(n).split(',').map(str::to_string).collect();
@@ -142,7 +188,11 @@ impl Dataset {
             if f.len() != cols {
                 return Err(err(*line, format!("{} fields, expected {cols}", f.len())));
             }
-            let num = |i: usize| parse_number(&f[i], &expected[i]).map_err(|e| err(*line, e.to_string()));
+            // Stored as f32: a finite f64 past f32's range would load as infinity.
+            let num = |i: usize| {
+                let v = parse_number(&f[i], &expected[i]).map_err(|e| err(*line, e.to_string()))?;
+                finite_f32(v).ok_or_else(|| err(*line, format!("column {:?}: {}", expected[i], F32_RANGE_MESSAGE)))
+            };
             let whole = |i: usize| -> Result<u32, DatasetError> {
                 f[i].parse::<u32>()
                     .map_err(|_| err(*line, format!("column {:?}: {:?} is not a whole number", expected[i], f[i])))
@@ -156,13 +206,13 @@ impl Dataset {
             }
             let raw_empty = f[5..5 + n].iter().all(|v| v.is_empty());
             let raw = if raw_empty { None } else { Some((0..n).map(|k| whole(5 + k)).collect::<Result<Vec<_>, _>>()?) };
-            let unc = (0..n).map(|k| num(5 + n + k).map(|v| v as f32)).collect::<Result<Vec<_>, _>>()?;
-            let cal = (0..n).map(|k| num(5 + 2 * n + k).map(|v| v as f32)).collect::<Result<Vec<_>, _>>()?;
+            let unc = (0..n).map(|k| num(5 + n + k)).collect::<Result<Vec<_>, _>>()?;
+            let cal = (0..n).map(|k| num(5 + 2 * n + k)).collect::<Result<Vec<_>, _>>()?;
             let flags = decode_flags(&f[5 + 3 * n], n).map_err(|m| err(*line, format!("column \"flags\": {m}")))?;
             samples.push(Sample {
                 placement,
                 index: whole(2)?,
-                centre: [num(3)? as f32, num(4)? as f32],
+                centre: [num(3)?, num(4)?],
                 raw,
                 uncalibrated: unc,
                 calibrated: cal,
@@ -234,6 +284,62 @@ mod tests {
         assert!(e.contains("samples.csv:2") && e.contains("cal_0"), "{e}");
         std::fs::write(&p, text.replace(",1:a", ",9:a")).unwrap();
         assert!(Dataset::load(dir.path()).is_err());
+    }
+
+    #[test]
+    fn values_past_f32_and_unknown_side_car_keys_are_refused() {
+        let dir = TestDir::new("format_f32");
+        tiny().save(dir.path()).unwrap();
+        let p = dir.path().join(SAMPLES_FILE);
+        let text = std::fs::read_to_string(&p).unwrap();
+        std::fs::write(&p, text.replacen("10.5", "1e39", 1)).unwrap();
+        let e = Dataset::load(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("samples.csv:2") && e.contains("cal_0") && e.contains("f32"), "{e}");
+        std::fs::write(&p, text).unwrap();
+        let info = dir.path().join(INFO_FILE);
+        let json = std::fs::read_to_string(&info).unwrap();
+        std::fs::write(&info, json.replacen("\"notes\"", "\"notez\": [], \"notes\"", 1)).unwrap();
+        let e = Dataset::load(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("dataset.json") && e.contains("unknown field `notez`"), "{e}");
+    }
+
+    #[test]
+    fn save_new_refuses_inputs_and_existing_sets_without_force() {
+        let root = TestDir::new("format_save_new");
+        let a = root.path().join("a");
+        let d = tiny();
+        d.save_new(&a, &[], false).unwrap();
+        assert_eq!(Dataset::load(&a).unwrap(), d);
+        let e = d.save_new(&a, &[], false).unwrap_err().to_string();
+        assert!(e.contains("already exists") && e.contains("--force"), "{e}");
+        let e = d.save_new(&a, &[&a], true).unwrap_err().to_string();
+        assert!(e.contains("onto the input"), "{e}");
+        let mut smaller = d.clone();
+        smaller.samples.truncate(1);
+        smaller.save_new(&a, &[], true).unwrap();
+        assert_eq!(Dataset::load(&a).unwrap(), smaller);
+        let other = root.path().join("not_a_set");
+        std::fs::create_dir(&other).unwrap();
+        std::fs::write(other.join("keep.txt"), "mine").unwrap();
+        let e = d.save_new(&other, &[], true).unwrap_err().to_string();
+        assert!(e.contains("not a data set folder"), "{e}");
+        assert_eq!(std::fs::read_to_string(other.join("keep.txt")).unwrap(), "mine");
+        let mut bad = d.clone();
+        bad.samples[0].calibrated[0] = f32::INFINITY;
+        assert!(bad.save_new(&root.path().join("bad"), &[], false).is_err());
+        assert!(!root.path().join("bad").exists());
+        let names: Vec<_> = std::fs::read_dir(root.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names.len(), 2, "no temporary folder left: {names:?}");
+    }
+
+    #[test]
+    fn huge_files_are_refused_naming_the_limit() {
+        let dir = TestDir::new("format_huge");
+        tiny().save(dir.path()).unwrap();
+        std::fs::remove_file(dir.path().join(SAMPLES_FILE)).unwrap();
+        std::os::unix::fs::symlink("/dev/zero", dir.path().join(SAMPLES_FILE)).unwrap();
+        let e = Dataset::load(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("samples.csv") && e.contains("1 GiB limit for data set samples file"), "{e}");
     }
 
     #[test]

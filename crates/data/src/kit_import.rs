@@ -1,5 +1,6 @@
 //! Import of the reference kit's recordings as they lie on disk (SPEC §2): one folder per
-//! placement (a folder with files and no sub-folders), the object named by the 4th character
+//! placement (a folder with files and no sub-folders; a folder holding both files and
+//! sub-folders is a problem, reported like a malformed placement), the object named by the 4th character
 //! from the end of the folder's path, and in it
 //! - `center_of_mass_estimate.csv`: a `CAMERA` column holding the centre's x then y, mm;
 //! - `calibrated_sensor_data_all_recordings.csv`: grams per coil;
@@ -17,7 +18,7 @@
 //! trained in the SPEC order); without it the readings keep the kit's order (for the kit's own
 //! models). The data set's notes say which.
 
-use super::format::FORMAT_VERSION;
+use super::format::{finite_f32, F32_RANGE_MESSAGE, FORMAT_VERSION};
 use super::{Dataset, DatasetError, DatasetInfo, DatasetSource, ObjectInfo, PlacementInfo, Sample};
 use ncasense_agent::flip_rows;
 use ncasense_board::csv::{parse_csv, parse_number, CsvTable};
@@ -90,8 +91,9 @@ pub struct ImportReport {
     pub skipped: Vec<ImportProblem>,
 }
 
-/// Leaf folders (with at least one file, no sub-folders) under `dir`, sorted by path.
-fn leaf_folders(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), DatasetError> {
+/// Leaf folders (with at least one file, no sub-folders) under `dir`, sorted by path; a
+/// folder holding both files and sub-folders goes to `mixed` (its sub-folders are searched).
+fn leaf_folders(dir: &Path, out: &mut Vec<PathBuf>, mixed: &mut Vec<ImportProblem>) -> Result<(), DatasetError> {
     let io = |e| DatasetError::Io { path: dir.into(), source: e };
     let mut entries: Vec<_> = std::fs::read_dir(dir).map_err(io)?.collect::<Result<_, _>>().map_err(io)?;
     entries.sort_by_key(|e| e.path());
@@ -109,8 +111,19 @@ fn leaf_folders(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), DatasetError> 
             out.push(dir.to_path_buf());
         }
     } else {
+        if files > 0 {
+            mixed.push(problem(
+                dir,
+                None,
+                format!(
+                    "holds {files} file(s) and {} sub-folder(s): a placement folder holds files only, so its files \
+                     are not imported (move them into a folder of their own)",
+                    subdirs.len()
+                ),
+            ));
+        }
         for s in subdirs {
-            leaf_folders(&s, out)?;
+            leaf_folders(&s, out, mixed)?;
         }
     }
     Ok(())
@@ -121,7 +134,11 @@ fn problem(path: &Path, line: Option<usize>, message: impl Into<String>) -> Impo
 }
 
 fn read_table(path: &Path) -> Result<CsvTable, ImportProblem> {
-    let text = std::fs::read_to_string(path).map_err(|e| problem(path, None, e.to_string()))?;
+    let text = ncasense_fsio::limits::KIT_CSV.read_to_string(path).map_err(|e| {
+        let message = e.to_string();
+        let prefix = format!("{}: ", path.display());
+        problem(path, None, message.strip_prefix(&prefix).unwrap_or(&message))
+    })?;
     parse_csv(&text).map_err(|e| problem(path, Some(e.line()), e.to_string()))
 }
 
@@ -134,7 +151,9 @@ fn read_centre(path: &Path) -> Result<[f32; 2], ImportProblem> {
     let mut xy = [0.0f32; 2];
     for (k, (line, f)) in t.rows.iter().take(2).enumerate() {
         let v = f.get(c).ok_or_else(|| problem(path, Some(*line), "row is shorter than the header"))?;
-        xy[k] = parse_number(v, "CAMERA").map_err(|e| problem(path, Some(*line), e.to_string()))? as f32;
+        let x = parse_number(v, "CAMERA").map_err(|e| problem(path, Some(*line), e.to_string()))?;
+        xy[k] = finite_f32(x)
+            .ok_or_else(|| problem(path, Some(*line), format!("column \"CAMERA\": {v} {F32_RANGE_MESSAGE}")))?;
     }
     Ok(xy)
 }
@@ -165,7 +184,9 @@ fn read_readings(path: &Path, coils: usize) -> Result<Vec<Vec<f32>>, ImportProbl
                 .iter()
                 .zip(&t.header[1..])
                 .map(|(v, h)| {
-                    parse_number(v, h).map(|x| x as f32).map_err(|e| problem(path, Some(*line), e.to_string()))
+                    let x = parse_number(v, h).map_err(|e| problem(path, Some(*line), e.to_string()))?;
+                    finite_f32(x)
+                        .ok_or_else(|| problem(path, Some(*line), format!("column {h:?}: {v} {F32_RANGE_MESSAGE}")))
                 })
                 .collect()
         })
@@ -218,13 +239,18 @@ pub fn import_kit(
     if !root.is_dir() {
         return Err(DatasetError::Kit(format!("{} is not a folder", root.display())));
     }
-    let mut leaves = Vec::new();
-    leaf_folders(root, &mut leaves)?;
+    let (mut leaves, mut mixed) = (Vec::new(), Vec::new());
+    leaf_folders(root, &mut leaves, &mut mixed)?;
+    if let Some(first) = mixed.first() {
+        if policy == ImportPolicy::Refuse {
+            return Err(DatasetError::Kit(first.to_string()));
+        }
+    }
     if leaves.is_empty() {
         return Err(DatasetError::Kit(format!("{} holds no placement folders (folders with files)", root.display())));
     }
     let coils = geometry.coils();
-    let mut report = ImportReport::default();
+    let mut report = ImportReport { skipped: mixed, ..ImportReport::default() };
     let mut placements: Vec<PlacementInfo> = Vec::new();
     let mut samples = Vec::new();
     let mut objects: Vec<ObjectInfo> = Vec::new();
@@ -424,5 +450,39 @@ mod tests {
         assert!(e.contains("L_02"), "{e}");
         assert!(import_kit(&t.path().join("nowhere"), BoardGeometry::PAPER, KitImportOptions::new(ImportPolicy::Skip))
             .is_err());
+    }
+
+    #[test]
+    fn values_past_f32_are_refused_with_file_and_line() {
+        let t = TestDir::new("kit_f32");
+        let d = write_placement(t.path(), "T/T_01", 0.0, 0.0, 3);
+        let text = readings_csv(3, 10.0).replacen("\n1,", "\n1,1e39,", 1);
+        std::fs::write(d.join(UNCALIBRATED_FILE), text.replacen("1e39,11", "1e39", 1)).unwrap();
+        let e = import_kit(t.path(), BoardGeometry::PAPER, KitImportOptions::new(ImportPolicy::Refuse))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(UNCALIBRATED_FILE) && e.contains(":3:") && e.contains("f32"), "{e}");
+        std::fs::write(d.join(UNCALIBRATED_FILE), readings_csv(3, 10.0)).unwrap();
+        std::fs::write(d.join(CENTRE_FILE), ",CAMERA\n0,-4e38\n1,0\n").unwrap();
+        let e = import_kit(t.path(), BoardGeometry::PAPER, KitImportOptions::new(ImportPolicy::Refuse))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(CENTRE_FILE) && e.contains(":2:"), "{e}");
+    }
+
+    #[test]
+    fn a_folder_with_files_and_sub_folders_is_reported_not_dropped() {
+        let t = TestDir::new("kit_mixed");
+        write_placement(t.path(), "T/T_01", 0.0, 0.0, 3);
+        write_placement(t.path(), "T/T_01/A_02", 1.0, 1.0, 2);
+        let e = import_kit(t.path(), BoardGeometry::PAPER, KitImportOptions::new(ImportPolicy::Refuse))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("T_01") && e.contains("sub-folder"), "{e}");
+        let (d, rep) = import_kit(t.path(), BoardGeometry::PAPER, KitImportOptions::new(ImportPolicy::Skip)).unwrap();
+        assert_eq!((rep.placements, d.samples.len()), (1, 2));
+        assert_eq!(rep.skipped.len(), 1);
+        assert!(rep.skipped[0].to_string().contains("not imported"), "{}", rep.skipped[0]);
+        assert!(d.info.notes.iter().any(|n| n.contains("sub-folder")), "{:?}", d.info.notes);
     }
 }

@@ -52,6 +52,7 @@ impl std::str::FromStr for ReadingKind {
 
 /// An object named in a data set.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ObjectInfo {
     /// Name (kit letter or catalogue name).
     pub name: String,
@@ -63,6 +64,7 @@ pub struct ObjectInfo {
 
 /// One placement: a block of consecutive samples of one object lying still.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PlacementInfo {
     /// Placement id, equal to its index in [`DatasetInfo::placements`].
     pub id: u32,
@@ -108,6 +110,7 @@ pub enum DatasetSource {
 
 /// The side-car `dataset.json`: the board, the objects, the placements and what the numbers mean.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DatasetInfo {
     /// Format version (1).
     pub format_version: u32,
@@ -132,6 +135,7 @@ pub struct DatasetInfo {
 
 /// A threshold that was applied: readings of `kind` below `value` set to 0.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Threshold {
     /// Which readings.
     pub kind: ReadingKind,
@@ -282,6 +286,22 @@ pub enum DatasetError {
         /// The encoder's message.
         message: String,
     },
+    /// A file is past its size limit (`ncasense_fsio::limits`) or is not text.
+    #[error(transparent)]
+    Read(ncasense_fsio::ReadError),
+    /// An output may not be written (onto an input, or existing without `force`), or its
+    /// temporary folder could not be written or renamed into place.
+    #[error(transparent)]
+    Write(#[from] ncasense_fsio::WriteError),
+}
+
+impl From<ncasense_fsio::ReadError> for DatasetError {
+    fn from(e: ncasense_fsio::ReadError) -> Self {
+        match e {
+            ncasense_fsio::ReadError::Io { path, source } => DatasetError::Io { path, source },
+            other => DatasetError::Read(other),
+        }
+    }
 }
 
 impl Dataset {

@@ -32,7 +32,7 @@ pub fn load_training_arrays(
     if path.is_dir() {
         return Ok(Dataset::load(path)?.training_arrays(kind, threshold));
     }
-    let text = std::fs::read_to_string(path).map_err(|source| DatasetError::Io { path: path.into(), source })?;
+    let text = ncasense_fsio::limits::TRAINING_ARRAYS.read_to_string(path)?;
     let f: ArraysFile = serde_json::from_str(&text).map_err(|e| DatasetError::Json {
         path: path.into(),
         message: format!("not a training data JSON file {{\"rows\", \"cols\", \"readings\", \"targets\"}}: {e}"),
