@@ -108,6 +108,41 @@ fn mix(seed: u64, k: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// The most samples [`generate`] makes in one data set (1,000,000: 22 times the paper's 44,350).
+pub const MAX_GENERATED_SAMPLES: usize = 1_000_000;
+
+/// The most readings (samples x coils) [`generate`] makes in one data set (2^25 = 33,554,432,
+/// about 440 MB in memory; the paper's set has 709,600).
+pub const MAX_GENERATED_READINGS: usize = 1 << 25;
+
+/// The samples `counts` placements of `samples_per_placement` samples make, checked (without
+/// overflow) against [`MAX_GENERATED_SAMPLES`] and, with `coils` per sample, against
+/// [`MAX_GENERATED_READINGS`].
+pub fn check_generated_size(
+    counts: &[usize],
+    samples_per_placement: usize,
+    coils: usize,
+) -> Result<usize, DatasetError> {
+    let placements = counts.iter().try_fold(0usize, |a, &n| a.checked_add(n));
+    let samples = placements.and_then(|p| p.checked_mul(samples_per_placement));
+    let too_many = |what: String| {
+        DatasetError::Invalid(format!(
+            "{what} (samples per placement (--samples) {samples_per_placement}, placements {}); the limits are \
+             {MAX_GENERATED_SAMPLES} samples (MAX_GENERATED_SAMPLES) and {MAX_GENERATED_READINGS} readings \
+             (MAX_GENERATED_READINGS)",
+            placements.map_or_else(|| "more than usize".to_string(), |p| p.to_string())
+        ))
+    };
+    match samples {
+        Some(n) if n <= MAX_GENERATED_SAMPLES => match n.checked_mul(coils) {
+            Some(r) if r <= MAX_GENERATED_READINGS => Ok(n),
+            _ => Err(too_many(format!("{n} samples of {coils} coils are too many readings"))),
+        },
+        Some(n) => Err(too_many(format!("{n} samples are too many"))),
+        None => Err(too_many("the sample count overflows".to_string())),
+    }
+}
+
 /// Generate a data set (see the module docs).
 pub fn generate(opts: &GenerateOptions) -> Result<Generated, DatasetError> {
     if opts.objects.is_empty() {
@@ -119,21 +154,27 @@ pub fn generate(opts: &GenerateOptions) -> Result<Generated, DatasetError> {
     if !(opts.placements_scale.is_finite() && opts.placements_scale > 0.0) {
         return Err(DatasetError::Invalid(format!("placements scale must be > 0, got {}", opts.placements_scale)));
     }
-    let healthy = BoardTwin::new(opts.geometry, opts.params.clone(), opts.seed)?;
-    let records = simulate_indentation(&healthy, &opts.protocol)?;
-    let calibration = Calibration::fit(&records, opts.geometry.rows, opts.geometry.cols, opts.calibration_degree)?;
-    let twin = healthy.with_faults(opts.faults.clone())?;
     let counts = match opts.placements_per_object {
         Some(n) if n > 0 => vec![n; opts.objects.len()],
         Some(_) => return Err(DatasetError::Invalid("placements per object must be at least 1".into())),
         None => placements_for(&opts.objects, opts.placements_scale),
     };
+    let total = check_generated_size(&counts, opts.samples_per_placement, opts.geometry.coils())?;
+    let healthy = BoardTwin::new(opts.geometry, opts.params.clone(), opts.seed)?;
+    let records = simulate_indentation(&healthy, &opts.protocol)?;
+    let calibration = Calibration::fit(&records, opts.geometry.rows, opts.geometry.cols, opts.calibration_degree)?;
+    let twin = healthy.with_faults(opts.faults.clone())?;
     let n = opts.geometry.coils();
     let unit = opts.params.uncalibrated_codes_per_unit;
     let extent = opts.geometry.extent();
     let mut rng = ChaCha8Rng::seed_from_u64(mix(opts.seed, 0xD47A));
     let mut placements = Vec::new();
-    let mut samples = Vec::with_capacity(counts.iter().sum::<usize>() * opts.samples_per_placement);
+    let mut samples = Vec::new();
+    samples.try_reserve_exact(total).map_err(|_| {
+        DatasetError::Invalid(format!(
+            "{total} samples: not enough memory to hold them (try fewer --samples or placements)"
+        ))
+    })?;
     for (object, &count) in opts.objects.iter().zip(&counts) {
         for _ in 0..count {
             let id = placements.len() as u32;
@@ -248,5 +289,19 @@ mod tests {
             assert_eq!(s.uncalibrated[5], 0.0);
             assert_eq!(s.raw.as_ref().unwrap()[5], 0);
         }
+    }
+
+    #[test]
+    fn sizes_past_the_limits_are_refused_before_the_twin_runs() {
+        let huge = GenerateOptions { samples_per_placement: 1_000_000_000, ..GenerateOptions::quick(2) };
+        let e = generate(&huge).unwrap_err().to_string();
+        assert!(e.contains("--samples") && e.contains("1000000000") && e.contains("MAX_GENERATED_SAMPLES"), "{e}");
+        let overflow = GenerateOptions { placements_scale: 1e300, ..GenerateOptions::quick(2) };
+        assert!(generate(&overflow).unwrap_err().to_string().contains("overflows"));
+        assert_eq!(check_generated_size(&[2, 3], 10, 16).unwrap(), 50);
+        assert!(check_generated_size(&[MAX_GENERATED_SAMPLES], 1, 16).is_ok());
+        assert!(check_generated_size(&[MAX_GENERATED_SAMPLES + 1], 1, 1).is_err());
+        assert!(check_generated_size(&[MAX_GENERATED_SAMPLES], 1, 64).is_err(), "too many readings");
+        assert!(check_generated_size(&[usize::MAX, 1], 1, 1).is_err());
     }
 }

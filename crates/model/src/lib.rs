@@ -3,8 +3,8 @@
 //!
 //! The maths of one agent lives in [`ncasense_agent`]; a model here owns the weights and lends
 //! them to an [`UpdateRule`]. Weight files (safetensors with PyTorch names) are read and written
-//! by the [`io`] submodule; [`readings`] parses board readings as text (the `ncasense-engine` crate runs a
-//! model on them).
+//! by the [`io`] submodule; [`notation`] reads settings given as text; [`readings`] parses board
+//! readings as text (the `ncasense-engine` crate runs a model on them).
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
@@ -13,9 +13,36 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 pub mod io;
+pub mod notation;
 pub mod precision;
 pub mod quantize;
 pub mod readings;
+
+/// The most cells a board may have (`rows * cols`, 4,194,304 = 2048 x 2048), wherever a board
+/// size comes from a flag or a file: a board state of the paper's 15 channels is then at most
+/// 252 MB of `f32`. Checked by [`board_cells`] before any buffer is sized.
+pub const MAX_BOARD_CELLS: usize = 1 << 22;
+
+/// A board size outside `1 <= rows, cols` and `rows * cols <= MAX_BOARD_CELLS`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "board {rows} x {cols}: accepted: rows, cols >= 1 and rows * cols <= {max} (MAX_BOARD_CELLS, e.g. 2048 x 2048)",
+    max = MAX_BOARD_CELLS
+)]
+pub struct BoardSizeError {
+    /// Rows asked for.
+    pub rows: usize,
+    /// Columns asked for.
+    pub cols: usize,
+}
+
+/// The cells of a `rows x cols` board, checked without overflow against [`MAX_BOARD_CELLS`].
+pub fn board_cells(rows: usize, cols: usize) -> Result<usize, BoardSizeError> {
+    match rows.checked_mul(cols) {
+        Some(cells) if rows >= 1 && cols >= 1 && cells <= MAX_BOARD_CELLS => Ok(cells),
+        _ => Err(BoardSizeError { rows, cols }),
+    }
+}
 
 /// Half-open range `[min, max)` of the number of NCA steps per run, drawn uniformly.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -261,6 +288,18 @@ mod estimate_order_serde {
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    #[test]
+    fn board_cells_are_checked_without_overflow() {
+        assert_eq!(board_cells(4, 4), Ok(16));
+        assert_eq!(board_cells(2048, 2048), Ok(MAX_BOARD_CELLS));
+        assert!(board_cells(2048, 2049).is_err());
+        assert!(board_cells(0, 16).is_err() && board_cells(16, 0).is_err());
+        // 2^60 + 1 rows of 16 wraps to 16 in release arithmetic.
+        let e = board_cells(1_152_921_504_606_846_977, 16).unwrap_err();
+        assert!(e.to_string().contains("1152921504606846977 x 16") && e.to_string().contains("4194304"), "{e}");
+        assert!(board_cells(100_000, 100_000).is_err());
+    }
 
     #[test]
     fn paper_parameter_count_and_init() {

@@ -13,6 +13,9 @@ pub enum DataError {
         /// Columns.
         cols: usize,
     },
+    /// The board is past [`ncasense_model::MAX_BOARD_CELLS`] (or `rows * cols` overflows).
+    #[error("training data: {0}")]
+    BoardTooLarge(ncasense_model::BoardSizeError),
     /// No samples.
     #[error("training data has no samples")]
     NoSamples,
@@ -92,16 +95,21 @@ impl TrainingData {
         if rows == 0 || cols == 0 {
             return Err(DataError::EmptyBoard { rows, cols });
         }
+        let cells = ncasense_model::board_cells(rows, cols).map_err(DataError::BoardTooLarge)?;
         let samples = self.targets.len();
         if samples == 0 {
             return Err(DataError::NoSamples);
         }
-        let expected = samples * rows * cols;
-        if self.readings.len() != expected {
-            return Err(DataError::ReadingsLength { samples, rows, cols, expected, found: self.readings.len() });
+        // Overflow-safe: `samples * cells` past usize cannot match any length.
+        let found = self.readings.len();
+        match samples.checked_mul(cells) {
+            Some(expected) if expected == found => {}
+            expected => {
+                let expected = expected.unwrap_or(usize::MAX);
+                return Err(DataError::ReadingsLength { samples, rows, cols, expected, found });
+            }
         }
         if let Some(i) = self.readings.iter().position(|v| !v.is_finite()) {
-            let cells = rows * cols;
             return Err(DataError::ReadingNotFinite { sample: i / cells, cell: i % cells, value: self.readings[i] });
         }
         if let Some(i) = self.targets.iter().position(|t| !t[0].is_finite() || !t[1].is_finite()) {
@@ -155,6 +163,11 @@ mod tests {
         assert!(matches!(e, DataError::TargetNotFinite { sample: 0, .. }));
         assert!(TrainingData::new(2, 2, vec![], vec![]).is_err());
         assert!(TrainingData::new(0, 2, vec![], vec![[0.0; 2]]).is_err());
+        // 2^60 + 1 rows of 16 wraps to 16 cells in release arithmetic: refused, not indexed.
+        let e = TrainingData::new(1_152_921_504_606_846_977, 16, vec![1.0; 16], vec![[0.0; 2]]).unwrap_err();
+        assert!(matches!(e, DataError::BoardTooLarge(_)), "{e}");
+        assert!(e.to_string().contains("1152921504606846977 x 16") && e.to_string().contains("4194304"), "{e}");
+
         assert_eq!(TrainingData::new(2, 2, vec![1.0; 8], vec![[0.0; 2]; 2]).unwrap().reading(1), &[1.0; 4]);
     }
 }

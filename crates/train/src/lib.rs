@@ -21,4 +21,7 @@ mod tests;
 pub use adam::{normalize_gradient, Adam, AdamConfig};
 pub use curve::{CurvePoint, LossCurve};
 pub use data::{DataError, TrainingData};
-pub use pool::{PoolTrainer, StepReport, TrainConfig, TrainError};
+pub use pool::{
+    check_sizes, PoolTrainer, StepReport, TrainConfig, TrainError, MAX_POOL, MAX_POOL_CELLS, MAX_RECORDED_CELL_STEPS,
+    MAX_TRAIN_STEPS,
+};

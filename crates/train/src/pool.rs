@@ -15,6 +15,22 @@ use super::data::{DataError, TrainingData};
 use ncasense_engine::{BoardShape, Engine, EngineError, Fire, LossAndGradients, LossKind, TrainWorkspace};
 use ncasense_model::{NcaConfig, NcaModel, StepRange};
 
+/// The most states a pool may keep (`pool_size`, 1,000,000).
+pub const MAX_POOL: usize = 1_000_000;
+
+/// The most cells the pool's states may hold together (`pool_size * rows * cols`, 2^24 =
+/// 16,777,216: about 1 GB of `f32` for the paper's 15 channels; the paper's pool holds 16,000).
+pub const MAX_POOL_CELLS: usize = 1 << 24;
+
+/// The most cell-steps one training step records for the backward pass (`batch_size * rows *
+/// cols * (most NCA steps)`, 2^20 = 1,048,576: about 750 MB of perception vectors and hidden
+/// activations; the paper's settings record 4,640).
+pub const MAX_RECORDED_CELL_STEPS: usize = 1 << 20;
+
+/// The most optimisation steps of one run (`steps`, 10,000,000; the loss curve keeps a point
+/// per step).
+pub const MAX_TRAIN_STEPS: usize = 10_000_000;
+
 /// Everything the trainer does, settable (the defaults are the reference's settings).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -88,6 +104,53 @@ pub enum TrainError {
     },
 }
 
+/// Check the sizes of a run against [`MAX_POOL`], [`MAX_POOL_CELLS`], [`MAX_TRAIN_STEPS`],
+/// [`MAX_RECORDED_CELL_STEPS`] and the model's step limit
+/// ([`MAX_STEPS`](ncasense_model::io::metadata::MAX_STEPS)), without overflow, for a board of
+/// `rows x cols` (its own limit checked by [`TrainingData::validate`]); `model_steps` is the
+/// model's step range, used when `train.nca_steps` is `None`. [`PoolTrainer::new`] calls it
+/// before anything is allocated.
+pub fn check_sizes(train: &TrainConfig, model_steps: StepRange, rows: usize, cols: usize) -> Result<(), TrainError> {
+    let setting = |name, value: String, range| Err(TrainError::Setting { name, value, range });
+    let cells = rows.checked_mul(cols).unwrap_or(usize::MAX);
+    if train.pool_size == 0 || train.pool_size > MAX_POOL {
+        return setting("pool_size", train.pool_size.to_string(), "1..=1000000 (MAX_POOL)");
+    }
+    if train.pool_size.checked_mul(cells).map_or(true, |n| n > MAX_POOL_CELLS) {
+        return setting(
+            "pool_size",
+            format!("{} (x {rows} x {cols} cells)", train.pool_size),
+            "pool_size * rows * cols <= 16777216 (MAX_POOL_CELLS)",
+        );
+    }
+    if train.batch_size == 0 || train.batch_size > train.pool_size {
+        return setting("batch_size", train.batch_size.to_string(), "1..=pool_size");
+    }
+    if train.steps > MAX_TRAIN_STEPS {
+        return setting("steps", train.steps.to_string(), "0..=10000000 (MAX_TRAIN_STEPS)");
+    }
+    let steps = train.nca_steps.unwrap_or(model_steps);
+    let max_steps = ncasense_model::io::metadata::MAX_STEPS;
+    if steps.min == 0 || steps.max < steps.min || steps.max > max_steps + 1 {
+        return setting(
+            "nca_steps",
+            format!("{}..{}", steps.min, steps.max),
+            "1 <= min <= max <= 100001 (half-open; MAX_STEPS = 100000)",
+        );
+    }
+    // The most steps a run draws: `max - 1` for a range, `min` for an empty or single one.
+    let most = (steps.max.saturating_sub(1)).max(steps.min);
+    let recorded = train.batch_size.checked_mul(cells).and_then(|n| n.checked_mul(most));
+    if recorded.map_or(true, |n| n > MAX_RECORDED_CELL_STEPS) {
+        return setting(
+            "nca_steps",
+            format!("{}..{} (batch {} of {rows} x {cols})", steps.min, steps.max, train.batch_size),
+            "batch_size * rows * cols * (most NCA steps) <= 1048576 (MAX_RECORDED_CELL_STEPS)",
+        );
+    }
+    Ok(())
+}
+
 /// What one training step did (for progress displays and curves).
 #[derive(Clone, Debug, PartialEq)]
 pub struct StepReport {
@@ -140,34 +203,35 @@ impl<'d> PoolTrainer<'d> {
         if layout.sensor != 1 {
             return Err(DataError::SensorChannels { rows: data.rows, cols: data.cols, sensor: layout.sensor }.into());
         }
+        check_sizes(&train, model.config.steps, data.rows, data.cols)?;
         let setting = |name, value: String, range| Err(TrainError::Setting { name, value, range });
-        if train.pool_size == 0 {
-            return setting("pool_size", train.pool_size.to_string(), ">= 1");
-        }
-        if train.batch_size == 0 || train.batch_size > train.pool_size {
-            return setting("batch_size", train.batch_size.to_string(), "1..=pool_size");
-        }
         if !(0.0..=1.0).contains(&train.reset_fraction) {
             return setting("reset_fraction", train.reset_fraction.to_string(), "0..=1");
         }
         if let Some(r) = train.fire_rate {
-            if !(0.0..=1.0).contains(&r) {
-                return setting("fire_rate", r.to_string(), "0..=1");
+            // 0 would never update a cell (and `infer` refuses it).
+            if !(r > 0.0 && r <= 1.0) {
+                return setting("fire_rate", r.to_string(), "0 < rate <= 1");
             }
         }
-        let steps = train.nca_steps.unwrap_or(model.config.steps);
-        if steps.min == 0 || steps.max < steps.min {
-            return setting("nca_steps", format!("{}..{}", steps.min, steps.max), "min >= 1, max >= min");
-        }
         let a = train.adam;
-        if !(a.learning_rate > 0.0) || !(0.0..1.0).contains(&a.beta1) || !(0.0..1.0).contains(&a.beta2) {
-            return setting("adam", format!("{a:?}"), "learning_rate > 0, betas in 0..1");
+        if !(a.learning_rate.is_finite() && a.learning_rate > 0.0)
+            || !(0.0..1.0).contains(&a.beta1)
+            || !(0.0..1.0).contains(&a.beta2)
+            || !(a.eps.is_finite() && a.eps > 0.0)
+        {
+            return setting("adam", format!("{a:?}"), "finite learning_rate > 0, betas in 0..1, finite eps > 0");
         }
         let engine = Engine::new(&model)?;
         let mut rng = ChaCha8Rng::seed_from_u64(train.seed);
         rng.set_stream(1);
         let pool_shape = BoardShape::new(train.pool_size, data.rows, data.cols);
-        let mut readings = Vec::with_capacity(pool_shape.cells());
+        let mut readings = Vec::new();
+        readings.try_reserve_exact(pool_shape.cells()).map_err(|_| TrainError::Setting {
+            name: "pool_size",
+            value: train.pool_size.to_string(),
+            range: "a pool that fits in memory",
+        })?;
         let mut pool_targets = Vec::with_capacity(train.pool_size);
         for _ in 0..train.pool_size {
             let i = rng.gen_range(0..data.len());

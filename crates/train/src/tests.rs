@@ -103,3 +103,34 @@ fn bad_settings_are_named_and_curves_are_written() {
     assert_eq!(back.points.len(), 3);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn sizes_past_their_limits_are_refused_before_anything_is_allocated() {
+    let data = disc_press(&DiscPressConfig { samples: 10, ..Default::default() });
+    let refused = |train: TrainConfig, setting: &str, limit: &str| {
+        let e = PoolTrainer::new(NcaConfig::paper_absolute(), train, &data).err();
+        let e = e.unwrap_or_else(|| panic!("{setting} was not refused")).to_string();
+        assert!(e.contains(setting) && e.contains(limit), "{e}");
+    };
+    // 100,000,000 states of 16 cells would be 96 GB.
+    refused(TrainConfig { pool_size: 100_000_000, ..small(0, 1) }, "pool_size = 100000000", "MAX_POOL");
+    let e = check_sizes(&TrainConfig { pool_size: MAX_POOL, ..small(0, 1) }, StepRange::PAPER, 8, 8).unwrap_err();
+    assert!(e.to_string().contains("pool_size = 1000000 (x 8 x 8 cells)") && e.to_string().contains("MAX_POOL_CELLS"));
+    refused(TrainConfig { steps: MAX_TRAIN_STEPS + 1, ..small(0, 1) }, "steps = 10000001", "MAX_TRAIN_STEPS");
+    let huge = Some(StepRange { min: 9_999_999, max: 10_000_000 });
+    refused(TrainConfig { nca_steps: huge, ..small(0, 1) }, "nca_steps = 9999999..10000000", "MAX_STEPS");
+    let long = Some(StepRange { min: 99_999, max: 100_000 });
+    refused(TrainConfig { nca_steps: long, ..small(0, 1) }, "nca_steps", "MAX_RECORDED_CELL_STEPS");
+    refused(TrainConfig { fire_rate: Some(0.0), ..small(0, 1) }, "fire_rate = 0", "0 < rate <= 1");
+    refused(TrainConfig { fire_rate: Some(f32::NAN), ..small(0, 1) }, "fire_rate = NaN", "0 < rate <= 1");
+    let adam = AdamConfig { learning_rate: f32::INFINITY, ..Default::default() };
+    refused(TrainConfig { adam, ..small(0, 1) }, "adam", "finite learning_rate");
+    // At the limits it starts.
+    let at = TrainConfig { pool_size: MAX_POOL, batch_size: 1, ..small(0, 0) };
+    assert!(check_sizes(&at, StepRange::PAPER, 4, 4).is_ok());
+    let at = TrainConfig { nca_steps: Some(StepRange { min: 1, max: 16_385 }), ..small(0, 0) };
+    assert!(check_sizes(&at, StepRange::PAPER, 4, 4).is_ok(), "4 x 16 x 16384 cell-steps is the limit");
+    let past = TrainConfig { nca_steps: Some(StepRange { min: 1, max: 16_386 }), ..small(0, 0) };
+    assert!(check_sizes(&past, StepRange::PAPER, 4, 4).is_err());
+    assert!(check_sizes(&small(0, 0), StepRange::PAPER, usize::MAX, 2).is_err(), "rows * cols overflows");
+}
