@@ -83,8 +83,7 @@ impl TwinBuild {
     /// The parameters (defaults, or the file's).
     pub fn parameters(&self) -> Result<TwinParameters> {
         let Some(p) = &self.params else { return Ok(TwinParameters::default()) };
-        let s = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-        serde_json::from_str(&s).with_context(|| format!("{}: not a TwinParameters JSON object", p.display()))
+        Ok(TwinParameters::from_json_file(p)?)
     }
 
     /// The faults.

@@ -5,10 +5,11 @@ use crate::args::{Seed, TwinBuild};
 use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
 use ncasense::board::{BoardGeometry, ObjectShape};
+use ncasense::dataset::format::check_output;
 use ncasense::dataset::heatmap::write_coverage_png;
 use ncasense::dataset::load::choose_objects;
 use ncasense::dataset::{generate, import_kit, Dataset, GenerateOptions, ImportPolicy, KitImportOptions, ReadingKind};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// `ncasense data` subcommands.
@@ -61,6 +62,9 @@ pub struct GenerateArgs {
     /// Also save the calibration used for the calibrated readings.
     #[arg(long)]
     calibration_out: Option<PathBuf>,
+    /// Replace an existing data set at the output (never an input, never a folder that is not a data set).
+    #[arg(long)]
+    force: bool,
 }
 
 /// `data import`.
@@ -80,6 +84,9 @@ pub struct ImportArgs {
     /// off for the kit's own Calibrated/Uncalibrated models.
     #[arg(long)]
     flip_rows: bool,
+    /// Replace an existing data set at the output (never an input, never a folder that is not a data set).
+    #[arg(long)]
+    force: bool,
 }
 
 /// `data split`.
@@ -99,6 +106,9 @@ pub struct SplitArgs {
     test_fraction: f64,
     #[command(flatten)]
     seed: Seed,
+    /// Replace an existing data set at an output (never an input, never a folder that is not a data set).
+    #[arg(long)]
+    force: bool,
 }
 
 /// `data threshold`.
@@ -116,6 +126,9 @@ pub struct ThresholdArgs {
     /// Which readings: calibrated or uncalibrated.
     #[arg(long, default_value = "calibrated")]
     kind: ReadingKind,
+    /// Replace an existing data set at the output (never an input, never a folder that is not a data set).
+    #[arg(long)]
+    force: bool,
 }
 
 /// `data stats`.
@@ -136,6 +149,8 @@ pub struct StatsArgs {
 }
 
 fn generate_cmd(a: GenerateArgs) -> Result<()> {
+    let inputs: Vec<&Path> = a.twin.params.iter().chain(&a.objects_file).map(PathBuf::as_path).collect();
+    check_output(&a.out, &inputs, a.force)?;
     let base = if a.quick { GenerateOptions::quick(a.seed) } else { GenerateOptions::paper(a.seed) };
     let user = a.objects_file.as_deref().map(ObjectShape::from_json_file).transpose()?.unwrap_or_default();
     let opts = GenerateOptions {
@@ -152,7 +167,7 @@ fn generate_cmd(a: GenerateArgs) -> Result<()> {
     let t0 = Instant::now();
     let g = generate(&opts)?;
     let t_gen = t0.elapsed();
-    g.dataset.save(&a.out)?;
+    g.dataset.save_new(&a.out, &inputs, a.force)?;
     let t_all = t0.elapsed();
     if let Some(p) = &a.calibration_out {
         g.calibration.save(p)?;
@@ -170,12 +185,13 @@ fn generate_cmd(a: GenerateArgs) -> Result<()> {
 }
 
 fn import_cmd(a: ImportArgs) -> Result<()> {
+    check_output(&a.out, &[&a.kit], a.force)?;
     let policy = if a.skip_bad { ImportPolicy::Skip } else { ImportPolicy::Refuse };
     let (d, rep) = import_kit(&a.kit, BoardGeometry::PAPER, KitImportOptions { policy, flip_rows: a.flip_rows })?;
     for p in &rep.skipped {
         eprintln!("skipped {p}");
     }
-    d.save(&a.out)?;
+    d.save_new(&a.out, &[&a.kit], a.force)?;
     println!(
         "imported {} placements, {} samples ({} folders skipped) into {}{}",
         rep.placements,
@@ -188,13 +204,16 @@ fn import_cmd(a: ImportArgs) -> Result<()> {
 }
 
 fn split_cmd(a: SplitArgs) -> Result<()> {
-    let d = Dataset::load(&a.data)?;
-    let (train, test) = d.split_by_placement(a.test_fraction, a.seed.seed)?;
     if a.train_out == a.test_out {
         bail!("--train-out and --test-out must differ");
     }
-    train.save(&a.train_out)?;
-    test.save(&a.test_out)?;
+    // Each output checked against the input and the other output (neither may hold the other).
+    check_output(&a.train_out, &[&a.data, &a.test_out], a.force)?;
+    check_output(&a.test_out, &[&a.data, &a.train_out], a.force)?;
+    let d = Dataset::load(&a.data)?;
+    let (train, test) = d.split_by_placement(a.test_fraction, a.seed.seed)?;
+    train.save_new(&a.train_out, &[&a.data, &a.test_out], a.force)?;
+    test.save_new(&a.test_out, &[&a.data, &a.train_out], a.force)?;
     println!(
         "train: {} placements, {} samples -> {}; test: {} placements, {} samples -> {}",
         train.info.placements.len(),
@@ -208,8 +227,9 @@ fn split_cmd(a: SplitArgs) -> Result<()> {
 }
 
 fn threshold_cmd(a: ThresholdArgs) -> Result<()> {
+    check_output(&a.out, &[&a.data], a.force)?;
     let d = Dataset::load(&a.data)?.thresholded(a.kind, a.value)?;
-    d.save(&a.out)?;
+    d.save_new(&a.out, &[&a.data], a.force)?;
     println!(
         "{:?} readings under {} set to 0; {} samples written to {}",
         a.kind,
