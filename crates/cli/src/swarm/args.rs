@@ -144,6 +144,43 @@ pub struct FaultArgs {
     pub restarts: Vec<(CellId, f64)>,
 }
 
+/// How a zenoh session of `swarm agent` or `swarm watch` finds the others.
+#[derive(Args, Clone, Debug)]
+pub struct ZenohArgs {
+    /// zenoh endpoint to listen on, e.g. `tcp/127.0.0.1:7447` (repeatable; default: an
+    /// ephemeral loopback port).
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// zenoh endpoint of another agent, group or watcher to connect to (repeatable).
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Enable zenoh's UDP multicast scouting (off by default).
+    #[arg(long)]
+    pub multicast: bool,
+    /// Turn zenoh's gossip scouting off: keep only the links given by --connect.
+    #[arg(long)]
+    pub no_gossip: bool,
+    /// Board name in the zenoh keys.
+    #[arg(long, default_value = "board")]
+    pub board: String,
+}
+
+#[cfg(feature = "zenoh")]
+impl ZenohArgs {
+    /// The session's options.
+    pub fn options(&self) -> ncasense_swarm::transport::zenoh::ZenohOptions {
+        let (listen, connect) = (self.listen.clone(), self.connect.clone());
+        let (multicast_scouting, gossip) = (self.multicast, !self.no_gossip);
+        ncasense_swarm::transport::zenoh::ZenohOptions {
+            board: self.board.clone(),
+            listen,
+            connect,
+            multicast_scouting,
+            gossip,
+        }
+    }
+}
+
 /// `s` seconds, checked (0..1e9).
 pub fn secs(what: &str, s: f64) -> Result<Duration> {
     if !(0.0..1e9).contains(&s) {

@@ -27,7 +27,7 @@ use ncasense_swarm::schedule::{lines_schedule, placements_schedule, PlacementPla
 use ncasense_swarm::{board_run::report_swarm, processes::announce_ready, Swarm};
 use ncasense_swarm::{BoardSpec, CellId, FrameSchedule, GroupConfig, PortFeed, PortSettings, SensorFeed};
 
-pub use args::{CommonArgs, FaultArgs, SensorKind, TransportKind};
+pub use args::{CommonArgs, FaultArgs, SensorKind, TransportKind, ZenohArgs};
 pub(crate) use report::{print_observation, print_stats};
 
 /// Arguments of `ncasense swarm`.
@@ -99,22 +99,8 @@ struct AgentArgs {
     /// A group of agents instead of one: `ROW:COL,ROW:COL,...`.
     #[arg(long, value_parser = args::parse_cells, conflicts_with_all = ["row", "col"])]
     cells: Option<args::CellList>,
-    /// zenoh endpoint to listen on, e.g. `tcp/127.0.0.1:7447` (repeatable; default: an
-    /// ephemeral loopback port).
-    #[arg(long)]
-    listen: Vec<String>,
-    /// zenoh endpoint of another agent or group to connect to (repeatable).
-    #[arg(long)]
-    connect: Vec<String>,
-    /// Enable zenoh's UDP multicast scouting (off by default).
-    #[arg(long)]
-    multicast: bool,
-    /// Turn zenoh's gossip scouting off: keep only the links given by --connect.
-    #[arg(long)]
-    no_gossip: bool,
-    /// Board name in the zenoh keys.
-    #[arg(long, default_value = "board")]
-    board: String,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
     /// Seconds to run (0: until interrupted).
     #[arg(long, default_value_t = 0.0)]
     duration: f64,
@@ -146,21 +132,8 @@ struct WatchArgs {
     /// Board columns.
     #[arg(long, default_value_t = 4)]
     cols: usize,
-    /// zenoh endpoints of the agents to connect to (repeatable).
-    #[arg(long)]
-    connect: Vec<String>,
-    /// zenoh endpoint to listen on (default: an ephemeral loopback port).
-    #[arg(long)]
-    listen: Vec<String>,
-    /// Enable zenoh's UDP multicast scouting.
-    #[arg(long)]
-    multicast: bool,
-    /// Turn zenoh's gossip scouting off: keep only the links given by --connect.
-    #[arg(long)]
-    no_gossip: bool,
-    /// Board name in the zenoh keys.
-    #[arg(long, default_value = "board")]
-    board: String,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
     /// Seconds to watch (0: until interrupted).
     #[arg(long, default_value_t = 0.0)]
     duration: f64,
@@ -217,50 +190,31 @@ fn twin_schedule(common: &CommonArgs, board: &BoardSpec, duration: Duration) -> 
     Ok(placements_schedule(board, &plan, &samples, common.board.flip_rows)?)
 }
 
-/// The agents' readings: a shared feed, and the live port behind it when there is one (to
-/// report its counters).
-pub(crate) struct Readings {
-    /// What the nodes read.
-    pub feed: Arc<dyn SensorFeed>,
-    /// The port feed, for `--sensor port`.
-    pub port: Option<Arc<PortFeed>>,
-}
+/// The agents' readings over a run of `duration` (a schedule of frames, or a live port), and
+/// the port behind them, to report its counters.
+type Readings = (Arc<dyn SensorFeed>, Option<Arc<PortFeed>>);
 
-impl Readings {
-    /// Print the port's counters, if the readings come from a port.
-    fn report(&self, json: bool) {
-        if let Some(p) = &self.port {
-            report::print_port(&p.status(), json);
+/// The readings of `common` over a run of `duration`.
+fn readings(common: &CommonArgs, board: &BoardSpec, duration: Duration) -> Result<Readings> {
+    let schedule = match common.sensor()? {
+        SensorKind::Port(path) => {
+            if common.readings.is_some() {
+                bail!("--sensor port reads the board; drop --readings");
+            }
+            if common.truth.len() > 1 {
+                bail!("--sensor port takes at most one --truth (the object's centre for the whole run)");
+            }
+            let (stream, _) = common.port.stream(&path, &common.board)?;
+            let truth = common.truth.first().copied();
+            let settings = PortSettings { stream, flip_rows: common.board.flip_rows, truth };
+            let port = Arc::new(PortFeed::open(board, settings).with_context(|| format!("--sensor port {path}"))?);
+            return Ok((port.clone(), Some(port)));
         }
-    }
-}
-
-/// The readings of `common` over a run of `duration`: a schedule of frames, or a live port.
-pub(crate) fn readings(common: &CommonArgs, board: &BoardSpec, duration: Duration) -> Result<Readings> {
-    if let SensorKind::Port(path) = common.sensor()? {
-        if common.readings.is_some() {
-            bail!("--sensor port reads the board; drop --readings");
-        }
-        if common.truth.len() > 1 {
-            bail!("--sensor port takes at most one --truth (the object's centre for the whole run)");
-        }
-        let (stream, _) = common.port.stream(&path, &common.board)?;
-        let settings = PortSettings { stream, flip_rows: common.board.flip_rows, truth: common.truth.first().copied() };
-        let port = Arc::new(PortFeed::open(board, settings).with_context(|| format!("--sensor port {path}"))?);
-        return Ok(Readings { feed: port.clone(), port: Some(port) });
-    }
-    Ok(Readings { feed: Arc::new(feed(common, board, duration)?), port: None })
-}
-
-/// The readings feed of `common` over a run of `duration` (file or twin).
-fn feed(common: &CommonArgs, board: &BoardSpec, duration: Duration) -> Result<FrameSchedule> {
-    match common.sensor()? {
-        SensorKind::Port(path) => bail!("--sensor port {path}: a live port has no schedule of frames to hand out"),
         SensorKind::Twin => {
             if common.readings.is_some() || !common.truth.is_empty() {
                 bail!("--sensor twin makes its own readings and truth; drop --readings and --truth");
             }
-            twin_schedule(common, board, duration)
+            twin_schedule(common, board, duration)?
         }
         SensorKind::File => {
             let lines: Vec<Vec<f32>> = match &common.readings {
@@ -276,9 +230,17 @@ fn feed(common: &CommonArgs, board: &BoardSpec, duration: Duration) -> Result<Fr
                 Err(ScheduleError::TruthCount { truths, lines }) => {
                     bail!("{truths} --truth values for {lines} reading lines; give none, one, or one per line")
                 }
-                other => Ok(other?),
+                other => other?,
             }
         }
+    };
+    Ok((Arc::new(schedule), None))
+}
+
+/// Print the port's counters, if the readings come from a port.
+fn report_port(port: &Option<Arc<PortFeed>>, json: bool) {
+    if let Some(p) = port {
+        report::print_port(&p.status(), json);
     }
 }
 
@@ -297,7 +259,7 @@ fn run_board(a: RunArgs) -> Result<()> {
     if port && a.processes {
         bail!("--sensor port with --processes: every child would open the port; drop --processes, or run `ncasense swarm agent --sensor port PATH` on the machine wired to the board");
     }
-    let readings = readings(&a.common, &board, duration)?;
+    let (feed, port) = readings(&a.common, &board, duration)?;
     let config = GroupConfig { board, clock, timeout, faults, seed: a.common.seed };
     if !killed.is_empty() && !a.json {
         let list: Vec<String> = killed.iter().map(|c| format!("{}:{}", c.row, c.col)).collect();
@@ -306,17 +268,16 @@ fn run_board(a: RunArgs) -> Result<()> {
     let driver = match a.transport {
         TransportKind::Sim => Driver::Sim,
         TransportKind::Inproc => Driver::Inproc { threads: a.threads },
-        TransportKind::Zenoh => match zenoh_driver(&a, &config, readings.feed.as_ref(), duration, every)? {
+        TransportKind::Zenoh => match zenoh_driver(&a, &config, feed.as_ref(), duration, every)? {
             Some(driver) => driver,
             None => return Ok(()),
         },
     };
     let total = board.cells();
-    let stats = board_run::run_board(model, readings.feed.clone(), config, driver, duration, every, |o| {
-        print_observation(o, total, a.json)
-    })?;
+    let stats =
+        board_run::run_board(model, feed, config, driver, duration, every, |o| print_observation(o, total, a.json))?;
     print_stats(&stats, a.json);
-    readings.report(a.json);
+    report_port(&port, a.json);
     Ok(())
 }
 
@@ -352,7 +313,7 @@ fn run_agent(_: AgentArgs) -> Result<()> {
 
 #[cfg(feature = "zenoh")]
 fn run_agent(a: AgentArgs) -> Result<()> {
-    use ncasense_swarm::transport::zenoh::{ZenohEndpoint, ZenohOptions};
+    use ncasense_swarm::transport::zenoh::ZenohEndpoint;
     use ncasense_swarm::{FaultEvent, Transport};
     let model = load_model(&a.common.model)?;
     let board = BoardSpec::for_model(&model, a.common.board.rows, a.common.board.cols)?;
@@ -370,11 +331,8 @@ fn run_agent(a: AgentArgs) -> Result<()> {
     }
     faults.check(&board).context("--event")?;
     let timeout = a.common.timeout(&clock, &faults.link)?;
-    let readings = readings(&a.common, &board, horizon)?;
-    let (listen, connect) = (a.listen.clone(), a.connect.clone());
-    let options =
-        ZenohOptions { board: a.board.clone(), listen, connect, multicast_scouting: a.multicast, gossip: !a.no_gossip };
-    let endpoint = ZenohEndpoint::open(&board, &cells, &options)?;
+    let (feed, port) = readings(&a.common, &board, horizon)?;
+    let endpoint = ZenohEndpoint::open(&board, &cells, &a.zenoh.options())?;
     let config = GroupConfig { board, clock, timeout, faults, seed: a.common.seed };
     let transports = vec![(cells.clone(), Box::new(endpoint) as Box<dyn Transport>)];
     if a.wait_for_go {
@@ -382,12 +340,12 @@ fn run_agent(a: AgentArgs) -> Result<()> {
         let (mut stdout, mut stdin) = (std::io::stdout(), std::io::stdin().lock());
         announce_ready(cells.len(), &mut stdout, &mut stdin).context("waiting for the go line on standard input")?;
     }
-    let swarm = Swarm::start(Arc::new(model), readings.feed.clone(), config, transports)?;
+    let swarm = Swarm::start(Arc::new(model), feed, config, transports)?;
     let every = Some(args::secs("--every", a.every)?).filter(|e| !e.is_zero());
     let total = cells.len();
     report_swarm(&swarm, Some(duration).filter(|d| !d.is_zero()), every, |o| print_observation(o, total, a.json));
     print_stats(&swarm.stop()?, a.json);
-    readings.report(a.json);
+    report_port(&port, a.json);
     Ok(())
 }
 
@@ -398,17 +356,14 @@ fn run_watch(_: WatchArgs) -> Result<()> {
 
 #[cfg(feature = "zenoh")]
 fn run_watch(a: WatchArgs) -> Result<()> {
-    use ncasense_swarm::transport::zenoh::{ZenohOptions, ZenohWatcher};
+    use ncasense_swarm::transport::zenoh::ZenohWatcher;
     let model = load_model(&a.model)?;
     let board = BoardSpec::for_model(&model, a.rows, a.cols)?;
     if !(a.timeout_ms.is_finite() && a.timeout_ms > 0.0) {
         bail!("--timeout-ms {}; accepted range is > 0", a.timeout_ms);
     }
     let timeout = Duration::from_secs_f64(a.timeout_ms / 1000.0);
-    let (listen, connect) = (a.listen, a.connect);
-    let options =
-        ZenohOptions { board: a.board.clone(), listen, connect, multicast_scouting: a.multicast, gossip: !a.no_gossip };
-    let watcher = ZenohWatcher::open(&board, &options)?;
+    let watcher = ZenohWatcher::open(&board, &a.zenoh.options())?;
     let every = args::secs("--every", a.every)?;
     let duration = Some(args::secs("--duration", a.duration)?).filter(|d| !d.is_zero());
     let on = |o: &_| print_observation(o, board.cells(), a.json);

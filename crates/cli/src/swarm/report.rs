@@ -15,40 +15,32 @@ pub(crate) fn print_json<T: Serialize>(value: &T) {
     }
 }
 
+/// Print `line` as JSON, or `text` of it.
+fn emit<T: Serialize>(json: bool, line: T, text: impl FnOnce(&T) -> String) {
+    if json {
+        print_json(&line);
+    } else {
+        println!("{}", text(&line));
+    }
+}
+
 /// Print one observation of a board of `total` agents.
 pub(crate) fn print_observation(o: &Observation, total: usize, json: bool) {
-    if json {
-        print_json(&ObservationLine::new(o));
-    } else {
-        println!("{}", observation_text(o, total));
-    }
+    emit(json, ObservationLine::new(o), |_| observation_text(o, total));
 }
 
 /// Print a run's counters and resource use.
 pub(crate) fn print_stats(s: &RunStats, json: bool) {
-    if json {
-        print_json(&Summary { summary: RunSummary::new(s) });
-    } else {
-        println!("{}", run_stats_text(s));
-    }
+    emit(json, Summary { summary: RunSummary::new(s) }, |_| run_stats_text(s));
 }
 
 /// Print a port feed's counters.
 pub(crate) fn print_port(s: &PortStatus, json: bool) {
-    let port = PortSummary::new(s);
-    if json {
-        print_json(&PortLine { port });
-    } else {
-        println!("{port}");
-    }
+    emit(json, PortLine { port: PortSummary::new(s) }, |l| l.port.to_string());
 }
 
 /// Print a summary that has a text form.
 #[cfg(feature = "zenoh")]
 pub(crate) fn print_summary<T: Serialize + std::fmt::Display>(summary: T, json: bool) {
-    if json {
-        print_json(&Summary { summary });
-    } else {
-        println!("{summary}");
-    }
+    emit(json, Summary { summary }, |s| s.summary.to_string());
 }
