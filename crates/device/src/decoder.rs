@@ -1,7 +1,9 @@
 //! The streaming frame decoder: push the bytes as they arrive from the port, pull whole
 //! frames. It never fails and never panics: every byte that is not part of a good frame is
 //! counted ([`DecoderStats`]) and skipped, and decoding resumes at the next delimiter (0x00 for
-//! binary frames, `\n` for CSV lines).
+//! binary frames, `\n` for CSV lines). Its memory is bounded: a block is held up to
+//! [`MAX_BINARY_BLOCK`] bytes and a line up to [`MAX_CSV_LINE`]; past that it is dropped and
+//! counted as malformed the moment it passes the limit, delimiter or not.
 //!
 //! In [`WireMode::Auto`] both parsers read the stream until one of them yields a good frame;
 //! the decoder then locks to that form and adopts that parser's error counts.
@@ -67,7 +69,18 @@ pub struct DecoderStats {
 
 /// The largest forward jump of the sequence number counted as lost frames.
 pub const MAX_SEQUENCE_GAP: u32 = 1 << 16;
-/// The longest CSV line accepted.
+/// The longest binary block (COBS-stuffed, without its 0x00 delimiter) the decoder holds: the
+/// encoding of a frame of [`MAX_CHANNELS`](protocol::MAX_CHANNELS) channels, 1,039 bytes
+/// (`protocol::max_encoded_len()`). A block that grows past it cannot be a frame: the decoder
+/// drops it at that byte, counts it once as malformed ([`FrameError::TooLong`]), skips to the
+/// next 0x00 and counts a resync at the next good frame.
+pub const MAX_BINARY_BLOCK: usize = {
+    let payload = protocol::payload_len(protocol::MAX_CHANNELS);
+    payload + payload / 254 + 1
+};
+/// The longest CSV line (without its `\n`) the decoder holds, 8 KiB: a frame of 255 channels
+/// is at most 2,826 characters. A longer line is dropped when it passes the limit, counted
+/// once as malformed ([`FrameError::TooLong`]), and skipped to the next `\n`.
 pub const MAX_CSV_LINE: usize = 8192;
 
 #[derive(Default)]
@@ -91,7 +104,19 @@ enum Event {
     Error(FrameError),
 }
 
-/// Splits a byte stream at `delimiter`, with a length limit.
+/// What the splitter makes of one byte.
+enum Split<'a> {
+    /// Nothing to report yet.
+    Pending,
+    /// A delimiter ended this block (possibly empty).
+    Block(&'a [u8]),
+    /// The block in progress just passed the limit: it is dropped, and its remaining bytes
+    /// up to the next delimiter are skipped.
+    Overflow(FrameError),
+}
+
+/// Splits a byte stream at `delimiter`, with a length limit: never holds more than `max`
+/// bytes.
 struct Splitter {
     delimiter: u8,
     max: usize,
@@ -104,31 +129,34 @@ impl Splitter {
         Splitter { delimiter, max, buf: Vec::new(), overflow: false }
     }
 
-    /// Feed one byte; returns `Some(Ok(block))` at a delimiter after a non-empty block,
-    /// `Some(Err(..))` at a delimiter after an over-long one.
-    fn push(&mut self, b: u8) -> Option<Result<&[u8], FrameError>> {
+    /// Feed one byte. An over-long block is reported once, at the byte that passes the limit
+    /// (so a run that never ends is counted too), not again at its delimiter.
+    fn push(&mut self, b: u8) -> Split<'_> {
         if b == self.delimiter {
-            if self.overflow {
-                self.overflow = false;
-                self.buf.clear();
-                return Some(Err(FrameError::TooLong { max: self.max }));
+            if std::mem::take(&mut self.overflow) {
+                return Split::Pending;
             }
-            return Some(Ok(&self.buf));
+            return Split::Block(&self.buf);
         }
         if self.overflow {
-            return None;
+            return Split::Pending;
         }
         if self.buf.len() >= self.max {
             self.overflow = true;
             self.buf.clear();
-            return None;
+            return Split::Overflow(FrameError::TooLong { max: self.max });
         }
         self.buf.push(b);
-        None
+        Split::Pending
     }
 
     fn clear(&mut self) {
         self.buf.clear();
+    }
+
+    fn reset(&mut self) {
+        self.buf.clear();
+        self.overflow = false;
     }
 }
 
@@ -139,13 +167,14 @@ struct BinaryParser {
 
 impl BinaryParser {
     fn push(&mut self, b: u8) -> Option<Event> {
-        let ev = match self.split.push(b)? {
-            Ok([]) => return None, // consecutive delimiters: allowed padding
-            Ok(block) => match protocol::decode_block(block) {
+        let ev = match self.split.push(b) {
+            Split::Pending => return None,
+            Split::Block([]) => return None, // consecutive delimiters: allowed padding
+            Split::Block(block) => match protocol::decode_block(block) {
                 Ok(f) => Event::Frame(f),
                 Err(e) => Event::Error(e),
             },
-            Err(e) => Event::Error(e),
+            Split::Overflow(e) => Event::Error(e),
         };
         self.split.clear();
         if let Event::Error(e) = &ev {
@@ -162,8 +191,9 @@ struct CsvParser {
 
 impl CsvParser {
     fn push(&mut self, b: u8) -> Option<Event> {
-        let ev = match self.split.push(b)? {
-            Ok(line) => match std::str::from_utf8(line) {
+        let ev = match self.split.push(b) {
+            Split::Pending => return None,
+            Split::Block(line) => match std::str::from_utf8(line) {
                 Ok(text) => match protocol::parse_csv_line(text) {
                     Ok(Some(f)) => Some(Event::Frame(f)),
                     Ok(None) => None,
@@ -174,7 +204,7 @@ impl CsvParser {
                     reason: format!("line is not UTF-8 text (byte {})", e.valid_up_to()),
                 })),
             },
-            Err(e) => Some(Event::Error(e)),
+            Split::Overflow(e) => Some(Event::Error(e)),
         };
         self.split.clear();
         if let Some(Event::Error(e)) = &ev {
@@ -206,10 +236,7 @@ impl FrameDecoder {
         FrameDecoder {
             requested: mode,
             locked: if mode == WireMode::Auto { None } else { Some(mode) },
-            binary: BinaryParser {
-                split: Splitter::new(0, protocol::max_encoded_len()),
-                counters: Counters::default(),
-            },
+            binary: BinaryParser { split: Splitter::new(0, MAX_BINARY_BLOCK), counters: Counters::default() },
             csv: CsvParser { split: Splitter::new(b'\n', MAX_CSV_LINE), counters: Counters::default() },
             expected_channels: None,
             ready: VecDeque::new(),
@@ -239,7 +266,10 @@ impl FrameDecoder {
         self.locked
     }
 
-    /// Counters so far. In auto mode before detection only `bytes` moves.
+    /// Counters so far. In auto mode before detection both readings of the stream count its
+    /// bad blocks, and `crc_errors` and `malformed` are the larger count of the two (so
+    /// garbage is counted however it was meant); from detection on they are the detected
+    /// form's own counts.
     pub fn stats(&self) -> DecoderStats {
         let mut s = self.stats;
         match self.locked {
@@ -251,7 +281,11 @@ impl FrameDecoder {
                 s.crc_errors = self.csv.counters.crc_errors;
                 s.malformed = self.csv.counters.malformed;
             }
-            _ => {}
+            _ => {
+                let (b, c) = (&self.binary.counters, &self.csv.counters);
+                s.crc_errors = b.crc_errors.max(c.crc_errors);
+                s.malformed = b.malformed.max(c.malformed);
+            }
         }
         s
     }
@@ -272,10 +306,8 @@ impl FrameDecoder {
     /// Forget the partial block and the sequence history (after reopening a port), keeping
     /// the counters.
     pub fn reset_stream(&mut self) {
-        self.binary.split.clear();
-        self.binary.split.overflow = false;
-        self.csv.split.clear();
-        self.csv.split.overflow = false;
+        self.binary.split.reset();
+        self.csv.split.reset();
         self.last_sequence = None;
     }
 
@@ -473,5 +505,76 @@ mod tests {
         let mut d = FrameDecoder::new(WireMode::Csv);
         assert!(d.decode(&wire([1, 2])).is_empty());
         assert_eq!(d.stats().frames, 0);
+    }
+
+    #[test]
+    fn limits_are_the_largest_frame() {
+        assert_eq!(MAX_BINARY_BLOCK, protocol::max_encoded_len());
+        let mut f = frame(7);
+        f.channels = (0..protocol::MAX_CHANNELS as u32).map(|k| ChannelReading::from_word(u32::MAX - k)).collect();
+        let mut bytes = Vec::new();
+        encode_frame(&f, &mut bytes).unwrap();
+        assert!(bytes.len() - 1 <= MAX_BINARY_BLOCK);
+        let line = encode_csv_line(&f);
+        assert!(line.len() <= MAX_CSV_LINE, "{}", line.len());
+        for (mode, wire) in [(WireMode::Binary, bytes), (WireMode::Csv, line.into_bytes())] {
+            let mut d = FrameDecoder::new(mode);
+            assert_eq!(d.decode(&wire), vec![f.clone()], "{mode:?}");
+            assert_eq!(d.stats().malformed, 0);
+        }
+    }
+
+    #[test]
+    fn a_run_without_delimiter_is_bounded_and_counted_at_once() {
+        // 1 MB that never ends a block or a line: held to the limit, counted without waiting
+        // for a delimiter, in every mode.
+        let run: Vec<u8> = (0..1_000_000u32).map(|i| b'1' + (i % 9) as u8).collect();
+        for mode in [WireMode::Binary, WireMode::Csv, WireMode::Auto] {
+            let mut d = FrameDecoder::new(mode);
+            for piece in run.chunks(4096) {
+                assert!(d.decode(piece).is_empty());
+                assert!(d.binary.split.buf.len() <= MAX_BINARY_BLOCK, "{mode:?}");
+                assert!(d.csv.split.buf.len() <= MAX_CSV_LINE, "{mode:?}");
+            }
+            assert!(d.binary.split.buf.capacity() <= 2 * MAX_BINARY_BLOCK, "{mode:?}");
+            assert!(d.csv.split.buf.capacity() <= 2 * MAX_CSV_LINE, "{mode:?}");
+            let s = d.stats();
+            assert_eq!(s.malformed, 1, "{mode:?}: {s:?}");
+            assert!(matches!(d.last_error(), Some(FrameError::TooLong { .. })), "{mode:?}");
+            // The delimiter that finally ends the run counts nothing more; the next good frame
+            // is a resync.
+            let good = if mode == WireMode::Csv {
+                format!("\n{}", encode_csv_line(&frame(3))).into_bytes()
+            } else {
+                [vec![0], wire([3])].concat()
+            };
+            assert_eq!(d.decode(&good), vec![frame(3)], "{mode:?}");
+            let s = d.stats();
+            assert_eq!((s.malformed, s.resyncs, s.frames), (1, 1, 1), "{mode:?}: {s:?}");
+        }
+    }
+
+    #[test]
+    fn auto_mode_counts_garbage_before_detection() {
+        // Random bytes hold 0x00 and `\n` about every 256 bytes: auto mode must count the bad
+        // blocks as binary mode does, not only the bytes.
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        let bytes: Vec<u8> = (0..200_000)
+            .map(|_| {
+                rng ^= rng << 13;
+                rng ^= rng >> 7;
+                rng ^= rng << 17;
+                (rng >> 24) as u8
+            })
+            .collect();
+        let mut binary = FrameDecoder::new(WireMode::Binary);
+        binary.push(&bytes);
+        let mut auto = FrameDecoder::new(WireMode::Auto);
+        auto.push(&bytes);
+        assert_eq!(auto.detected_mode(), None);
+        let (b, a) = (binary.stats(), auto.stats());
+        assert!(b.malformed + b.crc_errors > 500, "{b:?}");
+        assert!(a.malformed >= b.malformed && a.crc_errors == b.crc_errors, "auto {a:?} binary {b:?}");
+        assert_eq!(a.bytes, 200_000);
     }
 }

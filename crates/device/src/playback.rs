@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use crate::link::PtySender;
-use crate::motion::{Motion, MotionScript, RandomWalk, ScriptError};
+use crate::motion::{Motion, MotionScript, RandomWalk, ScriptError, WalkError};
 use crate::simulator::{Simulator, Tick};
 use crate::source::{PlacedObject, ReadingSource};
 
@@ -33,6 +33,9 @@ pub enum PlaybackError {
     /// The motion script is unreadable or names unknown objects.
     #[error(transparent)]
     Script(#[from] ScriptError),
+    /// The random walk's speed or extent is out of range.
+    #[error(transparent)]
+    Walk(#[from] WalkError),
     /// The capture file could not be created.
     #[error("cannot create {path}: {source}")]
     CreateCapture {
@@ -94,7 +97,7 @@ pub fn motion_for<S: ReadingSource>(
     match script {
         Some(path) => Ok(Motion::Script(MotionScript::load(path, |n| source.knows_object(n))?.looped(looped))),
         None if !source.knows_object(walk) => Err(PlaybackError::UnknownWalkObject { object: walk.to_string() }),
-        None => Ok(Motion::Walk(Box::new(RandomWalk::new(walk, walk_speed_mm_s, WALK_EXTENT_MM, seed)))),
+        None => Ok(Motion::Walk(Box::new(RandomWalk::new(walk, walk_speed_mm_s, WALK_EXTENT_MM, seed)?))),
     }
 }
 

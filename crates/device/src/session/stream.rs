@@ -7,6 +7,11 @@
 //! with another count is counted as malformed and as a wrong-size frame, and skipped. When
 //! [`StreamConfig::wrong_size_limit`] such frames arrive in a row the stream fails with
 //! [`StreamError::WrongSize`], naming both sizes (the sender is built for another board).
+//!
+//! A port that does not exist yet or vanishes is waited for ([`StreamEvent::Lost`] says so);
+//! a path that can never be a port (a directory, `/dev/null`, no permission) fails the stream
+//! with [`StreamError::Link`]. The link's queue and the decoder's buffers are bounded
+//! (docs/limits.md, "Links and decoders"), so a sender that never forms a frame costs no memory.
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -16,7 +21,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use crate::decoder::{DecoderStats, FrameDecoder, WireMode};
-use crate::link::{spawn_reader, LinkEvent};
+use crate::link::{link_channel, spawn_reader, LinkError, LinkEvent};
 use crate::protocol::{Frame, FrameError, MAX_CHANNELS};
 
 use super::readings::{CoilCurve, Processed, ReadingPipeline};
@@ -24,6 +29,8 @@ use super::readings::{CoilCurve, Processed, ReadingPipeline};
 /// Frames in a row with another channel count than `rows * cols` after which a stream fails by
 /// default.
 pub const WRONG_SIZE_FRAMES: u64 = 3;
+/// The most frames a baseline may average (an hour at the board's 20 Hz).
+pub const MAX_BASELINE_FRAMES: usize = 72_000;
 
 /// Where the frames come from and how they become readings.
 pub struct StreamConfig {
@@ -41,9 +48,10 @@ pub struct StreamConfig {
     pub codes_per_unit: f64,
     /// Per-coil curve to grams; without it readings are uncalibrated.
     pub curve: Option<Box<dyn CoilCurve + Send>>,
-    /// Frames averaged for the baseline at the start (board empty meanwhile); at least 1.
+    /// Frames averaged for the baseline at the start (board empty meanwhile),
+    /// `1..=MAX_BASELINE_FRAMES`.
     pub baseline_frames: usize,
-    /// Agent readings below this are set to 0.
+    /// Agent readings below this (a finite number) are set to 0.
     pub threshold: Option<f64>,
     /// Wrong-size frames in a row after which the stream fails (`None`: only count them).
     pub wrong_size_limit: Option<u64>,
@@ -68,7 +76,8 @@ impl StreamConfig {
         }
     }
 
-    /// Check the settings (the board size, codes per unit, the curve's coils).
+    /// Check the settings (the board size, baud rate, codes per unit, baseline frames,
+    /// threshold, the curve's coils).
     pub fn check(&self) -> Result<(), StreamError> {
         let (rows, cols) = (self.rows, self.cols);
         let coils = rows.saturating_mul(cols);
@@ -77,6 +86,15 @@ impl StreamConfig {
         }
         if !(self.codes_per_unit.is_finite() && self.codes_per_unit > 0.0) {
             return Err(StreamError::CodesPerUnit(self.codes_per_unit));
+        }
+        if self.baud == 0 {
+            return Err(StreamError::Baud);
+        }
+        if !(1..=MAX_BASELINE_FRAMES).contains(&self.baseline_frames) {
+            return Err(StreamError::BaselineFrames(self.baseline_frames));
+        }
+        if let Some(t) = self.threshold.filter(|t| !t.is_finite()) {
+            return Err(StreamError::Threshold(t));
         }
         if let Some(curve) = &self.curve {
             if curve.coils() != coils {
@@ -104,6 +122,19 @@ pub enum StreamError {
     /// `codes_per_unit` is not a finite number > 0.
     #[error("codes per unit {0}: accepted range is a finite number > 0")]
     CodesPerUnit(f64),
+    /// A baud rate of 0.
+    #[error("baud rate 0: accepted range is 1..=4294967295 (USB serial and pseudo-terminals ignore it)")]
+    Baud,
+    /// `baseline_frames` is out of range.
+    #[error("baseline of {0} frames: accepted range is 1..={MAX_BASELINE_FRAMES}")]
+    BaselineFrames(usize),
+    /// The threshold is not a finite number.
+    #[error("threshold {0}: accepted range is a finite number")]
+    Threshold(f64),
+    /// The path can never be read as a board's port (a directory, a device that is not a
+    /// terminal, no permission).
+    #[error(transparent)]
+    Link(#[from] LinkError),
     /// The calibration covers another number of coils than the board has.
     #[error("the calibration has {curves} coil curves, but the board has {coils} coils")]
     CalibrationSize {
@@ -176,7 +207,8 @@ pub enum StreamEvent {
     Frame(StreamFrame),
     /// The port is open (the text names it); the decoder starts a fresh stream.
     Connected(String),
-    /// The port could not be opened or was lost; the reader retries.
+    /// The port does not exist (yet), could not be opened or was lost; the reader waits and
+    /// retries.
     Lost(String),
     /// A replayed file ended, or the reader stopped: no more frames will come.
     Ended,
@@ -201,11 +233,11 @@ pub struct FrameStream {
 }
 
 impl FrameStream {
-    /// Check `config` and start reading its port on a reader thread (which retries a port
-    /// that vanishes, until the stream is dropped).
+    /// Check `config` and start reading its port on a reader thread (which waits for a port
+    /// that does not exist yet or vanishes, until the stream is dropped).
     pub fn open(config: StreamConfig) -> Result<Self, StreamError> {
         config.check()?;
-        let (tx, rx) = mpsc::channel();
+        let (tx, rx) = link_channel();
         let stop = Arc::new(AtomicBool::new(false));
         let reader = spawn_reader(config.path.clone(), config.baud, tx, stop.clone());
         let mut stream = Self::from_events(rx, config)?;
@@ -327,6 +359,7 @@ impl FrameStream {
                     return Ok(Some(StreamEvent::Connected(name)));
                 }
                 LinkEvent::Lost(why) => return Ok(Some(StreamEvent::Lost(why))),
+                LinkEvent::Failed(e) => self.failure = Some(StreamError::Link(e)),
                 LinkEvent::EndOfFile => self.ended = true,
             }
         }

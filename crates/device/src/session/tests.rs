@@ -172,3 +172,53 @@ fn a_recording_holds_every_frame_and_the_baseline() {
 fn session_recording(dir: &std::path::Path) -> RecordingConfig {
     RecordingConfig { dir: dir.to_path_buf(), source: String::new(), reading_scale: String::new(), dataset: None }
 }
+
+#[test]
+fn nonsense_stream_settings_are_refused() {
+    let cases: [(fn(&mut StreamConfig), &str); 5] = [
+        (|s| s.baseline_frames = 0, "baseline of 0 frames: accepted range is 1..=72000"),
+        (|s| s.baseline_frames = usize::MAX, "accepted range is 1..=72000"),
+        (|s| s.threshold = Some(f64::NAN), "threshold NaN: accepted range is a finite number"),
+        (|s| s.threshold = Some(f64::NEG_INFINITY), "threshold -inf"),
+        (|s| s.baud = 0, "baud rate 0"),
+    ];
+    for (spoil, why) in cases {
+        let mut stream = StreamConfig::new("in memory", 4, 4);
+        spoil(&mut stream);
+        let e = stream.check().err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains(why), "{why}: {e}");
+    }
+    assert_eq!(StreamConfig::new("in memory", 4, 4).check(), Ok(()));
+}
+
+#[test]
+fn a_path_that_is_no_port_fails_the_session_after_its_frames() {
+    let (tx, rx) = mpsc::channel();
+    tx.send(LinkEvent::Data(frame_bytes(0, 16, 0, 0))).unwrap();
+    let failed = crate::link::LinkError::NotAPort { path: "/dev/null".into(), what: "a device that is not a terminal" };
+    tx.send(LinkEvent::Failed(failed.clone())).unwrap();
+    let mut session = LiveSession::from_events(rx, config(4, 4)).unwrap();
+    let (frames, failure) = drain(&mut session);
+    assert_eq!(frames.len(), 1);
+    assert!(matches!(failure, Some(SessionError::Stream(StreamError::Link(ref e))) if *e == failed), "{failure:?}");
+    // It stays failed: the session never pretends the stream merely went quiet.
+    assert!(session.next_update(Duration::from_millis(1)).is_err());
+}
+
+#[test]
+fn a_real_missing_port_is_waited_for_and_dev_null_ends_the_stream() {
+    let mut stream = FrameStream::open(StreamConfig::new("/dev/ncasense-session-no-port", 4, 4)).unwrap();
+    match stream.next(Duration::from_secs(5)) {
+        Ok(Some(StreamEvent::Lost(why))) => assert!(why.contains("waiting for it to appear"), "{why}"),
+        other => panic!("{other:?}"),
+    }
+    let mut stream = FrameStream::open(StreamConfig::new("/dev/null", 4, 4)).unwrap();
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    loop {
+        match stream.next(Duration::from_millis(100)) {
+            Err(StreamError::Link(e)) => break assert!(e.to_string().starts_with("/dev/null is a device"), "{e}"),
+            Ok(None) if std::time::Instant::now() < deadline => {}
+            other => panic!("{other:?}"),
+        }
+    }
+}
