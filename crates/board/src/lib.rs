@@ -12,7 +12,9 @@
 //! - [`ldc_codes`]: resonance frequency, 28-bit codes, error flags;
 //! - [`twin`]: [`BoardTwin`], sampling with noise, drift and faults;
 //! - [`polyfit`], [`calibration`]: indentation procedure, per-coil polynomial, apply to codes;
-//! - [`characterize`]: sensitivity, range, crosstalk, RMSE, hysteresis, repeatability.
+//! - [`characterize`]: sensitivity, range, crosstalk, RMSE, hysteresis, repeatability;
+//! - [`report`]: one placement's mean readings as JSON or board-shaped tables, indentation runs
+//!   and the characterization of a twin.
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
@@ -27,6 +29,7 @@ pub mod objects;
 pub mod physics;
 pub mod polyfit;
 pub mod polygon;
+pub mod report;
 #[doc(hidden)]
 pub mod testdir;
 pub mod twin;

@@ -4,10 +4,12 @@
 use crate::args::{Seed, TwinArgs};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
-use ncasense::board::calibration::{read_records_csv, simulate_indentation, write_records_csv};
-use ncasense::board::ldc_codes::flag_names;
+use ncasense::board::calibration::write_records_csv;
 use ncasense::board::objects::all_catalogue;
-use ncasense::board::{characterize, BoardTwin, Calibration, IndentationProtocol, ObjectShape, Placement};
+use ncasense::board::report::{
+    characterize_twin, fit_rmse_g, indentation_records, paper_calibration, OverloadSweep, PlacementReadout,
+};
+use ncasense::board::{Calibration, IndentationProtocol, ObjectShape, Placement};
 use ncasense::dataset::load::find_object;
 use std::path::PathBuf;
 
@@ -143,17 +145,6 @@ pub struct CharacterizeArgs {
     json: Option<PathBuf>,
 }
 
-fn table(rows: usize, cols: usize, values: &[String]) -> String {
-    let w = values.iter().map(|v| v.len()).max().unwrap_or(1).max(6);
-    let mut s = String::new();
-    // Print the highest row first so the table looks like the board seen from above (y up).
-    for r in (0..rows).rev() {
-        let line: Vec<String> = (0..cols).map(|c| format!("{:>w$}", values[r * cols + c])).collect();
-        s.push_str(&format!("  row {r}: {}\n", line.join(" ")));
-    }
-    s
-}
-
 fn simulate(a: SimulateArgs) -> Result<()> {
     let healthy = a.twin.twin()?;
     let user = a.objects_file.as_deref().map(ObjectShape::from_json_file).transpose()?.unwrap_or_default();
@@ -168,83 +159,28 @@ fn simulate(a: SimulateArgs) -> Result<()> {
     }
     let calibration = match &a.calibration {
         Some(p) => Calibration::load(p)?,
-        None => {
-            let recs = simulate_indentation(&healthy, &IndentationProtocol::paper())?;
-            Calibration::fit(&recs, healthy.geometry.rows, healthy.geometry.cols, 2)?
-        }
+        None => paper_calibration(&healthy)?,
     };
-    if calibration.coils.len() != healthy.geometry.coils() {
-        bail!("the calibration has {} coils, the board {}", calibration.coils.len(), healthy.geometry.coils());
-    }
     let twin = healthy.with_faults(a.twin.build.fault_specs()?)?;
-    let loads = twin.coil_loads(&object, &placement);
-    let rec = twin.record_placement(&object, &placement, a.samples, a.seed.seed);
-    let n = twin.geometry.coils();
-    let mean = |f: &dyn Fn(&[ncasense::board::LdcReading], usize) -> f64| -> Vec<f64> {
-        (0..n).map(|k| rec.samples.iter().map(|s| f(s, k)).sum::<f64>() / rec.samples.len() as f64).collect()
-    };
-    let codes = mean(&|s, k| s[k].code as f64);
-    let grams = mean(&|s, k| calibration.apply(s, &rec.baseline)[k] as f64);
-    let unit = twin.params.uncalibrated_codes_per_unit;
-    let unc: Vec<f64> = (0..n).map(|k| (rec.baseline[k] - codes[k]) / unit).collect();
-    let flags: Vec<u8> = (0..n).map(|k| rec.samples.iter().fold(0, |f, s| f | s[k].flags)).collect();
-    let centre = object.placed(&placement).centroid();
+    let readout = PlacementReadout::measure(&twin, &object, &placement, &calibration, a.samples, a.seed.seed)?;
     if a.json {
-        let v = serde_json::json!({
-            "object": object.name, "placement": placement, "centre_mm": centre,
-            "load_n": loads, "mean_code": codes, "baseline_code": rec.baseline,
-            "uncalibrated": unc, "calibrated_g": grams, "flags": flags,
-        });
-        println!("{}", serde_json::to_string_pretty(&v)?);
-        return Ok(());
-    }
-    let (r, c) = (twin.geometry.rows, twin.geometry.cols);
-    println!(
-        "object {} ({} g, {:.0} mm²) at ({:.2}, {:.2}) mm, rotated {:.1}°; true centre ({:.2}, {:.2}) mm; mean of {} samples\n",
-        object.name,
-        object.mass_g,
-        object.area(),
-        placement.x_mm,
-        placement.y_mm,
-        placement.rotation_deg,
-        centre[0],
-        centre[1],
-        a.samples
-    );
-    let fmt = |v: &[f64], p: usize| v.iter().map(|x| format!("{x:.p$}")).collect::<Vec<_>>();
-    println!("sensed load (N):\n{}", table(r, c, &fmt(&loads, 3)));
-    println!("calibrated (g):\n{}", table(r, c, &fmt(&grams, 1)));
-    println!("uncalibrated (baseline - code) / {unit}:\n{}", table(r, c, &fmt(&unc, 1)));
-    println!("mean raw code:\n{}", table(r, c, &fmt(&codes, 0)));
-    if flags.iter().any(|f| *f != 0) {
-        let names: Vec<String> = flags.iter().map(|f| if *f == 0 { "-".into() } else { flag_names(*f) }).collect();
-        println!("error flags:\n{}", table(r, c, &names));
+        println!("{}", serde_json::to_string_pretty(&serde_json::to_value(&readout)?)?);
+    } else {
+        print!("{}", readout.to_tables());
     }
     Ok(())
 }
 
-fn records(
-    twin: &BoardTwin,
-    protocol: &ProtocolArgs,
-    from: &Option<PathBuf>,
-) -> Result<Vec<ncasense::board::IndentationRecord>> {
-    Ok(match from {
-        Some(p) => read_records_csv(p, twin.geometry.coils())?,
-        None => simulate_indentation(twin, &protocol.protocol()?)?,
-    })
-}
-
 fn calibrate(a: CalibrateArgs) -> Result<()> {
     let twin = a.twin.twin()?.with_faults(a.twin.build.fault_specs()?)?;
-    let recs = records(&twin, &a.protocol, &a.from_records)?;
+    let recs = indentation_records(&twin, &a.protocol.protocol()?, a.from_records.as_deref())?;
     if let Some(p) = &a.records_out {
         write_records_csv(p, &recs)?;
         println!("wrote {} indentation records to {}", recs.len(), p.display());
     }
     let cal = Calibration::fit(&recs, twin.geometry.rows, twin.geometry.cols, a.degree)?;
     cal.save(&a.out)?;
-    let worst = cal.coils.iter().map(|c| c.rmse_g).fold(0.0, f64::max);
-    let mean = cal.coils.iter().map(|c| c.rmse_g).sum::<f64>() / cal.coils.len() as f64;
+    let (mean, worst) = fit_rmse_g(&cal);
     println!(
         "fitted {} coils (degree {}) from {} records: fit RMSE mean {mean:.2} g, worst {worst:.2} g; wrote {}",
         cal.coils.len(),
@@ -257,22 +193,13 @@ fn calibrate(a: CalibrateArgs) -> Result<()> {
 
 fn characterize_cmd(a: CharacterizeArgs) -> Result<()> {
     let twin = a.twin.twin()?;
-    let recs = records(&twin, &a.protocol, &a.from_records)?;
-    let cal = Calibration::fit(&recs, twin.geometry.rows, twin.geometry.cols, a.degree)?;
-    let over = if a.from_records.is_none() && a.overload_g > 0.0 {
-        let p = IndentationProtocol {
-            repetitions: 1,
-            unloading: false,
-            samples_per_level: a.protocol.samples,
-            seed: a.protocol.seed.seed ^ 0x5EED,
-            ..IndentationProtocol::stepped(25.0, a.overload_g, 25.0)?
-        };
-        Some(simulate_indentation(&twin, &p)?)
-    } else {
-        None
-    };
-    let g = twin.geometry;
-    let report = characterize(&recs, over.as_deref(), &cal, |k| g.edge_neighbours(k), twin.params.gravity);
+    let recs = indentation_records(&twin, &a.protocol.protocol()?, a.from_records.as_deref())?;
+    let overload = (a.from_records.is_none() && a.overload_g > 0.0).then_some(OverloadSweep {
+        max_g: a.overload_g,
+        samples_per_level: a.protocol.samples,
+        seed: a.protocol.seed.seed ^ 0x5EED,
+    });
+    let report = characterize_twin(&twin, &recs, a.degree, overload)?;
     let md = report.to_markdown();
     match &a.markdown {
         Some(p) => {

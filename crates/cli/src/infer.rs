@@ -34,7 +34,7 @@ use ncasense::agent::{Neighbourhood, Variant};
 use ncasense::engine::inference::{Inference, RunOptions};
 use ncasense::model::io::{self, LoadOptions, SettingSource};
 use ncasense::model::readings::{flip_rows, read_readings, ReadingsError, ReadingsFileError};
-use ncasense::model::{EstimateOrder, StepRange};
+use ncasense::model::{notation, EstimateOrder, StepRange};
 
 /// Arguments of `ncasense infer`.
 #[derive(Args, Debug)]
@@ -68,23 +68,23 @@ pub struct InferArgs {
     pub pretty: bool,
     /// State layout estimate/constants/sensor/hidden (e.g. 2/2/1/10), for files without
     /// metadata; overrides the file's.
-    #[arg(long, value_parser = parse_layout)]
+    #[arg(long, value_parser = notation::parse_layout)]
     pub layout: Option<ncasense::agent::StateLayout>,
     /// Variant (absolute or relative), for files without metadata; overrides the file's.
-    #[arg(long, value_parser = parse_variant)]
+    #[arg(long, value_parser = notation::parse_variant)]
     pub variant: Option<Variant>,
     /// Neighbourhood (chebyshev or manhattan), for files without metadata; overrides the file's.
-    #[arg(long, value_parser = parse_neighbourhood)]
+    #[arg(long, value_parser = notation::parse_neighbourhood)]
     pub neighbourhood: Option<Neighbourhood>,
     /// Board pitch in the estimate's units (37.5 mm, 1 tile), for files without metadata.
     #[arg(long)]
     pub pitch: Option<f32>,
     /// Step range MIN..MAX (half-open) for the draw, for files without metadata.
-    #[arg(long, value_parser = parse_step_range)]
+    #[arg(long)]
     pub step_range: Option<StepRange>,
     /// Order of the model's estimate channels: x-y (SPEC) or row-col (the reference kit's
     /// relative models, detected from their metadata); overrides the file's.
-    #[arg(long, value_parser = parse_estimate_order)]
+    #[arg(long, value_parser = notation::parse_estimate_order)]
     pub estimate_order: Option<EstimateOrder>,
     /// Reverse the row order of every reading before the model sees it: SPEC-order readings
     /// (row 0 at -y: the twin, `data import --flip-rows`) for the reference kit's
@@ -92,33 +92,6 @@ pub struct InferArgs {
     /// in the input's order.
     #[arg(long)]
     pub flip_rows: bool,
-}
-
-fn parse_estimate_order(s: &str) -> Result<EstimateOrder, String> {
-    EstimateOrder::from_name(s).ok_or_else(|| format!("{s:?}; accepted: {}", EstimateOrder::NAMES))
-}
-
-fn parse_layout(s: &str) -> Result<ncasense::agent::StateLayout, String> {
-    io::parse_layout(s).map_err(|e| e.to_string())
-}
-
-fn parse_variant(s: &str) -> Result<Variant, String> {
-    match s {
-        "absolute" => Ok(Variant::Absolute),
-        "relative" => Ok(Variant::Relative),
-        _ => Err(format!("{s:?}; accepted: absolute, relative")),
-    }
-}
-
-fn parse_neighbourhood(s: &str) -> Result<Neighbourhood, String> {
-    Neighbourhood::from_name(s).ok_or_else(|| format!("{s:?}; accepted: chebyshev, manhattan"))
-}
-
-fn parse_step_range(s: &str) -> Result<StepRange, String> {
-    let (a, b) = s.split_once("..").ok_or_else(|| format!("{s:?}: expected MIN..MAX, e.g. 15..30"))?;
-    let min = a.trim().parse().map_err(|_| format!("{s:?}: MIN must be a whole number"))?;
-    let max = b.trim().parse().map_err(|_| format!("{s:?}: MAX must be a whole number"))?;
-    Ok(StepRange { min, max })
 }
 
 /// Run `ncasense infer`.
