@@ -76,6 +76,28 @@ pub enum InferenceError {
     /// The absolute variant was given the row-col estimate order.
     #[error("estimate order row-col is accepted only with the relative variant (an absolute estimate starts at the cell's (x, y)); accepted here: x-y")]
     AbsoluteRowCol,
+    /// The board is past [`ncasense_model::MAX_BOARD_CELLS`] (or `rows * cols` overflows).
+    #[error("{0}")]
+    BoardTooLarge(ncasense_model::BoardSizeError),
+    /// A reading's state left the finite range while the steps ran (huge readings or weights).
+    #[error(
+        "reading {reading}: the board state is no longer finite after step {step} of {steps} (readings or weights too \
+         large for f32)"
+    )]
+    NonFiniteState {
+        /// 0-based index of the reading.
+        reading: usize,
+        /// 1-based step after which a state number was NaN or infinite.
+        step: usize,
+        /// Steps asked for.
+        steps: usize,
+    },
+    /// The estimate read back from finite states is not finite (its mean overflowed `f32`).
+    #[error("reading {reading}: the estimate is not finite (agents' estimates too large for f32)")]
+    NonFiniteEstimate {
+        /// 0-based index of the reading.
+        reading: usize,
+    },
     /// The weights do not form a rule.
     #[error("{0}")]
     Rule(String),
@@ -171,6 +193,8 @@ impl<'m> Inference<'m> {
         if rows == 0 || cols == 0 {
             return Err(InferenceError::EmptyBoard { rows, cols });
         }
+        // Overflow-safe, before any buffer is sized from `rows * cols`.
+        ncasense_model::board_cells(rows, cols).map_err(InferenceError::BoardTooLarge)?;
         let l = model.config.layout;
         if l.sensor != 1 {
             return Err(InferenceError::SensorChannels { found: l.sensor });
@@ -239,13 +263,27 @@ impl<'m> Inference<'m> {
     /// Run `steps` steps from the initial state of `reading` on the batched engine; cell
     /// (`row`, `col`) fires on step `t` (0-based) when `fires(t, row, col)`, asked once per cell
     /// and step, row-major within a step. Returns the final state.
+    ///
+    /// A state that leaves the finite range is refused ([`InferenceError::NonFiniteState`],
+    /// naming the step).
     pub fn run_masked(
         &self,
         reading: &[f32],
         steps: usize,
-        mut fires: impl FnMut(usize, usize, usize) -> bool,
+        fires: impl FnMut(usize, usize, usize) -> bool,
     ) -> Result<Vec<f32>, InferenceError> {
         self.check_reading(0, reading)?;
+        self.run_masked_checked(0, reading, steps, fires)
+    }
+
+    /// [`Inference::run_masked`] on reading number `index` (named in the errors), already checked.
+    fn run_masked_checked(
+        &self,
+        index: usize,
+        reading: &[f32],
+        steps: usize,
+        mut fires: impl FnMut(usize, usize, usize) -> bool,
+    ) -> Result<Vec<f32>, InferenceError> {
         let shape = BoardShape::new(1, self.rows, self.cols);
         let mut sim = self.engine.simulation(shape, self.initial_state_unchecked(reading))?;
         let mut mask = vec![false; self.rows * self.cols];
@@ -258,6 +296,9 @@ impl<'m> Inference<'m> {
                 }
             }
             sim.step(Fire::Masks(&mask), &mut unused)?;
+            if sim.states().iter().any(|v| !v.is_finite()) {
+                return Err(InferenceError::NonFiniteState { reading: index, step: t + 1, steps });
+            }
         }
         Ok(sim.into_states())
     }
@@ -296,7 +337,9 @@ impl<'m> Inference<'m> {
         BoardEstimate { agents, mean, steps }
     }
 
-    /// Run every reading with seeded step counts and fire masks (see the module docs).
+    /// Run every reading with seeded step counts and fire masks (see the module docs). Every
+    /// estimate is finite: a state or estimate that leaves the finite range is an error naming
+    /// the reading (and the step).
     pub fn run<R: AsRef<[f32]>>(
         &self,
         readings: &[R],
@@ -317,14 +360,19 @@ impl<'m> Inference<'m> {
         }
         let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
         let mut out = Vec::with_capacity(readings.len());
-        for r in readings {
+        for (i, r) in readings.iter().enumerate() {
             let steps = options.steps.unwrap_or_else(|| self.model.config.steps.sample(&mut rng));
             let state = if fire_rate >= 1.0 {
-                self.run_masked(r.as_ref(), steps, |_, _, _| true)?
+                self.run_masked_checked(i, r.as_ref(), steps, |_, _, _| true)?
             } else {
-                self.run_masked(r.as_ref(), steps, |_, _, _| rng.gen::<f32>() < fire_rate)?
+                self.run_masked_checked(i, r.as_ref(), steps, |_, _, _| rng.gen::<f32>() < fire_rate)?
             };
-            out.push(self.estimate(&state, steps));
+            let estimate = self.estimate(&state, steps);
+            let finite = |p: &[f32; 2]| p[0].is_finite() && p[1].is_finite();
+            if !estimate.agents.iter().all(finite) || !estimate.mean.as_ref().map_or(true, finite) {
+                return Err(InferenceError::NonFiniteEstimate { reading: i });
+            }
+            out.push(estimate);
         }
         Ok(out)
     }
@@ -394,6 +442,47 @@ mod tests {
         let mean = a[0].mean.unwrap();
         let avg = a[0].agents.iter().map(|p| p[0]).sum::<f32>() / 16.0;
         assert!((mean[0] - avg).abs() < 1e-4);
+    }
+
+    #[test]
+    fn boards_past_the_cell_limit_are_refused_before_anything_is_sized() {
+        let m = model(NcaConfig::paper_absolute());
+        // 2^60 + 1 rows of 16 wraps to 16 cells in release arithmetic.
+        for (rows, cols) in [(1_152_921_504_606_846_977, 16), (100_000, 100_000), (2049, 2048)] {
+            let e = Inference::new(&m, rows, cols).unwrap_err();
+            assert!(matches!(e, InferenceError::BoardTooLarge(_)), "{e}");
+            assert!(e.to_string().contains(&format!("{rows} x {cols}")) && e.to_string().contains("4194304"), "{e}");
+        }
+        assert!(Inference::new(&m, 2048, 2048).is_ok());
+    }
+
+    #[test]
+    fn results_past_the_finite_range_are_errors_naming_the_reading_and_step() {
+        let m = model(NcaConfig::paper_absolute());
+        let inf = Inference::new(&m, 4, 4).unwrap();
+        let options = RunOptions { steps: Some(5), fire_rate: Some(1.0), seed: 0 };
+        let fine = [0.0f32; 16];
+        let huge = [3.4e38f32; 16];
+        // Either every number printed is finite or the run is refused, naming the reading.
+        match inf.run(&[&fine[..], &huge[..]], &options) {
+            Ok(out) => assert!(out.iter().all(|e| e.agents.iter().chain(&e.mean).flatten().all(|v| v.is_finite()))),
+            Err(e) => assert!(
+                matches!(
+                    e,
+                    InferenceError::NonFiniteState { reading: 1, .. }
+                        | InferenceError::NonFiniteEstimate { reading: 1 }
+                ),
+                "{e}"
+            ),
+        }
+        // Huge finite weights: the first update leaves the finite range.
+        let mut big = m.clone();
+        big.w2.iter_mut().for_each(|w| *w = 1e30);
+        big.w1.iter_mut().for_each(|w| *w = 1e30);
+        let inf = Inference::new(&big, 4, 4).unwrap();
+        let e = inf.run(&[[10.0f32; 16]], &options).unwrap_err();
+        assert!(matches!(e, InferenceError::NonFiniteState { reading: 0, .. }), "{e}");
+        assert!(e.to_string().contains("after step"), "{e}");
     }
 
     #[test]
