@@ -9,12 +9,19 @@
 //! however fast it ticks. Until the baseline has been averaged every cell reads 0 (an empty
 //! board). Frames with another channel count than the board's cells are refused and counted,
 //! never applied.
+//!
+//! The port must exist when the feed opens ([`PortError::Link`] otherwise: a run cannot wait
+//! for a board that is not there), and a path that can never be a port (a directory,
+//! `/dev/null`) is refused at once. [`PortFeed::finish`] tells a run whether its readings came
+//! from the board at all: a run in which no frame's readings reached the agents, or whose port
+//! failed, is an error, never a result.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use ncasense_device::link::{probe_port, LinkError, PortPath};
 use ncasense_device::session::{FrameStream, Processed, StreamConfig, StreamError, StreamEvent, StreamStats};
 
 use crate::message::CellId;
@@ -51,9 +58,31 @@ pub enum PortError {
         /// Columns of the board.
         cols: u16,
     },
-    /// The stream's settings are out of range.
+    /// The port does not exist, or can never be one (a directory, a device that is not a
+    /// terminal, no permission).
+    #[error(transparent)]
+    Link(LinkError),
+    /// The stream's settings are out of range, or the stream failed while the run went on.
     #[error(transparent)]
     Stream(#[from] StreamError),
+    /// No frame's readings reached the agents: their estimates are those of an empty board.
+    #[error(
+        "{path}: no frame's readings reached the agents ({frames} good frames of the {baseline} the baseline needs, \
+         {bytes} bytes, {bad_blocks} bad blocks); the estimates are those of an empty board, not of the board's \
+         readings"
+    )]
+    NoReadings {
+        /// The port.
+        path: String,
+        /// Good frames decoded.
+        frames: u64,
+        /// Frames the baseline averages before readings flow.
+        baseline: usize,
+        /// Bytes received.
+        bytes: u64,
+        /// Damaged or malformed blocks.
+        bad_blocks: u64,
+    },
     /// The empty first frame was refused.
     #[error(transparent)]
     Feed(#[from] FeedError),
@@ -85,10 +114,13 @@ struct Shared {
     stream: Mutex<StreamStats>,
     applied: AtomicU64,
     finished: AtomicBool,
+    failure: Mutex<Option<StreamError>>,
 }
 
 /// The latest frame of a serial port as a [`SensorFeed`]; see the module docs.
 pub struct PortFeed {
+    path: String,
+    baseline_frames: usize,
     latest: LatestFrame,
     shared: Arc<Shared>,
     stop: Arc<AtomicBool>,
@@ -96,7 +128,8 @@ pub struct PortFeed {
 }
 
 impl PortFeed {
-    /// Start reading `settings.stream.path` for the cells of `board`.
+    /// Start reading `settings.stream.path` for the cells of `board`; the path must exist and
+    /// be a terminal, a serial port or a capture file.
     pub fn open(board: &BoardSpec, mut settings: PortSettings) -> Result<Self, PortError> {
         if board.layout.sensor != 1 {
             return Err(PortError::SensorChannels(board.layout.sensor));
@@ -110,6 +143,14 @@ impl PortFeed {
                 cols: board.cols,
             });
         }
+        settings.stream.check()?;
+        let path = settings.stream.path.clone();
+        match probe_port(&path) {
+            Ok(PortPath::Missing) => return Err(PortError::Link(LinkError::Missing { path })),
+            Err(e) => return Err(PortError::Link(e)),
+            Ok(PortPath::Device | PortPath::File) => {}
+        }
+        let baseline_frames = settings.stream.baseline_frames;
         // A sender of another size is counted, never applied, and does not end the run.
         settings.stream.wrong_size_limit = None;
         let empty = Frame { readings: vec![0.0; board.cells()], truth: settings.truth };
@@ -125,7 +166,32 @@ impl PortFeed {
                 .spawn(move || pump(stream, cols, flip_rows, truth, &latest, &shared, &stop))
                 .map_err(|e| PortError::Thread(e.to_string()))?
         };
-        Ok(PortFeed { latest, shared, stop, worker: Some(worker) })
+        Ok(PortFeed { path, baseline_frames, latest, shared, stop, worker: Some(worker) })
+    }
+
+    /// Why the stream stopped early, if it failed (the port turned out not to be one).
+    pub fn failure(&self) -> Option<StreamError> {
+        self.shared.failure.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+
+    /// The counters at the end of a run, or why the run's estimates do not come from the
+    /// board: the stream failed ([`PortError::Stream`]), or no frame's readings reached the
+    /// agents ([`PortError::NoReadings`]).
+    pub fn finish(&self) -> Result<PortStatus, PortError> {
+        let status = self.status();
+        if let Some(e) = self.failure() {
+            return Err(PortError::Stream(e));
+        }
+        if status.applied == 0 {
+            return Err(PortError::NoReadings {
+                path: self.path.clone(),
+                frames: status.stream.frames,
+                baseline: self.baseline_frames,
+                bytes: status.stream.bytes,
+                bad_blocks: status.bad_blocks(),
+            });
+        }
+        Ok(status)
     }
 
     /// The counters so far.
@@ -181,9 +247,15 @@ fn pump(
             }
         }
         *shared.stream.lock().unwrap_or_else(|e| e.into_inner()) = stream.stats();
-        // Without a wrong-size limit the stream cannot fail; it ends with the link.
-        if matches!(event, Ok(Some(StreamEvent::Ended)) | Err(_)) {
-            break;
+        // Without a wrong-size limit the stream fails only when its path is no port; it ends
+        // with the link.
+        match event {
+            Ok(Some(StreamEvent::Ended)) => break,
+            Err(e) => {
+                *shared.failure.lock().unwrap_or_else(|e| e.into_inner()) = Some(e);
+                break;
+            }
+            _ => {}
         }
     }
     stop.store(true, Ordering::Relaxed);
@@ -247,6 +319,7 @@ mod tests {
             let s = wait(&feed);
             let counts = (s.stream.frames, s.stream.baseline_frames, s.applied, s.bad_blocks());
             assert_eq!(counts, (3, 2, 1, 0), "{s:?}");
+            assert_eq!(feed.finish().unwrap().applied, 1);
             let read = |r, c| {
                 let mut out = [f32::NAN];
                 feed.reading(CellId::new(r, c), Duration::ZERO, &mut out);
@@ -276,6 +349,13 @@ mod tests {
         let mut out = [f32::NAN];
         feed.reading(CellId::new(1, 1), Duration::ZERO, &mut out);
         assert_eq!(out, [0.0]);
+        // A run on such a stream has no readings from the board: an error, not a result.
+        match feed.finish() {
+            Err(e @ PortError::NoReadings { frames: 0, baseline: 2, bad_blocks: 3, .. }) => {
+                assert!(e.to_string().contains("no frame's readings reached the agents"), "{e}")
+            }
+            other => panic!("{other:?}"),
+        }
         let _ = std::fs::remove_file(path);
     }
 
@@ -301,5 +381,20 @@ mod tests {
         s.stream.curve = Some(Box::new(NineCoils));
         let e = PortFeed::open(&board(), s).err();
         assert!(matches!(e, Some(PortError::Stream(StreamError::CalibrationSize { curves: 9, coils: 4 }))), "{e:?}");
+    }
+
+    #[test]
+    fn a_port_that_is_missing_or_no_port_is_refused_at_once() {
+        let missing = std::path::Path::new("/nonexistent/port");
+        match PortFeed::open(&board(), settings(missing, false)) {
+            Err(e @ PortError::Link(LinkError::Missing { .. })) => {
+                assert!(e.to_string().starts_with("/nonexistent/port does not exist"), "{e}")
+            }
+            other => panic!("{:?}", other.err()),
+        }
+        let e = PortFeed::open(&board(), settings(std::path::Path::new("/dev/null"), false)).err();
+        assert!(matches!(e, Some(PortError::Link(LinkError::NotAPort { .. }))), "{e:?}");
+        let e = PortFeed::open(&board(), settings(&std::env::temp_dir(), false)).err();
+        assert!(matches!(e, Some(PortError::Link(LinkError::NotAPort { what: "a directory", .. }))), "{e:?}");
     }
 }
