@@ -28,6 +28,7 @@
 
 pub mod board;
 mod firing;
+pub mod geometry;
 pub mod layout;
 pub mod perception;
 pub mod quant;

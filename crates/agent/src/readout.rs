@@ -20,7 +20,7 @@
 //!   board without contact, or every agent dead) there is no estimate: `None`, never NaN and
 //!   never a fall-back to other agents.
 
-use crate::board::BoardGeometry;
+use crate::geometry::BoardGeometry;
 use crate::layout::{StateLayout, Variant};
 
 /// The order of a model's two estimate channels `E[0], E[1]`.
