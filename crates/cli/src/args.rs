@@ -12,11 +12,11 @@ use ncasense::dataset::ReadingKind;
 /// `--rows`, `--cols`: the board's coil grid (the paper's pitch, 37.5 mm).
 #[derive(Args, Clone, Copy, Debug)]
 pub struct BoardSize {
-    /// Coil rows.
-    #[arg(long, default_value_t = 4)]
+    /// Coil rows (rows * cols at most 4194304, MAX_BOARD_CELLS).
+    #[arg(long, default_value_t = 4, value_parser = board_side)]
     pub rows: usize,
     /// Coil columns.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = board_side)]
     pub cols: usize,
 }
 
@@ -51,8 +51,8 @@ pub struct ReadingsArgs {
     #[arg(long, visible_alias = "reading", value_enum, default_value = "calibrated")]
     pub readings: ReadingArg,
     /// Readings below this value are set to 0 (the kit's 25 g / 40 g copies; as for a model
-    /// trained on thresholded data).
-    #[arg(long)]
+    /// trained on thresholded data); a finite number.
+    #[arg(long, value_parser = finite_f32)]
     pub threshold: Option<f32>,
 }
 
@@ -109,6 +109,64 @@ impl TwinArgs {
     }
 }
 
+/// A flag's value that must be a finite number (not NaN, not infinite).
+pub fn finite_f32(s: &str) -> Result<f32, String> {
+    let v: f32 = s.trim().parse().map_err(|_| format!("{s:?} is not a number"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("{s}: accepted: a finite number"))
+    }
+}
+
+/// [`finite_f32`] for `f64` flags.
+pub fn finite_f64(s: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|_| format!("{s:?} is not a number"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("{s}: accepted: a finite number"))
+    }
+}
+
+/// A finite number greater than 0 (a rate, a pitch, a size).
+pub fn positive_f32(s: &str) -> Result<f32, String> {
+    match finite_f32(s)? {
+        v if v > 0.0 => Ok(v),
+        _ => Err(format!("{s}: accepted: a finite number > 0")),
+    }
+}
+
+/// A fire rate: `0 < rate <= 1` (0 would never update a cell).
+pub fn fire_rate(s: &str) -> Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(v) if v > 0.0 && v <= 1.0 => Ok(v),
+        _ => Err(format!("{s}: accepted range is 0 < rate <= 1")),
+    }
+}
+
+/// A whole number in `min..=max`, the range named in the refusal (for sizes with a limit).
+pub fn bounded_usize(s: &str, min: usize, max: usize, limit: &str) -> Result<usize, String> {
+    let v: usize = s.trim().parse().map_err(|_| format!("{s:?} is not a whole number"))?;
+    if (min..=max).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v}: accepted range is {min}..={max} ({limit})"))
+    }
+}
+
+/// Board rows or columns: `1..=MAX_BOARD_CELLS` (their product is checked where the board is
+/// built).
+pub fn board_side(s: &str) -> Result<usize, String> {
+    bounded_usize(s, 1, ncasense::model::MAX_BOARD_CELLS, "rows * cols <= MAX_BOARD_CELLS = 4194304")
+}
+
+/// NCA steps per run: `1..=MAX_STEPS`.
+pub fn nca_steps(s: &str) -> Result<usize, String> {
+    let max = ncasense::model::io::metadata::MAX_STEPS;
+    bounded_usize(s, 1, max, "MAX_STEPS")
+}
+
 /// Parse `K:dead`, `K:stuck=CODE`, `K:flags=HEX`.
 pub fn parse_fault(s: &str) -> Result<FaultSpec> {
     let (k, what) =
@@ -140,6 +198,19 @@ pub fn write_output(out: Option<&std::path::Path>, text: &str) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn numeric_flags_name_their_range() {
+        assert_eq!(finite_f32("2.5"), Ok(2.5));
+        assert!(finite_f32("NaN").unwrap_err().contains("finite"));
+        assert!(finite_f64("inf").is_err());
+        assert!(fire_rate("0").unwrap_err().contains("0 < rate <= 1"));
+        assert_eq!(fire_rate("1"), Ok(1.0));
+        assert!(positive_f32("-1").is_err());
+        assert!(board_side("0").is_err());
+        assert!(board_side("1152921504606846977").unwrap_err().contains("4194304"));
+        assert!(nca_steps("10000000").unwrap_err().contains("MAX_STEPS"));
+    }
 
     #[test]
     fn faults_parse() {

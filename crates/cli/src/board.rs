@@ -17,22 +17,22 @@ use std::path::PathBuf;
 #[derive(Args, Clone, Debug)]
 pub struct ProtocolArgs {
     /// Load levels in g, comma-separated (default: 5,10,25,50,100,150,...,600).
-    #[arg(long, value_delimiter = ',', conflicts_with = "step")]
+    #[arg(long, value_delimiter = ',', conflicts_with = "step", value_parser = load_g)]
     pub loads: Option<Vec<f64>>,
     /// Even steps instead: from --min to --max every --step grams.
-    #[arg(long)]
+    #[arg(long, value_parser = load_g)]
     pub step: Option<f64>,
     /// Smallest load with --step, g.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, value_parser = load_g)]
     pub min: f64,
     /// Largest load with --step, g.
-    #[arg(long, default_value_t = 600.0)]
+    #[arg(long, default_value_t = 600.0, value_parser = load_g)]
     pub max: f64,
-    /// Repetitions of the sweep.
-    #[arg(long, default_value_t = 3)]
+    /// Repetitions of the sweep (1..=1000).
+    #[arg(long, default_value_t = 3, value_parser = repetitions)]
     pub repetitions: usize,
-    /// Samples averaged per level.
-    #[arg(long, default_value_t = 10)]
+    /// Samples averaged per level (1..=10000).
+    #[arg(long, default_value_t = 10, value_parser = samples_averaged)]
     pub samples: usize,
     #[command(flatten)]
     pub seed: Seed,
@@ -52,6 +52,44 @@ impl ProtocolArgs {
             ..base
         })
     }
+}
+
+/// The heaviest load a flag may ask for, g (100 kg: far past any coil's saturation).
+const MAX_LOAD_G: f64 = 100_000.0;
+
+/// The farthest a placement's centre may be from the board centre, mm (1 km).
+const MAX_POSITION_MM: f64 = 1_000_000.0;
+
+/// A load in grams: finite, `0 < g <= MAX_LOAD_G`.
+fn load_g(s: &str) -> Result<f64, String> {
+    match crate::args::finite_f64(s)? {
+        g if g > 0.0 && g <= MAX_LOAD_G => Ok(g),
+        _ => Err(format!("{s} g: accepted range is 0 < load <= {MAX_LOAD_G} g")),
+    }
+}
+
+/// The overload sweep's top load: `0` (no sweep) or `0 < g <= MAX_LOAD_G`.
+fn overload_g(s: &str) -> Result<f64, String> {
+    match crate::args::finite_f64(s)? {
+        g if (0.0..=MAX_LOAD_G).contains(&g) => Ok(g),
+        _ => Err(format!("{s} g: accepted range is 0..={MAX_LOAD_G} g (0: no overload sweep)")),
+    }
+}
+
+/// A coordinate in mm: finite, within ±MAX_POSITION_MM.
+fn position_mm(s: &str) -> Result<f64, String> {
+    match crate::args::finite_f64(s)? {
+        v if v.abs() <= MAX_POSITION_MM => Ok(v),
+        _ => Err(format!("{s} mm: accepted range is -{MAX_POSITION_MM}..={MAX_POSITION_MM} mm")),
+    }
+}
+
+fn repetitions(s: &str) -> Result<usize, String> {
+    crate::args::bounded_usize(s, 1, 1000, "repetitions of the sweep")
+}
+
+fn samples_averaged(s: &str) -> Result<usize, String> {
+    crate::args::bounded_usize(s, 1, 10_000, "samples averaged")
 }
 
 /// `ncasense board` subcommands.
@@ -78,19 +116,19 @@ pub struct SimulateArgs {
     /// JSON file of user objects (`{"name","mass_g","outer":[[x,y],...],"holes":[...]}` or an array).
     #[arg(long)]
     objects_file: Option<PathBuf>,
-    /// Centre x, mm (omit x and y for a random placement).
-    #[arg(long, allow_hyphen_values = true)]
+    /// Centre x, mm, within ±1000000 (omit x and y for a random placement).
+    #[arg(long, allow_hyphen_values = true, value_parser = position_mm)]
     x: Option<f64>,
-    /// Centre y, mm.
-    #[arg(long, allow_hyphen_values = true)]
+    /// Centre y, mm, within ±1000000.
+    #[arg(long, allow_hyphen_values = true, value_parser = position_mm)]
     y: Option<f64>,
-    /// Rotation, degrees.
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    /// Rotation, degrees (a finite number).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = crate::args::finite_f64)]
     rotation: f64,
     #[command(flatten)]
     seed: Seed,
-    /// Samples to average.
-    #[arg(long, default_value_t = 50)]
+    /// Samples to average (1..=10000).
+    #[arg(long, default_value_t = 50, value_parser = samples_averaged)]
     samples: usize,
     /// Calibration JSON for the grams (default: calibrate the twin now).
     #[arg(long)]
@@ -134,8 +172,9 @@ pub struct CharacterizeArgs {
     /// Use these recorded indentation records (CSV) instead of simulating.
     #[arg(long)]
     from_records: Option<PathBuf>,
-    /// Largest load of the simulated overload sweep that measures the range, g (0: none).
-    #[arg(long, default_value_t = 1400.0)]
+    /// Largest load of the simulated overload sweep that measures the range, g (0: none;
+    /// at most 100000).
+    #[arg(long, default_value_t = 1400.0, value_parser = overload_g)]
     overload_g: f64,
     /// Write the Markdown report here (default: print it).
     #[arg(long)]

@@ -1,37 +1,12 @@
 //! `ncasense infer`: run a weight file on board readings and print the agents' estimates as
-//! JSON.
-//!
-//! Input: one reading of the whole board per line, `rows * cols` numbers in row-major order,
-//! separated by commas and/or whitespace; `#` starts a comment, blank lines are skipped (see
-//! `ncasense::model::readings`). `-` reads standard input.
-//!
-//! Output (standard output): for one reading a single object
-//! `{"agents": [[x, y], ...], "mean": [x, y]}` (agents row-major); for two or more readings a
-//! JSON array of such objects in input order (`--array` gives an array for one reading too).
-//! `mean` is `null` only for the relative variant on a reading with no contact cell.
-//!
-//! Steps: `--steps N` fixes them; otherwise each reading draws its count from the model's step
-//! range (15..30 for the paper), the same draw as training, from the generator seeded by
-//! `--seed` (default 0). `--fire-rate` (default: the model's, 0.8 for the paper) sets the
-//! asynchrony; with `--fire-rate 1 --steps N` the output does not depend on the seed.
-//!
-//! Estimate order: every estimate is printed as `(x, y)`. A model's two estimate channels are
-//! read in its order (`ncasense::model::EstimateOrder`): `x-y` (SPEC §3), or `row-col` for the
-//! reference kit's relative `Scalability` model, which outputs `(Δrow, Δcol)`; the loader takes
-//! that from the kit's metadata (and says so on stderr), `--estimate-order` overrides it.
-//!
-//! Row order: readings are in SPEC §1's order, row 0 at the board's −y edge. The reference
-//! kit's `Calibrated`/`Uncalibrated` models were trained with row 0 at +y: `--flip-rows`
-//! reverses the rows of every reading before the model sees it (and lists the agents back in
-//! the input's order), so those models run on SPEC-order readings (the twin's, `ncasense data
-//! import --flip-rows`). Kit-order readings (`ncasense data import` without it) need no flag.
+//! JSON. Input and output forms, step draws, estimate and row order: README, "Running a model".
 
 use std::path::PathBuf;
 
 use anyhow::{anyhow, Context, Result};
 use clap::Args;
 use ncasense::agent::{Neighbourhood, Variant};
-use ncasense::engine::inference::{Inference, RunOptions};
+use ncasense::engine::inference::{Inference, InferenceError, RunOptions};
 use ncasense::model::io::{self, LoadOptions, SettingSource};
 use ncasense::model::readings::{flip_rows, read_readings, ReadingsError, ReadingsFileError};
 use ncasense::model::{notation, EstimateOrder, StepRange};
@@ -45,20 +20,20 @@ pub struct InferArgs {
     /// Readings file: one board reading per line, rows*cols numbers, row-major; `-` for stdin.
     #[arg(long)]
     pub readings: PathBuf,
-    /// Steps per reading (default: drawn from the model's step range with the seed).
-    #[arg(long)]
+    /// Steps per reading, 1..=100000 (default: drawn from the model's step range with the seed).
+    #[arg(long, value_parser = crate::args::nca_steps)]
     pub steps: Option<usize>,
     /// Probability that a cell fires on a step, in (0, 1] (default: the model's).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::args::fire_rate)]
     pub fire_rate: Option<f32>,
     /// Seed for the step counts and fire masks.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Board rows.
-    #[arg(long, default_value_t = 4, requires = "cols")]
+    /// Board rows (rows * cols at most 4194304, MAX_BOARD_CELLS).
+    #[arg(long, default_value_t = 4, requires = "cols", value_parser = crate::args::board_side)]
     pub rows: usize,
     /// Board columns.
-    #[arg(long, default_value_t = 4, requires = "rows")]
+    #[arg(long, default_value_t = 4, requires = "rows", value_parser = crate::args::board_side)]
     pub cols: usize,
     /// Print a JSON array even for a single reading.
     #[arg(long)]
@@ -76,8 +51,8 @@ pub struct InferArgs {
     /// Neighbourhood (chebyshev or manhattan), for files without metadata; overrides the file's.
     #[arg(long, value_parser = notation::parse_neighbourhood)]
     pub neighbourhood: Option<Neighbourhood>,
-    /// Board pitch in the estimate's units (37.5 mm, 1 tile), for files without metadata.
-    #[arg(long)]
+    /// Board pitch in the estimate's units (37.5 mm, 1 tile), for files without metadata; > 0.
+    #[arg(long, value_parser = crate::args::positive_f32)]
     pub pitch: Option<f32>,
     /// Step range MIN..MAX (half-open) for the draw, for files without metadata.
     #[arg(long)]
@@ -122,8 +97,10 @@ pub fn run(args: InferArgs) -> Result<()> {
         );
     }
     let model = &loaded.model;
-    let inference = Inference::new(model, args.rows, args.cols)
-        .with_context(|| format!("{} cannot run on a {}x{} board", args.model.display(), args.rows, args.cols))?;
+    let inference = Inference::new(model, args.rows, args.cols).with_context(|| {
+        format!("--rows {} --cols {}: {} cannot run on this board", args.rows, args.cols, args.model.display())
+    })?;
+    // Checked against MAX_BOARD_CELLS by `Inference::new`: no overflow.
     let cells = args.rows * args.cols;
     let readings = read_readings(&args.readings, cells).map_err(|e| match e {
         ReadingsFileError::Parse { source: ReadingsError::WrongCount { .. }, .. } => {
@@ -131,6 +108,7 @@ pub fn run(args: InferArgs) -> Result<()> {
         }
         other => other.into(),
     })?;
+    let lines: Vec<usize> = readings.iter().map(|r| r.line).collect();
     let mut values: Vec<Vec<f32>> = readings.into_iter().map(|r| r.values).collect();
     if args.flip_rows {
         for v in &mut values {
@@ -138,7 +116,12 @@ pub fn run(args: InferArgs) -> Result<()> {
         }
     }
     let run_options = RunOptions { steps: args.steps, fire_rate: args.fire_rate, seed: args.seed };
-    let mut estimates = inference.run(&values, &run_options)?;
+    let mut estimates = inference.run(&values, &run_options).map_err(|e| match e {
+        InferenceError::NonFiniteState { reading, .. } | InferenceError::NonFiniteEstimate { reading } => {
+            anyhow!("{}: line {}: {e}", args.readings.display(), lines[reading])
+        }
+        other => other.into(),
+    })?;
     if args.flip_rows {
         // Agent k of the output is cell k of the input.
         for e in &mut estimates {

@@ -13,7 +13,7 @@ use ncasense::experiments::evaluate::{evaluate, EvaluateOptions};
 use ncasense::model::{NcaConfig, StepRange};
 use ncasense::train::scalability::{scalability_data, ScalabilityConfig};
 use ncasense::train::synthetic::{disc_press, DiscPressConfig};
-use ncasense::train::{PoolTrainer, TrainConfig, TrainingData};
+use ncasense::train::{PoolTrainer, TrainConfig, TrainError, TrainingData};
 use ncasense_agent::Neighbourhood;
 
 /// Which model variant to train.
@@ -75,7 +75,7 @@ pub struct TrainArgs {
     /// Model variant.
     #[arg(long, value_enum, default_value = "absolute")]
     pub variant: VariantArg,
-    /// Training steps.
+    /// Training steps (at most 10000000, MAX_TRAIN_STEPS).
     #[arg(long, default_value_t = 5000)]
     pub steps: usize,
     #[command(flatten)]
@@ -88,14 +88,14 @@ pub struct TrainArgs {
     /// `<out>.loss.csv`.
     #[arg(long)]
     pub loss_curve: Option<PathBuf>,
-    /// Pool size.
+    /// Pool size (at most 1000000, MAX_POOL, and pool * rows * cols <= 16777216, MAX_POOL_CELLS).
     #[arg(long, default_value_t = 1000)]
     pub pool: usize,
     /// Batch size.
     #[arg(long, default_value_t = 10)]
     pub batch: usize,
-    /// Adam learning rate.
-    #[arg(long, default_value_t = 1e-3)]
+    /// Adam learning rate (a finite number > 0).
+    #[arg(long, default_value_t = 1e-3, value_parser = crate::args::positive_f32)]
     pub lr: f32,
     /// The loss.
     #[arg(long, value_enum, default_value = "mse")]
@@ -103,21 +103,47 @@ pub struct TrainArgs {
     /// The neighbourhood.
     #[arg(long, value_enum, default_value = "chebyshev")]
     pub neighbourhood: NeighbourhoodArg,
-    /// Fire rate (default: the model's, 0.8).
-    #[arg(long)]
+    /// Fire rate, 0 < rate <= 1 (default: the model's, 0.8).
+    #[arg(long, value_parser = crate::args::fire_rate)]
     pub fire_rate: Option<f32>,
-    /// Fewest NCA steps per run (default 15).
-    #[arg(long, default_value_t = 15)]
+    /// Fewest NCA steps per run (default 15), 1..=100000.
+    #[arg(long, default_value_t = 15, value_parser = crate::args::nca_steps)]
     pub min_steps: usize,
-    /// Most NCA steps per run, exclusive (default 30).
-    #[arg(long, default_value_t = 30)]
+    /// Most NCA steps per run, exclusive (default 30), at most 100001; batch * cells * steps is
+    /// bounded by MAX_RECORDED_CELL_STEPS.
+    #[arg(long, default_value_t = 30, value_parser = max_nca_steps)]
     pub max_steps: usize,
-    /// Samples of the built-in data.
-    #[arg(long, default_value_t = 1000)]
+    /// Samples of the built-in data (1..=1000000, MAX_BUILTIN_SAMPLES).
+    #[arg(long, default_value_t = 1000, value_parser = builtin_samples)]
     pub samples: usize,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// The most samples of the built-in disc-press or scalability data (`--samples`).
+const MAX_BUILTIN_SAMPLES: usize = 1_000_000;
+
+fn builtin_samples(s: &str) -> Result<usize, String> {
+    crate::args::bounded_usize(s, 1, MAX_BUILTIN_SAMPLES, "MAX_BUILTIN_SAMPLES")
+}
+
+fn max_nca_steps(s: &str) -> Result<usize, String> {
+    let max = ncasense::model::io::metadata::MAX_STEPS;
+    crate::args::bounded_usize(s, 1, max + 1, "half-open, MAX_STEPS + 1")
+}
+
+/// The flag of a trainer setting, for refusals that name what the user typed.
+fn flag_of(setting: &str) -> &'static str {
+    match setting {
+        "pool_size" => "--pool",
+        "batch_size" => "--batch",
+        "steps" => "--steps",
+        "nca_steps" => "--min-steps/--max-steps",
+        "fire_rate" => "--fire-rate",
+        "adam" => "--lr",
+        _ => "a setting",
+    }
 }
 
 /// Samples to evaluate on, with their objects when they come from a data-set folder.
@@ -202,7 +228,10 @@ pub fn run(args: TrainArgs) -> Result<()> {
         seed,
         ..Default::default()
     };
-    let mut trainer = PoolTrainer::new(config, train, &data.set)?;
+    let mut trainer = PoolTrainer::new(config, train, &data.set).map_err(|e| match &e {
+        TrainError::Setting { name, .. } => anyhow::anyhow!("{}: {e}", flag_of(name)),
+        _ => e.into(),
+    })?;
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(args.steps as u64) };
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} [{elapsed_precise}<{eta_precise}] {msg}")

@@ -2,11 +2,12 @@
 //! a synthetic photo with known truth).
 
 use anyhow::{bail, Context, Result};
-use clap::{Args, Subcommand, ValueEnum};
+use clap::builder::{PossibleValuesParser, TypedValueParser};
+use clap::{Args, Subcommand};
 use ncasense::vision::{
     draw_overlay, footprint_by_name, label_folder, load_image, locate_photo, render_kit_photo, save_image, BoardGrid,
-    Channel, LabelOptions, LabelSummary, LocateOptions, LocateReport, MarkerOptions, PinholeCamera, Point, PointList,
-    Polarity, RegionMm, RenderReport, SegmentOptions, Threshold,
+    Channel, LabelOptions, LabelSummary, LocateOptions, LocateReport, MarkerOptions, NotationError, PinholeCamera,
+    Point, PointList, Polarity, RegionMm, RenderReport, SegmentOptions, Threshold,
 };
 use std::path::PathBuf;
 
@@ -28,19 +29,11 @@ enum VisionCommand {
     Render(RenderArgs),
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-enum ChannelArg {
-    Luma,
-    Red,
-    Green,
-    Blue,
-    Chroma,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-enum PolarityArg {
-    Bright,
-    Dark,
+/// Accepts exactly `names` (listed by `--help`), read by the type's `FromStr`.
+fn one_of<T: std::str::FromStr<Err = NotationError> + Clone + Send + Sync + 'static>(
+    names: &'static [&'static str],
+) -> impl TypedValueParser<Value = T> {
+    PossibleValuesParser::new(names).try_map(|s| s.parse::<T>())
 }
 
 /// How the photo is registered and segmented (shared by locate and label).
@@ -61,11 +54,11 @@ struct CommonArgs {
     #[arg(long, default_value_t = 0.15)]
     area_tolerance: f64,
     /// Thresholded channel.
-    #[arg(long, value_enum, default_value = "luma")]
-    channel: ChannelArg,
+    #[arg(long, default_value = "luma", value_parser = one_of::<Channel>(&Channel::NAMES))]
+    channel: Channel,
     /// Object brighter (bright) or darker (dark) than the threshold.
-    #[arg(long, value_enum, default_value = "bright")]
-    polarity: PolarityArg,
+    #[arg(long, default_value = "bright", value_parser = one_of::<Polarity>(&Polarity::NAMES))]
+    polarity: Polarity,
     /// otsu, or a fixed level 0..=255.
     #[arg(long, default_value = "otsu")]
     threshold: Threshold,
@@ -87,17 +80,8 @@ impl CommonArgs {
     fn locate_options(&self) -> LocateOptions {
         LocateOptions {
             segment: SegmentOptions {
-                channel: match self.channel {
-                    ChannelArg::Luma => Channel::Luma,
-                    ChannelArg::Red => Channel::Red,
-                    ChannelArg::Green => Channel::Green,
-                    ChannelArg::Blue => Channel::Blue,
-                    ChannelArg::Chroma => Channel::Chroma,
-                },
-                polarity: match self.polarity {
-                    PolarityArg::Bright => Polarity::Bright,
-                    PolarityArg::Dark => Polarity::Dark,
-                },
+                channel: self.channel,
+                polarity: self.polarity,
                 threshold: self.threshold,
                 fill_holes: self.fill_holes,
                 min_region_px: self.min_region_px,
@@ -109,15 +93,6 @@ impl CommonArgs {
             min_contrast: self.min_contrast,
             ..LocateOptions::default()
         }
-    }
-
-    fn pixel_points(&self) -> Result<Option<&[[f64; 2]]>> {
-        if let Some(p) = &self.pixel_points {
-            if p.0.len() != self.board_points.0.len() {
-                bail!("--pixel-points has {} points but --board-points has {}", p.0.len(), self.board_points.0.len());
-            }
-        }
-        Ok(self.pixel_points.as_ref().map(|p| p.0.as_slice()))
     }
 }
 
@@ -206,7 +181,7 @@ fn locate_cmd(a: LocateArgs) -> Result<()> {
     let r = locate_photo(
         img,
         &common.board_points.0,
-        common.pixel_points()?,
+        common.board_points.paired(common.pixel_points.as_ref())?,
         &MarkerOptions::default(),
         &common.locate_options(),
     )
@@ -220,7 +195,7 @@ fn locate_cmd(a: LocateArgs) -> Result<()> {
 fn label_cmd(a: LabelArgs) -> Result<()> {
     let opts = LabelOptions {
         board_points: a.common.board_points.0.clone(),
-        pixel_points: a.common.pixel_points()?.map(|p| p.to_vec()),
+        pixel_points: a.common.board_points.paired(a.common.pixel_points.as_ref())?.map(<[_]>::to_vec),
         markers: MarkerOptions::default(),
         locate: a.common.locate_options(),
         image_name: a.image.clone(),
@@ -240,7 +215,27 @@ fn label_cmd(a: LabelArgs) -> Result<()> {
     Ok(())
 }
 
+/// The farthest a rendered object's centroid may be from the board centre, mm (`--at`): ten
+/// metres, well outside any camera view, and small enough that the footprint's area stays exact.
+const MAX_RENDER_AT_MM: f64 = 10_000.0;
+
 fn render_cmd(a: RenderArgs) -> Result<()> {
+    let [x, y] = a.at.0;
+    if !(x.abs() <= MAX_RENDER_AT_MM && y.abs() <= MAX_RENDER_AT_MM) {
+        anyhow::bail!("--at {x},{y}: accepted: each coordinate finite, within ±{MAX_RENDER_AT_MM} mm");
+    }
+    for (flag, v) in [
+        ("--hole-offset", a.hole_offset),
+        ("--angle", a.angle),
+        ("--tilt", a.tilt),
+        ("--azimuth", a.azimuth),
+        ("--distance", a.distance),
+        ("--focal-px", a.focal_px),
+    ] {
+        if !v.is_finite() {
+            anyhow::bail!("{flag} {v}: accepted: a finite number");
+        }
+    }
     let shape = footprint_by_name(&a.object, a.hole_offset).context("--object")?;
     let camera = PinholeCamera::orbit(a.width, a.height, a.focal_px, a.distance, a.tilt, a.azimuth, [0.0, 0.0]);
     let photo = render_kit_photo(&shape, a.at.0, a.angle, camera, a.seed)?;

@@ -99,7 +99,7 @@ fn infer_output_is_always_valid_json_or_an_error_naming_the_line() {
         let text = v.to_string();
         assert!(!text.contains("null"), "a non-finite estimate printed as null: {text}");
     } else {
-        assert!(stderr.contains("line 2") && stderr.contains("not finite"), "{stderr}");
+        assert!(stderr.contains("line 2") && stderr.contains("no longer finite after step"), "{stderr}");
         assert!(out.stdout.is_empty());
     }
 }
@@ -116,7 +116,11 @@ fn training_sizes_past_their_limits_are_refused_up_front() {
         "",
         &["--min-steps/--max-steps", "MAX_RECORDED_CELL_STEPS"],
     );
-    refused(&with(&["--steps", "100000000"]), "", &["--steps", "100000000", "MAX_TRAIN_STEPS"]);
+    refused(
+        &["train", "--builtin", "disc", "--steps", "100000000", "--out", &o],
+        "",
+        &["--steps", "100000000", "MAX_TRAIN_STEPS"],
+    );
     refused(&with(&["--fire-rate", "0"]), "", &["--fire-rate", "0 < rate <= 1"]);
     refused(&with(&["--threshold", "NaN"]), "", &["--threshold", "NaN", "finite"]);
     refused(&with(&["--lr", "inf"]), "", &["--lr", "finite"]);
@@ -147,7 +151,7 @@ fn board_and_vision_numbers_are_range_checked() {
     refused(&["board", "calibrate", "--repetitions", "1000000000"], "", &["--repetitions", "1..=1000"]);
     let png = scratch("render.png");
     let p = png.to_str().unwrap();
-    refused(&["vision", "render", p, "--at=1e30,15"], "", &["--at", "1e30", "10000"]);
+    refused(&["vision", "render", p, "--at=1e30,15"], "", &["--at", "10000 mm"]);
     refused(
         &["vision", "render", p, "--width", "65535", "--height", "65535"],
         "",

@@ -35,9 +35,15 @@ pub fn worker_threads(asked: Option<usize>, agents: usize) -> usize {
     asked.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())).clamp(1, agents.max(1))
 }
 
+/// The most agents one run of [`run_board`] starts (65,536: a 256 x 256 board; each agent is a
+/// node with its own mailbox, clock and state). Past it the run is refused before any node is
+/// built ([`SwarmError::TooManyAgents`] names the board).
+pub const MAX_SWARM_AGENTS: usize = 1 << 16;
+
 /// Run `model` on the board of `config` for `duration`, reading `feed`, calling `on` with an
 /// observation every `every` (virtual time: at every `every` and at the end), and return the
 /// counters. A simulated run's wall time is its virtual duration and it has no CPU times.
+/// Boards past [`MAX_SWARM_AGENTS`] are refused.
 pub fn run_board(
     model: NcaModel,
     feed: Arc<dyn SensorFeed>,
@@ -48,6 +54,10 @@ pub fn run_board(
     mut on: impl FnMut(&Observation),
 ) -> Result<RunStats, SwarmError> {
     let total = config.board.cells();
+    if total > MAX_SWARM_AGENTS {
+        let (rows, cols) = (config.board.rows as usize, config.board.cols as usize);
+        return Err(SwarmError::TooManyAgents { rows, cols, max: MAX_SWARM_AGENTS });
+    }
     let swarm = match driver {
         Driver::Sim => {
             let sim = SimConfig { group: config, duration, report_every: every };

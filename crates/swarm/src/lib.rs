@@ -77,6 +77,16 @@ pub enum SwarmError {
         /// Columns asked for.
         cols: usize,
     },
+    /// The board has more agents than one run starts (`board_run::MAX_SWARM_AGENTS`).
+    #[error("board of {rows}x{cols} cells: {} agents; accepted: rows * cols <= {max} (MAX_SWARM_AGENTS)", *rows as u64 * *cols as u64)]
+    TooManyAgents {
+        /// Rows asked for.
+        rows: usize,
+        /// Columns asked for.
+        cols: usize,
+        /// The most agents accepted.
+        max: usize,
+    },
     /// A clock setting is out of range.
     #[error(transparent)]
     Clock(#[from] ClockError),

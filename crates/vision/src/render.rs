@@ -200,7 +200,16 @@ impl Scene {
     }
 }
 
-/// Renders the scene (deterministic for a given seed).
+/// The most pixels a rendered photo may have (`width * height`, 2^24 = 16,777,216: 4096 x 4096;
+/// the buffer holds 12 bytes a pixel).
+pub const MAX_RENDER_PIXELS: u64 = 1 << 24;
+
+/// The most sub-pixel samples per pixel side ([`Scene::supersample`]).
+pub const MAX_SUPERSAMPLE: u32 = 16;
+
+/// Renders the scene (deterministic for a given seed). The image is at most
+/// [`MAX_RENDER_PIXELS`] and the supersampling at most [`MAX_SUPERSAMPLE`], checked before
+/// anything is allocated.
 pub fn render(scene: &Scene) -> Result<RgbImage, VisionError> {
     let cam = &scene.camera;
     if cam.width == 0 || cam.height == 0 || scene.supersample == 0 {
@@ -208,6 +217,20 @@ pub fn render(scene: &Scene) -> Result<RgbImage, VisionError> {
             field: "image size / supersample",
             value: format!("{}x{} / {}", cam.width, cam.height, scene.supersample),
             accepted: "at least 1",
+        });
+    }
+    if cam.width as u64 * cam.height as u64 > MAX_RENDER_PIXELS {
+        return Err(VisionError::InvalidParameter {
+            field: "image size (--width x --height)",
+            value: format!("{}x{}", cam.width, cam.height),
+            accepted: "width * height <= 16777216 pixels (MAX_RENDER_PIXELS, e.g. 4096x4096)",
+        });
+    }
+    if scene.supersample > MAX_SUPERSAMPLE {
+        return Err(VisionError::InvalidParameter {
+            field: "supersample",
+            value: scene.supersample.to_string(),
+            accepted: "1..=16 (MAX_SUPERSAMPLE)",
         });
     }
     let to_board = cam.board_to_image()?.inverse()?;
@@ -313,6 +336,18 @@ fn normalise(a: [f64; 3]) -> Option<[f64; 3]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn images_past_the_pixel_limit_are_refused_before_allocating() {
+        let big = Scene::kit(PinholeCamera::orbit(65535, 65535, 880.0, 500.0, 20.0, 30.0, [0.0, 0.0]));
+        let e = render(&big).unwrap_err().to_string();
+        assert!(e.contains("65535x65535") && e.contains("MAX_RENDER_PIXELS"), "{e}");
+        let mut fine = Scene::kit(PinholeCamera::orbit(8, 8, 880.0, 500.0, 20.0, 30.0, [0.0, 0.0]));
+        fine.supersample = 1000;
+        assert!(render(&fine).unwrap_err().to_string().contains("MAX_SUPERSAMPLE"));
+        fine.supersample = 2;
+        assert_eq!(render(&fine).unwrap().dimensions(), (8, 8));
+    }
 
     #[test]
     fn homography_agrees_with_projection() {
