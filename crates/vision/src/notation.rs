@@ -1,11 +1,11 @@
 //! The text forms of the camera tool's inputs: board or pixel point lists (`x,y;x,y;...` or
-//! `kit-markers`), one point (`x,y`), a board region (`xmin,ymin,xmax,ymax`) and a threshold
-//! (`otsu` or a level), and an object's name ([`footprint_by_name`]), each parsed by [`std::str::FromStr`] with an error that quotes the text
+//! `kit-markers`), one point (`x,y`), a board region (`xmin,ymin,xmax,ymax`), a channel and a
+//! polarity by name, a threshold (`otsu` or a level), and an object's name ([`footprint_by_name`]), each parsed by [`std::str::FromStr`] with an error that quotes the text
 //! and says what is accepted.
 
 use std::str::FromStr;
 
-use crate::segment::Threshold;
+use crate::segment::{Channel, Polarity, Threshold};
 use crate::shapes::Footprint;
 
 /// The kit's fiducial marker centres (board mm, SPEC §1 frame), in the order
@@ -37,6 +37,14 @@ pub enum NotationError {
         /// Points given.
         given: usize,
     },
+    /// Pixel and board point lists of different lengths.
+    #[error("{pixel} pixel points but {board} board points: they pair one to one")]
+    Unpaired {
+        /// Pixel points given.
+        pixel: usize,
+        /// Board points given.
+        board: usize,
+    },
     /// A single point is not two finite numbers.
     #[error("\"{text}\": expected \"x,y\" with finite numbers")]
     Point {
@@ -55,6 +63,14 @@ pub enum NotationError {
         /// The name given.
         name: String,
     },
+    /// A channel or polarity name outside the accepted ones.
+    #[error("{text:?}; accepted: {accepted}")]
+    Name {
+        /// The text.
+        text: String,
+        /// The accepted names, comma-separated.
+        accepted: String,
+    },
     /// A threshold is neither `otsu` nor a level 0..=255.
     #[error("\"{text}\": expected otsu or a level 0..=255")]
     Threshold {
@@ -67,6 +83,18 @@ pub enum NotationError {
 /// [`KIT_MARKER_POINTS`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct PointList(pub Vec<[f64; 2]>);
+
+impl PointList {
+    /// The points of `pixel` when given, checked to pair one to one with these (board) points.
+    pub fn paired<'a>(&self, pixel: Option<&'a PointList>) -> Result<Option<&'a [[f64; 2]]>, NotationError> {
+        match pixel {
+            Some(p) if p.0.len() != self.0.len() => {
+                Err(NotationError::Unpaired { pixel: p.0.len(), board: self.0.len() })
+            }
+            p => Ok(p.map(|p| p.0.as_slice())),
+        }
+    }
+}
 
 /// One point "x,y".
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -138,6 +166,44 @@ impl FromStr for Threshold {
     }
 }
 
+/// The value of `names` that `text` is (any case), or an error listing them.
+fn named<T: Copy>(text: &str, names: &[&str], values: &[T]) -> Result<T, NotationError> {
+    names
+        .iter()
+        .position(|n| n.eq_ignore_ascii_case(text.trim()))
+        .map(|i| values[i])
+        .ok_or_else(|| NotationError::Name { text: text.to_string(), accepted: names.join(", ") })
+}
+
+impl Channel {
+    /// The channels' names, in the order of the enum.
+    pub const NAMES: [&'static str; 5] = ["luma", "red", "green", "blue", "chroma"];
+}
+
+impl FromStr for Channel {
+    type Err = NotationError;
+
+    /// One of [`Channel::NAMES`] (any case).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        use Channel::*;
+        named(s, &Channel::NAMES, &[Luma, Red, Green, Blue, Chroma])
+    }
+}
+
+impl Polarity {
+    /// The polarities' names, in the order of the enum.
+    pub const NAMES: [&'static str; 2] = ["bright", "dark"];
+}
+
+impl FromStr for Polarity {
+    type Err = NotationError;
+
+    /// `bright` or `dark` (any case).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        named(s, &Polarity::NAMES, &[Polarity::Bright, Polarity::Dark])
+    }
+}
+
 /// The footprint named `name`: a kit object (one letter of A B H J L S T Z X O I, any case) or
 /// `ring` (outer radius 37.5 mm, hole radius 18.75 mm, the hole's centre `hole_offset_mm` along
 /// its x axis).
@@ -173,6 +239,11 @@ mod tests {
         let e = "1,2;3,4;5,6".parse::<PointList>().unwrap_err();
         assert_eq!(e, NotationError::TooFewPoints { given: 3 });
         assert!("1,2,3;3,4;5,6;7,8".parse::<PointList>().is_err());
+        let board: PointList = "kit-markers".parse().unwrap();
+        let five: PointList = "1,2;3,4;5,6;7,8;9,10".parse().unwrap();
+        assert_eq!(board.paired(None).unwrap(), None);
+        assert_eq!(board.paired(Some(&board)).unwrap(), Some(&KIT_MARKER_POINTS[..]));
+        assert_eq!(board.paired(Some(&five)).unwrap_err(), NotationError::Unpaired { pixel: 5, board: 4 });
     }
 
     #[test]
@@ -184,6 +255,11 @@ mod tests {
         assert!(e.to_string().contains("xmin < xmax"), "{e}");
         assert_eq!("OTSU".parse::<Threshold>().unwrap(), Threshold::Otsu);
         assert_eq!("200".parse::<Threshold>().unwrap(), Threshold::Fixed(200));
+        assert_eq!("Chroma".parse::<Channel>().unwrap(), Channel::Chroma);
+        assert_eq!("dark".parse::<Polarity>().unwrap(), Polarity::Dark);
+        let e = "alpha".parse::<Channel>().unwrap_err();
+        assert_eq!(e.to_string(), "\"alpha\"; accepted: luma, red, green, blue, chroma");
+        assert!(Polarity::NAMES.iter().all(|n| n.parse::<Polarity>().unwrap().name() == *n));
         assert!(footprint_by_name("t", 0.0).is_ok() && footprint_by_name("Ring", 5.0).is_ok());
         assert_eq!(footprint_by_name("TT", 0.0).unwrap_err(), NotationError::Object { name: "TT".into() });
         assert!(footprint_by_name("Q", 0.0).is_err());
