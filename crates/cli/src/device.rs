@@ -7,13 +7,12 @@ use anyhow::{bail, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use ncasense::device::capture::DecodedCapture;
 use ncasense::device::link::{available_ports, PtySender};
-use ncasense::device::playback::{motion_for, stream_paced, write_capture};
-use ncasense::device::simulator::{Impairments, Simulator, WireForm};
+use ncasense::device::playback::{check_settings, motion_for, sender_form, stream_paced, write_capture};
+use ncasense::device::simulator::{Impairments, Simulator};
 use ncasense::device::source::{OverlapModel, ReadingSource};
 use ncasense::device::twin_source::TwinSource;
 
 use crate::args::TwinArgs;
-use ncasense::device::protocol::MAX_CHANNELS;
 use ncasense::device::WireMode;
 
 /// Hardware link commands.
@@ -153,22 +152,8 @@ pub fn run(command: DeviceCommand) -> Result<()> {
 }
 
 fn simulate(args: SimulateArgs) -> Result<()> {
-    if !(args.rate > 0.0 && args.rate <= 1000.0) {
-        bail!("--rate {}: accepted range is 0 < rate <= 1000 frames per second", args.rate);
-    }
-    if let Some(noise) = args.noise {
-        if !(noise >= 0.0 && noise.is_finite()) {
-            bail!("--noise {noise}: must be a finite number of codes >= 0");
-        }
-    }
     let (rows, cols) = (args.twin.build.board.rows, args.twin.build.board.cols);
-    let channels = rows.saturating_mul(cols);
-    if rows == 0 || cols == 0 || channels > MAX_CHANNELS {
-        bail!(
-            "--rows {rows} --cols {cols}: {channels} coils; accepted: rows, cols >= 1 and rows * cols <= {MAX_CHANNELS} \
-             (a frame's channel count is one byte, docs/wire-protocol.md)"
-        );
-    }
+    check_settings(args.rate, args.noise, rows, cols)?;
     match args.source {
         SourceArg::Overlap => {
             if (rows, cols) != (4, 4) {
@@ -207,11 +192,7 @@ fn stream<S: ReadingSource>(source: S, args: &SimulateArgs) -> Result<()> {
     };
     impairments.validate(source.channels())?;
     let motion = motion_for(&source, args.script.as_deref(), args.looped, &args.walk, args.walk_speed, args.seed)?;
-    let wire = match args.wire {
-        WireArg::Binary => WireForm::Binary,
-        WireArg::Csv => WireForm::Csv,
-        WireArg::Auto => bail!("--wire auto is for receivers; a sender writes binary or csv"),
-    };
+    let wire = sender_form(args.wire.mode())?;
     let mut sim = Simulator::new(source, motion, args.rate, wire, impairments, args.seed);
     let mut stdout = std::io::stdout();
     let truth = args.truth.then_some(&mut stdout as &mut dyn Write);

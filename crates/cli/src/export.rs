@@ -10,7 +10,8 @@ use clap::{Args, ValueEnum};
 use ncasense::dataset::Dataset;
 use ncasense::firmware::compat::{check_calibration_board, quantize_from_readings, CalibrationBoard};
 use ncasense::firmware::{c_header, footprint_report, rust_module, FirmwareWeights};
-use ncasense::model::precision::{compare_precision, DistanceStats, EvalSample};
+use ncasense::model::precision::{compare_precision, EvalSample};
+use ncasense::model::precision_report::distance_unit;
 use ncasense::model::quantize::QuantizedModel;
 use ncasense::model::{NcaConfig, NcaModel};
 use rand::seq::SliceRandom;
@@ -170,13 +171,6 @@ pub fn run_export(args: ExportArgs) -> Result<()> {
     write_output(args.out.as_deref(), &text)
 }
 
-fn stats_line(name: &str, s: &DistanceStats, unit: &str) -> String {
-    format!(
-        "  {name:<26} mean {:>8.3} {unit}  median {:>8.3}  sd {:>8.3}  max {:>8.3}\n",
-        s.mean, s.median, s.sd, s.max
-    )
-}
-
 /// Run `ncasense int8-report`.
 pub fn run_int8_report(args: Int8ReportArgs) -> Result<()> {
     let model = load_model(&args.model)?;
@@ -213,7 +207,7 @@ pub fn run_int8_report(args: Int8ReportArgs) -> Result<()> {
     let samples: Vec<EvalSample> =
         eval_idx.iter().map(|&i| EvalSample { readings: &readings[i], centre: Some(test.samples[i].centre) }).collect();
     let cmp = compare_precision(&model, &quantized, rows, cols, &samples, seed)?;
-    let unit = if model.config.variant == ncasense::agent::Variant::Absolute { "mm" } else { "tiles" };
+    let unit = distance_unit(model.config.variant);
     let mut s = format!(
         "int8 accuracy cost: {} on {} ({} samples, {} calibration samples, seed {})\n",
         args.model.display(),
@@ -222,22 +216,6 @@ pub fn run_int8_report(args: Int8ReportArgs) -> Result<()> {
         args.calib.calibration_samples,
         seed
     );
-    if let (Some(ef), Some(ei)) = (&cmp.f32_error, &cmp.int8_error) {
-        s.push_str(&stats_line("f32 error", ef, unit));
-        s.push_str(&stats_line("int8 error", ei, unit));
-    }
-    s.push_str(&stats_line("f32 vs int8 estimate gap", &cmp.estimate_gap, unit));
-    if let Some(d) = cmp.mean_error_increase() {
-        let verdict = if unit == "mm" {
-            if d < 0.5 {
-                " (target: under 0.5 mm worse: met)"
-            } else {
-                " (target: under 0.5 mm worse: NOT met)"
-            }
-        } else {
-            ""
-        };
-        s.push_str(&format!("  int8 mean error - f32 mean error: {d:+.3} {unit}{verdict}\n"));
-    }
+    s.push_str(&cmp.to_text(unit));
     write_output(None, &s)
 }

@@ -6,9 +6,11 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use crate::decoder::WireMode;
 use crate::link::PtySender;
 use crate::motion::{Motion, MotionScript, RandomWalk, ScriptError, WalkError};
-use crate::simulator::{Simulator, Tick};
+use crate::protocol::MAX_CHANNELS;
+use crate::simulator::{Simulator, Tick, WireForm};
 use crate::source::{PlacedObject, ReadingSource};
 
 /// Half the side of the square the random walk stays in, mm.
@@ -18,9 +20,40 @@ pub const WALK_EXTENT_MM: f64 = 45.0;
 /// pseudo-terminal disappears.
 pub const DRAIN_PAUSE: Duration = Duration::from_millis(200);
 
+/// The fastest frame rate a simulated board sends, frames per second.
+pub const MAX_RATE_HZ: f64 = 1000.0;
+
 /// Why a simulated board could not be played out.
 #[derive(Debug, thiserror::Error)]
 pub enum PlaybackError {
+    /// The frame rate is not in `0 < rate <= MAX_RATE_HZ`.
+    #[error("frame rate {rate}: accepted range is 0 < rate <= {MAX_RATE_HZ} frames per second")]
+    Rate {
+        /// The rate given.
+        rate: f64,
+    },
+    /// The sample noise is negative or not finite.
+    #[error("noise {noise}: must be a finite number of codes >= 0")]
+    Noise {
+        /// The standard deviation given, codes.
+        noise: f64,
+    },
+    /// The board has no coils or more than a frame can carry.
+    #[error(
+        "{rows} x {cols} board: {channels} coils; accepted: rows, cols >= 1 and rows * cols <= {MAX_CHANNELS} \
+         (a frame's channel count is one byte, docs/wire-protocol.md)"
+    )]
+    BoardSize {
+        /// Coil rows.
+        rows: usize,
+        /// Coil columns.
+        cols: usize,
+        /// `rows * cols` (saturating).
+        channels: usize,
+    },
+    /// A receiver-only wire mode was asked of a sender.
+    #[error("wire mode auto is for receivers; a sender writes binary or csv")]
+    SenderWire,
     /// The random walk names an object the source cannot simulate.
     #[error(
         "random walk object {object:?}: unknown object; accepted: the catalogue (A B H J L S T Z X O I ...) or an \
@@ -63,6 +96,31 @@ pub enum PlaybackError {
     /// Writing a truth line or a note failed.
     #[error("writing the truth lines: {0}")]
     Truth(std::io::Error),
+}
+
+/// Check a simulated board's settings: the frame rate (`0 < rate_hz <= MAX_RATE_HZ`), the
+/// sample noise when given (finite, `>= 0`) and the board size (`1..=MAX_CHANNELS` coils).
+pub fn check_settings(rate_hz: f64, noise_codes: Option<f64>, rows: usize, cols: usize) -> Result<(), PlaybackError> {
+    if !(rate_hz > 0.0 && rate_hz <= MAX_RATE_HZ) {
+        return Err(PlaybackError::Rate { rate: rate_hz });
+    }
+    if let Some(noise) = noise_codes.filter(|n| !(*n >= 0.0 && n.is_finite())) {
+        return Err(PlaybackError::Noise { noise });
+    }
+    let channels = rows.saturating_mul(cols);
+    if rows == 0 || cols == 0 || channels > MAX_CHANNELS {
+        return Err(PlaybackError::BoardSize { rows, cols, channels });
+    }
+    Ok(())
+}
+
+/// The form a sender writes for the wire `mode`: binary or CSV (auto is for receivers).
+pub fn sender_form(mode: WireMode) -> Result<WireForm, PlaybackError> {
+    match mode {
+        WireMode::Binary => Ok(WireForm::Binary),
+        WireMode::Csv => Ok(WireForm::Csv),
+        WireMode::Auto => Err(PlaybackError::SenderWire),
+    }
 }
 
 /// Where a paced stream's frames go.
@@ -201,9 +259,9 @@ pub fn stream_paced<S: ReadingSource, K: FrameSink>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::simulator::{Impairments, WireForm};
+    use crate::simulator::Impairments;
     use crate::source::OverlapModel;
-    use crate::{FrameDecoder, WireMode};
+    use crate::FrameDecoder;
 
     fn simulator(rate: f64, impairments: Impairments) -> Simulator<OverlapModel> {
         let source = OverlapModel::paper(1, 30.0);
@@ -227,6 +285,20 @@ mod tests {
             }
             Ok(self.reading)
         }
+    }
+
+    #[test]
+    fn settings_are_checked_against_their_ranges() {
+        assert!(check_settings(20.0, None, 4, 4).is_ok() && check_settings(MAX_RATE_HZ, Some(0.0), 1, 255).is_ok());
+        assert!(matches!(check_settings(0.0, None, 4, 4), Err(PlaybackError::Rate { .. })));
+        assert!(matches!(check_settings(1001.0, None, 4, 4), Err(PlaybackError::Rate { .. })));
+        assert!(matches!(check_settings(20.0, Some(f64::NAN), 4, 4), Err(PlaybackError::Noise { .. })));
+        assert!(matches!(check_settings(20.0, Some(-1.0), 4, 4), Err(PlaybackError::Noise { .. })));
+        let e = check_settings(20.0, None, 16, 16).unwrap_err();
+        assert!(e.to_string().contains("256 coils") && e.to_string().contains("rows * cols <= 255"), "{e}");
+        assert!(check_settings(20.0, None, 0, 4).is_err());
+        assert_eq!(sender_form(WireMode::Csv).unwrap(), WireForm::Csv);
+        assert!(matches!(sender_form(WireMode::Auto), Err(PlaybackError::SenderWire)));
     }
 
     #[test]

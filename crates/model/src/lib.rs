@@ -4,7 +4,8 @@
 //! The maths of one agent lives in [`ncasense_agent`]; a model here owns the weights and lends
 //! them to an [`UpdateRule`]. Weight files (safetensors with PyTorch names) are read and written
 //! by the [`io`] submodule; [`notation`] reads settings given as text; [`readings`] parses board
-//! readings as text (the `ncasense-engine` crate runs a model on them).
+//! readings as text (the `ncasense-engine` crate runs a model on them); [`precision`] and
+//! [`precision_report`] measure and print what int8 costs.
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
@@ -15,6 +16,7 @@ use serde::{Deserialize, Serialize};
 pub mod io;
 pub mod notation;
 pub mod precision;
+pub mod precision_report;
 pub mod quantize;
 pub mod readings;
 
