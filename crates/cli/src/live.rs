@@ -28,7 +28,9 @@ use ncasense_tui::Labels;
 #[derive(Args)]
 pub struct LiveArgs {
     /// Serial port of the board (e.g. /dev/ttyACM0), the path `device simulate` printed, or a
-    /// file holding a captured stream (replayed once).
+    /// file holding a captured stream (replayed once). A port that does not exist yet or is
+    /// unplugged is waited for; a path that can never be one (a directory, /dev/null, no
+    /// permission) is an error.
     #[arg(long)]
     pub port: String,
     #[command(flatten)]

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use ncasense::device::session::{CoilCurve, StreamConfig};
+use ncasense::device::session::{CoilCurve, StreamConfig, StreamError};
 
 use crate::device::WireArg;
 
@@ -41,10 +41,12 @@ pub struct PortOptions {
     /// Port: codes per unit of an uncalibrated reading (the data sets use 256).
     #[arg(long, default_value_t = 256.0)]
     pub codes_per_unit: f64,
-    /// Port: frames averaged for the baseline at the start (keep the board empty meanwhile).
+    /// Port: frames averaged for the baseline at the start (keep the board empty meanwhile),
+    /// 1..=72000.
     #[arg(long, default_value_t = 20)]
     pub baseline_frames: usize,
-    /// Port: readings below this are set to 0 (the kit's thresholded data use 25 or 40 g).
+    /// Port: readings below this (a finite number) are set to 0 (the kit's thresholded data use
+    /// 25 or 40 g).
     #[arg(long)]
     pub threshold: Option<f64>,
 }
@@ -79,9 +81,17 @@ impl PortOptions {
         stream.curve = curve;
         stream.baseline_frames = self.baseline_frames;
         stream.threshold = self.threshold;
-        stream
-            .check()
-            .with_context(|| format!("--rows {rows} --cols {cols} --codes-per-unit {}", self.codes_per_unit))?;
+        if let Err(e) = stream.check() {
+            // Name the flag the refused value came from.
+            let flag = match &e {
+                StreamError::Baud => format!("--baud {}", self.baud),
+                StreamError::BaselineFrames(n) => format!("--baseline-frames {n}"),
+                StreamError::Threshold(t) => format!("--threshold {t}"),
+                StreamError::CodesPerUnit(c) => format!("--codes-per-unit {c}"),
+                _ => format!("--rows {rows} --cols {cols}"),
+            };
+            return Err(anyhow::Error::new(e).context(flag));
+        }
         Ok((stream, scale))
     }
 }

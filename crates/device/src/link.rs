@@ -53,7 +53,7 @@ pub enum LinkError {
         path: String,
     },
     /// The path exists but is no serial port, terminal or capture file.
-    #[error("{path} is {what}, not a serial port, a terminal or a capture file")]
+    #[error("{path} is {what}; a board's port is a serial port or a terminal (or a capture file to replay)")]
     NotAPort {
         /// The path given.
         path: String,
@@ -437,7 +437,10 @@ mod tests {
             assert_eq!(events, [LinkEvent::Failed(LinkError::NotAPort { path: path.into(), what })], "{path}");
         }
         let e = LinkError::NotAPort { path: "/dev/null".into(), what: "a device that is not a terminal" };
-        assert!(e.to_string().starts_with("/dev/null is a device that is not a terminal, not a serial port"), "{e}");
+        assert!(
+            e.to_string().starts_with("/dev/null is a device that is not a terminal; a board's port is a serial port"),
+            "{e}"
+        );
         let _ = std::fs::remove_dir(&dir);
 
         assert_eq!(probe_port("/dev/ncasense-no-such-port"), Ok(PortPath::Missing));

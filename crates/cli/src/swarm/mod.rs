@@ -237,11 +237,14 @@ fn readings(common: &CommonArgs, board: &BoardSpec, duration: Duration) -> Resul
     Ok((Arc::new(schedule), None))
 }
 
-/// Print the port's counters, if the readings come from a port.
-fn report_port(port: &Option<Arc<PortFeed>>, json: bool) {
+/// Print the port's counters, if the readings come from a port; fails when the port failed or
+/// no frame's readings reached the agents (the estimates are then not the board's).
+fn report_port(port: &Option<Arc<PortFeed>>, json: bool) -> Result<()> {
     if let Some(p) = port {
         report::print_port(&p.status(), json);
+        p.finish()?;
     }
+    Ok(())
 }
 
 fn run_board(a: RunArgs) -> Result<()> {
@@ -277,8 +280,7 @@ fn run_board(a: RunArgs) -> Result<()> {
     let stats =
         board_run::run_board(model, feed, config, driver, duration, every, |o| print_observation(o, total, a.json))?;
     print_stats(&stats, a.json);
-    report_port(&port, a.json);
-    Ok(())
+    report_port(&port, a.json)
 }
 
 #[cfg(not(feature = "zenoh"))]
@@ -345,8 +347,7 @@ fn run_agent(a: AgentArgs) -> Result<()> {
     let total = cells.len();
     report_swarm(&swarm, Some(duration).filter(|d| !d.is_zero()), every, |o| print_observation(o, total, a.json));
     print_stats(&swarm.stop()?, a.json);
-    report_port(&port, a.json);
-    Ok(())
+    report_port(&port, a.json)
 }
 
 #[cfg(not(feature = "zenoh"))]
