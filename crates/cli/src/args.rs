@@ -141,7 +141,7 @@ pub fn positive_f32(s: &str) -> Result<f32, String> {
 pub fn fire_rate(s: &str) -> Result<f32, String> {
     match s.trim().parse::<f32>() {
         Ok(v) if v > 0.0 && v <= 1.0 => Ok(v),
-        _ => Err(format!("{s}: accepted range is 0 < rate <= 1")),
+        _ => Err(format!("fire rate {s}: accepted range is 0 < rate <= 1")),
     }
 }
 
