@@ -287,7 +287,7 @@ impl Calibration {
         let s = ncasense_fsio::limits::CALIBRATION.read_to_string(path)?;
         let c: Calibration =
             serde_json::from_str(&s).map_err(|e| BoardError::Json { path: path.into(), message: e.to_string() })?;
-        if c.coils.len() != c.rows * c.cols {
+        if c.rows.checked_mul(c.cols) != Some(c.coils.len()) {
             return Err(BoardError::Json {
                 path: path.into(),
                 message: format!("{} curves for a {} x {} board", c.coils.len(), c.rows, c.cols),
