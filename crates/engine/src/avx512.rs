@@ -69,6 +69,34 @@ struct RawGemm {
     finish: Finish,
 }
 
+impl RawGemm {
+    /// The raw form of `C = op(A)·B` with `rows` rows of `C` and inner dimension `depth` (for
+    /// `C += Aᵀ·B` the caller passes `A`'s columns as `rows` and its rows as `depth`).
+    fn new(
+        rows: usize,
+        depth: usize,
+        a: &Mat<'_, f32>,
+        b: &Mat<'_, f32>,
+        c: &mut MatMut<'_, f32>,
+        start: Start,
+        finish: Finish,
+    ) -> Self {
+        RawGemm {
+            rows,
+            nv: b.cols() / LANES,
+            depth,
+            a: a.data().as_ptr(),
+            lda: a.ld(),
+            b: b.data().as_ptr(),
+            ldb: b.ld(),
+            c: c.data_mut().as_mut_ptr(),
+            ldc: c.ld(),
+            start,
+            finish,
+        }
+    }
+}
+
 /// See [`portable::gemm`]; `n` must be a multiple of 16 (else the portable kernel runs).
 pub(crate) fn gemm(a: Mat<'_, f32>, b: Mat<'_, f32>, mut c: MatMut<'_, f32>, epi: Epilogue<'_, f32>) {
     if !has_avx512() || !b.cols().is_multiple_of(LANES) {
@@ -81,19 +109,7 @@ pub(crate) fn gemm(a: Mat<'_, f32>, b: Mat<'_, f32>, mut c: MatMut<'_, f32>, epi
         Epilogue::BiasRelu(bias) => (Start::Bias(bias.as_ptr()), Finish::Relu),
         Epilogue::ReluMask(h) => (Start::Zero, Finish::ReluMask { h: h.data().as_ptr(), ldh: h.ld() }),
     };
-    let g = RawGemm {
-        rows: a.rows(),
-        nv: b.cols() / LANES,
-        depth: a.cols(),
-        a: a.data().as_ptr(),
-        lda: a.ld(),
-        b: b.data().as_ptr(),
-        ldb: b.ld(),
-        c: c.data_mut().as_mut_ptr(),
-        ldc: c.ld(),
-        start,
-        finish,
-    };
+    let g = RawGemm::new(a.rows(), a.cols(), &a, &b, &mut c, start, finish);
     // SAFETY: AVX-512F is present (checked above); `assert_gemm` checked that the shapes
     // agree, and the `Mat` views that their buffers hold them, which is `RawGemm`'s invariant
     // (`C` is borrowed mutably, so it overlaps nothing).
@@ -106,19 +122,7 @@ pub(crate) fn gemm_tn_acc(a: Mat<'_, f32>, b: Mat<'_, f32>, mut c: MatMut<'_, f3
         return portable::gemm_tn_acc(a, b, c);
     }
     portable::assert_gemm_tn(&a, &b, &c);
-    let g = RawGemm {
-        rows: a.cols(),
-        nv: b.cols() / LANES,
-        depth: a.rows(),
-        a: a.data().as_ptr(),
-        lda: a.ld(),
-        b: b.data().as_ptr(),
-        ldb: b.ld(),
-        c: c.data_mut().as_mut_ptr(),
-        ldc: c.ld(),
-        start: Start::Accumulate,
-        finish: Finish::Store,
-    };
+    let g = RawGemm::new(a.cols(), a.rows(), &a, &b, &mut c, Start::Accumulate, Finish::Store);
     // SAFETY: as in `gemm`, with `A` read transposed: `A(row, l) = a[l * lda + row]` for
     // `row < na = a.cols()`, `l < m = a.rows()`, inside the checked view.
     unsafe { run_gemm::<true>(&g) }
