@@ -8,17 +8,24 @@ use std::process::Output;
 use serde_json::Value;
 
 // The shared helpers under this file's older names.
-use common::{command, kit_arg as kit, scratch_with as tmp};
+use common::{command, json_lines, kit_arg as kit, scratch_with as tmp};
 
 fn swarm(args: &[&str]) -> Output {
     command().arg("swarm").args(args).output().unwrap()
 }
 
-fn json_lines(out: &Output) -> Vec<Value> {
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{l:?}: {e}")))
-        .collect()
+/// `swarm run --model <the kit's calibrated model> <flags> --json`, asserted to succeed: its JSON lines.
+fn run_json(flags: &[&str]) -> Vec<Value> {
+    let model = kit("Calibrated.safetensors");
+    let out = swarm(&[&["run", "--model", &model][..], flags, &["--json"]].concat());
+    assert!(out.status.success(), "{flags:?}: {}", String::from_utf8_lossy(&out.stderr));
+    json_lines(&out.stdout)
+}
+
+/// [`run_json`] with `--readings` naming a scratch file `file_name` that holds [`READING`].
+fn run_json_on_reading(file_name: &str, flags: &[&str]) -> Vec<Value> {
+    let readings = tmp(file_name, READING);
+    run_json(&[&["--readings", readings.to_str().unwrap()][..], flags].concat())
 }
 
 /// A load of about 180 g under the two left-hand coils of the bottom rows (kit row order).
@@ -31,7 +38,7 @@ fn a_simulated_run_reports_the_estimate_over_time() {
     let args = ["run", "--model", &model, "--readings", readings.to_str().unwrap(), "--transport", "sim"];
     let out = swarm(&[&args[..], &["--duration", "2", "--every", "0.5", "--truth", "-40,-40", "--json"]].concat());
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let lines = json_lines(&out);
+    let lines = json_lines(&out.stdout);
     assert_eq!(lines.len(), 5, "4 observations and a summary");
     for (k, l) in lines[..4].iter().enumerate() {
         assert!((l["t"].as_f64().unwrap() - 0.5 * (k + 1) as f64).abs() < 1e-9);
@@ -54,38 +61,31 @@ fn a_simulated_run_reports_the_estimate_over_time() {
 
 #[test]
 fn a_real_time_run_with_faults_keeps_the_survivors_talking() {
-    let readings = tmp("faults.txt", READING);
-    let model = kit("Calibrated.safetensors");
-    let out = swarm(&[
-        "run",
-        "--model",
-        &model,
-        "--readings",
-        readings.to_str().unwrap(),
-        "--duration",
-        "1.5",
-        "--every",
-        "0.5",
-        "--rate",
-        "40",
-        "--kill-cell",
-        "0:3",
-        "--kill-at",
-        "0.5",
-        "--freeze",
-        "1:1@0.2+0.3",
-        "--restart",
-        "3:3@0.8",
-        "--drop",
-        "0.1",
-        "--delay",
-        "5",
-        "--delay-jitter",
-        "5",
-        "--json",
-    ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let lines = json_lines(&out);
+    let lines = run_json_on_reading(
+        "faults.txt",
+        &[
+            "--duration",
+            "1.5",
+            "--every",
+            "0.5",
+            "--rate",
+            "40",
+            "--kill-cell",
+            "0:3",
+            "--kill-at",
+            "0.5",
+            "--freeze",
+            "1:1@0.2+0.3",
+            "--restart",
+            "3:3@0.8",
+            "--drop",
+            "0.1",
+            "--delay",
+            "5",
+            "--delay-jitter",
+            "5",
+        ],
+    );
     let last = &lines[lines.len() - 2];
     assert_eq!(last["publishing"], 15, "one agent killed, the others publishing: {last}");
     let s = &lines[lines.len() - 1]["summary"];
@@ -97,11 +97,7 @@ fn a_real_time_run_with_faults_keeps_the_survivors_talking() {
 
 #[test]
 fn the_twin_sensor_feeds_placements_with_their_truth() {
-    let model = kit("Calibrated.safetensors");
-    let out = swarm(&[
-        "run",
-        "--model",
-        &model,
+    let lines = run_json(&[
         "--sensor",
         "twin",
         "--flip-rows",
@@ -115,10 +111,7 @@ fn the_twin_sensor_feeds_placements_with_their_truth() {
         "4",
         "--every",
         "1",
-        "--json",
     ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let lines = json_lines(&out);
     // Observations at 1.0 and 2.0 s see the first placement, 3.0 and 4.0 s the second.
     let err = |k: usize| lines[k]["error"].as_f64().unwrap();
     assert!(err(0) < 30.0 && err(3) < 30.0, "{lines:?}");
@@ -152,29 +145,22 @@ fn bad_input_is_refused_with_the_range() {
 #[cfg(feature = "zenoh")]
 #[test]
 fn one_process_per_agent_over_zenoh() {
-    let readings = tmp("procs.txt", READING);
-    let model = kit("Calibrated.safetensors");
-    let out = swarm(&[
-        "run",
-        "--model",
-        &model,
-        "--readings",
-        readings.to_str().unwrap(),
-        "--transport",
-        "zenoh",
-        "--processes",
-        "--duration",
-        "2",
-        "--every",
-        "0.5",
-        "--kill-cell",
-        "2:0",
-        "--kill-at",
-        "1",
-        "--json",
-    ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let lines = json_lines(&out);
+    let lines = run_json_on_reading(
+        "procs.txt",
+        &[
+            "--transport",
+            "zenoh",
+            "--processes",
+            "--duration",
+            "2",
+            "--every",
+            "0.5",
+            "--kill-cell",
+            "2:0",
+            "--kill-at",
+            "1",
+        ],
+    );
     assert_eq!(lines[1]["publishing"], 16, "all 16 processes heard before the kill: {lines:?}");
     assert_eq!(lines[lines.len() - 2]["publishing"], 15, "the killed process fell silent: {lines:?}");
     let s = &lines[lines.len() - 1]["summary"];
