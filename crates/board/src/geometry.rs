@@ -6,6 +6,13 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The most coils a [`BoardGeometry`] may have (`rows * cols`): 4,194,304 (2048 x 2048), the
+/// same bound as the engine's `ncasense_model::MAX_BOARD_CELLS`, so every board the engine can
+/// run (the scalability experiment's largest is 1000 x 1000) is a valid geometry, and a
+/// `dataset.json` cannot make a loader size per-coil buffers (a `samples.csv` header of
+/// `3 * coils` columns) past about 100 MB.
+pub const MAX_COILS: usize = 1 << 22;
+
 /// One coil's footprint: an axis-aligned square of side `size` mm centred on its cell.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CoilGeometry {
@@ -46,6 +53,14 @@ pub enum GeometryError {
     /// The pitch is not a positive number.
     #[error("pitch must be a positive number of mm, got {0}")]
     Pitch(f64),
+    /// More coils than [`MAX_COILS`] (or `rows * cols` past `usize`).
+    #[error("board {rows} x {cols}: accepted: rows * cols <= {max} coils (MAX_COILS, e.g. 2048 x 2048)", max = MAX_COILS)]
+    TooManyCoils {
+        /// Rows given.
+        rows: usize,
+        /// Columns given.
+        cols: usize,
+    },
     /// The coil side is not in (0, pitch].
     #[error("coil size must be in (0, pitch = {pitch}] mm, got {coil_size}")]
     CoilSize {
@@ -79,11 +94,15 @@ impl BoardGeometry {
     /// The paper's board: 4 x 4 coils of 30 mm at 37.5 mm pitch.
     pub const PAPER: BoardGeometry = BoardGeometry { rows: 4, cols: 4, coil_size: 30.0, pitch: 37.5 };
 
-    /// Check the numbers: at least one row and column, a positive coil size no larger than the
-    /// pitch (coils must not overlap).
+    /// Check the numbers: at least one row and column, at most [`MAX_COILS`] coils (computed
+    /// without overflow), a positive coil size no larger than the pitch (coils must not
+    /// overlap).
     pub fn validate(&self) -> Result<(), GeometryError> {
         if self.rows == 0 || self.cols == 0 {
             return Err(GeometryError::NoCoils { rows: self.rows, cols: self.cols });
+        }
+        if !self.rows.checked_mul(self.cols).is_some_and(|n| n <= MAX_COILS) {
+            return Err(GeometryError::TooManyCoils { rows: self.rows, cols: self.cols });
         }
         if !(self.pitch.is_finite() && self.pitch > 0.0) {
             return Err(GeometryError::Pitch(self.pitch));
@@ -94,9 +113,10 @@ impl BoardGeometry {
         Ok(())
     }
 
-    /// Number of coils (`rows * cols`).
+    /// Number of coils (`rows * cols`; saturating at `usize::MAX` for a geometry that does not
+    /// [`validate`](Self::validate), so asking never panics).
     pub fn coils(&self) -> usize {
-        self.rows * self.cols
+        self.rows.saturating_mul(self.cols)
     }
 
     /// Board width (`cols * pitch`), mm.
@@ -197,5 +217,23 @@ mod tests {
             BoardGeometry { coil_size: 40.0, ..BoardGeometry::PAPER }.validate().unwrap_err().to_string(),
             "coil size must be in (0, pitch = 37.5] mm, got 40"
         );
+    }
+
+    #[test]
+    fn the_coil_count_is_bounded_without_overflow() {
+        let board = |rows, cols| BoardGeometry { rows, cols, ..BoardGeometry::PAPER };
+        assert!(board(2048, 2048).validate().is_ok());
+        assert!(board(1000, 1000).validate().is_ok(), "the scalability experiment's largest board");
+        assert_eq!(board(2048, 2049).validate(), Err(GeometryError::TooManyCoils { rows: 2048, cols: 2049 }));
+        assert_eq!(
+            board(MAX_COILS + 1, 1).validate(),
+            Err(GeometryError::TooManyCoils { rows: MAX_COILS + 1, cols: 1 })
+        );
+        let overflow = board(usize::MAX, 3);
+        assert_eq!(
+            overflow.validate().unwrap_err().to_string(),
+            format!("board {} x 3: accepted: rows * cols <= 4194304 coils (MAX_COILS, e.g. 2048 x 2048)", usize::MAX)
+        );
+        assert_eq!(overflow.coils(), usize::MAX, "counting never panics");
     }
 }

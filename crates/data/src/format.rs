@@ -173,6 +173,10 @@ impl Dataset {
                 message: format!("format_version {} is not the supported {FORMAT_VERSION}", info.format_version),
             });
         }
+        // Before anything is sized from it: at most `MAX_COILS` coils, counted without overflow.
+        info.geometry
+            .validate()
+            .map_err(|e| DatasetError::Json { path: info_path.clone(), message: format!("geometry: {e}") })?;
         let n = info.geometry.coils();
         let path = dir.join(SAMPLES_FILE);
         let text = ncasense_fsio::limits::DATASET_SAMPLES.read_to_string(&path)?;
@@ -301,6 +305,24 @@ mod tests {
         std::fs::write(&info, json.replacen("\"notes\"", "\"notez\": [], \"notes\"", 1)).unwrap();
         let e = Dataset::load(dir.path()).unwrap_err().to_string();
         assert!(e.contains("dataset.json") && e.contains("unknown field `notez`"), "{e}");
+    }
+
+    #[test]
+    fn a_geometry_past_max_coils_is_refused_before_samples_are_read() {
+        let dir = TestDir::new("format_geometry");
+        tiny().save(dir.path()).unwrap();
+        let info = dir.path().join(INFO_FILE);
+        let json = std::fs::read_to_string(&info).unwrap();
+        assert!(json.contains("\"rows\": 1,"), "{json}");
+        // rows * cols overflows usize; 2e8 coils would build a header of gigabytes.
+        for (rows, product) in [("18446744073709551615", "18446744073709551615 x 2"), ("100000000", "100000000 x 2")] {
+            std::fs::write(&info, json.replacen("\"rows\": 1,", &format!("\"rows\": {rows},"), 1)).unwrap();
+            let e = Dataset::load(dir.path()).unwrap_err().to_string();
+            assert!(e.contains("dataset.json") && e.contains(product) && e.contains("rows * cols <= 4194304"), "{e}");
+        }
+        std::fs::write(&info, json.replacen("\"rows\": 1,", "\"rows\": 0,", 1)).unwrap();
+        let e = Dataset::load(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("dataset.json: geometry: board needs at least 1 row"), "{e}");
     }
 
     #[test]
