@@ -11,6 +11,7 @@ use std::time::Duration;
 use ncasense_agent::{UpdateRule, MAX_CHANNELS};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 
 use crate::clock::{ClockSpec, NodeClock};
 use crate::fault::{FaultKind, FaultPlan, LinkFaults, Liveness};
@@ -20,7 +21,7 @@ use crate::node::{AgentNode, BoardSpec};
 use crate::sensor::SensorFeed;
 
 /// Counters of a group (or, summed, of a run).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct GroupStats {
     /// Agents in the group.
     pub agents: u64,

@@ -318,14 +318,18 @@ impl<L: FnMut(usize, &Launch) -> Command> Supervisor<L> {
 mod tests {
     use super::*;
     use crate::fault::FaultEvent;
+    use crate::group::GroupStats;
 
     /// A child that speaks the protocol: ready line (when asked), sleep, summary with its
     /// number of agents = its process index + 1 and `published` = its run's milliseconds.
     fn launcher(k: usize, l: &Launch) -> Command {
         let summary = Summary {
             summary: RunSummary {
-                agents: k as u64 + 1,
-                published: l.duration.as_millis() as u64,
+                counters: GroupStats {
+                    agents: k as u64 + 1,
+                    published: l.duration.as_millis() as u64,
+                    ..Default::default()
+                },
                 ..Default::default()
             },
         };
@@ -347,7 +351,7 @@ mod tests {
         assert_eq!(reports.len(), 3, "{reports:?}");
         assert!(reports[2] >= run);
         let lives = s.finish(Duration::from_secs(10));
-        let agents: Vec<Vec<u64>> = lives.iter().map(|l| l.iter().map(|s| s.agents).collect()).collect();
+        let agents: Vec<Vec<u64>> = lives.iter().map(|l| l.iter().map(|s| s.counters.agents).collect()).collect();
         assert_eq!(agents, vec![vec![1], vec![], vec![3]]);
     }
 
@@ -360,7 +364,7 @@ mod tests {
         let lives = s.finish(Duration::from_secs(10));
         // The first life was ended by the restart; the second ran for what was left.
         assert_eq!(lives[0].len(), 1, "{lives:?}");
-        let left = lives[0][0].published;
+        let left = lives[0][0].counters.published;
         assert!((200..=300).contains(&left), "{left} ms");
     }
 

@@ -11,6 +11,7 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
+use crate::group::GroupStats;
 use crate::observe::Observation;
 use crate::port::PortStatus;
 use crate::runtime::RunStats;
@@ -89,32 +90,12 @@ impl<T> Summary<T> {
 /// A run's counters and resource use (rates to 3 decimals, CPU shares to 6).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
-    /// Agents run.
-    pub agents: u64,
+    /// The counters of all the run's groups added up (their fields stand at the top level of
+    /// the JSON object).
+    #[serde(flatten)]
+    pub counters: GroupStats,
     /// Wall seconds from start to stop.
     pub wall_s: f64,
-    /// Ticks of all agents.
-    pub ticks: u64,
-    /// Ticks that applied the update.
-    pub updates: u64,
-    /// Messages published.
-    pub published: u64,
-    /// Publications that failed.
-    pub publish_errors: u64,
-    /// Frames received.
-    pub frames: u64,
-    /// Frames that failed to decode.
-    pub decode_errors: u64,
-    /// Messages delivered into a mailbox.
-    pub delivered: u64,
-    /// Deliveries lost to the link faults.
-    pub dropped: u64,
-    /// Messages refused (stale, foreign or off the board).
-    pub refused: u64,
-    /// Messages addressed to dead agents.
-    pub to_dead: u64,
-    /// Agent restarts.
-    pub restarts: u64,
     /// Messages published per agent per second.
     pub messages_per_agent_s: f64,
     /// Deliveries per agent per second.
@@ -128,21 +109,9 @@ pub struct RunSummary {
 impl RunSummary {
     /// The JSON form of `s`.
     pub fn new(s: &RunStats) -> Self {
-        let g = &s.stats;
         RunSummary {
-            agents: g.agents,
+            counters: s.stats,
             wall_s: round(s.wall.as_secs_f64(), 3),
-            ticks: g.ticks,
-            updates: g.updates,
-            published: g.published,
-            publish_errors: g.publish_errors,
-            frames: g.frames,
-            decode_errors: g.decode_errors,
-            delivered: g.delivered,
-            dropped: g.dropped,
-            refused: g.refused,
-            to_dead: g.to_dead,
-            restarts: g.restarts,
             messages_per_agent_s: round(s.messages_per_agent_per_second(), 3),
             deliveries_per_agent_s: round(s.deliveries_per_agent_per_second(), 3),
             cpu_per_agent: s.cpu_per_agent().map(|v| round(v, 6)),
@@ -273,19 +242,20 @@ impl ProcessesSummary {
     /// the watcher's (frames, decode errors).
     pub fn new(lives: &[Vec<RunSummary>], watcher: (u64, u64)) -> Self {
         let all: Vec<&RunSummary> = lives.iter().flatten().collect();
-        let sum = |f: fn(&RunSummary) -> u64| -> u64 { all.iter().map(|s| f(s)).sum() };
-        let agents = sum(|s| s.agents);
+        let mut total = GroupStats::default();
+        all.iter().for_each(|s| total.add(&s.counters));
+        let agents = total.agents;
         let per_agent = |v: f64| if agents > 0 { v / agents as f64 } else { 0.0 };
-        let cpu_cores: f64 = all.iter().filter_map(|s| Some(s.cpu_per_agent? * s.agents as f64)).sum();
-        let msgs: f64 = all.iter().map(|s| s.messages_per_agent_s * s.agents as f64).sum();
+        let cpu_cores: f64 = all.iter().filter_map(|s| Some(s.cpu_per_agent? * s.counters.agents as f64)).sum();
+        let msgs: f64 = all.iter().map(|s| s.messages_per_agent_s * s.counters.agents as f64).sum();
         ProcessesSummary {
             processes: lives.len(),
             processes_reporting: lives.iter().filter(|l| !l.is_empty()).count(),
             agents_reporting: agents,
-            published: sum(|s| s.published),
-            delivered: sum(|s| s.delivered),
-            dropped: sum(|s| s.dropped),
-            decode_errors: sum(|s| s.decode_errors),
+            published: total.published,
+            delivered: total.delivered,
+            dropped: total.dropped,
+            decode_errors: total.decode_errors,
             messages_per_agent_s: per_agent(msgs),
             cpu_per_agent: per_agent(cpu_cores),
             watcher_frames: watcher.0,
@@ -338,7 +308,6 @@ mod tests {
     use std::time::Duration;
 
     use super::*;
-    use crate::group::GroupStats;
     use crate::observe::BoardEstimate;
 
     fn observation(error: Option<[f32; 2]>) -> Observation {
@@ -377,6 +346,8 @@ mod tests {
         assert_eq!(summary.cpu_per_agent, Some(0.01));
         let line = serde_json::to_string(&Summary { summary: summary.clone() }).unwrap();
         assert!(Summary::<RunSummary>::is_summary_line(&line), "{line}");
+        assert!(line.starts_with(r#"{"summary":{"agents":4,"ticks":0,"#), "counters at the top level: {line}");
+        assert!(line.contains(r#""delivered":200,"#), "{line}");
         let back: Summary<RunSummary> = serde_json::from_str(&line).unwrap();
         assert_eq!(back.summary, summary);
         let text = run_stats_text(&s);
@@ -389,8 +360,7 @@ mod tests {
     #[test]
     fn the_processes_summary_weights_by_agents() {
         let one = |agents, published, rate, cpu| RunSummary {
-            agents,
-            published,
+            counters: GroupStats { agents, published, ..GroupStats::default() },
             messages_per_agent_s: rate,
             cpu_per_agent: cpu,
             ..RunSummary::default()
