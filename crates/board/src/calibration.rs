@@ -216,6 +216,58 @@ pub struct CoilCalibration {
     pub points: usize,
 }
 
+/// The polynomial degrees a calibration may have ([`Calibration::fit`] and
+/// [`Calibration::load`]).
+pub const DEGREE_RANGE: std::ops::RangeInclusive<usize> = 1..=6;
+
+/// Why a [`Calibration`]'s curves cannot be applied (the field is named as in the JSON file:
+/// `coils[k].polynomial.x_scale`).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum CurveError {
+    /// `degree` is outside [`DEGREE_RANGE`].
+    #[error("degree {degree}: accepted range is {}..={}", DEGREE_RANGE.start(), DEGREE_RANGE.end())]
+    Degree {
+        /// The degree given.
+        degree: usize,
+    },
+    /// A curve does not have `degree + 1` coefficients.
+    #[error("coils[{coil}].polynomial.coeffs holds {got} coefficients: degree {degree} needs {}", degree + 1)]
+    CoefficientCount {
+        /// The coil's row-major index.
+        coil: usize,
+        /// The calibration's degree.
+        degree: usize,
+        /// Coefficients the curve holds.
+        got: usize,
+    },
+    /// `x_scale` is not a finite positive number (`grams` divides by it).
+    #[error("coils[{coil}].polynomial.x_scale = {value:?}: accepted range is a finite number > 0")]
+    XScale {
+        /// The coil's row-major index.
+        coil: usize,
+        /// The value given.
+        value: f64,
+    },
+    /// A coefficient is not finite (only reachable from code: JSON holds finite numbers).
+    #[error("coils[{coil}].polynomial.coeffs[{index}] = {value:?}: accepted range is a finite number")]
+    Coefficient {
+        /// The coil's row-major index.
+        coil: usize,
+        /// The coefficient's index (constant term 0).
+        index: usize,
+        /// The value given.
+        value: f64,
+    },
+    /// `rmse_g` is not a finite number >= 0.
+    #[error("coils[{coil}].rmse_g = {value:?}: accepted range is a finite number >= 0")]
+    Rmse {
+        /// The coil's row-major index.
+        coil: usize,
+        /// The value given.
+        value: f64,
+    },
+}
+
 /// A whole board's calibration, as saved to JSON.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -234,7 +286,7 @@ impl Calibration {
     /// Fit each coil's polynomial (degree `degree`, 1 to 6) to its own response in `records`
     /// (loading and unloading levels, plus the zero point of each repetition).
     pub fn fit(records: &[IndentationRecord], rows: usize, cols: usize, degree: usize) -> Result<Self, BoardError> {
-        if !(1..=6).contains(&degree) {
+        if !DEGREE_RANGE.contains(&degree) {
             return Err(BoardError::Calibration(format!("polynomial degree must be 1 to 6, got {degree}")));
         }
         let coils = (0..rows * cols)
@@ -257,6 +309,31 @@ impl Calibration {
             })
             .collect::<Result<_, BoardError>>()?;
         Ok(Calibration { rows, cols, degree, coils })
+    }
+
+    /// Check every curve against the degree: `degree` within [`DEGREE_RANGE`], `degree + 1`
+    /// finite coefficients per coil, a finite positive `x_scale` and a finite `rmse_g >= 0`;
+    /// the first problem is named by coil and field.
+    pub fn validate_curves(&self) -> Result<(), CurveError> {
+        if !DEGREE_RANGE.contains(&self.degree) {
+            return Err(CurveError::Degree { degree: self.degree });
+        }
+        for (coil, c) in self.coils.iter().enumerate() {
+            let p = &c.polynomial;
+            if p.coeffs.len() != self.degree + 1 {
+                return Err(CurveError::CoefficientCount { coil, degree: self.degree, got: p.coeffs.len() });
+            }
+            if !(p.x_scale.is_finite() && p.x_scale > 0.0) {
+                return Err(CurveError::XScale { coil, value: p.x_scale });
+            }
+            if let Some((index, &value)) = p.coeffs.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(CurveError::Coefficient { coil, index, value });
+            }
+            if !(c.rmse_g.is_finite() && c.rmse_g >= 0.0) {
+                return Err(CurveError::Rmse { coil, value: c.rmse_g });
+            }
+        }
+        Ok(())
     }
 
     /// Grams on coil `k` for a baseline-relative code `delta = baseline - code`.
@@ -282,7 +359,8 @@ impl Calibration {
         std::fs::write(path, s).map_err(|e| BoardError::Io { path: path.into(), source: e })
     }
 
-    /// Load from JSON, checking that there is one curve per coil.
+    /// Load from JSON, checking that there is one curve per coil and that every curve fits
+    /// the degree ([`Calibration::validate_curves`]); the message names the file and field.
     pub fn load(path: &Path) -> Result<Self, BoardError> {
         let s = ncasense_fsio::limits::CALIBRATION.read_to_string(path)?;
         let c: Calibration =
@@ -293,6 +371,7 @@ impl Calibration {
                 message: format!("{} curves for a {} x {} board", c.coils.len(), c.rows, c.cols),
             });
         }
+        c.validate_curves().map_err(|e| BoardError::Json { path: path.into(), message: e.to_string() })?;
         Ok(c)
     }
 }
@@ -363,6 +442,45 @@ mod tests {
         std::fs::write(&cp, text).unwrap();
         let e = Calibration::load(&cp).unwrap_err().to_string();
         assert!(e.contains("cal.json") && e.contains("unknown field `degre`"), "{e}");
+    }
+
+    #[test]
+    fn curves_that_do_not_fit_the_degree_or_divide_by_zero_are_refused() {
+        let dir = crate::testdir::TestDir::new("calib_curves");
+        let curve = |x_scale: f64, coeffs: Vec<f64>| CoilCalibration {
+            polynomial: Polynomial { x_scale, coeffs },
+            rmse_g: 0.025,
+            points: 6,
+        };
+        let good = Calibration { rows: 1, cols: 2, degree: 2, coils: vec![curve(36889.0, vec![0.04, 397.7, 2.2]); 2] };
+        assert_eq!(good.validate_curves(), Ok(()));
+        let path = dir.path().join("cal.json");
+        let load = |c: &Calibration| {
+            c.save(&path).unwrap();
+            Calibration::load(&path).map_err(|e| e.to_string())
+        };
+        assert_eq!(load(&good).unwrap(), good);
+        // "degree": 5 with curves of 3 coefficients used to load.
+        let e = load(&Calibration { degree: 5, ..good.clone() }).unwrap_err();
+        assert!(e.contains("cal.json: coils[0].polynomial.coeffs holds 3 coefficients: degree 5 needs 6"), "{e}");
+        let e = load(&Calibration { degree: 0, coils: vec![curve(1.0, vec![1.0]); 2], ..good.clone() }).unwrap_err();
+        assert!(e.contains("cal.json: degree 0: accepted range is 1..=6"), "{e}");
+        // "x_scale": 0 made every grams() NaN or infinite.
+        let mut zero = good.clone();
+        zero.coils[1].polynomial.x_scale = 0.0;
+        let e = load(&zero).unwrap_err();
+        assert!(
+            e.contains("cal.json: coils[1].polynomial.x_scale = 0.0: accepted range is a finite number > 0"),
+            "{e}"
+        );
+        zero.coils[1].polynomial.x_scale = -2.0;
+        assert_eq!(zero.validate_curves(), Err(CurveError::XScale { coil: 1, value: -2.0 }));
+        let mut inf = good.clone();
+        inf.coils[0].polynomial.coeffs[2] = f64::INFINITY;
+        assert_eq!(inf.validate_curves(), Err(CurveError::Coefficient { coil: 0, index: 2, value: f64::INFINITY }));
+        let mut rmse = good.clone();
+        rmse.coils[0].rmse_g = -1.0;
+        assert!(load(&rmse).unwrap_err().contains("coils[0].rmse_g = -1"));
     }
 
     #[test]
