@@ -20,10 +20,29 @@
 //!    (see [`super::ldc_codes`]).
 
 use super::geometry::BoardGeometry;
+use super::ldc_codes::{frequency_to_code, resonance_frequency};
 use serde::{Deserialize, Serialize};
+use std::ops::RangeInclusive;
 
 /// Standard gravity, m/s² (turns grams into newtons: `F = m g / 1000`).
 pub const STANDARD_GRAVITY: f64 = 9.80665;
+
+/// Accepted [`TwinParameters::inductance_h`], H: 1 nH to 100 mH. With
+/// [`CAPACITANCE_RANGE_F`] this holds every LC tank that resonates in the LDC1614's sensor
+/// range (1 kHz to 10 MHz in its datasheet: `L C` from 2.5e-16 to 2.5e-8 s²) with real parts,
+/// and keeps `L C >= 1e-24`, far from f64 underflow (1e-300 H once made every idle code
+/// infinite).
+pub const INDUCTANCE_RANGE_H: RangeInclusive<f64> = 1e-9..=1e-1;
+/// Accepted [`TwinParameters::capacitance_f`], F: 1 fF to 1 mF (see [`INDUCTANCE_RANGE_H`]).
+pub const CAPACITANCE_RANGE_F: RangeInclusive<f64> = 1e-15..=1e-3;
+/// Accepted [`TwinParameters::f_ref_hz`], Hz: 1 MHz to 100 MHz, around the LDC1614's
+/// reference clock (an external 2 MHz to 40 MHz clock, or its 43.4 MHz internal oscillator).
+pub const REFERENCE_CLOCK_RANGE_HZ: RangeInclusive<f64> = 1e6..=1e8;
+/// Accepted idle resonance frequency `1 / (2 pi sqrt(L C))` of the nominal tank, Hz: 100 Hz
+/// to 1 GHz, a decade past the LDC1614's 1 kHz to 10 MHz on each side, so the twin can still
+/// show a tank outside the chip's range (codes past 28 bits are flagged over-range), while
+/// the idle codes stay finite.
+pub const RESONANCE_RANGE_HZ: RangeInclusive<f64> = 1e2..=1e9;
 
 /// Every number of the twin, defaults from the paper (SPEC §1) or stated choices.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -152,7 +171,10 @@ impl TwinParameters {
     }
 
     /// Check ranges: fractions in [0, 1) with the spread summing below 1, positive physical
-    /// constants, non-negative spreads.
+    /// constants, non-negative spreads; the tank's inductance, capacitance and reference
+    /// clock within [`INDUCTANCE_RANGE_H`], [`CAPACITANCE_RANGE_F`] and
+    /// [`REFERENCE_CLOCK_RANGE_HZ`], its idle resonance frequency within
+    /// [`RESONANCE_RANGE_HZ`] and the idle code it gives finite.
     pub fn validate(&self) -> Result<(), ParameterError> {
         let pos = [
             ("gravity", self.gravity),
@@ -170,6 +192,25 @@ impl TwinParameters {
             if !(v.is_finite() && v > 0.0) {
                 return Err(ParameterError::NotPositive { name, value: v });
             }
+        }
+        let ranges = [
+            ("inductance_h", self.inductance_h, INDUCTANCE_RANGE_H, "H"),
+            ("capacitance_f", self.capacitance_f, CAPACITANCE_RANGE_F, "F"),
+            ("f_ref_hz", self.f_ref_hz, REFERENCE_CLOCK_RANGE_HZ, "Hz"),
+        ];
+        for (name, value, range, unit) in ranges {
+            if !range.contains(&value) {
+                return Err(ParameterError::OutOfRange { name, value, min: *range.start(), max: *range.end(), unit });
+            }
+        }
+        let frequency_hz = resonance_frequency(self.inductance_h, self.capacitance_f);
+        let idle_code = frequency_to_code(frequency_hz, self.f_ref_hz);
+        if !(RESONANCE_RANGE_HZ.contains(&frequency_hz) && idle_code.is_finite()) {
+            return Err(ParameterError::Resonance {
+                inductance_h: self.inductance_h,
+                capacitance_f: self.capacitance_f,
+                frequency_hz,
+            });
         }
         let nonneg = [
             ("crosstalk_edge", self.crosstalk_edge),
@@ -210,6 +251,35 @@ pub enum ParameterError {
         name: &'static str,
         /// Its value.
         value: f64,
+    },
+    /// A physical constant of the tank lies outside its plausible range.
+    #[error("{name} = {value:e} {unit}: accepted range is {min:e}..={max:e} {unit}")]
+    OutOfRange {
+        /// The parameter's field name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// The smallest accepted value.
+        min: f64,
+        /// The largest accepted value.
+        max: f64,
+        /// The unit of all three.
+        unit: &'static str,
+    },
+    /// The tank's idle resonance frequency lies outside [`RESONANCE_RANGE_HZ`].
+    #[error(
+        "inductance_h = {inductance_h:e} H with capacitance_f = {capacitance_f:e} F resonates at {frequency_hz:e} Hz: \
+         accepted range is {:e}..={:e} Hz",
+        RESONANCE_RANGE_HZ.start(),
+        RESONANCE_RANGE_HZ.end()
+    )]
+    Resonance {
+        /// `inductance_h`.
+        inductance_h: f64,
+        /// `capacitance_f`.
+        capacitance_f: f64,
+        /// The resonance frequency `1 / (2 pi sqrt(L C))`, Hz.
+        frequency_hz: f64,
     },
     /// A spread or share that must be at least 0 is not.
     #[error("{name} must be a number >= 0, got {value}")]
@@ -378,5 +448,31 @@ mod tests {
         assert!(bad.validate().is_err());
         let bad = TwinParameters { f_ref_hz: 0.0, ..TwinParameters::default() };
         assert!(bad.validate().unwrap_err().to_string().contains("f_ref_hz"));
+    }
+
+    #[test]
+    fn the_tank_is_bounded_so_idle_codes_stay_finite() {
+        // 1e-300 H with 1e-300 F: L C underflowed to 0 and every idle code was infinite.
+        let tiny = TwinParameters { inductance_h: 1e-300, capacitance_f: 1e-300, ..TwinParameters::default() };
+        assert_eq!(
+            tiny.validate().unwrap_err().to_string(),
+            "inductance_h = 1e-300 H: accepted range is 1e-9..=1e-1 H"
+        );
+        let tiny_c = TwinParameters { capacitance_f: 1e-300, ..TwinParameters::default() };
+        assert!(matches!(tiny_c.validate(), Err(ParameterError::OutOfRange { name: "capacitance_f", .. })));
+        let fast_clock = TwinParameters { f_ref_hz: 1e12, ..TwinParameters::default() };
+        assert!(matches!(fast_clock.validate(), Err(ParameterError::OutOfRange { name: "f_ref_hz", .. })));
+        // Each in range, but together 1 nH and 1 fF resonate at 159 GHz.
+        let fast_tank = TwinParameters { inductance_h: 1e-9, capacitance_f: 1e-15, ..TwinParameters::default() };
+        let e = fast_tank.validate().unwrap_err();
+        assert!(matches!(e, ParameterError::Resonance { .. }), "{e}");
+        assert!(e.to_string().contains("accepted range is 1e2..=1e9 Hz"), "{e}");
+        // 0.1 H with 1 mF: 16 Hz, too slow.
+        let slow_tank = TwinParameters { inductance_h: 0.1, capacitance_f: 1e-3, ..TwinParameters::default() };
+        assert!(matches!(slow_tank.validate(), Err(ParameterError::Resonance { .. })));
+        // The twin's own tank (3.75 MHz) and one past 28 bits (53 MHz, flagged over-range) pass.
+        assert!(TwinParameters { capacitance_f: 0.5e-12, ..TwinParameters::default() }.validate().is_ok());
+        let f = resonance_frequency(18e-6, 100e-12);
+        assert!(RESONANCE_RANGE_HZ.contains(&f) && (3.7e6..3.8e6).contains(&f), "{f}");
     }
 }
