@@ -20,6 +20,11 @@ pub const DISC_VERTICES: usize = 128;
 /// Areal density of the tetrominoes, g/mm² (72 g over four 25 mm squares).
 pub const TETROMINO_DENSITY: f64 = 72.0 / (4.0 * UNIT_MM * UNIT_MM);
 
+/// The heaviest object [`ObjectShape::new`] accepts, g: one tonne, ten times the largest load
+/// the CLI's indentation flags take (100 kg), so the contact pressure `m g / A` stays finite
+/// even over the smallest face a polygon may have.
+pub const MAX_OBJECT_MASS_G: f64 = 1e6;
+
 /// An object: a named contact face with a mass. The face is stored with its area centroid at
 /// the origin, so a placement's position is the object's true geometric centre.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -49,17 +54,28 @@ pub struct ObjectSpec {
 
 impl ObjectShape {
     /// Build an object from a face in any position: validates the polygon (simple rings,
-    /// non-zero area) and the mass (finite, > 0) and re-centres the face on its centroid.
+    /// vertices within [`super::polygon::MAX_COORDINATE_MM`], non-zero area) and the mass
+    /// (0 < m <= [`MAX_OBJECT_MASS_G`]) and re-centres the face on its centroid (refused if
+    /// that is not a finite point).
     pub fn new(name: &str, mass_g: f64, outer: Vec<Point>, holes: Vec<Vec<Point>>) -> Result<Self, BoardError> {
         let face = Polygon::new(outer, holes)
             .map_err(|e| BoardError::InvalidObject { name: name.to_string(), reason: e.to_string() })?;
-        if !(mass_g.is_finite() && mass_g > 0.0) {
+        if !(mass_g > 0.0 && mass_g <= MAX_OBJECT_MASS_G) {
             return Err(BoardError::InvalidObject {
                 name: name.to_string(),
-                reason: format!("mass must be a positive number of grams, got {mass_g}"),
+                reason: format!(
+                    "mass must be a positive number of grams, got {mass_g:?}: accepted range is 0 < mass_g <= {MAX_OBJECT_MASS_G:?} g"
+                ),
             });
         }
-        Ok(ObjectShape { name: name.to_string(), mass_g, face: face.centred() })
+        let face = face.centred();
+        if !face.outer.iter().chain(face.holes.iter().flatten()).flatten().all(|v| v.is_finite()) {
+            return Err(BoardError::InvalidObject {
+                name: name.to_string(),
+                reason: "the face's centroid is not a finite point".into(),
+            });
+        }
+        Ok(ObjectShape { name: name.to_string(), mass_g, face })
     }
 
     /// A polyomino from an outline in unit squares (scaled by [`UNIT_MM`]).
@@ -299,6 +315,20 @@ mod tests {
         let zero_mass = r#"{"name":"z","mass_g":0,"outer":[[0,0],[1,0],[0,1]]}"#;
         assert!(ObjectShape::from_json_str(zero_mass).is_err());
         assert!(ObjectShape::from_json_str("{").is_err());
+    }
+
+    #[test]
+    fn huge_faces_and_masses_are_refused() {
+        // A square of side 1e200 mm: its area overflowed and the centred face held NaN.
+        let huge = r#"{"name": "sq", "mass_g": 1e308, "outer": [[0,0],[1e200,0],[1e200,1e200],[0,1e200]]}"#;
+        let e = ObjectShape::from_json_str(huge).unwrap_err().to_string();
+        assert!(e.contains("\"sq\"") && e.contains("coordinate 1e200 mm: accepted range is -10000..=10000 mm"), "{e}");
+        let heavy = r#"{"name": "h", "mass_g": 1e308, "outer": [[0,0],[30,0],[30,30],[0,30]]}"#;
+        let e = ObjectShape::from_json_str(heavy).unwrap_err().to_string();
+        assert!(e.contains("got 1e308: accepted range is 0 < mass_g <= 1000000.0 g"), "{e}");
+        let square = vec![[0., 0.], [30., 0.], [30., 30.], [0., 30.]];
+        assert!(ObjectShape::new("t", MAX_OBJECT_MASS_G, square.clone(), vec![]).is_ok());
+        assert!(ObjectShape::new("t", f64::NAN, square, vec![]).is_err());
     }
 
     #[test]

@@ -10,6 +10,11 @@ use serde::{Deserialize, Serialize};
 /// A point or vector in the plane, mm.
 pub type Point = [f64; 2];
 
+/// The largest |coordinate| of a vertex [`Polygon::new`] accepts, mm: 10 m, some 70 times the
+/// paper's 150 mm board. Within it every area (at most `(2e4)^2` mm²), centroid and overlap is
+/// a finite number; a square of side 1e200 mm once overflowed its area and centred to NaN.
+pub const MAX_COORDINATE_MM: f64 = 10_000.0;
+
 /// A polygon face: one outer ring and zero or more holes. Rings are vertex lists without the
 /// closing vertex repeated. After [`Polygon::new`] the outer ring runs counter-clockwise and
 /// the holes clockwise.
@@ -120,6 +125,16 @@ pub enum PolygonError {
         /// The vertex index.
         vertex: usize,
     },
+    /// A coordinate's magnitude is past [`MAX_COORDINATE_MM`].
+    #[error("{ring} vertex {vertex} has coordinate {value:?} mm: accepted range is -{max}..={max} mm", max = MAX_COORDINATE_MM)]
+    CoordinateOutOfRange {
+        /// Which ring.
+        ring: String,
+        /// The vertex index.
+        vertex: usize,
+        /// The coordinate past the bound.
+        value: f64,
+    },
     /// The same vertex twice in a row.
     #[error("{ring} repeats vertex {vertex} ({point:?}) consecutively")]
     RepeatedVertex {
@@ -177,7 +192,8 @@ pub enum PolygonError {
     },
 }
 
-/// Check that a ring is simple: at least 3 vertices, finite, no repeated consecutive vertex,
+/// Check that a ring is simple: at least 3 vertices, finite and within
+/// [`MAX_COORDINATE_MM`], no repeated consecutive vertex,
 /// no two non-adjacent edges touching, and a non-zero area.
 fn check_ring(ring: &[Point], what: &str) -> Result<(), PolygonError> {
     let n = ring.len();
@@ -186,6 +202,11 @@ fn check_ring(ring: &[Point], what: &str) -> Result<(), PolygonError> {
     }
     if let Some(i) = ring.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
         return Err(PolygonError::NotFinite { ring: what.into(), vertex: i });
+    }
+    for (vertex, p) in ring.iter().enumerate() {
+        if let Some(&value) = p.iter().find(|v| v.abs() > MAX_COORDINATE_MM) {
+            return Err(PolygonError::CoordinateOutOfRange { ring: what.into(), vertex, value });
+        }
     }
     for i in 0..n {
         if ring[i] == ring[(i + 1) % n] {
@@ -219,8 +240,9 @@ fn check_ring(ring: &[Point], what: &str) -> Result<(), PolygonError> {
 }
 
 impl Polygon {
-    /// Build and validate a polygon: every ring simple with non-zero area, holes inside the
-    /// outer ring, rings not touching each other. Orients the outer ring counter-clockwise
+    /// Build and validate a polygon: every vertex within [`MAX_COORDINATE_MM`], every ring
+    /// simple with non-zero area, holes inside the outer ring, rings not touching each other,
+    /// a positive face area. Orients the outer ring counter-clockwise
     /// and the holes clockwise.
     pub fn new(outer: Vec<Point>, holes: Vec<Vec<Point>>) -> Result<Self, PolygonError> {
         check_ring(&outer, "outer ring")?;
@@ -265,7 +287,7 @@ impl Polygon {
             })
             .collect();
         let p = Polygon { outer, holes };
-        if p.area() < 1e-9 {
+        if !(p.area() >= 1e-9) {
             return Err(PolygonError::HolesCoverFace);
         }
         Ok(p)
@@ -407,6 +429,25 @@ mod tests {
         assert_eq!(outside.unwrap_err().to_string(), "hole 0 lies outside the outer ring");
         let crossing = Polygon::new(square(0.0, 0.0, 2.0), vec![square(1.0, 1.0, 2.0)]);
         assert!(crossing.is_err());
+    }
+
+    #[test]
+    fn coordinates_past_ten_metres_are_refused() {
+        let huge = Polygon::new(square(0.0, 0.0, 1e200), vec![]).unwrap_err();
+        assert_eq!(
+            huge.to_string(),
+            "outer ring vertex 1 has coordinate 1e200 mm: accepted range is -10000..=10000 mm"
+        );
+        assert!(matches!(huge, PolygonError::CoordinateOutOfRange { vertex: 1, .. }));
+        let hole = Polygon::new(square(0.0, 0.0, 10.0), vec![vec![[1.0, 1.0], [2.0, 1.0], [1.0, -10_000.5]]]);
+        assert!(
+            matches!(hole, Err(PolygonError::CoordinateOutOfRange { ref ring, vertex: 2, value }) if ring == "hole 0" && value == -10_000.5)
+        );
+        // The largest accepted square: area, centroid and centring stay finite.
+        let p = Polygon::new(square(-MAX_COORDINATE_MM, -MAX_COORDINATE_MM, 2.0 * MAX_COORDINATE_MM), vec![]).unwrap();
+        assert_eq!(p.area(), 4e8);
+        let c = p.centred();
+        assert!(c.outer.iter().flatten().all(|v| v.is_finite()) && c.centroid() == [0.0, 0.0]);
     }
 
     #[test]
