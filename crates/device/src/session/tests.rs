@@ -175,7 +175,8 @@ fn session_recording(dir: &std::path::Path) -> RecordingConfig {
 
 #[test]
 fn nonsense_stream_settings_are_refused() {
-    let cases: [(fn(&mut StreamConfig), &str); 5] = [
+    type Spoil = fn(&mut StreamConfig);
+    let cases: [(Spoil, &str); 5] = [
         (|s| s.baseline_frames = 0, "baseline of 0 frames: accepted range is 1..=72000"),
         (|s| s.baseline_frames = usize::MAX, "accepted range is 1..=72000"),
         (|s| s.threshold = Some(f64::NAN), "threshold NaN: accepted range is a finite number"),
