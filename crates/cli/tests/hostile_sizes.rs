@@ -160,3 +160,12 @@ fn board_and_vision_numbers_are_range_checked() {
     refused(&["vision", "render", p, "--tilt", "NaN"], "", &["--tilt", "finite"]);
     assert!(!png.exists());
 }
+
+#[test]
+fn a_65535_square_swarm_is_refused() {
+    let readings = scratch_with("swarm-readings.txt", &"0 ".repeat(16));
+    let r = readings.to_str().unwrap();
+    let m = model();
+    let args = ["swarm", "run", "--model", &m, "--readings", r, "--transport", "sim", "--duration", "1"];
+    refused(&[&args[..], &["--rows", "65535", "--cols", "65535"]].concat(), "", &["65535", "65536"]);
+}

@@ -273,6 +273,22 @@ mod tests {
     }
 
     #[test]
+    fn boards_past_the_agent_limit_are_refused_before_any_node_is_built() {
+        for driver in [Driver::Sim, Driver::Inproc { threads: Some(2) }] {
+            let (model, feed, mut config) = setup();
+            let e = BoardSpec::for_model(&model, 257, 256).unwrap_err();
+            assert!(matches!(e, SwarmError::TooManyAgents { rows: 257, cols: 256, .. }), "{e}");
+            assert!(BoardSpec::for_model(&model, 256, 256).is_ok());
+            // A board built by hand past the limit is refused by the run too.
+            config.board = BoardSpec { rows: 65535, cols: 65535, ..config.board };
+            let second = Duration::from_secs(1);
+            let e = run_board(model, feed, config, driver, second, second, |_| {}).unwrap_err();
+            assert!(matches!(e, SwarmError::TooManyAgents { rows: 65535, cols: 65535, max: MAX_SWARM_AGENTS }), "{e}");
+            assert!(e.to_string().contains("4294836225 agents") && e.to_string().contains("65536"), "{e}");
+        }
+    }
+
+    #[test]
     fn threads_stay_within_the_agents() {
         assert_eq!(worker_threads(Some(64), 16), 16);
         assert_eq!(worker_threads(Some(0), 16), 1);

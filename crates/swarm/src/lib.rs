@@ -111,10 +111,14 @@ impl From<ncasense_agent::RuleError> for SwarmError {
 }
 
 impl BoardSpec {
-    /// The board of `rows x cols` cells for `model` (its layout, variant and pitch).
+    /// The board of `rows x cols` cells for `model` (its layout, variant and pitch), at most
+    /// [`board_run::MAX_SWARM_AGENTS`] agents (checked before any per-cell plan is built).
     pub fn for_model(model: &NcaModel, rows: usize, cols: usize) -> Result<Self, SwarmError> {
         if rows == 0 || cols == 0 || rows > u16::MAX as usize || cols > u16::MAX as usize {
             return Err(SwarmError::BoardSize { rows, cols });
+        }
+        if rows * cols > board_run::MAX_SWARM_AGENTS {
+            return Err(SwarmError::TooManyAgents { rows, cols, max: board_run::MAX_SWARM_AGENTS });
         }
         Ok(BoardSpec {
             rows: rows as u16,
