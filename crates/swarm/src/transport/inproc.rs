@@ -3,11 +3,11 @@
 //! from the board), never to the others, the way a pub/sub network filters by key.
 
 use std::collections::HashMap;
-use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
+use std::sync::mpsc::{channel, Receiver, Sender};
 use std::sync::Arc;
 use std::time::Instant;
 
-use super::{Transport, TransportError};
+use super::{poll_channel, Transport, TransportError};
 use crate::message::CellId;
 use crate::node::BoardSpec;
 
@@ -71,30 +71,9 @@ impl Transport for InprocEndpoint {
     }
 
     fn poll(&mut self, deadline: Instant, sink: &mut dyn FnMut(&[u8])) -> Result<usize, TransportError> {
-        let mut n = 0;
-        while let Ok(f) = self.inbox.try_recv() {
-            sink(&f);
-            n += 1;
-        }
-        if n > 0 {
-            return Ok(n);
-        }
-        let wait = deadline.saturating_duration_since(Instant::now());
-        match self.inbox.recv_timeout(wait) {
-            Ok(f) => {
-                sink(&f);
-                n += 1;
-                while let Ok(f) = self.inbox.try_recv() {
-                    sink(&f);
-                    n += 1;
-                }
-                Ok(n)
-            }
-            Err(RecvTimeoutError::Timeout) => Ok(0),
-            // Every sender lives in the endpoints themselves, so this only happens when all
-            // endpoints including this one's peers were dropped.
-            Err(RecvTimeoutError::Disconnected) => Err(TransportError::Closed),
-        }
+        // Every sender lives in the endpoints themselves, so the channel closes only when all
+        // endpoints including this one's peers were dropped.
+        poll_channel(&self.inbox, deadline, sink)
     }
 }
 

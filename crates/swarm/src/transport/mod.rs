@@ -7,6 +7,7 @@
 //! A transport carries bytes only; faults (drops, delays) are applied by the runtime on the
 //! receiving side, so every transport gets the same fault model.
 
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::time::Instant;
 
 use crate::message::CellId;
@@ -71,9 +72,68 @@ pub fn check_board_name(name: &str) -> Result<(), TransportError> {
     Ok(())
 }
 
+/// [`Transport::poll`] for an endpoint whose frames arrive on a channel: hand `sink` every frame
+/// waiting in `inbox`; when none is, wait until `deadline` for one, then hand it and all that
+/// came with it. [`TransportError::Closed`] when every sender is gone.
+pub(crate) fn poll_channel<F: AsRef<[u8]>>(
+    inbox: &Receiver<F>,
+    deadline: Instant,
+    sink: &mut dyn FnMut(&[u8]),
+) -> Result<usize, TransportError> {
+    let waiting = drain_channel(inbox, sink);
+    if waiting > 0 {
+        return Ok(waiting);
+    }
+    match inbox.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+        Ok(f) => {
+            sink(f.as_ref());
+            Ok(1 + drain_channel(inbox, sink))
+        }
+        Err(RecvTimeoutError::Timeout) => Ok(0),
+        Err(RecvTimeoutError::Disconnected) => Err(TransportError::Closed),
+    }
+}
+
+/// Hand `sink` the frames waiting in `inbox` without blocking; returns how many.
+fn drain_channel<F: AsRef<[u8]>>(inbox: &Receiver<F>, sink: &mut dyn FnMut(&[u8])) -> usize {
+    let mut n = 0;
+    while let Ok(f) = inbox.try_recv() {
+        sink(f.as_ref());
+        n += 1;
+    }
+    n
+}
+
 #[cfg(test)]
 mod tests {
+    use std::sync::mpsc::channel;
+    use std::time::Duration;
+
     use super::*;
+
+    #[test]
+    fn a_channel_poll_hands_over_what_waits_or_times_out() {
+        let (tx, inbox) = channel::<Vec<u8>>();
+        let mut got = Vec::new();
+        let soon = || Instant::now() + Duration::from_millis(20);
+        assert_eq!(poll_channel(&inbox, soon(), &mut |f| got.push(f.to_vec())).unwrap(), 0);
+        tx.send(vec![1]).unwrap();
+        tx.send(vec![2, 3]).unwrap();
+        assert_eq!(poll_channel(&inbox, soon(), &mut |f| got.push(f.to_vec())).unwrap(), 2);
+        assert_eq!(got, vec![vec![1], vec![2, 3]]);
+        let later = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(10));
+            tx.send(vec![4]).unwrap();
+            tx.send(vec![5]).unwrap();
+        });
+        let far = Instant::now() + Duration::from_secs(10);
+        let mut n = poll_channel(&inbox, far, &mut |f| got.push(f.to_vec())).unwrap();
+        later.join().unwrap();
+        // The second frame may have come with the first or after it.
+        n += poll_channel(&inbox, soon(), &mut |f| got.push(f.to_vec())).unwrap_or(0);
+        assert_eq!((n, got.len()), (2, 4), "{got:?}");
+        assert!(matches!(poll_channel(&inbox, soon(), &mut |_| {}), Err(TransportError::Closed)));
+    }
 
     #[test]
     fn keys_round_trip() {

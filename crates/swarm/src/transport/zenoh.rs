@@ -4,13 +4,13 @@
 //! every neighbour of its agents and queues their frames for the runtime.
 
 use std::collections::BTreeSet;
-use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
+use std::sync::mpsc::{channel, Receiver, Sender};
 use std::time::Instant;
 
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::{Config, Session, Wait};
 
-use super::{check_board_name, state_key, Transport, TransportError, TransportGroup};
+use super::{check_board_name, poll_channel, state_key, Transport, TransportError, TransportGroup};
 use crate::message::{CellId, StateMessage};
 use crate::node::BoardSpec;
 use crate::view::BoardView;
@@ -125,27 +125,7 @@ impl Transport for ZenohEndpoint {
     }
 
     fn poll(&mut self, deadline: Instant, sink: &mut dyn FnMut(&[u8])) -> Result<usize, TransportError> {
-        let mut n = 0;
-        while let Ok(f) = self.inbox.try_recv() {
-            sink(&f);
-            n += 1;
-        }
-        if n > 0 {
-            return Ok(n);
-        }
-        match self.inbox.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
-            Ok(f) => {
-                sink(&f);
-                n += 1;
-                while let Ok(f) = self.inbox.try_recv() {
-                    sink(&f);
-                    n += 1;
-                }
-                Ok(n)
-            }
-            Err(RecvTimeoutError::Timeout) => Ok(0),
-            Err(RecvTimeoutError::Disconnected) => Err(TransportError::Closed),
-        }
+        poll_channel(&self.inbox, deadline, sink)
     }
 }
 
