@@ -186,18 +186,12 @@ pub enum Liveness {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ncasense_agent::{StateLayout, Variant};
+    use ncasense_model::NcaConfig;
     use rand::SeedableRng;
 
+    /// A 4x4 board of the paper's absolute model.
     fn board() -> BoardSpec {
-        BoardSpec {
-            rows: 4,
-            cols: 4,
-            pitch: 37.5,
-            layout: StateLayout::PAPER_ABSOLUTE,
-            variant: Variant::Absolute,
-            estimate_order: Default::default(),
-        }
+        BoardSpec::for_config(&NcaConfig::paper_absolute(), 4, 4)
     }
 
     #[test]

@@ -63,17 +63,11 @@ impl FaultOptions {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ncasense_agent::{StateLayout, Variant};
+    use ncasense_model::NcaConfig;
 
+    /// A 4x4 board of the paper's absolute model.
     fn board() -> BoardSpec {
-        BoardSpec {
-            rows: 4,
-            cols: 4,
-            pitch: 1.0,
-            layout: StateLayout::PAPER_ABSOLUTE,
-            variant: Variant::Absolute,
-            estimate_order: Default::default(),
-        }
+        BoardSpec::for_config(&NcaConfig::paper_absolute(), 4, 4)
     }
 
     #[test]

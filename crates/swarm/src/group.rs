@@ -335,14 +335,7 @@ mod tests {
 
     fn setup(faults: FaultPlan) -> (GroupConfig, NcaModel, FrameSchedule) {
         let c = NcaConfig::paper_absolute();
-        let board = BoardSpec {
-            rows: 2,
-            cols: 2,
-            pitch: c.pitch,
-            layout: c.layout,
-            variant: c.variant,
-            estimate_order: c.estimate_order,
-        };
+        let board = BoardSpec::for_config(&c, 2, 2);
         let model = NcaModel::random(c, 0.2, &mut ChaCha8Rng::seed_from_u64(9));
         let feed = FrameSchedule::fixed(2, 2, 1, Frame { readings: vec![0.0, 50.0, 0.0, 10.0], truth: None }).unwrap();
         let config =

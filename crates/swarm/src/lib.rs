@@ -53,7 +53,7 @@ pub use sim::{simulate, synchronous_reference, SimConfig, SimReport};
 pub use transport::{Transport, TransportError, TransportGroup};
 pub use view::BoardView;
 
-use ncasense_model::NcaModel;
+use ncasense_model::{NcaConfig, NcaModel};
 
 /// Why a swarm cannot run.
 #[derive(Debug, thiserror::Error)]
@@ -120,14 +120,21 @@ impl BoardSpec {
         if rows * cols > board_run::MAX_SWARM_AGENTS {
             return Err(SwarmError::TooManyAgents { rows, cols, max: board_run::MAX_SWARM_AGENTS });
         }
-        Ok(BoardSpec {
-            rows: rows as u16,
-            cols: cols as u16,
-            pitch: model.config.pitch,
-            layout: model.config.layout,
-            variant: model.config.variant,
-            estimate_order: model.config.estimate_order,
-        })
+        Ok(BoardSpec::for_config(&model.config, rows as u16, cols as u16))
+    }
+
+    /// The board of `rows x cols` cells for a model of configuration `config` (its layout,
+    /// variant, pitch and estimate order), unchecked: [`BoardSpec::for_model`] also bounds the
+    /// number of agents.
+    pub fn for_config(config: &NcaConfig, rows: u16, cols: u16) -> Self {
+        BoardSpec {
+            rows,
+            cols,
+            pitch: config.pitch,
+            layout: config.layout,
+            variant: config.variant,
+            estimate_order: config.estimate_order,
+        }
     }
 }
 

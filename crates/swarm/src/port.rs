@@ -267,19 +267,13 @@ fn pump(
 mod tests {
     use super::*;
     use ldc1614::{ChannelReading, ErrorFlags};
-    use ncasense_agent::{StateLayout, Variant};
     use ncasense_device::session::CoilCurve;
     use ncasense_device::{encode_frame, Frame as WireFrame};
+    use ncasense_model::NcaConfig;
 
+    /// A 2x2 board of the paper's absolute model.
     fn board() -> BoardSpec {
-        BoardSpec {
-            rows: 2,
-            cols: 2,
-            pitch: 37.5,
-            layout: StateLayout::PAPER_ABSOLUTE,
-            variant: Variant::Absolute,
-            estimate_order: Default::default(),
-        }
+        BoardSpec::for_config(&NcaConfig::paper_absolute(), 2, 2)
     }
 
     fn capture(codes: &[[u32; 4]]) -> std::path::PathBuf {

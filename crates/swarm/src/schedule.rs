@@ -191,17 +191,11 @@ mod tests {
     use super::*;
     use crate::message::CellId;
     use crate::sensor::SensorFeed;
-    use ncasense_agent::{StateLayout, Variant};
+    use ncasense_model::NcaConfig;
 
+    /// A 2x2 board of the paper's absolute model.
     fn board() -> BoardSpec {
-        BoardSpec {
-            rows: 2,
-            cols: 2,
-            pitch: 37.5,
-            layout: StateLayout::PAPER_ABSOLUTE,
-            variant: Variant::Absolute,
-            estimate_order: Default::default(),
-        }
+        BoardSpec::for_config(&NcaConfig::paper_absolute(), 2, 2)
     }
 
     fn read(s: &FrameSchedule, row: u16, col: u16, at_ms: u64) -> f32 {

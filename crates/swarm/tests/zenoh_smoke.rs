@@ -9,15 +9,7 @@ use ncasense_swarm::{BoardSpec, CellId, StateMessage, Transport};
 
 #[test]
 fn two_sessions_exchange_state_frames() {
-    let c = NcaConfig::paper_absolute();
-    let board = BoardSpec {
-        rows: 1,
-        cols: 2,
-        pitch: c.pitch,
-        layout: c.layout,
-        variant: c.variant,
-        estimate_order: c.estimate_order,
-    };
+    let board = BoardSpec::for_config(&NcaConfig::paper_absolute(), 1, 2);
     let ports = free_loopback_ports(2).unwrap();
     let opts = loopback_mesh("smoke", &ports).unwrap();
     let (a, b) = (CellId::new(0, 0), CellId::new(0, 1));
