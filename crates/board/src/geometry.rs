@@ -101,7 +101,7 @@ impl BoardGeometry {
         if self.rows == 0 || self.cols == 0 {
             return Err(GeometryError::NoCoils { rows: self.rows, cols: self.cols });
         }
-        if !self.rows.checked_mul(self.cols).is_some_and(|n| n <= MAX_COILS) {
+        if !matches!(self.rows.checked_mul(self.cols), Some(n) if n <= MAX_COILS) {
             return Err(GeometryError::TooManyCoils { rows: self.rows, cols: self.cols });
         }
         if !(self.pitch.is_finite() && self.pitch > 0.0) {

@@ -287,7 +287,7 @@ impl Polygon {
             })
             .collect();
         let p = Polygon { outer, holes };
-        if !(p.area() >= 1e-9) {
+        if p.area().is_nan() || p.area() < 1e-9 {
             return Err(PolygonError::HolesCoverFace);
         }
         Ok(p)
