@@ -4,7 +4,7 @@
 
 use rand::RngCore;
 
-use super::predictor::Predictor;
+use super::predictor::{map_steps, Predictor};
 use ncasense_engine::{BoardShape, Engine, EngineError, Fire, ForwardOptions};
 use ncasense_model::NcaModel;
 
@@ -88,12 +88,7 @@ impl Predictor for EngineNca<'_> {
     fn predict(&self, readings: &[f32], alive: Option<&[bool]>, rng: &mut dyn RngCore) -> Vec<[f32; 2]> {
         let cells = self.rows * self.cols;
         let n = readings.len() / cells;
-        let steps: Vec<usize> = (0..n)
-            .map(|_| match self.steps {
-                Some(s) => s,
-                None => self.model.config.steps.sample(&mut *rng),
-            })
-            .collect();
+        let steps: Vec<usize> = (0..n).map(|_| map_steps(self.steps, self.model, rng)).collect();
         let mut out = Vec::with_capacity(n);
         let chunk = self.chunk.max(1);
         for start in (0..n).step_by(chunk) {
@@ -114,6 +109,7 @@ impl Predictor for EngineNca<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::experiments::predictor::seeded_paper_absolute_model;
     use crate::experiments::NcaPredictor;
     use ncasense_model::NcaConfig;
     use rand::SeedableRng;
@@ -122,8 +118,7 @@ mod tests {
     /// With fire rate 1 and fixed steps both predictors are deterministic and must agree.
     #[test]
     fn engine_predictor_matches_the_reference_stepping() {
-        let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.05, &mut rng);
+        let (model, mut rng) = seeded_paper_absolute_model(7, 0.05);
         let readings: Vec<f32> = (0..5 * 16).map(|i| ((i * 13) % 9) as f32).collect();
         let mut alive = [true; 5 * 16];
         alive[3] = false;
@@ -190,8 +185,7 @@ mod tests {
     /// the masks in another order (same model, different random run).
     #[test]
     fn one_chunk_is_one_engine_run_over_the_batch() {
-        let mut rng = ChaCha8Rng::seed_from_u64(8);
-        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.05, &mut rng);
+        let (model, _) = seeded_paper_absolute_model(8, 0.05);
         let n = 7;
         let readings: Vec<f32> = (0..n * 16).map(|i| ((i * 7) % 11) as f32).collect();
         let shape = BoardShape::new(n, 4, 4);

@@ -229,6 +229,11 @@ impl<'m> NcaPredictor<'m> {
     }
 }
 
+/// The step count of one map: `fixed` when given, else one drawn from `model`'s step range.
+pub(crate) fn map_steps(fixed: Option<usize>, model: &NcaModel, rng: &mut dyn RngCore) -> usize {
+    fixed.unwrap_or_else(|| model.config.steps.sample(rng))
+}
+
 impl Predictor for NcaPredictor<'_> {
     fn rows(&self) -> usize {
         self.rows
@@ -242,15 +247,22 @@ impl Predictor for NcaPredictor<'_> {
             .chunks_exact(cells)
             .enumerate()
             .map(|(s, reading)| {
-                let steps = match self.steps {
-                    Some(s) => s,
-                    None => self.model.config.steps.sample(rng),
-                };
+                let steps = map_steps(self.steps, self.model, rng);
                 let alive = alive.map(|a| &a[s * cells..(s + 1) * cells]);
                 self.board_estimate(reading, alive, steps, rng).unwrap_or([f32::NAN; 2])
             })
             .collect()
     }
+}
+
+/// The start of the predictor tests: a generator seeded with `seed` and a random model of the
+/// paper's absolute configuration (weights of scale `scale`) drawn from it.
+#[cfg(test)]
+pub(crate) fn seeded_paper_absolute_model(seed: u64, scale: f32) -> (NcaModel, rand_chacha::ChaCha8Rng) {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let model = NcaModel::random(ncasense_model::NcaConfig::paper_absolute(), scale, &mut rng);
+    (model, rng)
 }
 
 #[cfg(test)]
@@ -263,8 +275,7 @@ mod tests {
 
     #[test]
     fn trajectory_matches_the_agent_crates_board_step() {
-        let mut rng = ChaCha8Rng::seed_from_u64(4);
-        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.1, &mut rng);
+        let (model, mut rng) = seeded_paper_absolute_model(4, 0.1);
         let p = NcaPredictor { fire_rate: Some(1.0), ..NcaPredictor::new(&model, 4, 4) };
         let reading: Vec<f32> = (0..16).map(|i| (i % 5) as f32 * 10.0).collect();
         let frames = p.trajectory(&reading, None, 3, &mut rng);
@@ -290,8 +301,7 @@ mod tests {
 
     #[test]
     fn dead_agents_pass_on_zeros_and_are_left_out() {
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.1, &mut rng);
+        let (model, mut rng) = seeded_paper_absolute_model(5, 0.1);
         let p = NcaPredictor { fire_rate: Some(1.0), steps: Some(4), ..NcaPredictor::new(&model, 4, 4) };
         let reading = vec![5.0f32; 16];
         let mut alive = vec![true; 16];
