@@ -284,6 +284,22 @@ mod tests {
         assert_eq!(round_clamped(254.6, 0.0, 255.0), 255);
     }
 
+    /// The weights of the hand tests' rule (1 estimate, 1 sensor channel, 6 features, 1 hidden
+    /// unit) with input scales `inv` and first layer `w1`.
+    fn one_hidden_unit<'a>(inv: &'a [f32], w1: &'a [i8]) -> QuantizedWeights<'a> {
+        QuantizedWeights {
+            hidden_units: 1,
+            input_inv_scale: inv,
+            w1,
+            w1_scale: &[0.01],
+            b1: &[0.0],
+            hidden_inv_scale: 10.0,
+            w2: &[20],
+            w2_scale: &[0.01],
+            b2: &[0.5],
+        }
+    }
+
     /// 1 estimate, 1 sensor channel, 1 hidden unit reading Sobel-x of the sensor (as in the f32
     /// rule's hand test), with scales chosen so the integer path is exact.
     #[test]
@@ -291,18 +307,7 @@ mod tests {
         let layout = StateLayout { estimate: 1, constants: 0, sensor: 1, hidden: 0 };
         let mut w1 = [0i8; 6];
         w1[3 + 1] = 100; // sensor sobel-x
-        let inv = [1.0f32; 6];
-        let weights = QuantizedWeights {
-            hidden_units: 1,
-            input_inv_scale: &inv,
-            w1: &w1,
-            w1_scale: &[0.01],
-            b1: &[0.0],
-            hidden_inv_scale: 10.0,
-            w2: &[20],
-            w2_scale: &[0.01],
-            b2: &[0.5],
-        };
+        let weights = one_hidden_unit(&[1.0; 6], &w1);
         let rule = QuantizedRule::new(layout, Neighbourhood::Chebyshev, Variant::Absolute, weights).unwrap();
         // sensor 8 in the right-hand middle cell: sobel-x = 2 -> q = 2 -> acc 200 -> h = 2
         // -> p = 20 -> acc2 = 400 -> delta = 4 + 0.5.
@@ -329,17 +334,7 @@ mod tests {
     fn bad_scales_and_lengths_are_named() {
         let layout = StateLayout { estimate: 1, constants: 0, sensor: 1, hidden: 0 };
         let inv = [1.0f32, 1.0, 0.0, 1.0, 1.0, 1.0];
-        let mut weights = QuantizedWeights {
-            hidden_units: 1,
-            input_inv_scale: &inv,
-            w1: &[0; 6],
-            w1_scale: &[0.01],
-            b1: &[0.0],
-            hidden_inv_scale: 10.0,
-            w2: &[20],
-            w2_scale: &[0.01],
-            b2: &[0.5],
-        };
+        let mut weights = one_hidden_unit(&inv, &[0; 6]);
         let err = QuantizedRule::new(layout, Neighbourhood::Chebyshev, Variant::Absolute, weights).unwrap_err();
         assert_eq!(err, QuantRuleError::Scale { tensor: "input_inv_scale", index: 2, value: 0.0 });
         weights.w1 = &[0; 5];
