@@ -131,7 +131,7 @@ pub fn gather_block(
 /// (row 0 at +y) and back. A `values` length that is not a multiple of `cols` (or `cols == 0`)
 /// leaves `values` as it is and returns `false`.
 pub fn flip_rows<T>(values: &mut [T], cols: usize) -> bool {
-    if cols == 0 || values.len() % cols != 0 {
+    if cols == 0 || !values.len().is_multiple_of(cols) {
         return false;
     }
     let rows = values.len() / cols;

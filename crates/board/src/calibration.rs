@@ -60,7 +60,7 @@ impl IndentationProtocol {
     /// Levels from `min_g` to `max_g` (inclusive) in steps of `step_g`, other settings as
     /// [`IndentationProtocol::paper`].
     pub fn stepped(min_g: f64, max_g: f64, step_g: f64) -> Result<Self, BoardError> {
-        if !(min_g > 0.0 && max_g >= min_g && step_g > 0.0) || !(min_g + max_g + step_g).is_finite() {
+        if !(min_g > 0.0 && max_g >= min_g && step_g > 0.0 && (min_g + max_g + step_g).is_finite()) {
             return Err(BoardError::Calibration(format!(
                 "load steps need 0 < min <= max and step > 0, got min {min_g} g, max {max_g} g, step {step_g} g"
             )));

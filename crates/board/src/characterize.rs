@@ -200,14 +200,14 @@ fn knee(levels: &[(f64, Vec<f64>)]) -> (f64, bool) {
     }
     let (sxy, sxx) = low.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0 * p.1, b + p.0 * p.0));
     let slope = sxy / sxx;
-    if !(slope > 0.0) {
+    if slope.is_nan() || slope <= 0.0 {
         return (last.0, false);
     }
     let cut = 0.95;
     let ratios: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.1 / (slope * p.0))).collect();
     let start = ratios.iter().position(|p| p.0 > 0.25 * last.0).unwrap_or(ratios.len());
     for i in start.max(1)..ratios.len() {
-        let below_next = ratios.get(i + 1).map_or(true, |n| n.1 < cut);
+        let below_next = ratios.get(i + 1).is_none_or(|n| n.1 < cut);
         if ratios[i].1 < cut && below_next {
             let (l0, r0) = ratios[i - 1];
             let (l1, r1) = ratios[i];

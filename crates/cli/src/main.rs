@@ -59,7 +59,7 @@ enum Command {
     /// Live sensing from a board or the simulator: readings, agents, estimates.
     Live(live::LiveArgs),
     /// Truly decentralized runs: every agent a node with its own clock (in-process or zenoh).
-    Swarm(swarm::SwarmArgs),
+    Swarm(Box<swarm::SwarmArgs>),
 }
 
 fn main() -> Result<()> {
@@ -80,7 +80,7 @@ fn main() -> Result<()> {
         Command::Reproduce(args) => reproduce::run(args)?,
         Command::Device(command) => device::run(command)?,
         Command::Live(args) => live::run(args)?,
-        Command::Swarm(args) => swarm::run(args)?,
+        Command::Swarm(args) => swarm::run(*args)?,
     }
     Ok(())
 }

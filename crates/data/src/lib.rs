@@ -369,7 +369,7 @@ impl Dataset {
                     placements: self.info.placements.len(),
                 });
             }
-            let raw_ok = s.raw.as_ref().map_or(true, |r| r.len() == n);
+            let raw_ok = s.raw.as_ref().is_none_or(|r| r.len() == n);
             if s.calibrated.len() != n || s.uncalibrated.len() != n || s.flags.len() != n || !raw_ok {
                 return Err(ConsistencyError::ReadingLength { sample: i, coils: n });
             }

@@ -92,14 +92,14 @@ impl<T: Ops> Core<T> {
         // channel never changes within a run).
         ws.target.resize(n * 2, T::ZERO);
         ws.weight.resize(n, T::ZERO);
-        for b in 0..batch {
+        for (b, &centre) in centres.iter().enumerate().take(batch) {
             let counted = (b * cells..(b + 1) * cells).filter(|&g| self.counts(states, alive, g)).count();
             for g in b * cells..(b + 1) * cells {
                 let tgt = match self.config.variant {
-                    ncasense_agent::Variant::Absolute => centres[b],
+                    ncasense_agent::Variant::Absolute => centre,
                     ncasense_agent::Variant::Relative => {
                         let p = self.position(&geo, g - b * cells);
-                        [centres[b][0] - T::from_f64(p[0]), centres[b][1] - T::from_f64(p[1])]
+                        [centre[0] - T::from_f64(p[0]), centre[1] - T::from_f64(p[1])]
                     }
                 };
                 // The target in the model's estimate order (a row-col model's E is (Δy, Δx)).

@@ -369,7 +369,7 @@ impl<'m> Inference<'m> {
             };
             let estimate = self.estimate(&state, steps);
             let finite = |p: &[f32; 2]| p[0].is_finite() && p[1].is_finite();
-            if !estimate.agents.iter().all(finite) || !estimate.mean.as_ref().map_or(true, finite) {
+            if !estimate.agents.iter().all(finite) || !estimate.mean.as_ref().is_none_or(finite) {
                 return Err(InferenceError::NonFiniteEstimate { reading: i });
             }
             out.push(estimate);
@@ -512,7 +512,7 @@ mod tests {
             let inf = Inference::new(&m, rows, cols).unwrap();
             let reading: Vec<f32> =
                 (0..rows * cols).map(|i| if i % 3 == 0 { 0.0 } else { (i * 7 % 50) as f32 }).collect();
-            let fires = |t: usize, r: usize, c: usize| (t * 5 + r * 3 + c) % 4 != 0;
+            let fires = |t: usize, r: usize, c: usize| !(t * 5 + r * 3 + c).is_multiple_of(4);
             for steps in [1, 2, 6] {
                 let engine = inf.run_masked(&reading, steps, fires).unwrap();
                 let reference = inf.run_masked_reference(&reading, steps, fires).unwrap();

@@ -317,7 +317,8 @@ impl Engine {
         if layout.estimate < 2 {
             return Err(EngineError::EstimateChannels { found: layout.estimate });
         }
-        let fits = layout.channels() <= 16 && layout.update_width() <= 16 && model.config.hidden_units % 16 == 0;
+        let fits =
+            layout.channels() <= 16 && layout.update_width() <= 16 && model.config.hidden_units.is_multiple_of(16);
         let backend = if backend == Backend::Avx512 && backend.is_available() && fits {
             Backend::Avx512
         } else {

@@ -8,6 +8,9 @@ use super::packed::taps;
 use super::portable::{Epilogue, Geo, Mat, MatMut};
 use super::Backend;
 
+/// The kernel operands of one timing: perception, W1ᵀ, hidden, W2ᵀ, output.
+type Operands<'a> = (&'a [f32], &'a [f32], &'a mut [f32], &'a [f32], &'a mut [f32]);
+
 fn cpu_ns() -> f64 {
     let s = std::fs::read_to_string("/proc/thread-self/schedstat").unwrap();
     s.split_whitespace().next().unwrap().parse().unwrap()
@@ -47,7 +50,7 @@ fn kernel_timings() {
     let tp = taps::<f32>(ncasense_agent::Neighbourhood::Chebyshev);
     let mut pp = vec![0.0f32; m * kp];
     let (mut pa, mut w1a, mut ha, mut w2a, mut da) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let (p, w1t, h, w2t, d): (&[f32], &[f32], &mut [f32], &[f32], &mut [f32]) = if align {
+    let (p, w1t, h, w2t, d): Operands<'_> = if align {
         let x = aligned(&mut pa, p.len());
         x.copy_from_slice(&p);
         let y = aligned(&mut w1a, w1t.len());

@@ -73,7 +73,7 @@ pub(crate) fn read_limited_as(path: &Path, max_bytes: u64, what: Option<&'static
         return Err(io(std::io::Error::new(std::io::ErrorKind::IsADirectory, "is a folder, not a file")));
     }
     // A regular file's size is known up front: refuse it without reading.
-    let known = meta.is_file().then(|| meta.len());
+    let known = meta.is_file().then_some(meta.len());
     if known.is_some_and(|len| len > max_bytes) {
         return Err(ReadError::TooLarge { path: path.to_path_buf(), max_bytes, what });
     }

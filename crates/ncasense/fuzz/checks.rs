@@ -28,8 +28,11 @@ use ncasense::model::io::{from_bytes, to_bytes, LoadOptions};
 use ncasense::model::readings::parse_readings;
 use ncasense_swarm::message::{StateMessage, MAX_FRAME_BYTES, WIRE_VERSION};
 
+/// One check: the bytes of a fuzz input in, whether the loader accepted them out.
+pub type Check = fn(&[u8]) -> Verdict;
+
 /// Every target: its name (also the corpus folder's) and its check.
-pub const TARGETS: &[(&str, fn(&[u8]) -> Verdict)] = &[
+pub const TARGETS: &[(&str, Check)] = &[
     ("frame_decoder", check_frame_decoder),
     ("model_file", check_model_file),
     ("readings", check_readings),

@@ -112,11 +112,11 @@ pub enum TrainError {
 /// before anything is allocated.
 pub fn check_sizes(train: &TrainConfig, model_steps: StepRange, rows: usize, cols: usize) -> Result<(), TrainError> {
     let setting = |name, value: String, range| Err(TrainError::Setting { name, value, range });
-    let cells = rows.checked_mul(cols).unwrap_or(usize::MAX);
+    let cells = rows.saturating_mul(cols);
     if train.pool_size == 0 || train.pool_size > MAX_POOL {
         return setting("pool_size", train.pool_size.to_string(), "1..=1000000 (MAX_POOL)");
     }
-    if train.pool_size.checked_mul(cells).map_or(true, |n| n > MAX_POOL_CELLS) {
+    if train.pool_size.checked_mul(cells).is_none_or(|n| n > MAX_POOL_CELLS) {
         return setting(
             "pool_size",
             format!("{} (x {rows} x {cols} cells)", train.pool_size),
@@ -141,7 +141,7 @@ pub fn check_sizes(train: &TrainConfig, model_steps: StepRange, rows: usize, col
     // The most steps a run draws: `max - 1` for a range, `min` for an empty or single one.
     let most = (steps.max.saturating_sub(1)).max(steps.min);
     let recorded = train.batch_size.checked_mul(cells).and_then(|n| n.checked_mul(most));
-    if recorded.map_or(true, |n| n > MAX_RECORDED_CELL_STEPS) {
+    if recorded.is_none_or(|n| n > MAX_RECORDED_CELL_STEPS) {
         return setting(
             "nca_steps",
             format!("{}..{} (batch {} of {rows} x {cols})", steps.min, steps.max, train.batch_size),
@@ -215,11 +215,13 @@ impl<'d> PoolTrainer<'d> {
             }
         }
         let a = train.adam;
-        if !(a.learning_rate.is_finite() && a.learning_rate > 0.0)
-            || !(0.0..1.0).contains(&a.beta1)
-            || !(0.0..1.0).contains(&a.beta2)
-            || !(a.eps.is_finite() && a.eps > 0.0)
-        {
+        let adam_ok = a.learning_rate.is_finite()
+            && a.learning_rate > 0.0
+            && (0.0..1.0).contains(&a.beta1)
+            && (0.0..1.0).contains(&a.beta2)
+            && a.eps.is_finite()
+            && a.eps > 0.0;
+        if !adam_ok {
             return setting("adam", format!("{a:?}"), "finite learning_rate > 0, betas in 0..1, finite eps > 0");
         }
         let engine = Engine::new(&model)?;

@@ -135,7 +135,7 @@ impl Homography {
         ];
         let det = m[0][0] * adj[0][0] + m[0][1] * adj[1][0] + m[0][2] * adj[2][0];
         let norm = m.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
-        if !(det.abs() > 1e-14 * norm.powi(3)) {
+        if det.is_nan() || det.abs() <= 1e-14 * norm.powi(3) {
             return Err(VisionError::DegeneratePoints { which: "pixel", reason: "the homography is singular".into() });
         }
         let mut out = Homography { m: adj };
@@ -237,7 +237,7 @@ fn check_general_position(which: &'static str, pts: &[[f64; 2]]) -> Result<(), V
     let cx = pts.iter().map(|p| p[0]).sum::<f64>() / n as f64;
     let cy = pts.iter().map(|p| p[1]).sum::<f64>() / n as f64;
     let spread = (pts.iter().map(|p| (p[0] - cx).powi(2) + (p[1] - cy).powi(2)).sum::<f64>() / n as f64).sqrt();
-    if !(spread > 0.0) {
+    if spread.is_nan() || spread <= 0.0 {
         return Err(VisionError::DegeneratePoints { which, reason: "all points coincide".into() });
     }
     for i in 0..n {
@@ -329,13 +329,13 @@ fn jacobi_eigen(mut a: [[f64; 9]; 9]) -> ([f64; 9], [[f64; 9]; 9]) {
                 let t = if theta == 0.0 { 1.0 } else { t };
                 let c = 1.0 / (t * t + 1.0).sqrt();
                 let s = t * c;
-                for k in 0..N {
-                    let (akp, akq) = (a[k][p], a[k][q]);
-                    a[k][p] = c * akp - s * akq;
-                    a[k][q] = s * akp + c * akq;
+                for row in a.iter_mut() {
+                    let (akp, akq) = (row[p], row[q]);
+                    row[p] = c * akp - s * akq;
+                    row[q] = s * akp + c * akq;
                 }
-                for k in 0..N {
-                    let (apk, aqk) = (a[p][k], a[q][k]);
+                let (rp, rq) = (a[p], a[q]);
+                for (k, (&apk, &aqk)) in rp.iter().zip(&rq).enumerate() {
                     a[p][k] = c * apk - s * aqk;
                     a[q][k] = s * apk + c * aqk;
                 }

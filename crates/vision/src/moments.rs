@@ -57,7 +57,7 @@ pub fn board_moments(mask: &Mask, image_to_board: &Homography) -> Result<BoardMo
             if sign == 0.0 {
                 sign = wz.signum();
             }
-            if !(wz * sign > 0.0) {
+            if (wz * sign).is_nan() || wz * sign <= 0.0 {
                 return Err(VisionError::BeyondHorizon);
             }
             corners.push([x / wz, y / wz]);
@@ -67,8 +67,8 @@ pub fn board_moments(mask: &Mask, image_to_board: &Homography) -> Result<BoardMo
     for y in bbox[1]..=bbox[3] {
         let row = &mask.data[y * w..(y + 1) * w];
         let j = y - bbox[1];
-        for x in bbox[0]..=bbox[2] {
-            if !row[x] {
+        for (x, &inside) in row.iter().enumerate().take(bbox[2] + 1).skip(bbox[0]) {
+            if !inside {
                 continue;
             }
             let i = x - bbox[0];

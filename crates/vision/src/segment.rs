@@ -207,9 +207,9 @@ pub fn otsu_split(hist: &[u64; 256]) -> Option<OtsuSplit> {
     let (mut w0, mut sum0) = (0.0f64, 0.0f64);
     let mut best = -1.0f64;
     let (mut first, mut last) = (0usize, 0usize);
-    for t in 0..255 {
-        w0 += hist[t] as f64;
-        sum0 += t as f64 * hist[t] as f64;
+    for (t, &count) in hist.iter().enumerate().take(255) {
+        w0 += count as f64;
+        sum0 += t as f64 * count as f64;
         let w1 = total - w0;
         if w0 == 0.0 || w1 == 0.0 {
             continue;
@@ -369,12 +369,8 @@ mod tests {
     #[test]
     fn otsu_splits_two_modes_in_the_middle_of_the_gap() {
         let mut h = [0u64; 256];
-        for v in 30..40 {
-            h[v] = 100;
-        }
-        for v in 200..210 {
-            h[v] = 20;
-        }
+        h[30..40].fill(100);
+        h[200..210].fill(20);
         let t = otsu_threshold(&h).unwrap();
         assert!((110..=130).contains(&t), "{t}");
         let mut flat = [0u64; 256];
@@ -385,10 +381,10 @@ mod tests {
     #[test]
     fn otsu_on_overlapping_modes_lies_between_them() {
         let mut h = [0u64; 256];
-        for v in 0..256usize {
+        for (v, count) in h.iter_mut().enumerate() {
             let a = (-((v as f64 - 60.0) / 15.0).powi(2) / 2.0).exp() * 1000.0;
             let b = (-((v as f64 - 170.0) / 20.0).powi(2) / 2.0).exp() * 300.0;
-            h[v] = (a + b) as u64;
+            *count = (a + b) as u64;
         }
         let t = otsu_threshold(&h).unwrap();
         assert!((95..=135).contains(&t), "{t}");
