@@ -315,21 +315,24 @@ fn declared_data_len(bytes: &[u8], header_len: usize) -> Option<u64> {
         .max()
 }
 
-/// One tensor to write: shape and little-endian bytes.
-struct F32Tensor {
+/// One tensor to write: its dtype, shape and little-endian bytes (the tests also write other
+/// dtypes and damaged bytes through it).
+struct RawTensor {
+    dtype: Dtype,
     shape: Vec<usize>,
     bytes: Vec<u8>,
 }
 
-impl F32Tensor {
-    fn new(shape: Vec<usize>, values: &[f32]) -> Self {
-        F32Tensor { shape, bytes: values.iter().flat_map(|v| v.to_le_bytes()).collect() }
+impl RawTensor {
+    /// An `F32` tensor of `shape` holding `values`.
+    fn f32(shape: Vec<usize>, values: &[f32]) -> Self {
+        RawTensor { dtype: Dtype::F32, shape, bytes: values.iter().flat_map(|v| v.to_le_bytes()).collect() }
     }
 }
 
-impl View for &F32Tensor {
+impl View for &RawTensor {
     fn dtype(&self) -> Dtype {
-        Dtype::F32
+        self.dtype
     }
     fn shape(&self) -> &[usize] {
         &self.shape
@@ -356,11 +359,11 @@ fn encode(model: &NcaModel, extra: &BTreeMap<String, String>, path: &Path) -> Re
     let (l, hu) = (c.layout, c.hidden_units);
     let bank = perception_bank(l.channels(), c.neighbourhood);
     let tensors = [
-        (PERCEPTION, F32Tensor::new(vec![FILTERS_PER_CHANNEL * l.channels(), 1, 3, 3], &bank)),
-        (W1, F32Tensor::new(vec![hu, l.perception_width(), 1, 1], &model.w1)),
-        (B1, F32Tensor::new(vec![hu], &model.b1)),
-        (W2, F32Tensor::new(vec![l.update_width(), hu, 1, 1], &model.w2)),
-        (B2, F32Tensor::new(vec![l.update_width()], &model.b2)),
+        (PERCEPTION, RawTensor::f32(vec![FILTERS_PER_CHANNEL * l.channels(), 1, 3, 3], &bank)),
+        (W1, RawTensor::f32(vec![hu, l.perception_width(), 1, 1], &model.w1)),
+        (B1, RawTensor::f32(vec![hu], &model.b1)),
+        (W2, RawTensor::f32(vec![l.update_width(), hu, 1, 1], &model.w2)),
+        (B2, RawTensor::f32(vec![l.update_width()], &model.b2)),
     ];
     for (name, t) in &tensors {
         let values = t.bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]));

@@ -13,49 +13,26 @@ fn model(config: NcaConfig) -> NcaModel {
     NcaModel::random(config, 0.3, &mut ChaCha8Rng::seed_from_u64(11))
 }
 
-/// A tensor to write verbatim (any dtype, any bytes).
-struct Raw {
-    dtype: Dtype,
-    shape: Vec<usize>,
-    bytes: Vec<u8>,
-}
-
-impl View for &Raw {
-    fn dtype(&self) -> Dtype {
-        self.dtype
-    }
-    fn shape(&self) -> &[usize] {
-        &self.shape
-    }
-    fn data(&self) -> Cow<'_, [u8]> {
-        Cow::Borrowed(&self.bytes)
-    }
-    fn data_len(&self) -> usize {
-        self.bytes.len()
-    }
-}
-
-fn f32s(shape: Vec<usize>, v: &[f32]) -> Raw {
-    Raw { dtype: Dtype::F32, shape, bytes: v.iter().flat_map(|x| x.to_le_bytes()).collect() }
-}
-
 /// The tensors PyTorch's `state_dict` would hold for `m`, as editable raw tensors.
-fn torch_tensors(m: &NcaModel) -> BTreeMap<String, Raw> {
+fn torch_tensors(m: &NcaModel) -> BTreeMap<String, RawTensor> {
     let l = m.config.layout;
     let hu = m.config.hidden_units;
     [
-        (PERCEPTION, f32s(vec![3 * l.channels(), 1, 3, 3], &perception_bank(l.channels(), m.config.neighbourhood))),
-        (W1, f32s(vec![hu, l.perception_width(), 1, 1], &m.w1)),
-        (B1, f32s(vec![hu], &m.b1)),
-        (W2, f32s(vec![l.update_width(), hu, 1, 1], &m.w2)),
-        (B2, f32s(vec![l.update_width()], &m.b2)),
+        (
+            PERCEPTION,
+            RawTensor::f32(vec![3 * l.channels(), 1, 3, 3], &perception_bank(l.channels(), m.config.neighbourhood)),
+        ),
+        (W1, RawTensor::f32(vec![hu, l.perception_width(), 1, 1], &m.w1)),
+        (B1, RawTensor::f32(vec![hu], &m.b1)),
+        (W2, RawTensor::f32(vec![l.update_width(), hu, 1, 1], &m.w2)),
+        (B2, RawTensor::f32(vec![l.update_width()], &m.b2)),
     ]
     .into_iter()
     .map(|(n, t)| (n.to_string(), t))
     .collect()
 }
 
-fn write(tensors: &BTreeMap<String, Raw>, meta: Option<&BTreeMap<String, String>>) -> Vec<u8> {
+fn write(tensors: &BTreeMap<String, RawTensor>, meta: Option<&BTreeMap<String, String>>) -> Vec<u8> {
     let meta: Option<HashMap<String, String>> = meta.map(|m| m.clone().into_iter().collect());
     safetensors::serialize(tensors.iter().map(|(n, t)| (n.as_str(), t)), meta).unwrap()
 }
@@ -130,13 +107,13 @@ fn missing_and_unexpected_tensors_are_named() {
     assert_eq!(e.tensor(), Some(B2));
 
     let mut t = torch_tensors(&m);
-    t.insert("update.4.weight".into(), f32s(vec![1], &[0.0]));
+    t.insert("update.4.weight".into(), RawTensor::f32(vec![1], &[0.0]));
     let e = read(&write(&t, None)).unwrap_err();
     assert!(matches!(&e, ModelFileError::UnexpectedTensor { tensor, .. } if tensor == "update.4.weight"), "{e}");
 
     // The centralized CNN is not an NCA: the message lists what the file holds.
-    let cnn: BTreeMap<String, Raw> =
-        [("conv.0.weight".to_string(), f32s(vec![16, 1, 3, 3], &[0.0; 144]))].into_iter().collect();
+    let cnn: BTreeMap<String, RawTensor> =
+        [("conv.0.weight".to_string(), RawTensor::f32(vec![16, 1, 3, 3], &[0.0; 144]))].into_iter().collect();
     let e = read(&write(&cnn, None)).unwrap_err();
     assert!(e.to_string().contains("conv.0.weight"), "{e}");
 }
@@ -146,7 +123,7 @@ fn wrong_dtype_is_named() {
     let m = model(NcaConfig::paper_absolute());
     let mut t = torch_tensors(&m);
     let b1: Vec<u8> = m.b1.iter().flat_map(|&x| (x as f64).to_le_bytes()).collect();
-    t.insert(B1.into(), Raw { dtype: Dtype::F64, shape: vec![128], bytes: b1 });
+    t.insert(B1.into(), RawTensor { dtype: Dtype::F64, shape: vec![128], bytes: b1 });
     let e = read(&write(&t, None)).unwrap_err();
     assert!(matches!(&e, ModelFileError::WrongDtype { tensor: B1, found, .. } if found == "F64"), "{e}");
     assert!(e.to_string().contains("expected F32"), "{e}");
@@ -157,7 +134,7 @@ fn wrong_shapes_name_the_tensor_and_both_shapes() {
     let m = model(NcaConfig::paper_absolute());
     // The metadata says 2/2/1/10 but the second layer has 11 outputs.
     let mut t = torch_tensors(&m);
-    t.insert(B2.into(), f32s(vec![11], &[0.0; 11]));
+    t.insert(B2.into(), RawTensor::f32(vec![11], &[0.0; 11]));
     let bytes = write(&t, Some(&metadata::write(&m.config)));
     let e = read(&bytes).unwrap_err();
     match &e {
@@ -182,7 +159,7 @@ fn wrong_shapes_name_the_tensor_and_both_shapes() {
 
     // A first layer that is not a 1x1 conv cannot give a layout.
     let mut t = torch_tensors(&m);
-    t.insert(W1.into(), f32s(vec![128, 45], &m.w1));
+    t.insert(W1.into(), RawTensor::f32(vec![128, 45], &m.w1));
     let e = read(&write(&t, None)).unwrap_err();
     assert!(matches!(e, ModelFileError::UnusableShape { tensor: W1, .. }), "{e}");
 }
