@@ -110,7 +110,7 @@ impl TwinArgs {
 }
 
 /// A flag's value that must be a finite number (not NaN, not infinite).
-pub fn finite_f32(s: &str) -> Result<f32, String> {
+pub(crate) fn finite_f32(s: &str) -> Result<f32, String> {
     let v: f32 = s.trim().parse().map_err(|_| format!("{s:?} is not a number"))?;
     if v.is_finite() {
         Ok(v)
@@ -120,7 +120,7 @@ pub fn finite_f32(s: &str) -> Result<f32, String> {
 }
 
 /// [`finite_f32`] for `f64` flags.
-pub fn finite_f64(s: &str) -> Result<f64, String> {
+pub(crate) fn finite_f64(s: &str) -> Result<f64, String> {
     let v: f64 = s.trim().parse().map_err(|_| format!("{s:?} is not a number"))?;
     if v.is_finite() {
         Ok(v)
@@ -130,7 +130,7 @@ pub fn finite_f64(s: &str) -> Result<f64, String> {
 }
 
 /// A finite number greater than 0 (a rate, a pitch, a size).
-pub fn positive_f32(s: &str) -> Result<f32, String> {
+pub(crate) fn positive_f32(s: &str) -> Result<f32, String> {
     match finite_f32(s)? {
         v if v > 0.0 => Ok(v),
         _ => Err(format!("{s}: accepted: a finite number > 0")),
@@ -138,7 +138,7 @@ pub fn positive_f32(s: &str) -> Result<f32, String> {
 }
 
 /// A fire rate: `0 < rate <= 1` (0 would never update a cell).
-pub fn fire_rate(s: &str) -> Result<f32, String> {
+pub(crate) fn fire_rate(s: &str) -> Result<f32, String> {
     match s.trim().parse::<f32>() {
         Ok(v) if v > 0.0 && v <= 1.0 => Ok(v),
         _ => Err(format!("fire rate {s}: accepted range is 0 < rate <= 1")),
@@ -146,7 +146,7 @@ pub fn fire_rate(s: &str) -> Result<f32, String> {
 }
 
 /// A whole number in `min..=max`, the range named in the refusal (for sizes with a limit).
-pub fn bounded_usize(s: &str, min: usize, max: usize, limit: &str) -> Result<usize, String> {
+pub(crate) fn bounded_usize(s: &str, min: usize, max: usize, limit: &str) -> Result<usize, String> {
     let v: usize = s.trim().parse().map_err(|_| format!("{s:?} is not a whole number"))?;
     if (min..=max).contains(&v) {
         Ok(v)
@@ -157,12 +157,12 @@ pub fn bounded_usize(s: &str, min: usize, max: usize, limit: &str) -> Result<usi
 
 /// Board rows or columns: `1..=MAX_BOARD_CELLS` (their product is checked where the board is
 /// built).
-pub fn board_side(s: &str) -> Result<usize, String> {
+pub(crate) fn board_side(s: &str) -> Result<usize, String> {
     bounded_usize(s, 1, ncasense::model::MAX_BOARD_CELLS, "rows * cols <= MAX_BOARD_CELLS = 4194304")
 }
 
 /// NCA steps per run: `1..=MAX_STEPS`.
-pub fn nca_steps(s: &str) -> Result<usize, String> {
+pub(crate) fn nca_steps(s: &str) -> Result<usize, String> {
     let max = ncasense::model::io::metadata::MAX_STEPS;
     bounded_usize(s, 1, max, "MAX_STEPS")
 }

@@ -237,8 +237,7 @@ mod tests {
     use rand::SeedableRng;
 
     fn board(rows: u16, cols: u16) -> BoardSpec {
-        let c = NcaConfig::paper_absolute();
-        BoardSpec { rows, cols, pitch: c.pitch, layout: c.layout, variant: c.variant, estimate_order: c.estimate_order }
+        BoardSpec::for_config(&NcaConfig::paper_absolute(), rows, cols)
     }
 
     #[test]
