@@ -8,7 +8,9 @@
 //!   50 samples each; calibrated and uncalibrated readings);
 //! - [`kit_import`]: the reference kit's folder-per-placement layout (SPEC §2);
 //! - [`split`]: train/test by placement (seeded, no placement in both), thresholding, subsets;
-//! - [`stats`] and [`heatmap`]: counts, value ranges, a PNG coverage map.
+//! - [`stats`] and [`heatmap`]: counts, value ranges, a PNG coverage map;
+//! - [`combine`]: merging recordings into one set, appending placements atomically;
+//! - [`quirks`]: what real boards' data have (flagged coils, truth off the board, ...).
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
@@ -16,15 +18,19 @@ use ncasense_board::{BoardGeometry, Polygon};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
+pub mod combine;
 pub mod format;
 pub mod generate;
 pub mod heatmap;
 pub mod kit_import;
 pub mod load;
+pub mod quirks;
 pub mod split;
 pub mod stats;
 
+pub use combine::{append_placements, merge, MergeError};
 pub use generate::{generate, GenerateOptions, Generated};
+pub use quirks::QuirkReport;
 pub use kit_import::{import_kit, ImportPolicy, ImportProblem, ImportReport, KitImportOptions};
 pub use split::split_placement_ids;
 pub use stats::DatasetStats;
@@ -32,10 +38,13 @@ pub use stats::DatasetStats;
 /// Which reading of a sample to use.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum ReadingKind {
     /// Grams through each coil's fitted curve.
+    #[cfg_attr(feature = "clap", value(alias = "cal"))]
     Calibrated,
     /// Raw, baseline-relative readings with no per-coil correction.
+    #[cfg_attr(feature = "clap", value(alias = "uncal", alias = "raw"))]
     Uncalibrated,
 }
 
