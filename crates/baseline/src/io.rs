@@ -109,7 +109,11 @@ pub fn cnn_to_bytes(model: &CnnModel) -> Result<Vec<u8>, CnnFileError> {
 /// Write the model to `path`.
 pub fn save_cnn(model: &CnnModel, path: &Path) -> Result<(), CnnFileError> {
     let bytes = cnn_to_bytes(model)?;
-    std::fs::write(path, bytes).map_err(|source| CnnFileError::Io { path: path.display().to_string(), source })
+    // A temporary sibling renamed over the old file: an interrupted save never truncates it.
+    ncasense_fsio::replace_file_atomically(path, &bytes).map_err(|e| {
+        let (path, source) = e.into_path_and_io();
+        CnnFileError::Io { path: path.display().to_string(), source }
+    })
 }
 
 /// Read a model from `path` (see [`cnn_from_bytes`]).
@@ -225,6 +229,31 @@ mod tests {
         let bytes = cnn_to_bytes(&m).unwrap();
         let back = cnn_from_bytes(&bytes, "mem").unwrap();
         assert_eq!(back, m);
+    }
+
+    /// `save_cnn` over an existing model replaces it in one rename: a reader of the old file
+    /// reads it whole, and no temporary file is left beside it.
+    #[test]
+    fn saving_over_a_cnn_replaces_it_atomically() {
+        let dir = std::env::temp_dir().join(format!("ncasense-cnn-atomic-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("cnn.safetensors");
+        let c = CnnConfig { rows: 2, cols: 2, conv_channels: 2, hidden_units: 3 };
+        let (a, b) = (
+            CnnModel::new(c, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1)),
+            CnnModel::new(c, &mut rand_chacha::ChaCha8Rng::seed_from_u64(2)),
+        );
+        save_cnn(&a, &path).unwrap();
+        let old = std::fs::read(&path).unwrap();
+        let mut reader = std::fs::File::open(&path).unwrap();
+        save_cnn(&b, &path).unwrap();
+        let mut seen = Vec::new();
+        std::io::Read::read_to_end(&mut reader, &mut seen).unwrap();
+        assert_eq!(seen, old);
+        assert_eq!(load_cnn(&path).unwrap(), b);
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1, "no temporary file is left");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -160,7 +160,17 @@ pub fn write_records_csv(path: &Path, records: &[IndentationRecord]) -> Result<(
         }
         s.push('\n');
     }
-    std::fs::write(path, s).map_err(|e| BoardError::Io { path: path.into(), source: e })
+    save_atomically(path, s.as_bytes())
+}
+
+/// Write `bytes` to `path` through a temporary sibling renamed over the old file
+/// ([`ncasense_fsio::replace_file_atomically`]): an interrupted save leaves the old file or the
+/// new one, never a truncated file.
+fn save_atomically(path: &Path, bytes: &[u8]) -> Result<(), BoardError> {
+    ncasense_fsio::replace_file_atomically(path, bytes).map_err(|e| {
+        let (path, source) = e.into_path_and_io();
+        BoardError::Io { path, source }
+    })
 }
 
 /// Read indentation records from CSV for a board of `coils` coils; names the line and column
@@ -352,11 +362,12 @@ impl Calibration {
             .collect()
     }
 
-    /// Save as pretty JSON.
+    /// Save as pretty JSON, replacing the file atomically (a temporary sibling renamed over
+    /// it: an interrupted save leaves the old calibration or the new one).
     pub fn save(&self, path: &Path) -> Result<(), BoardError> {
         let s = serde_json::to_string_pretty(self)
             .map_err(|e| BoardError::Json { path: path.into(), message: e.to_string() })?;
-        std::fs::write(path, s).map_err(|e| BoardError::Io { path: path.into(), source: e })
+        save_atomically(path, s.as_bytes())
     }
 
     /// Load from JSON, checking that there is one curve per coil and that every curve fits
@@ -430,6 +441,19 @@ mod tests {
         assert!(e.contains("rec.csv:") && e.contains("sideways"), "{e}");
         let cal = Calibration::fit(&recs, 4, 4, 1).unwrap();
         let cp = dir.path().join("cal.json");
+        cal.save(&cp).unwrap();
+        // Saved again over itself: one rename, so a reader of the old file reads it whole
+        // (an in-place write truncated it under the reader) and no temporary file is left.
+        let old_text = std::fs::read(&cp).unwrap();
+        let mut reader = std::fs::File::open(&cp).unwrap();
+        let mut other = cal.clone();
+        other.coils[0].rmse_g += 1.0;
+        other.save(&cp).unwrap();
+        let mut seen = Vec::new();
+        std::io::Read::read_to_end(&mut reader, &mut seen).unwrap();
+        assert_eq!(seen, old_text);
+        assert_eq!(Calibration::load(&cp).unwrap().coils[0].rmse_g, other.coils[0].rmse_g);
+        assert!(!dir.path().join(format!(".cal.json.tmp-{}", std::process::id())).exists());
         cal.save(&cp).unwrap();
         let back = Calibration::load(&cp).unwrap();
         assert_eq!((back.rows, back.cols, back.degree, back.coils.len()), (4, 4, 1, 16));

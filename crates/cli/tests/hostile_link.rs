@@ -203,6 +203,26 @@ fn swarm_on_a_port_without_frames_does_not_pretend_success() {
     assert!(err.contains("100000 bytes"), "{err}");
 }
 
+/// `live` on a replayed file that holds no frame (or none past the baseline) fails naming
+/// the counts, as swarm does, instead of exiting 0 with the estimate of an empty board.
+#[test]
+fn live_on_a_file_without_frames_does_not_pretend_success() {
+    let limit = Duration::from_secs(60);
+    let empty = scratch("live-empty-capture.bin");
+    std::fs::write(&empty, b"").unwrap();
+    let garbage = scratch("live-garbage-capture.bin");
+    std::fs::write(&garbage, random_bytes(50_000)).unwrap();
+    for (file, bytes) in [(&empty, "0 bytes"), (&garbage, "50000 bytes")] {
+        let file = file.display().to_string();
+        let err = refused(
+            &["live", "--json", "--port", &file],
+            limit,
+            "no frame's readings reached the agents (0 good frames of the",
+        );
+        assert!(err.contains(bytes), "{err}");
+    }
+}
+
 /// `device decode`'s summary line for `file` read as `wire`.
 fn decode_stats(file: &std::path::Path, wire: &str) -> Value {
     let out = run_within(&["device", "decode", "--wire", wire, file.to_str().unwrap()], Duration::from_secs(60))

@@ -19,6 +19,10 @@ pub enum CaptureError {
         /// The system's error.
         source: std::io::Error,
     },
+    /// The capture file is larger than [`ncasense_fsio::limits::CAPTURE`] (nothing past the
+    /// limit was read) or could not be read whole.
+    #[error(transparent)]
+    TooLarge(ncasense_fsio::ReadError),
     /// The output could not be written.
     #[error("writing the decoded frames: {0}")]
     Write(#[from] std::io::Error),
@@ -75,9 +79,13 @@ pub struct CaptureSummary {
 }
 
 impl DecodedCapture {
-    /// Read and decode the file at `path` in `mode`.
+    /// Read and decode the file at `path` in `mode`; a file past
+    /// [`ncasense_fsio::limits::CAPTURE`] is refused (reading stops at the limit).
     pub fn read(path: &Path, mode: WireMode) -> Result<Self, CaptureError> {
-        let bytes = std::fs::read(path).map_err(|source| CaptureError::Read { path: path.to_path_buf(), source })?;
+        let bytes = ncasense_fsio::limits::CAPTURE.read(path).map_err(|e| match e {
+            ncasense_fsio::ReadError::Io { path, source } => CaptureError::Read { path, source },
+            other => CaptureError::TooLarge(other),
+        })?;
         Ok(Self::decode(path, &bytes, mode))
     }
 
@@ -134,6 +142,27 @@ mod tests {
             })
             .collect();
         Frame { sequence, timestamp_us: sequence * 50_000, channels }
+    }
+
+    /// A capture past [`ncasense_fsio::limits::CAPTURE`] is refused from its size (a sparse
+    /// file: nothing is read), one byte under it is read; a missing file is a read error.
+    #[test]
+    fn captures_past_the_limit_are_refused() {
+        let dir = std::env::temp_dir().join(format!("ncasense-capture-limit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let big = dir.join("big.bin");
+        std::fs::File::create(&big).unwrap().set_len(ncasense_fsio::limits::CAPTURE.max_bytes + 1).unwrap();
+        let e = DecodedCapture::read(&big, WireMode::Auto).unwrap_err();
+        assert!(matches!(e, CaptureError::TooLarge(_)), "{e:?}");
+        assert!(e.to_string().contains("big.bin: larger than the 256 MiB limit for capture file"), "{e}");
+        let e = DecodedCapture::read(&dir.join("missing.bin"), WireMode::Auto).unwrap_err();
+        assert!(matches!(e, CaptureError::Read { .. }), "{e:?}");
+        let small = dir.join("small.bin");
+        let mut bytes = Vec::new();
+        encode_frame(&frame(0), &mut bytes).unwrap();
+        std::fs::write(&small, bytes).unwrap();
+        assert_eq!(DecodedCapture::read(&small, WireMode::Auto).unwrap().frames.len(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -35,6 +35,10 @@ pub enum ScriptError {
         /// The system's error.
         source: std::io::Error,
     },
+    /// The file is larger than [`ncasense_fsio::limits::MOTION_SCRIPT`] (nothing past the
+    /// limit was read) or is not UTF-8 text.
+    #[error(transparent)]
+    Unreadable(ncasense_fsio::ReadError),
     /// Not a JSON list of entries.
     #[error("{path}: line {line}, column {column}: {message}")]
     Json {
@@ -121,10 +125,15 @@ impl MotionScript {
         Ok(MotionScript { entries, looped: false })
     }
 
-    /// Read a script file.
+    /// Read a script file (at most [`ncasense_fsio::limits::MOTION_SCRIPT`]; reading stops at
+    /// the limit).
     pub fn load(path: &Path, known: impl Fn(&str) -> bool) -> Result<Self, ScriptError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ScriptError::Io { path: path.display().to_string(), source })?;
+        let text = ncasense_fsio::limits::MOTION_SCRIPT.read_to_string(path).map_err(|e| match e {
+            ncasense_fsio::ReadError::Io { path, source } => {
+                ScriptError::Io { path: path.display().to_string(), source }
+            }
+            other => ScriptError::Unreadable(other),
+        })?;
         Self::from_json_str(&text, &path.display().to_string(), known)
     }
 
@@ -262,6 +271,27 @@ mod tests {
         assert_eq!(s.at(10.0), None);
         let s = s.looped(true); // period 4 s
         assert_eq!(s.at(5.0).unwrap().object, "A");
+    }
+
+    /// A script file is read through the motion-script limit: `/dev/zero` and a file past
+    /// 16 MiB are refused naming the limit, without growing memory past it.
+    #[test]
+    fn script_files_past_the_limit_are_refused() {
+        let e = MotionScript::load(Path::new("/dev/zero"), |_| true).unwrap_err();
+        assert!(matches!(e, ScriptError::Unreadable(_)), "{e:?}");
+        assert!(e.to_string().contains("/dev/zero: larger than the 16 MiB limit for motion script"), "{e}");
+        let dir = std::env::temp_dir().join(format!("ncasense-motion-limit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let big = dir.join("big.json");
+        std::fs::File::create(&big).unwrap().set_len(ncasense_fsio::limits::MOTION_SCRIPT.max_bytes + 1).unwrap();
+        let e = MotionScript::load(&big, |_| true).unwrap_err();
+        assert!(e.to_string().contains("big.json: larger than the 16 MiB limit"), "{e}");
+        let ok = dir.join("ok.json");
+        std::fs::write(&ok, SCRIPT).unwrap();
+        assert_eq!(MotionScript::load(&ok, |_| true).unwrap().entries().len(), 3);
+        let e = MotionScript::load(&dir.join("missing.json"), |_| true).unwrap_err();
+        assert!(matches!(e, ScriptError::Io { .. }), "{e:?}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

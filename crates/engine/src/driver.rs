@@ -242,9 +242,15 @@ impl Core<f32> {
     }
 
     /// The board estimate of each sample: the agent crate's
-    /// [`Readout::board_estimate`](ncasense_agent::Readout::board_estimate), NaN where it is
-    /// `None` (no agent counts).
-    pub(crate) fn mean_estimates(&self, geo: &Geo, state: &[f32], alive: Option<&[bool]>, out: &mut Vec<[f32; 2]>) {
+    /// [`Readout::board_estimate`](ncasense_agent::Readout::board_estimate), `None` where no
+    /// agent counts.
+    pub(crate) fn mean_estimates(
+        &self,
+        geo: &Geo,
+        state: &[f32],
+        alive: Option<&[bool]>,
+        out: &mut Vec<Option<[f32; 2]>>,
+    ) {
         let cells = geo.cells();
         let c = self.dims.c;
         let batch = state.len() / (cells * c);
@@ -253,7 +259,7 @@ impl Core<f32> {
         for b in 0..batch {
             let states = &state[b * cells * c..(b + 1) * cells * c];
             let alive = alive.map(|a| &a[b * cells..(b + 1) * cells]);
-            out.push(readout.board_estimate(&board, states, alive).unwrap_or([f32::NAN; 2]));
+            out.push(readout.board_estimate(&board, states, alive));
         }
     }
 }

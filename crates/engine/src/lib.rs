@@ -170,8 +170,8 @@ pub struct ForwardOutput {
     /// Every frame, `[steps][batch][rows][cols][channels]` (empty unless asked for).
     pub frames: Vec<f32>,
     /// The mean estimate of each sample after each step, `[steps][batch]` (empty unless asked
-    /// for; NaN where no agent counts, e.g. no contact in the relative variant).
-    pub means: Vec<[f32; 2]>,
+    /// for; `None` where no agent counts, e.g. no contact in the relative variant).
+    pub means: Vec<Option<[f32; 2]>>,
 }
 
 /// Gradients of the batch loss, shaped and ordered as [`NcaModel`]'s tensors (PyTorch order).
@@ -450,14 +450,14 @@ impl Engine {
     /// The board estimate of each sample of a batch of states, by the agent crate's
     /// [`Readout::board_estimate`](ncasense_agent::Readout::board_estimate) (absolute: the
     /// mean of `E` over the alive cells; relative: the mean over alive contact cells of cell
-    /// position + `E`, in the estimate's units). NaN where no cell counts (the agent crate's
-    /// `None`), so that a batch stays one flat vector.
+    /// position + `E`, in the estimate's units). `None` where no cell counts (the agent
+    /// crate's `None`: no contact in the relative variant, or every agent dead).
     pub fn mean_estimates(
         &self,
         shape: BoardShape,
         states: &[f32],
         alive: Option<&[bool]>,
-    ) -> Result<Vec<[f32; 2]>, EngineError> {
+    ) -> Result<Vec<Option<[f32; 2]>>, EngineError> {
         self.check_shape(shape)?;
         check_len("states", shape.cells() * self.core.dims.c, states.len())?;
         if let Some(a) = alive {

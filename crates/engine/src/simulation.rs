@@ -124,8 +124,9 @@ impl<'e> Simulation<'e> {
         Ok(())
     }
 
-    /// The mean estimate of each sample now (see [`Engine::mean_estimates`]).
-    pub fn mean_estimates(&self) -> Vec<[f32; 2]> {
+    /// The mean estimate of each sample now, `None` where no agent counts (see
+    /// [`Engine::mean_estimates`]).
+    pub fn mean_estimates(&self) -> Vec<Option<[f32; 2]>> {
         let core = self.engine.core();
         let mut out = Vec::with_capacity(self.shape.batch);
         core.mean_estimates(&core.geo(self.shape.rows, self.shape.cols), &self.cur, self.alive.as_deref(), &mut out);

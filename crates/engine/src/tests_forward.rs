@@ -153,7 +153,7 @@ fn dead_agents_hold_zero_and_neighbours_see_zeros() {
     // The mean counts alive agents only.
     let means = engine.mean_estimates(shape, &with_dead, Some(&dead_one)).unwrap();
     let expect_x: f32 = (0..16).filter(|&g| g != 5).map(|g| with_dead[g * c]).sum::<f32>() / 15.0;
-    assert!((means[0][0] - expect_x).abs() < 1e-5);
+    assert!((means[0].expect("alive agents count")[0] - expect_x).abs() < 1e-5);
 }
 
 #[test]

@@ -22,14 +22,15 @@ fn readings(batch: usize, cells: usize, rng: &mut ChaCha8Rng) -> Vec<f32> {
     r
 }
 
-fn assert_same(engine: [f32; 2], agent: Option<[f32; 2]>, what: &str) {
-    match agent {
-        None => assert!(engine[0].is_nan() && engine[1].is_nan(), "{what}: engine {engine:?}, agent None"),
-        Some(a) => assert!(
+fn assert_same(engine: Option<[f32; 2]>, agent: Option<[f32; 2]>, what: &str) {
+    match (engine, agent) {
+        (None, None) => {}
+        (Some(engine), Some(a)) => assert!(
             (engine[0] - a[0]).abs() <= 1e-5 * a[0].abs().max(1.0)
                 && (engine[1] - a[1]).abs() <= 1e-5 * a[1].abs().max(1.0),
             "{what}: engine {engine:?}, agent {a:?}"
         ),
+        (engine, agent) => panic!("{what}: engine {engine:?}, agent {agent:?}"),
     }
 }
 
@@ -81,12 +82,12 @@ fn engine_and_inference_read_out_as_the_agent_crate_defines() {
                 assert_same(live_means[b], readout.board_estimate(&board, s, Some(a)), &format!("{what}, dead agents"));
                 for i in 0..cells {
                     let want = readout.agent_estimate(board.position(i), &s[i * c..(i + 1) * c]);
-                    assert_same(agents[b * cells + i], Some(want), &format!("{what} agent {i}"));
+                    assert_same(Some(agents[b * cells + i]), Some(want), &format!("{what} agent {i}"));
                 }
             }
             let contact = (0..cells).any(|i| r[i] > 0.0);
-            assert!(contact && means[0][0].is_finite(), "board 0 has contact");
-            assert_eq!(means[2][0].is_nan(), variant == Variant::Relative, "board 2 has none");
+            assert!(contact && means[0].is_some_and(|m| m[0].is_finite()), "board 0 has contact");
+            assert_eq!(means[2].is_none(), variant == Variant::Relative, "board 2 has none");
         }
 
         // Inference reads the same way, at 0 steps and after 3 (reference stepping).
@@ -134,7 +135,7 @@ fn relative_estimates_are_not_scaled_by_the_pitch() {
     let mut states = engine.initial_states(shape, &[1.0, 0.0, 0.0, 0.0]).unwrap();
     states[0] = 0.5; // E of cell (0, 0), at (-1, -1)
     assert_eq!(engine.agent_estimates(shape, &states).unwrap()[0], [-0.5, -1.0]);
-    assert_eq!(engine.mean_estimates(shape, &states, None).unwrap()[0], [-0.5, -1.0]);
+    assert_eq!(engine.mean_estimates(shape, &states, None).unwrap()[0], Some([-0.5, -1.0]));
     let inf = Inference::new(&model, 2, 2).unwrap();
     assert_eq!(inf.estimate(&states, 0).mean, Some([-0.5, -1.0]));
 }

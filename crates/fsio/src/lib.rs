@@ -2,7 +2,8 @@
 //! [`read_limited`] (or a [`FileLimit`]), which stops one byte past a documented maximum, so a
 //! huge file, a FIFO or `/dev/zero` ends in an error naming the path and the limit instead of
 //! growing memory without bound; every writer of a user's output goes through [`AtomicDir`]
-//! or [`write_atomically`], which refuse to write onto an input, replace an existing output
+//! or [`write_atomically`] (outputs overwritten by design, a saved model or calibration:
+//! [`replace_file_atomically`]), which refuse to write onto an input, replace an existing output
 //! only when asked (`force`), and write into a temporary sibling that is renamed into place,
 //! so an interrupted command leaves the old output or the new one, never half of each.
 //!
@@ -17,7 +18,7 @@ mod write;
 
 pub use limits::FileLimit;
 pub use read::{read_limited, read_stream_to_string_limited, read_to_string_limited, ReadError};
-pub use write::{check_output, write_atomically, AtomicDir, WriteError};
+pub use write::{check_output, replace_file_atomically, write_atomically, AtomicDir, WriteError};
 
 /// `bytes` in words: `256 MiB`, `16 KiB`, `17 bytes`.
 pub fn human_bytes(bytes: u64) -> String {

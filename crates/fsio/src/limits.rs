@@ -73,6 +73,17 @@ pub const CALIBRATION_RECORDS: FileLimit = FileLimit { what: "calibration record
 /// A user objects JSON (`--objects-file`): a few faces of a few dozen vertices.
 pub const OBJECTS: FileLimit = FileLimit { what: "objects file", max_bytes: 16 * MIB };
 
+/// A capture of a board's byte stream (`device decode`). The board sends about 2 KiB a second
+/// at 20 Hz, so 256 MiB is more than a day and a half of capture.
+pub const CAPTURE: FileLimit = FileLimit { what: "capture file", max_bytes: 256 * MIB };
+
+/// A motion script (`device simulate --script`): a JSON list of placements, a few KiB.
+pub const MOTION_SCRIPT: FileLimit = FileLimit { what: "motion script", max_bytes: 16 * MIB };
+
+/// A photo of a placement (`vision`, PNG or JPEG). A camera's photo is a few MiB; the decoder's
+/// own limits (pixels and allocation) are `ncasense_vision::label::photo_limits`.
+pub const PHOTO: FileLimit = FileLimit { what: "photo", max_bytes: 256 * MIB };
+
 /// Every limit, for documentation and tests.
 pub const ALL: &[FileLimit] = &[
     MODEL_FILE,
@@ -86,4 +97,7 @@ pub const ALL: &[FileLimit] = &[
     CALIBRATION,
     CALIBRATION_RECORDS,
     OBJECTS,
+    CAPTURE,
+    MOTION_SCRIPT,
+    PHOTO,
 ];

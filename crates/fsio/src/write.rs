@@ -44,6 +44,23 @@ pub enum WriteError {
     },
 }
 
+impl WriteError {
+    /// The path the error is about and an [`std::io::Error`] saying what went wrong, for
+    /// callers whose own error type carries `(path, io::Error)`: an [`WriteError::Io`] gives
+    /// its own parts, any other kind becomes an `InvalidInput` error with this error's message.
+    pub fn into_path_and_io(self) -> (PathBuf, std::io::Error) {
+        match self {
+            WriteError::Io { path, source } => (path, source),
+            WriteError::OntoInput { ref output, .. } => (output.clone(), self.invalid_input()),
+            WriteError::Exists { ref path } | WriteError::NoName { ref path } => (path.clone(), self.invalid_input()),
+        }
+    }
+
+    fn invalid_input(&self) -> std::io::Error {
+        std::io::Error::new(std::io::ErrorKind::InvalidInput, self.to_string())
+    }
+}
+
 fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> WriteError + '_ {
     move |source| WriteError::Io { path: path.to_path_buf(), source }
 }
@@ -223,6 +240,35 @@ pub fn write_atomically(path: &Path, bytes: &[u8], inputs: &[&Path], force: bool
     })
 }
 
+/// Write `bytes` to the file `path`, replacing a file already there, so that an interrupted
+/// write never leaves a truncated file: the bytes go into a temporary sibling
+/// `.<name>.tmp-<pid>`, are synced, and the sibling is renamed over `path` (one `rename`, atomic
+/// on the same file system: readers see the old file or the new one). Missing parent folders
+/// are created. Unlike [`write_atomically`] there is no input or `--force` check: this is for
+/// outputs that are overwritten by design (a model or calibration saved again); a folder at
+/// `path` is refused ([`WriteError::Io`] from the rename), never replaced.
+pub fn replace_file_atomically(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
+    if path.file_name().is_none() || path.components().next_back() == Some(Component::ParentDir) {
+        return Err(WriteError::NoName { path: path.to_path_buf() });
+    }
+    let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(io_error(parent))?;
+    let temp = sibling(path, "tmp")?;
+    let written = std::fs::File::create(&temp).and_then(|mut f| {
+        f.write_all(bytes)?;
+        f.sync_all()
+    });
+    if let Err(source) = written {
+        let _ = std::fs::remove_file(&temp);
+        return Err(WriteError::Io { path: temp, source });
+    }
+    if let Err(source) = std::fs::rename(&temp, path) {
+        let _ = std::fs::remove_file(&temp);
+        return Err(WriteError::Io { path: path.to_path_buf(), source });
+    }
+    sync(parent)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -309,5 +355,41 @@ mod tests {
         write_atomically(&f, b"two", &[], true).unwrap();
         assert_eq!(std::fs::read(&f).unwrap(), b"two");
         assert_eq!(std::fs::read_dir(s.0.join("sub")).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn replace_file_atomically_overwrites_a_file_and_leaves_no_temporary() {
+        let s = Scratch::new("replace");
+        let f = s.0.join("deep/model.safetensors");
+        replace_file_atomically(&f, b"first").unwrap();
+        replace_file_atomically(&f, b"second").unwrap();
+        assert_eq!(std::fs::read(&f).unwrap(), b"second");
+        let names: Vec<_> = std::fs::read_dir(s.0.join("deep")).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("model.safetensors")], "no temporary sibling is left");
+        // A folder is not replaced, and what it holds survives.
+        let dir = s.0.join("folder");
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("keep"), b"k").unwrap();
+        let e = replace_file_atomically(&dir, b"x").unwrap_err();
+        assert!(matches!(e, WriteError::Io { .. }), "{e:?}");
+        assert_eq!(std::fs::read(dir.join("keep")).unwrap(), b"k");
+        assert_eq!(std::fs::read_dir(&s.0).unwrap().count(), 2, "no temporary sibling beside the folder");
+        assert!(matches!(replace_file_atomically(Path::new("/"), b"x"), Err(WriteError::NoName { .. })));
+    }
+
+    /// An interrupted save (the temporary file written, the rename never done, as when the
+    /// process is killed in between) leaves the old file whole.
+    #[test]
+    fn an_interrupted_replacement_leaves_the_old_file() {
+        let s = Scratch::new("interrupted");
+        let f = s.0.join("calibration.json");
+        replace_file_atomically(&f, b"old and whole").unwrap();
+        let temp = sibling(&f, "tmp").unwrap();
+        std::fs::write(&temp, b"new but trunc").unwrap();
+        assert_eq!(std::fs::read(&f).unwrap(), b"old and whole");
+        // The next save overwrites the stale temporary file.
+        replace_file_atomically(&f, b"new").unwrap();
+        assert_eq!(std::fs::read(&f).unwrap(), b"new");
+        assert!(!temp.exists());
     }
 }

@@ -17,8 +17,11 @@
 //!   from the bias (as in data-free quantization, Nagel et al. 2019). It costs nothing at run time
 //!   and removed about a sixth of the f32-vs-int8 gap of the kit's models on twin data.
 //!
-//! A feature that never moved during calibration (range 0) gets the range 1, so it still
-//! quantizes sensibly if it moves later; an all-zero weight row gets the dequantization factor 0.
+//! A feature that never moved during calibration (range 0, or at most [`MIN_ACTIVATION_RANGE`]:
+//! its inverse scale would not fit an `f32`) gets the range 1, so it still quantizes sensibly if
+//! it moves later; an all-zero weight row gets the dequantization factor 0. A scale that does
+//! not fit an `f32` (weights times ranges past `f32::MAX`) is [`QuantizeError::ScaleOutOfRange`],
+//! never an infinite factor in the exported model.
 
 use ncasense_agent::{
     gather_block, step_board, QuantRuleError, QuantizedRule, QuantizedWeights, RuleError, UpdateRule, BLOCK_CELLS,
@@ -64,6 +67,17 @@ pub enum QuantizeError {
         found_features: usize,
         /// Blocks observed.
         found_blocks: usize,
+    },
+    /// A scale computed from the weights and ranges does not fit an `f32` (the weights or the
+    /// activations are too large for int8 with `f32` scales).
+    #[error("int8 scale {tensor}[{index}] would be {value:e}; accepted: a finite f32 (|v| <= {max:e}) — the model's weights or activation ranges are too large to quantize", max = f32::MAX)]
+    ScaleOutOfRange {
+        /// Which scale (`input_inv_scale`, `w1_scale`, `hidden_inv_scale`, `w2_scale`).
+        tensor: &'static str,
+        /// Index of the entry.
+        index: usize,
+        /// Its value, computed in `f64`.
+        value: f64,
     },
     /// A weight or recorded range is not finite.
     #[error("{tensor}[{index}] is {value}; every weight and activation range must be finite")]
@@ -277,6 +291,30 @@ impl QuantizedModel {
     }
 }
 
+/// Activation ranges at or below this count as "never moved" (range 1): `127 / range` (and
+/// `255 / range` for the hidden layer) would overflow an `f32`.
+pub const MIN_ACTIVATION_RANGE: f32 = 1e-30;
+
+/// The range a recorded maximum magnitude is quantized with: itself, or 1 for a value that
+/// never moved (see [`MIN_ACTIVATION_RANGE`]).
+fn effective_range(recorded: f32) -> f64 {
+    if recorded > MIN_ACTIVATION_RANGE {
+        f64::from(recorded)
+    } else {
+        1.0
+    }
+}
+
+/// `value` as an `f32` scale, refused when it does not fit one.
+fn scale_f32(tensor: &'static str, index: usize, value: f64) -> Result<f32, QuantizeError> {
+    let v = value as f32;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(QuantizeError::ScaleOutOfRange { tensor, index, value })
+    }
+}
+
 fn check_finite(tensor: &'static str, values: &[f32]) -> Result<(), QuantizeError> {
     match values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
         Some((index, &value)) => Err(QuantizeError::NotFinite { tensor, index, value }),
@@ -321,26 +359,28 @@ pub fn quantize(model: &NcaModel, ranges: &ActivationRanges) -> Result<Quantized
     let sums: Vec<f32> = ranges.feature_sums.iter().chain(&ranges.hidden_sums).map(|&v| v as f32).collect();
     check_finite("activation sums", &sums)?;
 
-    let feature_range: Vec<f64> = ranges.features.iter().map(|&r| if r > 0.0 { f64::from(r) } else { 1.0 }).collect();
+    let feature_range: Vec<f64> = ranges.features.iter().map(|&r| effective_range(r)).collect();
     let input_scale: Vec<f64> = feature_range.iter().map(|r| r / 127.0).collect();
-    let input_inv_scale = feature_range.iter().map(|r| (127.0 / r) as f32).collect();
+    let input_inv_scale = (feature_range.iter().enumerate())
+        .map(|(i, r)| scale_f32("input_inv_scale", i, 127.0 / r))
+        .collect::<Result<Vec<f32>, _>>()?;
 
     let mut w1 = Vec::with_capacity(hu * pw);
     let mut w1_scale = Vec::with_capacity(hu);
-    for row in model.w1.chunks(pw) {
+    for (j, row) in model.w1.chunks(pw).enumerate() {
         let (q, scale) = quantize_row(row.iter().zip(&input_scale).map(|(&w, s)| f64::from(w) * s));
         w1.extend(q);
-        w1_scale.push(scale as f32);
+        w1_scale.push(scale_f32("w1_scale", j, scale)?);
     }
 
-    let hidden_range = if ranges.hidden > 0.0 { f64::from(ranges.hidden) } else { 1.0 };
+    let hidden_range = effective_range(ranges.hidden);
     let hidden_scale = hidden_range / 255.0;
     let mut w2 = Vec::with_capacity(uw * hu);
     let mut w2_scale = Vec::with_capacity(uw);
-    for row in model.w2.chunks(hu) {
+    for (k, row) in model.w2.chunks(hu).enumerate() {
         let (q, scale) = quantize_row(row.iter().map(|&w| f64::from(w)));
         w2.extend(q);
-        w2_scale.push((scale * hidden_scale) as f32);
+        w2_scale.push(scale_f32("w2_scale", k, scale * hidden_scale)?);
     }
 
     // Bias correction: the rounding of a weight row shifts the layer's output by
@@ -356,7 +396,7 @@ pub fn quantize(model: &NcaModel, ranges: &ActivationRanges) -> Result<Quantized
             .sum();
         *b = (f64::from(*b) - shift) as f32;
     }
-    let hidden_inv_scale = (255.0 / hidden_range) as f32;
+    let hidden_inv_scale = scale_f32("hidden_inv_scale", 0, 255.0 / hidden_range)?;
     let mut b2 = model.b2.clone();
     for (k, b) in b2.iter_mut().enumerate() {
         let shift: f64 = (0..hu)
@@ -470,6 +510,63 @@ mod tests {
         ranges.blocks = 1;
         let err = quantize(&bad, &ranges).unwrap_err();
         assert!(err.to_string().starts_with("w2[3] is NaN"), "{err}");
+    }
+
+    /// Hostile models: every scale is a finite `f32` or the model is refused with the scale
+    /// named; nothing panics and no infinite factor reaches the int8 rule.
+    #[test]
+    fn hostile_weights_quantize_or_are_refused_by_name() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let calib = readings(&mut rng, 2);
+        let base = NcaModel::random(NcaConfig::paper_absolute(), 0.1, &mut rng);
+        let with = |f: &dyn Fn(&mut NcaModel)| {
+            let mut m = base.clone();
+            f(&mut m);
+            m
+        };
+        let calibrated = |m: &NcaModel, rng: &mut ChaCha8Rng| {
+            calibrate(m, 4, 4, calib.iter().map(|r| r.as_slice()), rng).and_then(|r| quantize(m, &r))
+        };
+        // All-zero weights and biases: every hidden activation is 0, every row all zeros.
+        let zero = with(&|m| [&mut m.w1, &mut m.b1, &mut m.w2, &mut m.b2].into_iter().for_each(|t| t.fill(0.0)));
+        let q = calibrated(&zero, &mut rng).unwrap();
+        assert!(q.w1_scale.iter().chain(&q.w2_scale).all(|&s| s == 0.0) && q.hidden_inv_scale == 255.0);
+        // Denormal weights: hidden activations of about 1e-41 (255 / range overflowed f32 and the
+        // bias correction was NaN); such a range counts as never moved.
+        let tiny = with(&|m| [&mut m.w1, &mut m.b1, &mut m.w2].into_iter().for_each(|t| t.fill(1e-45)));
+        let q = calibrated(&tiny, &mut rng).unwrap();
+        assert!(q.rule().is_ok() && q.hidden_inv_scale == 255.0, "{}", q.hidden_inv_scale);
+        // Huge first-layer weights: the hidden range overflows during calibration.
+        let huge = with(&|m| m.w1.iter_mut().enumerate().for_each(|(i, w)| *w = if i % 2 == 0 { 3e38 } else { -3e38 }));
+        let err = calibrated(&huge, &mut rng).unwrap_err();
+        assert!(matches!(err, QuantizeError::NotFinite { .. }), "{err}");
+        // Finite ranges whose product with the weights does not fit an f32 scale.
+        let mut ranges = ActivationRanges::new(&base.config);
+        ranges.blocks = 1;
+        ranges.features.fill(3e38);
+        let big = with(&|m| m.w1.fill(3e38));
+        let err = quantize(&big, &ranges).unwrap_err();
+        assert!(matches!(err, QuantizeError::ScaleOutOfRange { tensor: "w1_scale", index: 0, .. }), "{err}");
+        assert!(err.to_string().contains("w1_scale[0] would be"), "{err}");
+        ranges.features.fill(1.0);
+        ranges.hidden = 3e38;
+        let err = quantize(&with(&|m| m.w2.fill(3e38)), &ranges).unwrap_err();
+        assert!(matches!(err, QuantizeError::ScaleOutOfRange { tensor: "w2_scale", .. }), "{err}");
+        // Ranges below the smallest quantizable one count as never moved.
+        ranges.hidden = 1e-40;
+        ranges.features.fill(1e-40);
+        let q = quantize(&base, &ranges).unwrap();
+        assert!(q.input_inv_scale.iter().all(|&s| s == 127.0) && q.hidden_inv_scale == 255.0);
+        // Calibration readings of zero (a board with nothing on it) quantize.
+        let still = [vec![0.0f32; 16]];
+        let r = calibrate(&base, 4, 4, still.iter().map(|r| r.as_slice()), &mut rng).unwrap();
+        assert!(quantize(&base, &r).unwrap().rule().is_ok());
+        // Readings too large for f32 activations are refused, never quantized with NaN ranges.
+        let flood = [vec![3.4e38f32; 16]];
+        let err = calibrate(&base, 4, 4, flood.iter().map(|r| r.as_slice()), &mut rng)
+            .and_then(|r| quantize(&base, &r))
+            .unwrap_err();
+        assert!(matches!(err, QuantizeError::NotFinite { .. }), "{err}");
     }
 
     #[test]

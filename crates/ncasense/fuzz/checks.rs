@@ -43,6 +43,10 @@ pub const TARGETS: &[(&str, Check)] = &[
     ("objects_json", check_objects_json),
     ("swarm_message", check_swarm_message),
     ("vision_image", check_vision_image),
+    ("motion_script", check_motion_script),
+    ("cnn_file", check_cnn_file),
+    ("calibration_records", check_calibration_records),
+    ("training_arrays", check_training_arrays),
 ];
 
 /// What a loader made of an input that did not crash it.
@@ -352,5 +356,83 @@ pub fn check_vision_image(data: &[u8]) -> Verdict {
         assert!(inside, "marker centre {:?} outside its box {:?}", m.centre_px, m.bbox);
         assert!(m.hole_area_px <= m.area_px, "hole {} px larger than marker {} px", m.hole_area_px, m.area_px);
     }
+    Verdict::Accepted
+}
+
+/// A motion script (`device simulate --script`), its objects named `A`, `T` or `X`: every
+/// accepted entry has finite numbers, times in order, a known object, and the entries written
+/// out again load back equal.
+pub fn check_motion_script(data: &[u8]) -> Verdict {
+    use ncasense::device::motion::MotionScript;
+    let Ok(text) = std::str::from_utf8(data) else { return Verdict::Refused };
+    let known = |n: &str| matches!(n, "A" | "T" | "X");
+    let Ok(script) = MotionScript::from_json_str(text, "script.json", known) else { return Verdict::Refused };
+    let entries = script.entries();
+    for (i, e) in entries.iter().enumerate() {
+        assert_finite(&format!("entry {i}"), [e.t, e.x, e.y, e.angle_deg]);
+        assert!(e.object.as_deref().is_none_or(known), "entry {i}: object {:?}", e.object);
+    }
+    let text = serde_json::to_string(entries).expect("entries serialise");
+    let again = MotionScript::from_json_str(&text, "again.json", known).expect("written entries load");
+    assert_eq!(again.entries(), entries, "entries written out load back different");
+    Verdict::Accepted
+}
+
+/// A CNN baseline weight file (safetensors): an accepted model has every tensor of the size
+/// its shape says, finite weights, and written out again it loads back equal.
+pub fn check_cnn_file(data: &[u8]) -> Verdict {
+    use ncasense::baseline::io::{cnn_from_bytes, cnn_to_bytes};
+    let Ok(m) = cnn_from_bytes(data, "cnn.safetensors") else { return Verdict::Refused };
+    for (k, (t, shape)) in m.tensors.iter().zip(m.config.tensor_shapes()).enumerate() {
+        assert_eq!(t.len(), shape.iter().product::<usize>(), "tensor {k}: {} numbers for shape {shape:?}", t.len());
+        assert_finite(&format!("tensor {k}"), t.iter().map(|&v| v as f64));
+    }
+    let bytes = cnn_to_bytes(&m).expect("an accepted model serialises");
+    assert_eq!(cnn_from_bytes(&bytes, "again").expect("written model loads"), m, "model written out differs");
+    Verdict::Accepted
+}
+
+/// Indentation records CSV (`board::calibration::read_records_csv`) for a board of `1 + b % 16`
+/// coils (first byte `b`): accepted records have one finite delta per coil, a coil on the
+/// board and a finite load, and written out again they read back equal.
+pub fn check_calibration_records(data: &[u8]) -> Verdict {
+    use ncasense::board::calibration::{read_records_csv, write_records_csv};
+    let Some((&selector, text)) = data.split_first() else { return Verdict::Refused };
+    let coils = 1 + usize::from(selector % 16);
+    let scratch = Scratch::new("records");
+    let path = scratch.path().join("records.csv");
+    std::fs::write(&path, text).expect("write records.csv");
+    let Ok(records) = read_records_csv(&path, coils) else { return Verdict::Refused };
+    for (i, r) in records.iter().enumerate() {
+        assert_eq!(r.deltas.len(), coils, "record {i}: {} deltas for {coils} coils", r.deltas.len());
+        assert!(r.loaded_coil < coils, "record {i}: coil {} of {coils}", r.loaded_coil);
+        assert_finite(&format!("record {i}"), r.deltas.iter().copied().chain([r.load_g]));
+    }
+    let again_path = scratch.path().join("again.csv");
+    write_records_csv(&again_path, &records).expect("write the records again");
+    let again = read_records_csv(&again_path, coils).expect("written records read back");
+    assert_eq!(again, records, "records written out read back different");
+    Verdict::Accepted
+}
+
+/// A training arrays JSON file (`train --data FILE`, `load_training_arrays`): what loads and
+/// passes the trainer's `TrainingData::validate` has finite readings and targets, one reading
+/// per cell per target.
+pub fn check_training_arrays(data: &[u8]) -> Verdict {
+    use ncasense::dataset::load::load_training_arrays;
+    use ncasense::dataset::ReadingKind;
+    use ncasense::train::TrainingData;
+    let scratch = Scratch::new("arrays");
+    let path = scratch.path().join("arrays.json");
+    std::fs::write(&path, data).expect("write arrays.json");
+    let Ok(arrays) = load_training_arrays(&path, ReadingKind::Calibrated, None) else { return Verdict::Refused };
+    let set = TrainingData::from(arrays);
+    if set.validate().is_err() {
+        return Verdict::Refused;
+    }
+    let cells = set.rows.checked_mul(set.cols).expect("validated board size");
+    assert_eq!(set.readings.len(), set.targets.len() * cells, "readings for {} targets", set.targets.len());
+    assert_finite("readings", set.readings.iter().map(|&v| v as f64));
+    assert_finite("targets", set.targets.iter().flat_map(|t| [t[0] as f64, t[1] as f64]));
     Verdict::Accepted
 }

@@ -116,7 +116,8 @@ fn relative_readout(order: EstimateOrder, seed: u64) {
         let agents: Vec<[f32; 2]> =
             (0..cells).map(|i| readout.agent_estimate(board.position(i), &reference[i * c..(i + 1) * c])).collect();
         let what = format!("{order:?} at {steps} steps");
-        assert!(close(sim.mean_estimates()[0], want), "{what}: engine {:?}, agent {want:?}", sim.mean_estimates());
+        let engine_mean = sim.mean_estimates()[0].expect("the engine sees the contact too");
+        assert!(close(engine_mean, want), "{what}: engine {engine_mean:?}, agent {want:?}");
         for (e, a) in sim.agent_estimates().iter().zip(&agents) {
             assert!(close(*e, *a), "{what}: engine agent {e:?}, agent crate {a:?}");
         }
@@ -129,6 +130,7 @@ fn relative_readout(order: EstimateOrder, seed: u64) {
         let mut eng = EngineNca::new(&model, 5, 6).unwrap();
         (eng.steps, eng.fire_rate) = (Some(steps), Some(1.0));
         let (p, q) = (nca.predict(&reading, None, &mut rng)[0], eng.predict(&reading, None, &mut rng)[0]);
+        let (p, q) = (p.expect("NcaPredictor estimates"), q.expect("EngineNca estimates"));
         assert!(close(p, want) && close(q, want), "{what}: NcaPredictor {p:?}, EngineNca {q:?}, agent {want:?}");
         if steps == 0 {
             // The contact cells' own positions: E starts at zero.

@@ -104,6 +104,10 @@ replay_tests!(
     objects_json,
     swarm_message,
     vision_image,
+    motion_script,
+    cnn_file,
+    calibration_records,
+    training_arrays,
 );
 
 /// Writes the hand-made seeds of every target into `fuzz/corpus/<target>/seed-*`. Run it after a format
@@ -272,4 +276,36 @@ fn write_seed_corpus() {
     let mut bytes = std::io::Cursor::new(Vec::new());
     image::DynamicImage::ImageRgba16(rgba16).write_to(&mut bytes, image::ImageFormat::Png).unwrap();
     write("vision_image", "rgba16.png", &bytes.into_inner());
+
+    // motion_script: a script of known objects (A, T, X), and one naming an unknown object.
+    let script = r#"[{"t": 0.5, "object": "A", "x": -20, "y": 15}, {"t": 2.0, "object": "T", "x": 30, "y": -30, "angle_deg": 90}, {"t": 3.0, "object": null}]"#;
+    write("motion_script", "three-entries.json", script.as_bytes());
+    write("motion_script", "refused-unknown-object.json", br#"[{"t": 1, "object": "Q", "x": 0, "y": 0}]"#);
+
+    // cnn_file: a tiny CNN (2 x 2 board, one channel, one hidden unit).
+    let tiny = ncasense::baseline::CnnConfig { rows: 2, cols: 2, conv_channels: 1, hidden_units: 1 };
+    let cnn = ncasense::baseline::CnnModel::new(tiny, &mut rand_chacha::ChaCha8Rng::seed_from_u64(2));
+    write("cnn_file", "tiny.safetensors", &ncasense::baseline::io::cnn_to_bytes(&cnn).unwrap());
+
+    // calibration_records: the first byte is the coil count - 1 (mod 16).
+    let records =
+        "loaded_coil,repetition,phase,load_g,delta_0,delta_1\n0,0,loading,50,12.5,0.25\n1,0,unloading,0,0,-1\n";
+    write("calibration_records", "two-coils.csv", &with_selector(1, records));
+    write(
+        "calibration_records",
+        "refused-coil-3.csv",
+        &with_selector(1, &records.replace("1,0,unloading", "3,0,unloading")),
+    );
+
+    // training_arrays: one 1 x 2 sample, and a board of no cells.
+    write(
+        "training_arrays",
+        "one-sample.json",
+        br#"{"rows": 1, "cols": 2, "readings": [1.0, 2.5], "targets": [[0.5, -0.5]]}"#,
+    );
+    write(
+        "training_arrays",
+        "refused-empty-board.json",
+        br#"{"rows": 0, "cols": 2, "readings": [], "targets": [[0, 0]]}"#,
+    );
 }

@@ -199,8 +199,8 @@ mod zenoh_run {
         let mut supervisor =
             Supervisor::start(layout.groups.len(), duration, |k, l: &Launch| launch(k, l, &faults.own[k]))?;
         supervisor.run(&faults.supervisor, duration, every, |now| {
-            let (est, publishing) = watcher.view().estimate(watcher.elapsed(), config.timeout);
-            on(&Observation::new(now, est, feed.truth(now), publishing));
+            let o = watcher.view().observe(watcher.elapsed(), config.timeout, feed.truth(now));
+            on(&Observation { at: now, ..o });
         })?;
         let lives = supervisor.finish(Duration::from_secs(10));
         Ok(ProcessesSummary::new(&lives, watcher.counts()))
@@ -220,8 +220,7 @@ mod zenoh_run {
         loop {
             std::thread::sleep(every);
             let at = watcher.elapsed();
-            let (est, publishing) = watcher.view().estimate(at, timeout);
-            on(&Observation::new(at, est, truth, publishing));
+            on(&watcher.view().observe(at, timeout, truth));
             if duration.is_some_and(|d| at >= d) {
                 break;
             }
@@ -286,6 +285,21 @@ mod tests {
             assert!(matches!(e, SwarmError::TooManyAgents { rows: 65535, cols: 65535, max: MAX_SWARM_AGENTS }), "{e}");
             assert!(e.to_string().contains("4294836225 agents") && e.to_string().contains("65536"), "{e}");
         }
+    }
+
+    #[test]
+    fn readings_too_large_for_f32_end_in_an_observation_that_names_the_agent_and_tick() {
+        let (model, _, config) = setup();
+        let frame = Frame { readings: vec![3.4e38; 4], truth: Some([1.0, 2.0]) };
+        let feed = Arc::new(FrameSchedule::fixed(2, 2, 1, frame).unwrap());
+        let mut seen = Vec::new();
+        let (second, half) = (Duration::from_secs(1), Duration::from_millis(250));
+        run_board(model, feed, config, Driver::Sim, second, half, |o| seen.push(*o)).unwrap();
+        let e = seen.iter().find_map(|o| o.check_finite().err()).expect("the state leaves the finite range");
+        let left = e.left_finite.expect("the view heard the state that left the finite range");
+        assert!(left.heard_at <= e.at, "{e}");
+        assert!(e.to_string().contains(&format!("agent {}", left.cell)), "{e}");
+        assert!(e.to_string().contains(&format!("tick {}", left.tick)), "{e}");
     }
 
     #[test]

@@ -45,7 +45,7 @@ pub use group::{GroupConfig, GroupStats, NodeGroup};
 pub use mailbox::{Mailbox, Receipt};
 pub use message::{CellId, DecodeError, StateMessage, WIRE_VERSION};
 pub use node::{AgentNode, BoardSpec, NodeStats};
-pub use observe::{board_estimate, BoardEstimate, Observation};
+pub use observe::{board_estimate, BoardEstimate, LeftFinite, NonFiniteEstimate, Observation};
 pub use port::{PortError, PortFeed, PortSettings, PortStatus};
 pub use runtime::{RunStats, Swarm};
 pub use sensor::{FeedError, Frame, FrameSchedule, LatestFrame, SensorFeed};

@@ -52,6 +52,56 @@ pub fn distance(a: [f32; 2], b: [f32; 2]) -> f32 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
+/// The first published state an onlooker heard that held NaN or an infinity: which agent, at
+/// which of its ticks (the message's sequence number counts the ticks of its life) and when.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LeftFinite {
+    /// The agent's cell.
+    pub cell: CellId,
+    /// The agent's life ([`crate::StateMessage::incarnation`]).
+    pub incarnation: u32,
+    /// The tick of that life after which its state was no longer finite
+    /// ([`crate::StateMessage::sequence`]).
+    pub tick: u32,
+    /// When the onlooker heard it (since the start of the run).
+    pub heard_at: Duration,
+    /// The first channel that is not finite.
+    pub channel: usize,
+}
+
+impl std::fmt::Display for LeftFinite {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "agent {}'s state left the finite range at its tick {} (channel {}, life {}, heard at t = {:.3} s)",
+            self.cell,
+            self.tick,
+            self.channel,
+            self.incarnation,
+            self.heard_at.as_secs_f64()
+        )
+    }
+}
+
+/// An observation whose numbers are not all finite: a report never prints it (JSON has no NaN
+/// or infinity); the run is an error instead.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error("{}", non_finite_message(*.at, .left_finite))]
+pub struct NonFiniteEstimate {
+    /// Time of the observation since the start of the run.
+    pub at: Duration,
+    /// The first agent state heard outside the finite range, when the onlooker heard one.
+    pub left_finite: Option<LeftFinite>,
+}
+
+fn non_finite_message(at: Duration, left: &Option<LeftFinite>) -> String {
+    let when = format!("the agents' estimate at t = {:.3} s is not a finite number", at.as_secs_f64());
+    match left {
+        Some(l) => format!("{when}: {l}"),
+        None => format!("{when} (their readings or the model's weights are too large for f32)"),
+    }
+}
+
 /// One row of a run's report.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Observation {
@@ -63,6 +113,9 @@ pub struct Observation {
     pub error: Option<f32>,
     /// Agents publishing (alive, not frozen).
     pub publishing: usize,
+    /// The first agent state the onlooker heard outside the finite range, if any (it names the
+    /// agent and the tick in the error of a non-finite estimate).
+    pub left_finite: Option<LeftFinite>,
 }
 
 impl Observation {
@@ -72,17 +125,37 @@ impl Observation {
             (Some(e), Some(t)) => Some(distance(e.mean, t)),
             _ => None,
         };
-        Observation { at, estimate, error, publishing }
+        Observation { at, estimate, error, publishing, left_finite: None }
     }
 
-    /// One JSON object on one line (`null` where unknown).
-    pub fn to_json_line(&self) -> String {
+    /// The same observation, naming `left_finite` as the first agent state heard outside the
+    /// finite range.
+    pub fn with_left_finite(self, left_finite: Option<LeftFinite>) -> Self {
+        Observation { left_finite, ..self }
+    }
+
+    /// Whether every number of the observation is finite; otherwise the error names the time
+    /// and, when known, the agent and tick at which a state left the finite range.
+    pub fn check_finite(&self) -> Result<(), NonFiniteEstimate> {
+        let estimate_finite =
+            self.estimate.is_none_or(|e| e.mean.iter().all(|v| v.is_finite()) && e.spread.is_finite());
+        if estimate_finite && self.error.is_none_or(f32::is_finite) {
+            Ok(())
+        } else {
+            Err(NonFiniteEstimate { at: self.at, left_finite: self.left_finite })
+        }
+    }
+
+    /// One JSON object on one line (`null` where unknown); an observation that is not finite
+    /// ([`Observation::check_finite`]) is an error, never a bare `NaN`.
+    pub fn to_json_line(&self) -> Result<String, NonFiniteEstimate> {
+        self.check_finite()?;
         let num = |v: Option<f32>| v.map_or("null".to_string(), |v| format!("{v:.4}"));
         let (mx, my, sp, n) = match self.estimate {
             Some(e) => (Some(e.mean[0]), Some(e.mean[1]), Some(e.spread), e.agents),
             None => (None, None, None, 0),
         };
-        format!(
+        Ok(format!(
             "{{\"t\":{:.3},\"mean_x\":{},\"mean_y\":{},\"spread\":{},\"agents\":{},\"publishing\":{},\"error\":{}}}",
             self.at.as_secs_f64(),
             num(mx),
@@ -91,7 +164,7 @@ impl Observation {
             n,
             self.publishing,
             num(self.error)
-        )
+        ))
     }
 }
 
@@ -142,7 +215,7 @@ mod tests {
         }
         let o = Observation::new(Duration::from_millis(1500), Some(e), Some([0.75, 0.0]), 3);
         assert_eq!(o.error, Some(1.0));
-        let line = o.to_json_line();
+        let line = o.to_json_line().unwrap();
         assert!(line.starts_with("{\"t\":1.500,\"mean_x\":-0.2500"), "{line}");
         assert!(line.ends_with("\"publishing\":3,\"error\":1.0000}"), "{line}");
     }

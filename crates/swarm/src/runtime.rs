@@ -143,8 +143,7 @@ impl Swarm {
     /// The estimate of the agents heard from within the timeout, now.
     pub fn observe(&self) -> Observation {
         let at = self.elapsed();
-        let (est, publishing) = self.view.estimate(at, self.timeout);
-        Observation::new(at, est, self.feed.truth(at), publishing)
+        self.view.observe(at, self.timeout, self.feed.truth(at))
     }
 
     /// Observe every `every` until `duration` has passed since the start, calling `on` with

@@ -66,8 +66,7 @@ pub fn simulate(model: &NcaModel, feed: &dyn SensorFeed, config: &SimConfig) -> 
         let next_event = group.next_event_at().unwrap_or(Duration::MAX);
         if next_report <= next_event || next_event > config.duration {
             let at = next_report.min(config.duration);
-            let (est, publishing) = view.estimate(at, g.timeout);
-            observations.push(Observation::new(at, est, feed.truth(at), publishing));
+            observations.push(view.observe(at, g.timeout, feed.truth(at)));
             if at >= config.duration {
                 break;
             }

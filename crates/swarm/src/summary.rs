@@ -12,7 +12,7 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 use crate::group::GroupStats;
-use crate::observe::Observation;
+use crate::observe::{NonFiniteEstimate, Observation};
 use crate::port::PortStatus;
 use crate::runtime::RunStats;
 
@@ -42,10 +42,12 @@ pub struct ObservationLine {
 }
 
 impl ObservationLine {
-    /// The JSON form of `o`.
-    pub fn new(o: &Observation) -> Self {
+    /// The JSON form of `o`; an observation that is not finite is an error naming the time
+    /// and the agent and tick at which a state left the finite range (JSON has no NaN).
+    pub fn new(o: &Observation) -> Result<Self, NonFiniteEstimate> {
+        o.check_finite()?;
         let r4 = |v: f32| round(v as f64, 4);
-        ObservationLine {
+        Ok(ObservationLine {
             t: round(o.at.as_secs_f64(), 3),
             mean_x: o.estimate.map(|e| r4(e.mean[0])),
             mean_y: o.estimate.map(|e| r4(e.mean[1])),
@@ -53,7 +55,7 @@ impl ObservationLine {
             agents: o.estimate.map_or(0, |e| e.agents),
             publishing: o.publishing,
             error: o.error.map(r4),
-        }
+        })
     }
 }
 
@@ -318,7 +320,7 @@ mod tests {
     #[test]
     fn observations_round_in_json_but_not_in_text() {
         let o = observation(Some([1.234_56, 1.0]));
-        let line = serde_json::to_string(&ObservationLine::new(&o)).unwrap();
+        let line = serde_json::to_string(&ObservationLine::new(&o).unwrap()).unwrap();
         assert_eq!(
             line,
             r#"{"t":1.5,"mean_x":1.2346,"mean_y":-2.0,"spread":0.5,"agents":15,"publishing":16,"error":3.0}"#
@@ -329,8 +331,22 @@ mod tests {
         );
         let silent = Observation::new(Duration::from_secs(2), None, Some([0.0, 0.0]), 3);
         assert_eq!(observation_text(&silent, 16), "t    2.00 s  no agent heard from  (3 publishing)");
-        let line = ObservationLine::new(&silent);
+        let line = ObservationLine::new(&silent).unwrap();
         assert_eq!((line.mean_x, line.agents, line.error), (None, 0, None));
+    }
+
+    #[test]
+    fn a_non_finite_observation_has_no_json_line() {
+        for mean in [[f32::NAN, 0.0], [0.0, f32::INFINITY]] {
+            let e = BoardEstimate { mean, spread: 0.0, agents: 2 };
+            let o = Observation::new(Duration::from_millis(250), Some(e), None, 2);
+            let err = ObservationLine::new(&o).unwrap_err();
+            assert!(err.to_string().contains("t = 0.250 s is not a finite number"), "{err}");
+        }
+        let e = BoardEstimate { mean: [3.0e38, 0.0], spread: 0.0, agents: 2 };
+        let far = Observation::new(Duration::from_secs(1), Some(e), Some([-3.0e38, 0.0]), 2);
+        assert!(far.error.is_some_and(f32::is_infinite));
+        assert!(ObservationLine::new(&far).is_err(), "an infinite error is refused too");
     }
 
     fn stats(agents: u64, published: u64, cpu: Option<Duration>) -> RunStats {

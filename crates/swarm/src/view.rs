@@ -8,19 +8,20 @@ use std::time::Duration;
 
 use crate::message::{CellId, StateMessage};
 use crate::node::BoardSpec;
-use crate::observe::{board_estimate, BoardEstimate};
+use crate::observe::{board_estimate, BoardEstimate, LeftFinite, Observation};
 
 /// Latest published state of every cell of a board.
 #[derive(Debug)]
 pub struct BoardView {
     board: BoardSpec,
     latest: Mutex<Vec<Option<(StateMessage, Duration)>>>,
+    left_finite: Mutex<Option<LeftFinite>>,
 }
 
 impl BoardView {
     /// An empty view of `board`.
     pub fn new(board: BoardSpec) -> Self {
-        BoardView { board, latest: Mutex::new(vec![None; board.cells()]) }
+        BoardView { board, latest: Mutex::new(vec![None; board.cells()]), left_finite: Mutex::new(None) }
     }
 
     /// The board.
@@ -33,6 +34,16 @@ impl BoardView {
     pub fn record(&self, msg: &StateMessage, at: Duration) -> bool {
         if !self.board.contains(msg.cell) || msg.state().len() != self.board.layout.channels() {
             return false;
+        }
+        if let Some(channel) = msg.state().iter().position(|v| !v.is_finite()) {
+            let mut first = self.left_finite.lock().unwrap_or_else(|e| e.into_inner());
+            first.get_or_insert(LeftFinite {
+                cell: msg.cell,
+                incarnation: msg.incarnation,
+                tick: msg.sequence,
+                heard_at: at,
+                channel,
+            });
         }
         let i = self.board.index(msg.cell);
         let mut l = self.latest.lock().unwrap_or_else(|e| e.into_inner());
@@ -55,6 +66,19 @@ impl BoardView {
         let fresh = self.fresh(now, timeout);
         let est = board_estimate(&self.board, fresh.iter().map(|(c, s)| (*c, &s[..])));
         (est, fresh.len())
+    }
+
+    /// The first state recorded that held NaN or an infinity (`None`: every state was finite).
+    pub fn left_finite(&self) -> Option<LeftFinite> {
+        *self.left_finite.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The observation at `now`: the [estimate](BoardView::estimate) of the agents heard from
+    /// within `timeout`, its error against `truth`, and the first state that left the finite
+    /// range.
+    pub fn observe(&self, now: Duration, timeout: Duration, truth: Option<[f32; 2]>) -> Observation {
+        let (est, publishing) = self.estimate(now, timeout);
+        Observation::new(now, est, truth, publishing).with_left_finite(self.left_finite())
     }
 }
 
@@ -84,5 +108,27 @@ mod tests {
         assert_eq!((e.unwrap().mean[0], n), (6.0, 2));
         let (e, n) = v.estimate(Duration::from_millis(150), Duration::from_millis(100));
         assert_eq!((e.unwrap().mean[0], n), (8.0, 1));
+        assert_eq!(v.left_finite(), None);
+        assert!(v.observe(Duration::from_millis(150), Duration::from_millis(100), None).check_finite().is_ok());
+    }
+
+    #[test]
+    fn the_first_state_outside_the_finite_range_is_named() {
+        let board = BoardSpec::for_config(&ncasense_model::NcaConfig::paper_absolute(), 1, 2);
+        let v = BoardView::new(board);
+        let mut s = [1.0f32; 15];
+        assert!(v.record(&StateMessage::new(CellId::new(0, 0), 7, 3, 0, &s), Duration::from_millis(10)));
+        s[1] = f32::INFINITY;
+        assert!(v.record(&StateMessage::new(CellId::new(0, 1), 9, 41, 0, &s), Duration::from_millis(20)));
+        s[0] = f32::NAN;
+        assert!(v.record(&StateMessage::new(CellId::new(0, 0), 7, 44, 0, &s), Duration::from_millis(30)));
+        let first = v.left_finite().unwrap();
+        assert_eq!((first.cell, first.incarnation, first.tick, first.channel), (CellId::new(0, 1), 9, 41, 1));
+        let o = v.observe(Duration::from_millis(40), Duration::from_secs(1), Some([0.0, 0.0]));
+        let e = o.check_finite().unwrap_err();
+        assert_eq!(e.left_finite, Some(first));
+        let msg = e.to_string();
+        assert!(msg.contains("t = 0.040 s") && msg.contains("agent (0, 1)") && msg.contains("tick 41"), "{msg}");
+        assert!(o.to_json_line().is_err(), "no bare NaN in a JSON line");
     }
 }

@@ -66,7 +66,7 @@ fn training_lowers_the_loss_on_the_stand_in_data() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     engine.forward(shape, &mut states, 10, &ForwardOptions::rate(0.8), &mut rng).unwrap();
     let means = engine.mean_estimates(shape, &states, None).unwrap();
-    assert!(means.iter().all(|m| m[0].is_finite() && m[1].is_finite()));
+    assert!(means.iter().all(|m| m.is_some_and(|m| m[0].is_finite() && m[1].is_finite())));
 }
 
 #[test]

@@ -90,12 +90,38 @@ pub struct PhotoResult {
     pub location: Location,
 }
 
-/// Decodes a photo (PNG or JPEG) into RGB.
+/// The widest and tallest photo decoded, pixels (a 268-megapixel square; cameras take 12 to
+/// 50 megapixels).
+pub const MAX_PHOTO_SIDE: u32 = 16_384;
+
+/// The most memory the decoder may allocate for one photo, bytes (256 MiB: a 64-megapixel
+/// RGBA image). A photo whose header asks for more is refused before its pixels are decoded.
+pub const MAX_PHOTO_ALLOC: u64 = 256 << 20;
+
+/// The decoder limits every photo is read with: [`MAX_PHOTO_SIDE`] and [`MAX_PHOTO_ALLOC`]
+/// (the `image` crate's default would allow 512 MiB and any size).
+pub fn photo_limits() -> image::Limits {
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_PHOTO_SIDE);
+    limits.max_image_height = Some(MAX_PHOTO_SIDE);
+    limits.max_alloc = Some(MAX_PHOTO_ALLOC);
+    limits
+}
+
+/// Decodes a photo (PNG or JPEG) into RGB. The file is read through
+/// [`ncasense_fsio::limits::PHOTO`] (at most 256 MiB) and decoded with [`photo_limits`], so a
+/// decompression bomb is refused with the limit it passed.
 pub fn load_image(path: &Path) -> Result<RgbImage, VisionError> {
-    let reader = image::ImageReader::open(path)
-        .map_err(|cause| VisionError::Io { action: "cannot open image", path: path.to_path_buf(), cause })?
+    let bytes = ncasense_fsio::limits::PHOTO.read(path).map_err(|e| match e {
+        ncasense_fsio::ReadError::Io { path, source } => {
+            VisionError::Io { action: "cannot open image", path, cause: source }
+        }
+        other => VisionError::TooLarge(other),
+    })?;
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|cause| VisionError::Io { action: "cannot read image", path: path.to_path_buf(), cause })?;
+    reader.limits(photo_limits());
     let img = reader.decode().map_err(|cause| VisionError::ImageRead { path: path.to_path_buf(), cause })?;
     Ok(img.to_rgb8())
 }
@@ -291,6 +317,24 @@ mod tests {
         assert!(matches!(err, VisionError::ImageRead { .. }) && err.to_string().contains("photo.png"), "{err}");
         let err = load_image(&dir.join("missing.png")).unwrap_err();
         assert!(err.to_string().contains("missing.png"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A photo wider than [`MAX_PHOTO_SIDE`] is refused from its header, by the decoder limit;
+    /// one at the limit's side decodes.
+    #[test]
+    fn photos_past_the_decoder_limits_are_refused() {
+        let dir = std::env::temp_dir().join(format!("ncasense-vision-limits-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let wide = dir.join("wide.png");
+        RgbImage::new(MAX_PHOTO_SIDE + 1, 1).save(&wide).unwrap();
+        let err = load_image(&wide).unwrap_err();
+        assert!(matches!(&err, VisionError::ImageRead { cause: image::ImageError::Limits(_), .. }), "{err:?}");
+        assert!(err.to_string().contains("wide.png"), "{err}");
+        let ok = dir.join("ok.png");
+        RgbImage::new(MAX_PHOTO_SIDE, 1).save(&ok).unwrap();
+        assert_eq!(load_image(&ok).unwrap().dimensions(), (MAX_PHOTO_SIDE, 1));
+        assert_eq!(photo_limits().max_alloc, Some(MAX_PHOTO_ALLOC));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

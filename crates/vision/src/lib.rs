@@ -68,6 +68,10 @@ pub enum VisionError {
         /// The decoder's reason.
         cause: image::ImageError,
     },
+    /// The image file is larger than [`ncasense_fsio::limits::PHOTO`] (nothing past the limit
+    /// was read).
+    #[error(transparent)]
+    TooLarge(ncasense_fsio::ReadError),
     /// An image could not be encoded or written.
     #[error("cannot write image {path}: {cause}")]
     ImageWrite {

@@ -28,7 +28,7 @@ use ncasense_swarm::{board_run::report_swarm, processes::announce_ready, Swarm};
 use ncasense_swarm::{BoardSpec, CellId, FrameSchedule, GroupConfig, PortFeed, PortSettings, SensorFeed};
 
 pub use args::{CommonArgs, FaultArgs, SensorKind, TransportKind, ZenohArgs};
-pub(crate) use report::{print_observation, print_stats};
+pub(crate) use report::{print_stats, ObservationPrinter};
 
 /// Arguments of `ncasense swarm`.
 #[derive(Args, Debug)]
@@ -276,9 +276,9 @@ fn run_board(a: RunArgs) -> Result<()> {
             None => return Ok(()),
         },
     };
-    let total = board.cells();
-    let stats =
-        board_run::run_board(model, feed, config, driver, duration, every, |o| print_observation(o, total, a.json))?;
+    let mut printer = ObservationPrinter::new(board.cells(), a.json);
+    let stats = board_run::run_board(model, feed, config, driver, duration, every, |o| printer.print(o))?;
+    printer.finish()?;
     print_stats(&stats, a.json);
     report_port(&port, a.json)
 }
@@ -344,9 +344,11 @@ fn run_agent(a: AgentArgs) -> Result<()> {
     }
     let swarm = Swarm::start(Arc::new(model), feed, config, transports)?;
     let every = Some(args::secs("--every", a.every)?).filter(|e| !e.is_zero());
-    let total = cells.len();
-    report_swarm(&swarm, Some(duration).filter(|d| !d.is_zero()), every, |o| print_observation(o, total, a.json));
-    print_stats(&swarm.stop()?, a.json);
+    let mut printer = ObservationPrinter::new(cells.len(), a.json);
+    report_swarm(&swarm, Some(duration).filter(|d| !d.is_zero()), every, |o| printer.print(o));
+    let stats = swarm.stop()?;
+    printer.finish()?;
+    print_stats(&stats, a.json);
     report_port(&port, a.json)
 }
 
@@ -367,10 +369,10 @@ fn run_watch(a: WatchArgs) -> Result<()> {
     let watcher = ZenohWatcher::open(&board, &a.zenoh.options())?;
     let every = args::secs("--every", a.every)?;
     let duration = Some(args::secs("--duration", a.duration)?).filter(|d| !d.is_zero());
-    let on = |o: &_| print_observation(o, board.cells(), a.json);
-    report::print_summary(
-        ncasense_swarm::board_run::watch_board(&watcher, duration, every, timeout, a.truth, on),
-        a.json,
-    );
+    let mut printer = ObservationPrinter::new(board.cells(), a.json);
+    let summary =
+        ncasense_swarm::board_run::watch_board(&watcher, duration, every, timeout, a.truth, |o| printer.print(o));
+    printer.finish()?;
+    report::print_summary(summary, a.json);
     Ok(())
 }

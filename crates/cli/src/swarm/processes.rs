@@ -9,7 +9,7 @@ use ncasense_swarm::board_run::{run_processes, ZenohLayout};
 use ncasense_swarm::processes::Launch;
 use ncasense_swarm::{FaultPlan, GroupConfig, SensorFeed};
 
-use super::report::{print_observation, print_summary};
+use super::report::{print_summary, ObservationPrinter};
 use super::{CommonArgs, FaultArgs, RunArgs, SensorKind};
 
 /// The settings of `c` that a child needs, as its command-line arguments.
@@ -70,8 +70,9 @@ pub(super) fn run(
         cmd.args(l.wait_for_go.then_some("--wait-for-go"));
         cmd
     };
-    let total = config.board.cells();
-    let on = |o: &_| print_observation(o, total, a.json);
-    print_summary(run_processes(layout, config, feed, duration, every, launch, on)?, a.json);
+    let mut printer = ObservationPrinter::new(config.board.cells(), a.json);
+    let summary = run_processes(layout, config, feed, duration, every, launch, |o| printer.print(o))?;
+    printer.finish()?;
+    print_summary(summary, a.json);
     Ok(())
 }

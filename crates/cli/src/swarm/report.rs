@@ -4,7 +4,7 @@
 use ncasense_swarm::summary::{
     observation_text, run_stats_text, ObservationLine, PortLine, PortSummary, RunSummary, Summary,
 };
-use ncasense_swarm::{Observation, PortStatus, RunStats};
+use ncasense_swarm::{NonFiniteEstimate, Observation, PortStatus, RunStats};
 use serde::Serialize;
 
 /// Print `value` as one JSON line.
@@ -24,9 +24,36 @@ fn emit<T: Serialize>(json: bool, line: T, text: impl FnOnce(&T) -> String) {
     }
 }
 
-/// Print one observation of a board of `total` agents.
-pub(crate) fn print_observation(o: &Observation, total: usize, json: bool) {
-    emit(json, ObservationLine::new(o), |_| observation_text(o, total));
+/// Prints the observations of a board of `total` agents until one is not finite; from then on
+/// nothing more, and [`ObservationPrinter::finish`] is that observation's error (naming the
+/// agent and tick at which a state left the finite range).
+pub(crate) struct ObservationPrinter {
+    total: usize,
+    json: bool,
+    failed: Option<NonFiniteEstimate>,
+}
+
+impl ObservationPrinter {
+    /// A printer for a board of `total` agents, as JSON lines or text.
+    pub(crate) fn new(total: usize, json: bool) -> Self {
+        ObservationPrinter { total, json, failed: None }
+    }
+
+    /// Print one observation (nothing once one was not finite).
+    pub(crate) fn print(&mut self, o: &Observation) {
+        if self.failed.is_some() {
+            return;
+        }
+        match ObservationLine::new(o) {
+            Ok(line) => emit(self.json, line, |_| observation_text(o, self.total)),
+            Err(e) => self.failed = Some(e),
+        }
+    }
+
+    /// The error of the first observation that was not finite.
+    pub(crate) fn finish(self) -> Result<(), NonFiniteEstimate> {
+        self.failed.map_or(Ok(()), Err)
+    }
 }
 
 /// Print a run's counters and resource use.

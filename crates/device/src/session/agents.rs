@@ -121,7 +121,9 @@ impl BatchedAgents {
     /// The mean of all agents' estimates: the board's answer.
     pub fn mean_estimate(&self) -> Result<[f32; 2], AgentsError> {
         let means = self.engine.mean_estimates(self.shape, &self.state, None)?;
-        Ok(means.first().copied().unwrap_or([0.0, 0.0]))
+        // The session runs the absolute variant with every agent alive, so every agent counts
+        // and the board estimate is always there (the fallback is unreachable).
+        Ok(means.first().copied().flatten().unwrap_or([0.0, 0.0]))
     }
 
     /// The agents' full state, `[rows][cols][channels]`.

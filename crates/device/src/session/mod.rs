@@ -224,8 +224,9 @@ impl LiveSession {
     /// time. Each good frame is one [`Update::Frame`]: its readings written into the agents,
     /// `steps_per_frame` steps run, the frame recorded. Fails when the sender sends another
     /// board size ([`StreamError::WrongSize`]), when the model diverges
-    /// ([`AgentsError::Diverged`]; [`LiveSession::restart_agents`] starts them afresh) or when
-    /// the recording cannot be written.
+    /// ([`AgentsError::Diverged`]; [`LiveSession::restart_agents`] starts them afresh), when
+    /// the recording cannot be written, or when the stream ends before any frame's readings
+    /// reached the agents ([`StreamError::NoReadings`]).
     pub fn next_update(&mut self, timeout: Duration) -> Result<Option<Update>, SessionError> {
         let event = match self.stream.next(timeout)? {
             None => return Ok(None),
@@ -235,7 +236,11 @@ impl LiveSession {
             StreamEvent::Frame(f) => Update::Frame(Box::new(self.on_frame(f)?)),
             StreamEvent::Connected(name) => Update::Connected(name),
             StreamEvent::Lost(why) => Update::Lost(why),
-            StreamEvent::Ended => Update::Ended,
+            StreamEvent::Ended => {
+                // A replayed file without a frame past the baseline estimated nothing.
+                self.stream.readings_reached()?;
+                Update::Ended
+            }
         }))
     }
 

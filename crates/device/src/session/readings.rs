@@ -93,6 +93,11 @@ impl ReadingPipeline {
         }
     }
 
+    /// Frames averaged for a baseline before readings flow.
+    pub fn baseline_needed(&self) -> usize {
+        self.baseline_frames
+    }
+
     /// Whether the agents get calibrated readings.
     pub fn is_calibrated(&self) -> bool {
         self.curve.is_some()

@@ -143,6 +143,22 @@ pub enum StreamError {
         /// Coils of the board.
         coils: usize,
     },
+    /// The stream ended (a replayed file was read to its end) before any frame's readings
+    /// reached the agents: whatever they estimate is an empty board's, not the board's.
+    #[error(
+        "no frame's readings reached the agents ({frames} good frames of the {baseline} the baseline needs, {bytes} \
+         bytes, {bad_blocks} bad blocks) before the stream ended: nothing was estimated from the board"
+    )]
+    NoReadings {
+        /// Good frames decoded.
+        frames: u64,
+        /// Frames the baseline averages before readings flow.
+        baseline: usize,
+        /// Bytes received.
+        bytes: u64,
+        /// Damaged or malformed blocks (CRC errors and malformed blocks).
+        bad_blocks: u64,
+    },
     /// The sender sends frames for another board size.
     #[error(
         "the board sends frames of {found} channels, but a {rows} x {cols} board expects {expected} (one per coil, \
@@ -319,6 +335,22 @@ impl FrameStream {
     /// The most recent reason a block was rejected, for diagnostics.
     pub fn last_bad_block(&self) -> Option<&FrameError> {
         self.decoder.last_error()
+    }
+
+    /// Whether any frame's readings reached the agents (past the baseline): `Err`
+    /// ([`StreamError::NoReadings`], with the counters) when none did. Called when the stream
+    /// ends, it tells a result from the estimate of an empty board.
+    pub fn readings_reached(&self) -> Result<(), StreamError> {
+        let s = self.stats();
+        if s.reading_frames > 0 {
+            return Ok(());
+        }
+        Err(StreamError::NoReadings {
+            frames: s.frames,
+            baseline: self.pipeline.baseline_needed(),
+            bytes: s.bytes,
+            bad_blocks: s.crc_errors + s.malformed,
+        })
     }
 
     /// Whether the link has ended (a replayed file was read to its end).

@@ -223,3 +223,31 @@ fn a_real_missing_port_is_waited_for_and_dev_null_ends_the_stream() {
         }
     }
 }
+
+/// A stream that ends before any frame's readings reached the agents (no frame at all, or
+/// only the baseline's) is an error naming the counts, never a quiet end of an empty board.
+#[test]
+fn a_stream_that_ends_without_readings_is_an_error() {
+    let garbage = vec![0x55u8; 3000];
+    let mut session = session_over(config(4, 4), vec![garbage]);
+    let (frames, failure) = drain(&mut session);
+    assert!(frames.is_empty());
+    let e = failure.expect("no frame is an error");
+    assert!(
+        matches!(e, SessionError::Stream(StreamError::NoReadings { frames: 0, baseline: 1, bytes: 3000, .. })),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("no frame's readings reached the agents (0 good frames of the 1"), "{e}");
+    // Baseline frames only: still nothing estimated.
+    let mut baseline_only = config(4, 4);
+    baseline_only.stream.baseline_frames = 3;
+    let bytes: Vec<u8> = (0..2u32).flat_map(|seq| frame_bytes(seq, 16, 0, 0)).collect();
+    let (frames, failure) = drain(&mut session_over(baseline_only, vec![bytes]));
+    assert_eq!(frames.len(), 2, "the baseline frames are still reported");
+    let e = failure.expect("a baseline alone is an error");
+    assert!(e.to_string().contains("(2 good frames of the 3 the baseline needs"), "{e}");
+    // One frame past the baseline: the stream ends quietly.
+    let bytes: Vec<u8> = (0..2u32).flat_map(|seq| frame_bytes(seq, 16, 0, 0)).collect();
+    let (frames, failure) = drain(&mut session_over(config(4, 4), vec![bytes]));
+    assert_eq!((frames.len(), failure.map(|e| e.to_string())), (2, None));
+}

@@ -57,7 +57,7 @@ impl<'m> EngineNca<'m> {
         alive: Option<&[bool]>,
         steps: &[usize],
         rng: &mut dyn RngCore,
-    ) -> Result<Vec<[f32; 2]>, EngineError> {
+    ) -> Result<Vec<Option<[f32; 2]>>, EngineError> {
         let shape = BoardShape::new(steps.len(), self.rows, self.cols);
         let mut states = self.engine.initial_states(shape, readings)?;
         // A map run for 0 steps is read from its initial state (dead agents left out).
@@ -85,7 +85,7 @@ impl Predictor for EngineNca<'_> {
     fn cols(&self) -> usize {
         self.cols
     }
-    fn predict(&self, readings: &[f32], alive: Option<&[bool]>, rng: &mut dyn RngCore) -> Vec<[f32; 2]> {
+    fn predict(&self, readings: &[f32], alive: Option<&[bool]>, rng: &mut dyn RngCore) -> Vec<Option<[f32; 2]>> {
         let cells = self.rows * self.cols;
         let n = readings.len() / cells;
         let steps: Vec<usize> = (0..n).map(|_| map_steps(self.steps, self.model, rng)).collect();
@@ -96,10 +96,10 @@ impl Predictor for EngineNca<'_> {
             let r = &readings[start * cells..end * cells];
             let a = alive.map(|a| &a[start * cells..end * cells]);
             match self.run_chunk(r, a, &steps[start..end], rng) {
-                Ok(v) => out.extend(v),
+                Ok(v) => out.extend(v.into_iter().map(|e| e.filter(|e| e.iter().all(|v| v.is_finite())))),
                 // A map the engine refuses (non-finite readings, e.g. from noise on an
-                // infinite value) has no estimate; the protocols count it as NaN error.
-                Err(_) => out.extend(std::iter::repeat_n([f32::NAN; 2], end - start)),
+                // infinite value) has no estimate; the protocols count it (`no_estimate`).
+                Err(_) => out.extend(std::iter::repeat_n(None, end - start)),
             }
         }
         out
@@ -129,6 +129,7 @@ mod tests {
             let a = e.predict(&readings, alive, &mut rng);
             let b = r.predict(&readings, alive, &mut rng);
             for (x, y) in a.iter().zip(&b) {
+                let (x, y) = (x.unwrap(), y.unwrap());
                 assert!((x[0] - y[0]).abs() < 1e-3 && (x[1] - y[1]).abs() < 1e-3, "{x:?} vs {y:?}");
             }
         }
@@ -159,20 +160,20 @@ mod tests {
             let got = e.predict(&readings, None, &mut rng);
             assert_eq!(got, r.predict(&readings, None, &mut rng));
             for (map, g) in got.iter().enumerate() {
-                assert_eq!(*g, want(map), "{:?} map {map}", config.variant);
+                assert_eq!(*g, Some(want(map)), "{:?} map {map}", config.variant);
             }
             if config.variant == ncasense_agent::Variant::Absolute {
-                assert_eq!(got[0], [0.0, 0.0]);
+                assert_eq!(got[0], Some([0.0, 0.0]));
             } else {
-                assert_eq!(got[1], board.position(15));
+                assert_eq!(got[1], Some(board.position(15)));
             }
             // Mixed with maps that step: a chunk runs for 5 steps, map 1 is still read at 0.
             let mut steps = vec![5, 0, 5];
             let mixed = e.run_chunk(&readings, None, &steps, &mut rng).unwrap();
-            assert_eq!(mixed[1], want(1));
-            assert!(mixed.iter().all(|m| m[0].is_finite()), "{mixed:?}");
+            assert_eq!(mixed[1], Some(want(1)));
+            assert!(mixed.iter().all(|m| m.is_some_and(|m| m[0].is_finite())), "{mixed:?}");
             steps[1] = 5;
-            assert_ne!(e.run_chunk(&readings, None, &steps, &mut rng).unwrap()[1], want(1), "the steps move it");
+            assert_ne!(e.run_chunk(&readings, None, &steps, &mut rng).unwrap()[1], Some(want(1)), "the steps move it");
         }
     }
 

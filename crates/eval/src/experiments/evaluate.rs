@@ -118,7 +118,9 @@ pub fn evaluate(
     let nca_accuracy = accuracy(&nca, set, &indices, pitch, &mut rng)?;
     let centre = accuracy(&ConstantGuess::board_centre(set.rows, set.cols), set, &indices, pitch, &mut rng)?;
     let mut per_object: Vec<(String, Vec<f64>)> = Vec::new();
-    for (name, &error) in objects.unwrap_or(&[]).iter().zip(&nca_accuracy.errors) {
+    // The errors are those of the samples with an estimate: their names, in the same order.
+    let names = nca_accuracy.estimated(objects.map_or(&[][..], |o| &o[..n]));
+    for (name, &error) in names.iter().zip(&nca_accuracy.errors) {
         match per_object.iter_mut().find(|(o, _)| o == name) {
             Some((_, errors)) => errors.push(error),
             None => per_object.push((name.to_string(), vec![error])),

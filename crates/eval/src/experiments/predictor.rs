@@ -18,13 +18,20 @@ pub trait Predictor {
     fn rows(&self) -> usize;
     /// Board columns the model expects.
     fn cols(&self) -> usize;
-    /// Estimates for `readings` (`[n][rows*cols]`, row-major maps), one `[x, y]` per map;
-    /// `[NaN, NaN]` for a map without an estimate (no agent counts, or the model refused it).
+    /// Estimates for `readings` (`[n][rows*cols]`, row-major maps), one per map: `[x, y]`, or
+    /// `None` for a map without a finite estimate (no agent counts, the model refused the map,
+    /// or its answer is not a finite number). The protocols leave such maps out of their
+    /// figures and count them (`no_estimate`).
     ///
     /// `alive`, when given, is `[n][rows*cols]`: `false` marks a dead agent, which neither
     /// updates nor passes on a state (its neighbours see zeros) and is left out of the mean.
     /// A model without agents treats a dead cell as a zero reading.
-    fn predict(&self, readings: &[f32], alive: Option<&[bool]>, rng: &mut dyn RngCore) -> Vec<[f32; 2]>;
+    fn predict(&self, readings: &[f32], alive: Option<&[bool]>, rng: &mut dyn RngCore) -> Vec<Option<[f32; 2]>>;
+}
+
+/// `estimate` when both its numbers are finite.
+fn finite(estimate: [f32; 2]) -> Option<[f32; 2]> {
+    estimate.iter().all(|v| v.is_finite()).then_some(estimate)
 }
 
 impl Predictor for CnnModel {
@@ -34,14 +41,15 @@ impl Predictor for CnnModel {
     fn cols(&self) -> usize {
         self.config.cols
     }
-    fn predict(&self, readings: &[f32], alive: Option<&[bool]>, _rng: &mut dyn RngCore) -> Vec<[f32; 2]> {
-        match alive {
+    fn predict(&self, readings: &[f32], alive: Option<&[bool]>, _rng: &mut dyn RngCore) -> Vec<Option<[f32; 2]>> {
+        let estimates = match alive {
             None => self.predict_batch(readings),
             Some(alive) => {
                 let masked: Vec<f32> = readings.iter().zip(alive).map(|(r, a)| if *a { *r } else { 0.0 }).collect();
                 self.predict_batch(&masked)
             }
-        }
+        };
+        estimates.into_iter().map(finite).collect()
     }
 }
 
@@ -71,9 +79,9 @@ impl Predictor for ConstantGuess {
     fn cols(&self) -> usize {
         self.cols
     }
-    fn predict(&self, readings: &[f32], _alive: Option<&[bool]>, _rng: &mut dyn RngCore) -> Vec<[f32; 2]> {
+    fn predict(&self, readings: &[f32], _alive: Option<&[bool]>, _rng: &mut dyn RngCore) -> Vec<Option<[f32; 2]>> {
         let maps = readings.len().checked_div(self.rows * self.cols).unwrap_or(0);
-        vec![self.estimate; maps]
+        vec![finite(self.estimate); maps]
     }
 }
 
@@ -190,8 +198,8 @@ impl<'m> NcaPredictor<'m> {
     /// The global estimate of a frame of agent estimates (from [`NcaPredictor::trajectory`]):
     /// the mean over the agents that count by the agent crate's rules (alive, and for the
     /// relative variant in contact, `reading > 0`, [`ncasense_agent::is_active_reading`]);
-    /// `[NaN, NaN]` when none counts (the agent crate's `None`).
-    pub fn global_estimate(&self, frame: &[[f32; 2]], reading: &[f32], alive: Option<&[bool]>) -> [f32; 2] {
+    /// `None` when none counts (the agent crate's `None`).
+    pub fn global_estimate(&self, frame: &[[f32; 2]], reading: &[f32], alive: Option<&[bool]>) -> Option<[f32; 2]> {
         let variant = self.model.config.variant;
         let mut mean = EstimateMean::new();
         for (i, e) in frame.iter().enumerate() {
@@ -199,7 +207,7 @@ impl<'m> NcaPredictor<'m> {
                 mean.add(*e);
             }
         }
-        mean.mean().unwrap_or([f32::NAN; 2])
+        mean.mean()
     }
 
     /// The board estimate after `steps` steps: the agent crate's
@@ -241,7 +249,7 @@ impl Predictor for NcaPredictor<'_> {
     fn cols(&self) -> usize {
         self.cols
     }
-    fn predict(&self, readings: &[f32], alive: Option<&[bool]>, rng: &mut dyn RngCore) -> Vec<[f32; 2]> {
+    fn predict(&self, readings: &[f32], alive: Option<&[bool]>, rng: &mut dyn RngCore) -> Vec<Option<[f32; 2]>> {
         let cells = self.rows * self.cols;
         readings
             .chunks_exact(cells)
@@ -249,7 +257,7 @@ impl Predictor for NcaPredictor<'_> {
             .map(|(s, reading)| {
                 let steps = map_steps(self.steps, self.model, rng);
                 let alive = alive.map(|a| &a[s * cells..(s + 1) * cells]);
-                self.board_estimate(reading, alive, steps, rng).unwrap_or([f32::NAN; 2])
+                self.board_estimate(reading, alive, steps, rng).and_then(finite)
             })
             .collect()
     }
@@ -314,7 +322,7 @@ mod tests {
         zero[5] = 0.0;
         let other = p.trajectory(&zero, None, 4, &mut rng);
         assert_ne!(frames[4][0], other[4][0]);
-        let est = p.global_estimate(&frames[4], &reading, Some(&alive));
+        let est = p.global_estimate(&frames[4], &reading, Some(&alive)).unwrap();
         let mut sum = [0.0f32; 2];
         for (_, e) in frames[4].iter().enumerate().filter(|(i, _)| *i != 5) {
             sum[0] += e[0];
@@ -351,7 +359,7 @@ mod tests {
             }
             assert_ne!(frames[3][5], frames[0][5], "the contact agents moved");
             let want = readout.board_estimate(&board, &s, None).unwrap();
-            let g = p.global_estimate(&frames[3], &reading, None);
+            let g = p.global_estimate(&frames[3], &reading, None).unwrap();
             assert!((g[0] - want[0]).abs() < 1e-6 && (g[1] - want[1]).abs() < 1e-6, "{g:?} vs {want:?}");
             assert_eq!(p.board_estimate(&reading, None, 3, &mut rng), Some(want));
             // 0 steps: the contact cells' own positions.
@@ -359,9 +367,8 @@ mod tests {
             assert_eq!(zero, [(board.position(5)[0] + board.position(6)[0]) / 2.0, board.position(5)[1]]);
             // No contact: no estimate (not the mean of every agent, the board centre).
             assert_eq!(p.board_estimate(&[0.0; 12], None, 3, &mut rng), None);
-            let none = p.global_estimate(&frames[3], &[0.0; 12], None);
-            assert!(none[0].is_nan() && none[1].is_nan());
-            assert!(Predictor::predict(&p, &[0.0; 12], None, &mut rng)[0][0].is_nan());
+            assert_eq!(p.global_estimate(&frames[3], &[0.0; 12], None), None);
+            assert_eq!(Predictor::predict(&p, &[0.0; 12], None, &mut rng), vec![None]);
         }
     }
 
@@ -369,9 +376,11 @@ mod tests {
     fn constant_guess_ignores_the_readings() {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let g = ConstantGuess { estimate: [3.0, -4.0], ..ConstantGuess::board_centre(2, 3) };
-        assert_eq!(g.predict(&[1.0; 12], None, &mut rng), vec![[3.0, -4.0]; 2]);
-        assert_eq!(ConstantGuess::board_centre(2, 3).predict(&[], None, &mut rng), Vec::<[f32; 2]>::new());
-        assert_eq!(ConstantGuess::board_centre(0, 3).predict(&[1.0; 6], None, &mut rng), Vec::<[f32; 2]>::new());
+        assert_eq!(g.predict(&[1.0; 12], None, &mut rng), vec![Some([3.0, -4.0]); 2]);
+        assert_eq!(ConstantGuess::board_centre(2, 3).predict(&[], None, &mut rng), Vec::new());
+        assert_eq!(ConstantGuess::board_centre(0, 3).predict(&[1.0; 6], None, &mut rng), Vec::new());
+        let nowhere = ConstantGuess { estimate: [f32::NAN, 0.0], ..g };
+        assert_eq!(nowhere.predict(&[1.0; 6], None, &mut rng), vec![None], "a NaN guess is no estimate");
     }
 
     #[test]
@@ -386,5 +395,8 @@ mod tests {
         let a = Predictor::predict(&cnn, &reading, Some(&alive), &mut rng);
         let b = Predictor::predict(&cnn, &zeroed, None, &mut rng);
         assert_eq!(a, b);
+        assert!(a[0].is_some(), "{a:?}");
+        // Readings too large for f32 arithmetic give no estimate, never a NaN figure.
+        assert_eq!(Predictor::predict(&cnn, &[f32::INFINITY; 16], None, &mut rng), vec![None]);
     }
 }

@@ -87,11 +87,31 @@ fn distance(a: [f32; 2], b: [f32; 2]) -> f64 {
     (dx * dx + dy * dy).sqrt()
 }
 
+/// The distances of the estimates that exist from their truths (in order), and the positions
+/// of the maps without an estimate (left out of the figures, never a `NaN` in them).
+fn errors_of(estimates: &[Option<[f32; 2]>], truths: impl IntoIterator<Item = [f32; 2]>) -> (Vec<f64>, Vec<usize>) {
+    let mut errors = Vec::with_capacity(estimates.len());
+    let mut missing = Vec::new();
+    for (k, (e, t)) in estimates.iter().zip(truths).enumerate() {
+        match e {
+            Some(e) => errors.push(distance(*e, t)),
+            None => missing.push(k),
+        }
+    }
+    (errors, missing)
+}
+
 /// The accuracy of one model on chosen samples.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Accuracy {
-    /// Every sample's error (distance between the estimate and the truth).
+    /// The error of every sample with an estimate (distance between the estimate and the
+    /// truth), in the order of the samples.
     pub errors: Vec<f64>,
+    /// Positions (in the samples asked for) of the samples without an estimate
+    /// ([`Predictor::predict`]'s `None`: no agent counts, or no finite answer), left out of
+    /// `errors` and the summary.
+    #[serde(default)]
+    pub no_estimate: Vec<usize>,
     /// Their summary.
     pub summary: Summary,
     /// Board pitch used for the fractions.
@@ -100,6 +120,23 @@ pub struct Accuracy {
     pub mean_fraction_of_pitch: f64,
     /// Median error / pitch.
     pub median_fraction_of_pitch: f64,
+}
+
+impl Accuracy {
+    /// The entries of `per_sample` (one per sample asked for, in order) of the samples that
+    /// have an estimate: aligned with [`Accuracy::errors`].
+    pub fn estimated<T: Copy>(&self, per_sample: &[T]) -> Vec<T> {
+        let mut missing = self.no_estimate.iter().peekable();
+        let mut out = Vec::with_capacity(per_sample.len());
+        for (k, v) in per_sample.iter().enumerate() {
+            if missing.peek() == Some(&&k) {
+                missing.next();
+            } else {
+                out.push(*v);
+            }
+        }
+        out
+    }
 }
 
 /// Accuracy protocol: the error of `predictor` on the samples `indices` of `set`.
@@ -116,11 +153,12 @@ pub fn accuracy(
         readings.extend_from_slice(set.reading(i));
     }
     let estimates = predictor.predict(&readings, None, rng);
-    let errors: Vec<f64> = estimates.iter().zip(indices).map(|(e, &i)| distance(*e, set.targets[i])).collect();
+    let (errors, no_estimate) = errors_of(&estimates, indices.iter().map(|&i| set.targets[i]));
     let summary = Summary::of(&errors);
     let pitch = pitch as f64;
     Ok(Accuracy {
         errors,
+        no_estimate,
         summary,
         pitch,
         mean_fraction_of_pitch: summary.mean / pitch,
@@ -133,8 +171,11 @@ pub fn accuracy(
 pub struct CurvePoint {
     /// The level: number of faulty coils, or the noise level.
     pub level: f64,
-    /// The errors of its trials.
+    /// The errors of its trials that had an estimate.
     pub summary: Summary,
+    /// Trials without an estimate, left out of the summary.
+    #[serde(default)]
+    pub no_estimate: usize,
 }
 
 /// A robustness curve.
@@ -175,8 +216,8 @@ fn curve(
         }
         let any_dead = alive.iter().any(|a| !a);
         let est = predictor.predict(&readings, any_dead.then_some(&alive[..]), rng);
-        let errors: Vec<f64> = est.iter().zip(&targets).map(|(e, t)| distance(*e, *t)).collect();
-        points.push(CurvePoint { level, summary: Summary::of(&errors) });
+        let (errors, no_estimate) = errors_of(&est, targets);
+        points.push(CurvePoint { level, summary: Summary::of(&errors), no_estimate: no_estimate.len() });
     }
     Ok(points)
 }
@@ -279,9 +320,12 @@ pub fn convergence(
         let reading = set.reading(i);
         let frames = nca.trajectory(reading, None, steps, rng);
         for (t, frame) in frames.iter().enumerate() {
-            let g = nca.global_estimate(frame, reading, None);
-            errors[t].push(distance(g, set.targets[i]));
-            spreads[t].push(spread(frame, g, |_| true));
+            // A frame without an estimate (relative variant, no contact) has no error or
+            // spread: the step's figures are over the samples that have one.
+            if let Some(g) = nca.global_estimate(frame, reading, None) {
+                errors[t].push(distance(g, set.targets[i]));
+                spreads[t].push(spread(frame, g, |_| true));
+            }
         }
     }
     Ok((0..=steps)
@@ -312,7 +356,7 @@ mod tests {
         fn cols(&self) -> usize {
             4
         }
-        fn predict(&self, readings: &[f32], alive: Option<&[bool]>, _rng: &mut dyn RngCore) -> Vec<[f32; 2]> {
+        fn predict(&self, readings: &[f32], alive: Option<&[bool]>, _rng: &mut dyn RngCore) -> Vec<Option<[f32; 2]>> {
             readings
                 .chunks_exact(16)
                 .enumerate()
@@ -328,11 +372,7 @@ mod tests {
                         c[1] += v * p[1];
                         w += v;
                     }
-                    if w > 0.0 {
-                        [c[0] / w, c[1] / w]
-                    } else {
-                        [0.0, 0.0]
-                    }
+                    Some(if w > 0.0 { [c[0] / w, c[1] / w] } else { [0.0, 0.0] })
                 })
                 .collect()
         }
@@ -343,7 +383,7 @@ mod tests {
         let mut targets = Vec::new();
         for _ in 0..n {
             let r: Vec<f32> = (0..16).map(|_| rng.gen_range(1.0..10.0)).collect();
-            targets.push(Centroid.predict(&r, None, rng)[0]);
+            targets.push(Centroid.predict(&r, None, rng)[0].unwrap());
             readings.extend(r);
         }
         SampleSet { rows: 4, cols: 4, readings, targets }
@@ -360,7 +400,40 @@ mod tests {
         assert_eq!(sorted.len(), 20, "distinct samples");
         let acc = accuracy(&Centroid, &set, &idx, 37.5, &mut rng).unwrap();
         assert!(acc.summary.max < 1e-4);
-        assert_eq!(acc.errors.len(), 20);
+        assert_eq!((acc.errors.len(), acc.no_estimate.len()), (20, 0));
+    }
+
+    /// A predictor with no estimate for some maps: those are counted and left out, so every
+    /// figure stays a finite number (they were NaN errors that made the mean NaN).
+    #[test]
+    fn maps_without_an_estimate_are_counted_not_averaged() {
+        struct EveryOther;
+        impl Predictor for EveryOther {
+            fn rows(&self) -> usize {
+                4
+            }
+            fn cols(&self) -> usize {
+                4
+            }
+            fn predict(&self, readings: &[f32], _: Option<&[bool]>, _: &mut dyn RngCore) -> Vec<Option<[f32; 2]>> {
+                (0..readings.len() / 16).map(|k| (k % 2 == 0).then_some([0.0, 0.0])).collect()
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let set = centroid_set(10, &mut rng);
+        let idx: Vec<usize> = (0..10).collect();
+        let acc = accuracy(&EveryOther, &set, &idx, 37.5, &mut rng).unwrap();
+        assert_eq!((acc.errors.len(), acc.no_estimate.clone(), acc.summary.n), (5, vec![1, 3, 5, 7, 9], 5));
+        let names: Vec<usize> = (0..10).map(|k| 100 + k).collect();
+        assert_eq!(acc.estimated(&names), vec![100, 102, 104, 106, 108], "aligned with the errors");
+        assert!(acc.summary.mean.is_finite() && acc.mean_fraction_of_pitch.is_finite(), "{acc:?}");
+        let c = fault_curve(&EveryOther, &set, FaultKind::Zeroed, &[1], 10, &mut rng).unwrap();
+        assert_eq!((c.points[0].summary.n, c.points[0].no_estimate), (5, 5));
+        assert!(c.points[0].summary.mean.is_finite());
+        // Results written before the count existed still load (no estimate missing then).
+        let mut json = serde_json::to_value(&acc).unwrap();
+        json.as_object_mut().unwrap().remove("no_estimate");
+        assert!(serde_json::from_value::<Accuracy>(json).unwrap().no_estimate.is_empty());
     }
 
     #[test]

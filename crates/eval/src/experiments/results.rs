@@ -334,8 +334,8 @@ pub struct SampleAnimation {
     pub reading: Vec<f32>,
     /// Agents' estimates per frame (`frames[t][cell]`; `NaN` for a dead agent).
     pub frames: Vec<Vec<[f32; 2]>>,
-    /// The global estimate per frame.
-    pub means: Vec<[f32; 2]>,
+    /// The global estimate per frame (`None`: no agent counts, e.g. no contact).
+    pub means: Vec<Option<[f32; 2]>>,
     /// The true centre.
     pub truth: [f32; 2],
     /// Title prefix.

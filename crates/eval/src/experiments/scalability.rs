@@ -99,12 +99,13 @@ impl ScaleSettings {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ContactRun {
     /// Error of the global estimate (mean over contact agents of cell + E) at the evaluation
-    /// step, in tiles.
-    pub error: f64,
+    /// step, in tiles; `None` when no agent counts (a sample without contact cells).
+    pub error: Option<f64>,
     /// Mean over contact agents of each agent's own error (|cell + E - centre|) at the
-    /// evaluation step, in tiles. Unlike the global error, this is not 0 for an agent that
-    /// learned nothing (E = 0 puts every agent's estimate at its own cell).
-    pub agent_error: f64,
+    /// evaluation step, in tiles (`None` without contact cells). Unlike the global error, this
+    /// is not 0 for an agent that learned nothing (E = 0 puts every agent's estimate at its
+    /// own cell).
+    pub agent_error: Option<f64>,
     /// First step from which the agents' spread stays under the threshold, if it does.
     pub agreed_from: Option<usize>,
 }
@@ -150,10 +151,15 @@ pub fn run_contact_sample(
     let mut agreed_from = None;
     let mut errors = Vec::with_capacity(frames.len());
     for (t, frame) in frames.iter().enumerate() {
-        let g = nca.global_estimate(frame, &reading, None);
+        // Without a contact cell no agent counts: no error, and no agreement at this step.
+        let Some(g) = nca.global_estimate(frame, &reading, None) else {
+            errors.push(None);
+            agreed_from = None;
+            continue;
+        };
         let dx = (g[0] - truth[0]) as f64 / pitch as f64;
         let dy = (g[1] - truth[1]) as f64 / pitch as f64;
-        errors.push((dx * dx + dy * dy).sqrt());
+        errors.push(Some((dx * dx + dy * dy).sqrt()));
         let s = spread(frame, g, contact) / pitch as f64;
         if s < threshold as f64 {
             agreed_from.get_or_insert(t);
@@ -170,7 +176,7 @@ pub fn run_contact_sample(
         agent_sum += (dx * dx + dy * dy).sqrt();
         agents += 1;
     }
-    let agent_error = if agents == 0 { f64::NAN } else { agent_sum / agents as f64 };
+    let agent_error = (agents > 0).then(|| agent_sum / agents as f64);
     ContactRun { error: errors[eval_step], agent_error, agreed_from }
 }
 
@@ -197,8 +203,9 @@ pub fn scalability(
                 let eval_step = model.config.steps.sample(rng);
                 let run =
                     run_contact_sample(model, &s, mode, eval_step, settings.max_steps, settings.agree_threshold, rng);
-                errors.push(run.error);
-                agent_errors.push(run.agent_error);
+                // A sample without an estimate is left out of the error figures.
+                errors.extend(run.error);
+                agent_errors.extend(run.agent_error);
                 if let Some(a) = run.agreed_from {
                     agree.push(a as f64);
                 }
@@ -310,8 +317,9 @@ mod tests {
                 let s = random_tetromino(size, &mut rng);
                 let dense = run_contact_sample(&det, &s, ScaleMode::Dense, 10, 12, 0.1, &mut rng);
                 let window = run_contact_sample(&det, &s, ScaleMode::Window, 10, 12, 0.1, &mut rng);
-                assert!((dense.error - window.error).abs() < 1e-4, "{size}: {dense:?} vs {window:?}");
-                assert!((dense.agent_error - window.agent_error).abs() < 1e-4);
+                let (d, w) = (dense.error.unwrap(), window.error.unwrap());
+                assert!((d - w).abs() < 1e-4, "{size}: {dense:?} vs {window:?}");
+                assert!((dense.agent_error.unwrap() - window.agent_error.unwrap()).abs() < 1e-4);
                 assert_eq!(dense.agreed_from, window.agreed_from);
             }
         }
@@ -327,10 +335,23 @@ mod tests {
         model.b2.fill(0.0);
         let s = random_tetromino(10, &mut rng);
         let run = run_contact_sample(&model, &s, ScaleMode::Window, 20, 30, 0.1, &mut rng);
-        assert!(run.error < 1e-5);
-        assert!(run.agent_error > 0.4, "each agent still sits at its own cell");
+        assert!(run.error.unwrap() < 1e-5);
+        assert!(run.agent_error.unwrap() > 0.4, "each agent still sits at its own cell");
         assert_eq!(run.agreed_from, None);
         let run = run_contact_sample(&model, &s, ScaleMode::Window, 20, 30, 5.0, &mut rng);
         assert_eq!(run.agreed_from, Some(0));
+    }
+
+    /// A sample without contact cells has no estimate (relative variant): its errors are
+    /// `None` and never reach a figure as NaN.
+    #[test]
+    fn a_sample_without_contact_has_no_error() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let model = NcaModel::random(NcaConfig::paper_relative(), 0.2, &mut rng);
+        let empty = ContactSample { size: 4, cells: Vec::new(), centre: [0.0, 0.0] };
+        for mode in [ScaleMode::Dense, ScaleMode::Window] {
+            let run = run_contact_sample(&model, &empty, mode, 3, 5, 0.1, &mut rng);
+            assert_eq!((run.error, run.agent_error, run.agreed_from), (None, None, None), "{mode:?}");
+        }
     }
 }

@@ -93,10 +93,9 @@ impl Plot for FramePlot<'_> {
                     .map(|p| Circle::new((p[0] as f64, p[1] as f64), 4, orange.filled())),
             )
             .map_err(e)?;
-        let mean = a.means[self.index];
-        chart
-            .draw_series(std::iter::once(Circle::new((mean[0] as f64, mean[1] as f64), 7, green.filled())))
-            .map_err(e)?;
+        // A frame without an estimate (no agent counts) draws no mean.
+        let mean = a.means[self.index].filter(|m| m[0].is_finite() && m[1].is_finite());
+        chart.draw_series(mean.map(|m| Circle::new((m[0] as f64, m[1] as f64), 7, green.filled()))).map_err(e)?;
         chart
             .draw_series(std::iter::once(Cross::new((a.truth[0] as f64, a.truth[1] as f64), 9, blue.stroke_width(3))))
             .map_err(e)?;
@@ -174,7 +173,7 @@ mod tests {
             pitch: 37.5,
             coil: 30.0,
             reading: (0..16).map(|i| i as f32).collect(),
-            means: vec![[0.0, 0.0]; 4],
+            means: vec![Some([0.0, 0.0]); 4],
             frames,
             truth: [5.0, -3.0],
             title: "test".into(),

@@ -152,7 +152,12 @@ pub fn save_with_metadata(
 ) -> Result<(), ModelFileError> {
     let path = path.as_ref();
     let bytes = encode(model, extra, path)?;
-    std::fs::write(path, bytes).map_err(|source| ModelFileError::Io { path: path.to_path_buf(), source })
+    // Through a temporary sibling renamed over the old file: an interrupted save leaves the
+    // old model or the new one, never a truncated file.
+    ncasense_fsio::replace_file_atomically(path, &bytes).map_err(|e| {
+        let (path, source) = e.into_path_and_io();
+        ModelFileError::Io { path, source }
+    })
 }
 
 /// The bytes of a weight file for `model` (what [`save_with_metadata`] writes).

@@ -71,6 +71,33 @@ fn round_trip_is_identical_and_bytes_are_reproducible() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Saving over a model replaces the file in one rename: a reader that opened the old file
+/// reads it whole (with an in-place write it saw the file truncated), no temporary sibling is
+/// left, and a folder at the path is refused and left as it was.
+#[test]
+fn saving_over_a_model_replaces_it_atomically() {
+    let dir = std::env::temp_dir().join(format!("ncasense-io-atomic-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("m.safetensors");
+    let (old, new) = (model(NcaConfig::paper_absolute()), model(NcaConfig::paper_relative()));
+    old.save(&path).unwrap();
+    let old_bytes = std::fs::read(&path).unwrap();
+    let mut reader = std::fs::File::open(&path).unwrap();
+    new.save(&path).unwrap();
+    let mut seen = Vec::new();
+    std::io::Read::read_to_end(&mut reader, &mut seen).unwrap();
+    assert_eq!(seen, old_bytes, "the old file stays whole for a reader that had it open");
+    assert_eq!(NcaModel::load(&path).unwrap(), new);
+    let names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names, vec![std::ffi::OsString::from("m.safetensors")], "no temporary file is left");
+    let folder = dir.join("folder");
+    std::fs::create_dir(&folder).unwrap();
+    assert!(matches!(new.save(&folder), Err(ModelFileError::Io { .. })));
+    assert!(folder.is_dir());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn extra_metadata_is_kept_and_reserved_keys_are_refused() {
     let m = model(NcaConfig::paper_absolute());

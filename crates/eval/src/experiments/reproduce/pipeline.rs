@@ -209,7 +209,7 @@ fn train_scalability_model(
         if settings.restarts > 1 {
             let mut vr = ChaCha8Rng::seed_from_u64(stage_seed(seed, 42));
             let errs: Vec<f64> = (0..200)
-                .map(|_| {
+                .filter_map(|_| {
                     let sample = tetromino_on_board(8, &mut vr);
                     let t = m.config.steps.sample(&mut vr);
                     run_contact_sample(&m, &sample, ScaleMode::Window, t, t, settings.agree_threshold, &mut vr).error
