@@ -65,6 +65,9 @@ pub struct LiveArgs {
     /// Seed of the agents' asynchronous fire mask (and of the untrained model).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    #[cfg(feature = "ros2")]
+    #[command(flatten)]
+    pub ros: crate::ros::RosArgs,
 }
 
 /// The session's settings from the options, and the view's labels.
@@ -137,11 +140,15 @@ fn explain(e: anyhow::Error, board: &BoardOptions) -> anyhow::Error {
 pub fn run(args: LiveArgs) -> Result<()> {
     let (config, labels) = session_config(&args)?;
     let mut session = LiveSession::open(config).map_err(|e| explain(e.into(), &args.board))?;
+    #[cfg(feature = "ros2")]
+    let bridge = args.ros.attach(&mut session, args.record.as_deref(), &args.port, args.readings.codes_per_unit)?;
     let result = if args.json {
         run_json(&args, &mut session)
     } else {
         ncasense_tui::run_view(&mut session, &labels, &args.port, args.frames).map_err(Into::into)
     };
+    #[cfg(feature = "ros2")]
+    crate::ros::report(bridge);
     result.map_err(|e| explain(e, &args.board))
 }
 

@@ -15,6 +15,8 @@ mod infer;
 mod live;
 mod options;
 mod reproduce;
+#[cfg(feature = "ros2")]
+mod ros;
 mod swarm;
 mod train;
 mod vision;

@@ -27,6 +27,7 @@
 pub mod agents;
 pub mod readings;
 pub mod recording;
+pub mod sink;
 pub mod stream;
 #[cfg(test)]
 mod tests;
@@ -40,6 +41,7 @@ use ncasense_model::NcaModel;
 pub use agents::{AgentsError, BatchedAgents};
 pub use readings::{CoilCurve, FrameReadings, Processed, ReadingPipeline};
 pub use recording::{DatasetConfig, RecordingConfig, RecordingProgress};
+pub use sink::{SinkError, UpdateSink};
 pub use stream::{FrameStream, StreamConfig, StreamError, StreamEvent, StreamFrame, StreamStats, WRONG_SIZE_FRAMES};
 
 use crate::decoder::DecoderStats;
@@ -90,6 +92,9 @@ pub enum SessionError {
     /// `steps_per_frame` is out of range.
     #[error("steps per frame {0}: accepted range is 0..={MAX_STEPS_PER_FRAME}")]
     StepsPerFrame(usize),
+    /// A consumer added with [`LiveSession::add_sink`] could not take a frame.
+    #[error(transparent)]
+    Sink(SinkError),
     /// A labelled data set holds both reading kinds, so it needs a calibration.
     #[error("a labelled recording (data set) needs calibrated readings: give the stream a coil curve")]
     DatasetNeedsCalibration,
@@ -163,6 +168,7 @@ pub struct LiveSession {
     steps_per_frame: usize,
     flip_rows: bool,
     recorder: Option<SessionRecorder>,
+    sinks: Vec<Box<dyn UpdateSink>>,
     arrivals: VecDeque<Instant>,
     started: Instant,
 }
@@ -205,6 +211,7 @@ impl LiveSession {
             steps_per_frame: config.steps_per_frame,
             flip_rows: config.flip_rows,
             recorder,
+            sinks: Vec::new(),
             arrivals: VecDeque::new(),
             started: Instant::now(),
         })
@@ -213,6 +220,12 @@ impl LiveSession {
     /// The board's rows and columns.
     pub fn board(&self) -> (usize, usize) {
         self.stream.board()
+    }
+
+    /// Hand every processed frame to `sink` from now on (after the ones added before it); the
+    /// sinks are dropped with the session.
+    pub fn add_sink(&mut self, sink: Box<dyn UpdateSink>) {
+        self.sinks.push(sink);
     }
 
     /// Whether the agents get calibrated readings (grams).
@@ -233,7 +246,14 @@ impl LiveSession {
             Some(e) => e,
         };
         Ok(Some(match event {
-            StreamEvent::Frame(f) => Update::Frame(Box::new(self.on_frame(f)?)),
+            StreamEvent::Frame(f) => {
+                let update = self.on_frame(f)?;
+                let stream = self.stream.stats();
+                for sink in &mut self.sinks {
+                    sink.frame(&update, &stream).map_err(SessionError::Sink)?;
+                }
+                Update::Frame(Box::new(update))
+            }
             StreamEvent::Connected(name) => Update::Connected(name),
             StreamEvent::Lost(why) => Update::Lost(why),
             StreamEvent::Ended => {

@@ -224,6 +224,42 @@ fn a_real_missing_port_is_waited_for_and_dev_null_ends_the_stream() {
     }
 }
 
+/// A sink that keeps each frame's sequence number and the frame count of the counters it was
+/// given, failing at `fail_at`.
+struct SeqSink {
+    seen: std::sync::Arc<std::sync::Mutex<Vec<(u32, u64)>>>,
+    fail_at: Option<u32>,
+}
+
+impl UpdateSink for SeqSink {
+    fn frame(&mut self, update: &FrameUpdate, stream: &StreamStats) -> Result<(), SinkError> {
+        if self.fail_at == Some(update.seq) {
+            return Err(format!("sink refused frame {}", update.seq).into());
+        }
+        self.seen.lock().unwrap().push((update.seq, stream.frames));
+        Ok(())
+    }
+}
+
+#[test]
+fn sinks_get_every_frame_in_order_and_their_error_stops_the_session() {
+    let bytes: Vec<u8> = [0u32, 1, 2, 3].into_iter().flat_map(|seq| frame_bytes(seq, 16, 6, 25_600)).collect();
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let mut session = session_over(config(4, 4), vec![bytes.clone()]);
+    session.add_sink(Box::new(SeqSink { seen: seen.clone(), fail_at: None }));
+    let (frames, failure) = drain(&mut session);
+    assert!(failure.is_none(), "{failure:?}");
+    assert_eq!(frames.len(), 4);
+    assert_eq!(*seen.lock().unwrap(), vec![(0, 1), (1, 2), (2, 3), (3, 4)]);
+
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let mut session = session_over(config(4, 4), vec![bytes]);
+    session.add_sink(Box::new(SeqSink { seen: seen.clone(), fail_at: Some(2) }));
+    let (frames, failure) = drain(&mut session);
+    assert_eq!(frames.len(), 2, "the frame the sink refused is not reported");
+    assert!(matches!(&failure, Some(SessionError::Sink(e)) if e.to_string() == "sink refused frame 2"), "{failure:?}");
+}
+
 /// A stream that ends before any frame's readings reached the agents (no frame at all, or
 /// only the baseline's) is an error naming the counts, never a quiet end of an empty board.
 #[test]
