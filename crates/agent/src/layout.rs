@@ -51,6 +51,7 @@ impl core::fmt::Display for LayoutError {
 
 /// The two variants of the paper's NCA (SPEC §3).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Variant {
     /// Real-data model: `E` is an absolute position in board millimetres, initialised to the
     /// cell's own position; every cell updates (subject to the fire mask).

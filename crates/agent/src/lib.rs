@@ -26,6 +26,10 @@
 #![no_std]
 #![deny(missing_docs)]
 
+// clap's `ValueEnum` derive names `std` paths.
+#[cfg(feature = "clap")]
+extern crate std;
+
 pub mod board;
 mod firing;
 pub mod geometry;

@@ -22,6 +22,7 @@ pub const SOBEL_Y: Kernel3 = [[-0.125, -0.25, -0.125], [0.0, 0.0, 0.0], [0.125, 
 
 /// Which neighbours an agent sees.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Neighbourhood {
     /// All 8 neighbours plus the cell (Moore neighbourhood, Chebyshev distance 1). The default.
     #[default]

@@ -5,7 +5,8 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use clap::{Args, ValueEnum};
+use clap::builder::RangedU64ValueParser;
+use clap::Args;
 use ncasense::board::{BoardGeometry, BoardTwin, CoilFault, FaultSpec, TwinParameters};
 use ncasense::dataset::ReadingKind;
 
@@ -35,21 +36,12 @@ pub struct Seed {
     pub seed: u64,
 }
 
-/// A data set's readings on the command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum ReadingArg {
-    /// Grams through each coil's fitted curve.
-    Calibrated,
-    /// Raw baseline-relative readings.
-    Uncalibrated,
-}
-
 /// `--readings`, `--threshold`: which readings of a data-set folder a model sees.
 #[derive(Args, Clone, Copy, Debug)]
 pub struct ReadingsArgs {
     /// Which readings of the data set feed the model.
     #[arg(long, visible_alias = "reading", value_enum, default_value = "calibrated")]
-    pub readings: ReadingArg,
+    pub readings: ReadingKind,
     /// Readings below this value are set to 0 (the kit's 25 g / 40 g copies; as for a model
     /// trained on thresholded data); a finite number.
     #[arg(long, value_parser = finite_f32)]
@@ -59,10 +51,7 @@ pub struct ReadingsArgs {
 impl ReadingsArgs {
     /// The data set's reading kind.
     pub fn kind(&self) -> ReadingKind {
-        match self.readings {
-            ReadingArg::Calibrated => ReadingKind::Calibrated,
-            ReadingArg::Uncalibrated => ReadingKind::Uncalibrated,
-        }
+        self.readings
     }
 }
 
@@ -109,32 +98,59 @@ impl TwinArgs {
     }
 }
 
+/// A number flag: parsed as `T`, finite (as `T`: `1e39` is not a finite f32) and inside
+/// `accepted` (described as `range` in the refusal, which clap prefixes with the flag and value).
+fn number<T: std::str::FromStr + Into<f64> + Copy>(
+    s: &str,
+    accepted: impl Fn(f64) -> bool,
+    range: &str,
+) -> Result<T, String> {
+    let v: T = s.trim().parse().map_err(|_| format!("{s:?} is not a number"))?;
+    match v.into() {
+        x if x.is_finite() && accepted(x) => Ok(v),
+        _ => Err(format!("{s}: accepted: {range}")),
+    }
+}
+
 /// A flag's value that must be a finite number (not NaN, not infinite).
 pub(crate) fn finite_f32(s: &str) -> Result<f32, String> {
-    let v: f32 = s.trim().parse().map_err(|_| format!("{s:?} is not a number"))?;
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(format!("{s}: accepted: a finite number"))
-    }
+    number(s, |_| true, "a finite number")
 }
 
 /// [`finite_f32`] for `f64` flags.
 pub(crate) fn finite_f64(s: &str) -> Result<f64, String> {
-    let v: f64 = s.trim().parse().map_err(|_| format!("{s:?} is not a number"))?;
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(format!("{s}: accepted: a finite number"))
-    }
+    number(s, |_| true, "a finite number")
+}
+
+/// A flag that is a finite number in `min..=max`.
+pub(crate) fn real<T>(min: f64, max: f64) -> impl Fn(&str) -> Result<T, String> + Clone + Send + Sync + 'static
+where
+    T: std::str::FromStr + Into<f64> + Copy + Send + Sync + 'static,
+{
+    move |s| number(s, |x| (min..=max).contains(&x), &format!("a finite number in {min}..={max}"))
+}
+
+/// A flag that is a finite number with `0 < value <= max` (a size, a rate, a tolerance).
+pub(crate) fn positive<T>(max: f64) -> impl Fn(&str) -> Result<T, String> + Clone + Send + Sync + 'static
+where
+    T: std::str::FromStr + Into<f64> + Copy + Send + Sync + 'static,
+{
+    move |s| number(s, |x| x > 0.0 && x <= max, &format!("a finite number with 0 < value <= {max}"))
+}
+
+/// A fraction strictly between 0 and 1 (a split's test side).
+pub(crate) fn open_fraction(s: &str) -> Result<f64, String> {
+    number(s, |x| x > 0.0 && x < 1.0, "a number with 0 < value < 1")
+}
+
+/// A count or size flag in `min..=max` (clap's refusal names the flag, the value and the range).
+pub(crate) fn count(min: u64, max: u64) -> RangedU64ValueParser<usize> {
+    RangedU64ValueParser::new().range(min..=max)
 }
 
 /// A finite number greater than 0 (a rate, a pitch, a size).
 pub(crate) fn positive_f32(s: &str) -> Result<f32, String> {
-    match finite_f32(s)? {
-        v if v > 0.0 => Ok(v),
-        _ => Err(format!("{s}: accepted: a finite number > 0")),
-    }
+    number(s, |x| x > 0.0, "a finite number > 0")
 }
 
 /// A fire rate: `0 < rate <= 1` (0 would never update a cell).
@@ -208,6 +224,11 @@ mod tests {
         assert_eq!(fire_rate("1"), Ok(1.0));
         assert!(positive_f32("-1").is_err());
         assert!(board_side("0").is_err());
+        assert_eq!(real::<f64>(0.0, 1.0)("1"), Ok(1.0));
+        assert!(real::<f64>(0.0, 1.0)("1.5").unwrap_err().contains("0..=1"));
+        assert!(real::<f32>(0.0, 1e40)("1e39").is_err(), "finite as f32");
+        assert!(positive::<f64>(10.0)("0").unwrap_err().contains("0 < value <= 10"));
+        assert_eq!(positive::<f64>(10.0)("10"), Ok(10.0));
         assert!(board_side("1152921504606846977").unwrap_err().contains("4194304"));
         assert!(nca_steps("10000000").unwrap_err().contains("MAX_STEPS"));
     }

@@ -17,22 +17,22 @@ use std::path::PathBuf;
 #[derive(Args, Clone, Debug)]
 pub struct ProtocolArgs {
     /// Load levels in g, comma-separated (default: 5,10,25,50,100,150,...,600).
-    #[arg(long, value_delimiter = ',', conflicts_with = "step", value_parser = load_g)]
+    #[arg(long, value_delimiter = ',', conflicts_with = "step", value_parser = crate::args::positive::<f64>(MAX_LOAD_G))]
     pub loads: Option<Vec<f64>>,
     /// Even steps instead: from --min to --max every --step grams.
-    #[arg(long, value_parser = load_g)]
+    #[arg(long, value_parser = crate::args::positive::<f64>(MAX_LOAD_G))]
     pub step: Option<f64>,
     /// Smallest load with --step, g.
-    #[arg(long, default_value_t = 5.0, value_parser = load_g)]
+    #[arg(long, default_value_t = 5.0, value_parser = crate::args::positive::<f64>(MAX_LOAD_G))]
     pub min: f64,
     /// Largest load with --step, g.
-    #[arg(long, default_value_t = 600.0, value_parser = load_g)]
+    #[arg(long, default_value_t = 600.0, value_parser = crate::args::positive::<f64>(MAX_LOAD_G))]
     pub max: f64,
     /// Repetitions of the sweep (1..=1000).
-    #[arg(long, default_value_t = 3, value_parser = repetitions)]
+    #[arg(long, default_value_t = 3, value_parser = crate::args::count(1, 1000))]
     pub repetitions: usize,
     /// Samples averaged per level (1..=10000).
-    #[arg(long, default_value_t = 10, value_parser = samples_averaged)]
+    #[arg(long, default_value_t = 10, value_parser = crate::args::count(1, 10_000))]
     pub samples: usize,
     #[command(flatten)]
     pub seed: Seed,
@@ -60,38 +60,6 @@ const MAX_LOAD_G: f64 = 100_000.0;
 /// The farthest a placement's centre may be from the board centre, mm (1 km).
 const MAX_POSITION_MM: f64 = 1_000_000.0;
 
-/// A load in grams: finite, `0 < g <= MAX_LOAD_G`.
-fn load_g(s: &str) -> Result<f64, String> {
-    match crate::args::finite_f64(s)? {
-        g if g > 0.0 && g <= MAX_LOAD_G => Ok(g),
-        _ => Err(format!("{s} g: accepted range is 0 < load <= {MAX_LOAD_G} g")),
-    }
-}
-
-/// The overload sweep's top load: `0` (no sweep) or `0 < g <= MAX_LOAD_G`.
-fn overload_g(s: &str) -> Result<f64, String> {
-    match crate::args::finite_f64(s)? {
-        g if (0.0..=MAX_LOAD_G).contains(&g) => Ok(g),
-        _ => Err(format!("{s} g: accepted range is 0..={MAX_LOAD_G} g (0: no overload sweep)")),
-    }
-}
-
-/// A coordinate in mm: finite, within ±MAX_POSITION_MM.
-fn position_mm(s: &str) -> Result<f64, String> {
-    match crate::args::finite_f64(s)? {
-        v if v.abs() <= MAX_POSITION_MM => Ok(v),
-        _ => Err(format!("{s} mm: accepted range is -{MAX_POSITION_MM}..={MAX_POSITION_MM} mm")),
-    }
-}
-
-fn repetitions(s: &str) -> Result<usize, String> {
-    crate::args::bounded_usize(s, 1, 1000, "repetitions of the sweep")
-}
-
-fn samples_averaged(s: &str) -> Result<usize, String> {
-    crate::args::bounded_usize(s, 1, 10_000, "samples averaged")
-}
-
 /// `ncasense board` subcommands.
 #[derive(Subcommand, Debug)]
 pub enum BoardCommand {
@@ -117,10 +85,10 @@ pub struct SimulateArgs {
     #[arg(long)]
     objects_file: Option<PathBuf>,
     /// Centre x, mm, within ±1000000 (omit x and y for a random placement).
-    #[arg(long, allow_hyphen_values = true, value_parser = position_mm)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::args::real::<f64>(-MAX_POSITION_MM, MAX_POSITION_MM))]
     x: Option<f64>,
     /// Centre y, mm, within ±1000000.
-    #[arg(long, allow_hyphen_values = true, value_parser = position_mm)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::args::real::<f64>(-MAX_POSITION_MM, MAX_POSITION_MM))]
     y: Option<f64>,
     /// Rotation, degrees (a finite number).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = crate::args::finite_f64)]
@@ -128,7 +96,7 @@ pub struct SimulateArgs {
     #[command(flatten)]
     seed: Seed,
     /// Samples to average (1..=10000).
-    #[arg(long, default_value_t = 50, value_parser = samples_averaged)]
+    #[arg(long, default_value_t = 50, value_parser = crate::args::count(1, 10_000))]
     samples: usize,
     /// Calibration JSON for the grams (default: calibrate the twin now).
     #[arg(long)]
@@ -174,7 +142,7 @@ pub struct CharacterizeArgs {
     from_records: Option<PathBuf>,
     /// Largest load of the simulated overload sweep that measures the range, g (0: none;
     /// at most 100000).
-    #[arg(long, default_value_t = 1400.0, value_parser = overload_g)]
+    #[arg(long, default_value_t = 1400.0, value_parser = crate::args::real::<f64>(0.0, MAX_LOAD_G))]
     overload_g: f64,
     /// Write the Markdown report here (default: print it).
     #[arg(long)]
@@ -193,9 +161,6 @@ fn simulate(a: SimulateArgs) -> Result<()> {
         (None, None) => Placement::random_seeded(&object, healthy.geometry.extent(), a.seed.seed),
         _ => bail!("give both --x and --y, or neither for a random placement"),
     };
-    if a.samples == 0 {
-        bail!("--samples must be at least 1");
-    }
     let calibration = match &a.calibration {
         Some(p) => Calibration::load(p)?,
         None => paper_calibration(&healthy)?,

@@ -41,14 +41,16 @@ pub struct GenerateArgs {
     /// Small and fast (CI): a tenth of the placements, 10 samples each.
     #[arg(long)]
     quick: bool,
-    /// Multiplier on the paper's 50–150 placements per object.
-    #[arg(long)]
+    /// Multiplier on the paper's 50–150 placements per object (0 < scale <= 1000).
+    #[arg(long, value_parser = crate::args::positive::<f64>(1000.0))]
     placements_scale: Option<f64>,
-    /// Exactly this many placements per object instead.
-    #[arg(long)]
+    /// Exactly this many placements per object instead (1..=1000000; the samples in all are
+    /// bounded by MAX_GENERATED_SAMPLES).
+    #[arg(long, value_parser = crate::args::count(1, 1_000_000))]
     placements: Option<usize>,
-    /// Samples per placement (default 50, 10 with --quick).
-    #[arg(long)]
+    /// Samples per placement (default 50, 10 with --quick), at least 1; the samples in all are
+    /// bounded by MAX_GENERATED_SAMPLES.
+    #[arg(long, value_parser = crate::args::count(1, u64::MAX))]
     samples: Option<usize>,
     /// Objects, comma-separated catalogue names (default: the paper's A,B,H,J,L,S,T,Z,X).
     #[arg(long, value_delimiter = ',')]
@@ -56,8 +58,8 @@ pub struct GenerateArgs {
     /// JSON file of extra user objects (usable in --objects; all placed when --objects is not given).
     #[arg(long)]
     objects_file: Option<PathBuf>,
-    /// Calibration polynomial degree.
-    #[arg(long, default_value_t = 2)]
+    /// Calibration polynomial degree (1..=6).
+    #[arg(long, default_value_t = 2, value_parser = crate::args::count(1, 6))]
     degree: usize,
     /// Also save the calibration used for the calibrated readings.
     #[arg(long)]
@@ -101,8 +103,8 @@ pub struct SplitArgs {
     /// Test output folder.
     #[arg(long)]
     test_out: PathBuf,
-    /// Fraction of placements for the test side.
-    #[arg(long, default_value_t = 0.5)]
+    /// Fraction of placements for the test side (0 < fraction < 1).
+    #[arg(long, default_value_t = 0.5, value_parser = crate::args::open_fraction)]
     test_fraction: f64,
     #[command(flatten)]
     seed: Seed,
@@ -120,8 +122,8 @@ pub struct ThresholdArgs {
     /// Output folder.
     #[arg(long)]
     out: PathBuf,
-    /// The threshold, in the readings' unit (g for calibrated).
-    #[arg(long)]
+    /// The threshold, in the readings' unit (g for calibrated); a finite number.
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::args::finite_f32)]
     value: f32,
     /// Which readings: calibrated or uncalibrated.
     #[arg(long, default_value = "calibrated")]
@@ -140,8 +142,8 @@ pub struct StatsArgs {
     /// Write the coverage heat map PNG here.
     #[arg(long)]
     png: Option<PathBuf>,
-    /// Bin size of the heat map, mm.
-    #[arg(long, default_value_t = 7.5)]
+    /// Bin size of the heat map, mm (0 < size <= 10000).
+    #[arg(long, default_value_t = 7.5, value_parser = crate::args::positive::<f64>(10_000.0))]
     bin_mm: f64,
     /// Print JSON instead of Markdown.
     #[arg(long)]

@@ -26,28 +26,6 @@ pub enum DeviceCommand {
     Decode(DecodeArgs),
 }
 
-/// The wire form on the command line.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum WireArg {
-    /// Detect from the first good frame (receivers only).
-    Auto,
-    /// COBS-stuffed binary frames with CRC-32.
-    Binary,
-    /// One CSV line per frame.
-    Csv,
-}
-
-impl WireArg {
-    /// The decoder mode.
-    pub fn mode(self) -> WireMode {
-        match self {
-            WireArg::Auto => WireMode::Auto,
-            WireArg::Binary => WireMode::Binary,
-            WireArg::Csv => WireMode::Csv,
-        }
-    }
-}
-
 /// Which board model produces the simulated readings.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum SourceArg {
@@ -88,8 +66,8 @@ pub struct SimulateArgs {
     #[arg(long)]
     frames: Option<u64>,
     /// Wire form to send.
-    #[arg(long, value_enum, default_value_t = WireArg::Binary)]
-    wire: WireArg,
+    #[arg(long, value_enum, default_value_t = WireMode::Binary)]
+    wire: WireMode,
     /// Standard deviation of the sample noise, in codes (default: the twin's parameters; 40
     /// for the overlap model).
     #[arg(long)]
@@ -126,8 +104,8 @@ pub struct DecodeArgs {
     /// The captured bytes.
     file: PathBuf,
     /// Wire form.
-    #[arg(long, value_enum, default_value_t = WireArg::Auto)]
-    wire: WireArg,
+    #[arg(long, value_enum, default_value_t = WireMode::Auto)]
+    wire: WireMode,
     /// Print every frame as a JSON line (otherwise only the counts).
     #[arg(long)]
     frames: bool,
@@ -192,7 +170,7 @@ fn stream<S: ReadingSource>(source: S, args: &SimulateArgs) -> Result<()> {
     };
     impairments.validate(source.channels())?;
     let motion = motion_for(&source, args.script.as_deref(), args.looped, &args.walk, args.walk_speed, args.seed)?;
-    let wire = sender_form(args.wire.mode())?;
+    let wire = sender_form(args.wire)?;
     let mut sim = Simulator::new(source, motion, args.rate, wire, impairments, args.seed);
     let mut stdout = std::io::stdout();
     let truth = args.truth.then_some(&mut stdout as &mut dyn Write);
@@ -212,7 +190,7 @@ fn stream<S: ReadingSource>(source: S, args: &SimulateArgs) -> Result<()> {
 }
 
 fn decode(args: DecodeArgs) -> Result<()> {
-    let capture = DecodedCapture::read(&args.file, args.wire.mode())?;
+    let capture = DecodedCapture::read(&args.file, args.wire)?;
     capture.write_json_lines(&mut std::io::stdout().lock(), args.frames)?;
     if let Some(e) = &capture.last_error {
         eprintln!("last rejected block: {e}");

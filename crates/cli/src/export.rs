@@ -6,10 +6,10 @@ use std::path::{Path, PathBuf};
 
 use crate::args::{write_output, ReadingsArgs, Seed};
 use anyhow::{bail, Context, Result};
-use clap::{Args, ValueEnum};
+use clap::Args;
 use ncasense::dataset::Dataset;
 use ncasense::firmware::compat::{check_calibration_board, quantize_from_readings, CalibrationBoard};
-use ncasense::firmware::{c_header, footprint_report, rust_module, FirmwareWeights};
+use ncasense::firmware::{footprint_report, ExportFormat, FirmwareWeights, Precision};
 use ncasense::model::precision::{compare_precision, EvalSample};
 use ncasense::model::precision_report::distance_unit;
 use ncasense::model::quantize::QuantizedModel;
@@ -18,31 +18,18 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-/// Output format of `ncasense export`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum ExportFormat {
-    /// A self-contained C header: weights, layout macros and a reference `nca_step`.
-    CHeader,
-    /// A Rust module with `static` weights for the `no_std` agent crate.
-    Rust,
-}
-
-/// Numeric precision on the command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum PrecisionArg {
-    /// 32-bit floats, as trained.
-    F32,
-    /// int8 weights and activations (post-training quantization; needs calibration data).
-    Int8,
-}
+/// The most samples `--samples` and `--calibration-samples` draw (the paper's data set holds
+/// 90,000).
+const MAX_SAMPLES: u64 = 1_000_000;
 
 /// Where calibration readings come from (shared by both commands).
 #[derive(Args, Debug, Clone)]
 pub struct CalibrationArgs {
     #[command(flatten)]
     pub readings: ReadingsArgs,
-    /// How many calibration samples (drawn at random) the int8 activation ranges are taken from.
-    #[arg(long, default_value_t = 200)]
+    /// How many calibration samples (drawn at random) the int8 activation ranges are taken from
+    /// (1..=1000000; all when the data set holds fewer).
+    #[arg(long, default_value_t = 200, value_parser = crate::args::count(1, MAX_SAMPLES))]
     pub calibration_samples: usize,
     #[command(flatten)]
     pub seed: Seed,
@@ -59,7 +46,7 @@ pub struct ExportArgs {
     pub format: Option<ExportFormat>,
     /// Precision of the exported weights.
     #[arg(long, value_enum, default_value = "f32")]
-    pub precision: PrecisionArg,
+    pub precision: Precision,
     /// Output file (default: standard output).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -90,8 +77,8 @@ pub struct Int8ReportArgs {
     /// `--calibration` is an old name for it.
     #[arg(long, alias = "calibration")]
     pub activation_data: Option<PathBuf>,
-    /// Test samples to evaluate (drawn at random; all when fewer).
-    #[arg(long, default_value_t = 1000)]
+    /// Test samples to evaluate (drawn at random; all when fewer), 1..=1000000.
+    #[arg(long, default_value_t = 1000, value_parser = crate::args::count(1, MAX_SAMPLES))]
     pub samples: usize,
     #[command(flatten)]
     pub calib: CalibrationArgs,
@@ -127,9 +114,6 @@ fn quantize_with(
     calib: &CalibrationArgs,
     rng: &mut ChaCha8Rng,
 ) -> Result<QuantizedModel> {
-    if calib.calibration_samples == 0 {
-        bail!("--calibration-samples must be at least 1");
-    }
     Ok(quantize_from_readings(model, board.0, board.1, readings, calib.calibration_samples, rng)?)
 }
 
@@ -147,8 +131,8 @@ pub fn run_export(args: ExportArgs) -> Result<()> {
     let source =
         args.model.as_ref().and_then(|p| p.file_name()).map_or("a model".into(), |n| n.to_string_lossy().into_owned());
     let quantized = match args.precision {
-        PrecisionArg::F32 => None,
-        PrecisionArg::Int8 => {
+        Precision::F32 => None,
+        Precision::Int8 => {
             let path = args.activation_data.as_deref().context(
                 "--precision int8 needs --activation-data DATASET (the training set) to calibrate the activation ranges",
             )?;
@@ -164,11 +148,7 @@ pub fn run_export(args: ExportArgs) -> Result<()> {
         Some(q) => FirmwareWeights::Int8(q),
         None => FirmwareWeights::F32(&model),
     };
-    let text = match format {
-        ExportFormat::CHeader => c_header(&weights, &source)?,
-        ExportFormat::Rust => rust_module(&weights, &source)?,
-    };
-    write_output(args.out.as_deref(), &text)
+    write_output(args.out.as_deref(), &format.write(&weights, &source)?)
 }
 
 /// Run `ncasense int8-report`.
@@ -176,9 +156,6 @@ pub fn run_int8_report(args: Int8ReportArgs) -> Result<()> {
     let model = load_model(&args.model)?;
     let test = load_dataset(&args.data)?;
     let (rows, cols) = board_of(&test, &model.config, &args.data)?;
-    if args.samples == 0 {
-        bail!("--samples must be at least 1");
-    }
     let seed = args.calib.seed.seed;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let readings = sample_readings(&test, &args.calib);

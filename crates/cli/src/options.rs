@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use ncasense::device::session::{CoilCurve, StreamConfig, StreamError};
 
-use crate::device::WireArg;
+use ncasense::device::WireMode;
 
 /// The board: its size and the row order the model expects.
 #[derive(Args, Clone, Debug)]
@@ -32,8 +32,8 @@ pub struct PortOptions {
     #[arg(long, default_value_t = 115_200)]
     pub baud: u32,
     /// Port: wire form of the stream.
-    #[arg(long, value_enum, default_value_t = WireArg::Auto)]
-    pub wire: WireArg,
+    #[arg(long, value_enum, default_value_t = WireMode::Auto)]
+    pub wire: WireMode,
     /// Port: per-coil calibration file (readings are then grams); without it readings are
     /// (baseline - code) / --codes-per-unit.
     #[arg(long)]
@@ -76,7 +76,7 @@ impl PortOptions {
         };
         let mut stream = StreamConfig::new(path, rows, cols);
         stream.baud = self.baud;
-        stream.wire = self.wire.mode();
+        stream.wire = self.wire;
         stream.codes_per_unit = self.codes_per_unit;
         stream.curve = curve;
         stream.baseline_frames = self.baseline_frames;

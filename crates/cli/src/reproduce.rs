@@ -25,11 +25,12 @@ pub struct ReproduceArgs {
     /// Master seed (every stage derives its own).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Override the NCA training steps (both variants and the scalability model).
-    #[arg(long)]
+    /// Override the NCA training steps (both variants and the scalability model), 1..=10000000
+    /// (MAX_TRAIN_STEPS).
+    #[arg(long, value_parser = crate::args::count(1, ncasense::train::MAX_TRAIN_STEPS as u64))]
     pub nca_steps: Option<usize>,
-    /// Override the CNN training steps.
-    #[arg(long)]
+    /// Override the CNN training steps, 1..=10000000.
+    #[arg(long, value_parser = crate::args::count(1, ncasense::train::MAX_TRAIN_STEPS as u64))]
     pub cnn_steps: Option<usize>,
     /// Rescale each data kind's readings so that the 95th percentile of its training split's
     /// non-zero readings becomes this value before the models see them (one constant per kind:

@@ -14,25 +14,7 @@ use ncasense::model::{NcaConfig, StepRange};
 use ncasense::train::scalability::{scalability_data, ScalabilityConfig};
 use ncasense::train::synthetic::{disc_press, DiscPressConfig};
 use ncasense::train::{PoolTrainer, TrainConfig, TrainError, TrainingData};
-use ncasense_agent::Neighbourhood;
-
-/// Which model variant to train.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum VariantArg {
-    /// Real-data model: estimate in board mm.
-    Absolute,
-    /// Scalability model: relative estimate in tiles, updates at contact cells only.
-    Relative,
-}
-
-/// The loss.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum LossArg {
-    /// Mean squared error (the reference's).
-    Mse,
-    /// Mean Euclidean distance (the paper's text).
-    Distance,
-}
+use ncasense_agent::{Neighbourhood, Variant};
 
 /// Built-in absolute training data.
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -41,15 +23,6 @@ pub enum BuiltinArg {
     Twin,
     /// A disc pressed at random centres, reading = overlap area x pressure.
     Disc,
-}
-
-/// The neighbourhood.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum NeighbourhoodArg {
-    /// All 8 neighbours (Moore).
-    Chebyshev,
-    /// The 4 edge neighbours (von Neumann).
-    Manhattan,
 }
 
 /// Arguments of `ncasense train`.
@@ -74,9 +47,9 @@ pub struct TrainArgs {
     pub readings: ReadingsArgs,
     /// Model variant.
     #[arg(long, value_enum, default_value = "absolute")]
-    pub variant: VariantArg,
-    /// Training steps (at most 10000000, MAX_TRAIN_STEPS).
-    #[arg(long, default_value_t = 5000)]
+    pub variant: Variant,
+    /// Training steps (1..=10000000, MAX_TRAIN_STEPS).
+    #[arg(long, default_value_t = 5000, value_parser = train_steps)]
     pub steps: usize,
     #[command(flatten)]
     pub seed: Seed,
@@ -88,21 +61,21 @@ pub struct TrainArgs {
     /// `<out>.loss.csv`.
     #[arg(long)]
     pub loss_curve: Option<PathBuf>,
-    /// Pool size (at most 1000000, MAX_POOL, and pool * rows * cols <= 16777216, MAX_POOL_CELLS).
-    #[arg(long, default_value_t = 1000)]
+    /// Pool size (1..=1000000, MAX_POOL, and pool * rows * cols <= 16777216, MAX_POOL_CELLS).
+    #[arg(long, default_value_t = 1000, value_parser = pool_states)]
     pub pool: usize,
-    /// Batch size.
-    #[arg(long, default_value_t = 10)]
+    /// Batch size (1..=--pool; batch * cells * steps is bounded by MAX_RECORDED_CELL_STEPS).
+    #[arg(long, default_value_t = 10, value_parser = pool_states)]
     pub batch: usize,
     /// Adam learning rate (a finite number > 0).
     #[arg(long, default_value_t = 1e-3, value_parser = crate::args::positive_f32)]
     pub lr: f32,
     /// The loss.
     #[arg(long, value_enum, default_value = "mse")]
-    pub loss: LossArg,
+    pub loss: LossKind,
     /// The neighbourhood.
     #[arg(long, value_enum, default_value = "chebyshev")]
-    pub neighbourhood: NeighbourhoodArg,
+    pub neighbourhood: Neighbourhood,
     /// Fire rate, 0 < rate <= 1 (default: the model's, 0.8).
     #[arg(long, value_parser = crate::args::fire_rate)]
     pub fire_rate: Option<f32>,
@@ -126,6 +99,15 @@ const MAX_BUILTIN_SAMPLES: usize = 1_000_000;
 
 fn builtin_samples(s: &str) -> Result<usize, String> {
     crate::args::bounded_usize(s, 1, MAX_BUILTIN_SAMPLES, "MAX_BUILTIN_SAMPLES")
+}
+
+fn train_steps(s: &str) -> Result<usize, String> {
+    crate::args::bounded_usize(s, 1, ncasense::train::MAX_TRAIN_STEPS, "MAX_TRAIN_STEPS")
+}
+
+/// Pool states or a batch of them: `1..=MAX_POOL`.
+fn pool_states(s: &str) -> Result<usize, String> {
+    crate::args::bounded_usize(s, 1, ncasense::train::MAX_POOL, "MAX_POOL")
 }
 
 fn max_nca_steps(s: &str) -> Result<usize, String> {
@@ -181,13 +163,10 @@ pub fn run(args: TrainArgs) -> Result<()> {
         );
     }
     let mut config = match args.variant {
-        VariantArg::Absolute => NcaConfig::paper_absolute(),
-        VariantArg::Relative => NcaConfig::paper_relative(),
+        Variant::Absolute => NcaConfig::paper_absolute(),
+        Variant::Relative => NcaConfig::paper_relative(),
     };
-    config.neighbourhood = match args.neighbourhood {
-        NeighbourhoodArg::Chebyshev => Neighbourhood::Chebyshev,
-        NeighbourhoodArg::Manhattan => Neighbourhood::Manhattan,
-    };
+    config.neighbourhood = args.neighbourhood;
     if args.min_steps == 0 || args.max_steps < args.min_steps {
         bail!("--min-steps {} --max-steps {}: need 1 <= min <= max", args.min_steps, args.max_steps);
     }
@@ -197,18 +176,18 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let data = match &args.data {
         Some(path) => Scored::read(path, &args.readings)?,
         None => match args.variant {
-            VariantArg::Absolute if matches!(args.builtin, BuiltinArg::Twin) => {
+            Variant::Absolute if matches!(args.builtin, BuiltinArg::Twin) => {
                 let (train, test) = quick_twin_split(seed)?;
                 let what = "test samples of the twin's quick data set (placements unseen in training)";
                 held_out = Some(Scored::of_dataset(&test, &args.readings, what.into())?);
                 Scored::of_dataset(&train, &args.readings, "training samples".into())?
             }
-            VariantArg::Absolute => Scored {
+            Variant::Absolute => Scored {
                 set: disc_press(&DiscPressConfig { samples: args.samples, seed, ..Default::default() }),
                 objects: None,
                 what: "training samples".into(),
             },
-            VariantArg::Relative => Scored {
+            Variant::Relative => Scored {
                 set: scalability_data(&ScalabilityConfig { samples: args.samples, seed, ..Default::default() }),
                 objects: None,
                 what: "training samples".into(),
@@ -219,10 +198,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         pool_size: args.pool,
         batch_size: args.batch,
         steps: args.steps,
-        loss: match args.loss {
-            LossArg::Mse => LossKind::Mse,
-            LossArg::Distance => LossKind::MeanDistance,
-        },
+        loss: args.loss,
         adam: ncasense::train::AdamConfig { learning_rate: args.lr, ..Default::default() },
         fire_rate: args.fire_rate,
         seed,

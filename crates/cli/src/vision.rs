@@ -47,11 +47,11 @@ struct CommonArgs {
     /// the markers (white square with a concentric black square of half its side) are detected.
     #[arg(long, allow_hyphen_values = true)]
     pixel_points: Option<PointList>,
-    /// The object's expected contact area in mm²: a different area raises a flag.
-    #[arg(long)]
+    /// The object's expected contact area in mm² (0 < area <= 1e8): a different area raises a flag.
+    #[arg(long, value_parser = crate::args::positive::<f64>(1e8))]
     expect_area: Option<f64>,
-    /// Relative area deviation that raises the flag.
-    #[arg(long, default_value_t = 0.15)]
+    /// Relative area deviation that raises the flag (0 < tolerance <= 100).
+    #[arg(long, default_value_t = 0.15, value_parser = crate::args::positive::<f64>(100.0))]
     area_tolerance: f64,
     /// Thresholded channel.
     #[arg(long, default_value = "luma", value_parser = one_of::<Channel>(&Channel::NAMES))]
@@ -62,14 +62,14 @@ struct CommonArgs {
     /// otsu, or a fixed level 0..=255.
     #[arg(long, default_value = "otsu")]
     threshold: Threshold,
-    /// Least Otsu class-mean difference (grey levels) that counts as an object.
-    #[arg(long, default_value_t = 40.0)]
+    /// Least Otsu class-mean difference (grey levels, 0..=255) that counts as an object.
+    #[arg(long, default_value_t = 40.0, value_parser = crate::args::real::<f64>(0.0, 255.0))]
     min_contrast: f64,
     /// Fill the region's holes (off: a ring stays a ring).
     #[arg(long)]
     fill_holes: bool,
-    /// Smallest region in pixels.
-    #[arg(long, default_value_t = 50)]
+    /// Smallest region in pixels (1..=16777216, MAX_RENDER_PIXELS).
+    #[arg(long, default_value_t = 50, value_parser = crate::args::count(1, 16_777_216))]
     min_region_px: usize,
     /// Only consider pixels whose board position is in "xmin,ymin,xmax,ymax" (mm).
     #[arg(long, allow_hyphen_values = true)]
@@ -135,25 +135,25 @@ struct RenderArgs {
     #[arg(long, default_value = "A")]
     object: String,
     /// For a ring: offset of the hole's centre along its x axis (mm).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = crate::args::finite_f64)]
     hole_offset: f64,
     /// The object's area centroid on the board, "x,y" mm.
     #[arg(long, default_value = "0,0", allow_hyphen_values = true)]
     at: Point,
     /// Rotation in degrees.
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = crate::args::finite_f64)]
     angle: f64,
     /// Camera tilt from the board normal, degrees.
-    #[arg(long, default_value_t = 20.0)]
+    #[arg(long, default_value_t = 20.0, value_parser = crate::args::finite_f64)]
     tilt: f64,
     /// Direction the camera is tilted toward, degrees (0 = +x).
-    #[arg(long, default_value_t = 30.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 30.0, allow_hyphen_values = true, value_parser = crate::args::finite_f64)]
     azimuth: f64,
     /// Camera distance from the board centre, mm.
-    #[arg(long, default_value_t = 500.0)]
+    #[arg(long, default_value_t = 500.0, value_parser = crate::args::finite_f64)]
     distance: f64,
     /// Focal length, pixels.
-    #[arg(long, default_value_t = 880.0)]
+    #[arg(long, default_value_t = 880.0, value_parser = crate::args::finite_f64)]
     focal_px: f64,
     /// Image width.
     #[arg(long, default_value_t = 640)]
@@ -224,18 +224,6 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     if !(x.abs() <= MAX_RENDER_AT_MM && y.abs() <= MAX_RENDER_AT_MM) {
         anyhow::bail!("--at {x},{y}: accepted: each coordinate finite, within ±{MAX_RENDER_AT_MM} mm");
     }
-    for (flag, v) in [
-        ("--hole-offset", a.hole_offset),
-        ("--angle", a.angle),
-        ("--tilt", a.tilt),
-        ("--azimuth", a.azimuth),
-        ("--distance", a.distance),
-        ("--focal-px", a.focal_px),
-    ] {
-        if !v.is_finite() {
-            anyhow::bail!("{flag} {v}: accepted: a finite number");
-        }
-    }
     let shape = footprint_by_name(&a.object, a.hole_offset).context("--object")?;
     let camera = PinholeCamera::orbit(a.width, a.height, a.focal_px, a.distance, a.tilt, a.azimuth, [0.0, 0.0]);
     let photo = render_kit_photo(&shape, a.at.0, a.angle, camera, a.seed)?;
@@ -248,10 +236,5 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
 
 /// Pretty JSON on stdout (object keys sorted); a closed pipe (`| head`) ends quietly.
 fn print_json(report: &impl serde::Serialize) -> Result<()> {
-    use std::io::Write;
-    let text = serde_json::to_string_pretty(&serde_json::to_value(report)?)?;
-    match writeln!(std::io::stdout().lock(), "{text}") {
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        r => Ok(r?),
-    }
+    crate::args::write_output(None, &(serde_json::to_string_pretty(&serde_json::to_value(report)?)? + "\n"))
 }

@@ -14,6 +14,7 @@ use super::protocol::{self, Frame, FrameError};
 
 /// Which form the decoder expects.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum WireMode {
     /// Detect it from the first good frame.
     Auto,

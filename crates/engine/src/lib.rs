@@ -136,11 +136,13 @@ pub enum Fire<'a> {
 /// sample, then over the batch.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum LossKind {
     /// Mean squared error over both coordinates (the reference implementation's loss).
     #[default]
     Mse,
     /// Mean Euclidean distance (the loss the paper's text names).
+    #[cfg_attr(feature = "clap", value(name = "distance"))]
     MeanDistance,
 }
 

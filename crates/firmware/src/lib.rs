@@ -34,6 +34,7 @@ pub use rust_module::rust_module;
 
 /// Numeric precision of exported weights.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Precision {
     /// 32-bit floats, as trained.
     F32,
@@ -47,6 +48,26 @@ impl Precision {
         match self {
             Precision::F32 => "f32",
             Precision::Int8 => "int8",
+        }
+    }
+}
+
+/// What an export writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum ExportFormat {
+    /// A self-contained C header: weights, layout macros and a reference `nca_step`.
+    CHeader,
+    /// A Rust module with `static` weights for the `no_std` agent crate.
+    Rust,
+}
+
+impl ExportFormat {
+    /// The code of `weights` in this format; `source` names the model in its comments.
+    pub fn write(self, weights: &FirmwareWeights<'_>, source: &str) -> Result<String, FirmwareError> {
+        match self {
+            ExportFormat::CHeader => c_header(weights, source),
+            ExportFormat::Rust => rust_module(weights, source),
         }
     }
 }

@@ -6,9 +6,10 @@
 use std::time::Duration;
 
 use rand::Rng;
+use serde::{Deserialize, Serialize};
 
 /// Parameters of every node's timer, validated.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ClockSpec {
     /// Nominal ticks per second.
     pub rate_hz: f64,

@@ -6,12 +6,14 @@ use std::time::Duration;
 
 use rand::seq::SliceRandom;
 use rand::Rng;
+use serde::{Deserialize, Serialize};
 
 use crate::message::CellId;
 use crate::node::BoardSpec;
 
 /// What happens to an agent.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum FaultKind {
     /// The agent stops for good: no more ticks, messages or receptions.
     Kill,
@@ -25,7 +27,7 @@ pub enum FaultKind {
 }
 
 /// One scheduled fault.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct FaultEvent {
     /// Time since the start of the run.
     pub at: Duration,
@@ -36,7 +38,7 @@ pub struct FaultEvent {
 }
 
 /// Faults of every link (applied independently to each delivery of each message).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LinkFaults {
     /// Probability that a delivery is lost, in `[0, 1]`.
     pub drop: f64,
@@ -97,7 +99,7 @@ pub enum FaultError {
 }
 
 /// Everything that goes wrong during a run.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct FaultPlan {
     /// Agent faults, in any order.
     pub events: Vec<FaultEvent>,

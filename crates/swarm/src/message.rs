@@ -27,7 +27,7 @@ pub const HEADER_BYTES: usize = 22;
 pub const MAX_FRAME_BYTES: usize = HEADER_BYTES + 4 * MAX_CHANNELS;
 
 /// A cell of the board: row and column, both counted from 0 at the top left.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
 pub struct CellId {
     /// Row, growing downward.
     pub row: u16,

@@ -19,17 +19,56 @@
 //! when the supervisor is dropped (an error, an interrupted run) are killed.
 
 use std::io::{self, BufRead, BufReader, Read, Write};
+use std::path::PathBuf;
 use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
+use crate::clock::ClockSpec;
 use crate::fault::{FaultKind, FaultPlan};
 use crate::message::CellId;
+use crate::schedule::ScheduledFeed;
 use crate::summary::{RunSummary, Summary};
 
+/// Everything a child process (a group of agents over zenoh) runs with, handed to it as one
+/// JSON value (`ncasense swarm process --settings-json`), so that no front end rebuilds a
+/// command line flag by flag.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChildSettings {
+    /// The model's weight file.
+    pub model: PathBuf,
+    /// Board rows.
+    pub rows: usize,
+    /// Board columns.
+    pub cols: usize,
+    /// The child's agents.
+    pub cells: Vec<CellId>,
+    /// Every agent's clock.
+    pub clock: ClockSpec,
+    /// A neighbour silent for longer counts as absent.
+    pub timeout: Duration,
+    /// The child's own faults (explicit cells and times, see [`split_faults`]).
+    pub faults: FaultPlan,
+    /// Seed of the child's random choices.
+    pub seed: u64,
+    /// The readings, rebuilt by the child for its `duration`.
+    pub feed: ScheduledFeed,
+    /// Board name in the zenoh keys.
+    pub board: String,
+    /// zenoh endpoints to listen on.
+    pub listen: Vec<String>,
+    /// zenoh endpoints to connect to.
+    pub connect: Vec<String>,
+    /// zenoh gossip scouting.
+    pub gossip: bool,
+    /// How long it runs, and whether it waits for the go line first.
+    pub launch: Launch,
+}
+
 /// How a child process is to run.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Launch {
     /// How long it runs once started.
     pub duration: Duration,
@@ -414,5 +453,47 @@ mod tests {
                 FaultEvent { at: s(3), cell: c, kind: FaultKind::Freeze }
             ]
         );
+    }
+}
+
+#[cfg(test)]
+mod settings_tests {
+    use super::*;
+    use crate::fault::{FaultEvent, LinkFaults};
+
+    #[test]
+    fn child_settings_survive_their_json_and_refuse_unknown_keys() {
+        let ms = Duration::from_millis;
+        let settings = ChildSettings {
+            model: PathBuf::from("m.safetensors"),
+            rows: 4,
+            cols: 4,
+            cells: vec![CellId::new(0, 1), CellId::new(3, 3)],
+            clock: ClockSpec { rate_hz: 20.0, jitter: 0.2, drift: 0.05, fire_rate: 0.8 },
+            timeout: ms(275),
+            faults: FaultPlan {
+                events: vec![FaultEvent { at: ms(1500), cell: CellId::new(0, 1), kind: FaultKind::Freeze }],
+                link: LinkFaults { drop: 0.25, delay: ms(3), jitter: ms(1) },
+            },
+            seed: 9,
+            feed: ScheduledFeed::Twin {
+                placements: 3,
+                object: Some("T".into()),
+                twin_seed: 2,
+                uncalibrated: true,
+                hold: Some(ms(700)),
+                flip_rows: true,
+            },
+            board: "b".into(),
+            listen: vec!["tcp/127.0.0.1:7447".into()],
+            connect: vec![],
+            gossip: false,
+            launch: Launch { duration: Duration::from_secs(4), wait_for_go: true },
+        };
+        let json = serde_json::to_string(&settings).unwrap();
+        assert_eq!(serde_json::from_str::<ChildSettings>(&json).unwrap(), settings);
+        let misspelt = json.replacen("\"seed\"", "\"sead\"", 1);
+        let e = serde_json::from_str::<ChildSettings>(&misspelt).unwrap_err();
+        assert!(e.to_string().contains("sead"), "{e}");
     }
 }

@@ -11,7 +11,10 @@
 //! Both flip the rows when asked (models trained with row 0 at +y, see
 //! [`ncasense_model::readings`]).
 
+use std::path::PathBuf;
 use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
 
 use crate::node::BoardSpec;
 use crate::sensor::{FeedError, Frame, FrameSchedule};
@@ -108,6 +111,39 @@ pub fn lines_schedule(
         .collect();
     flip(&mut frames, board, flip_rows);
     Ok(FrameSchedule::new(board.rows, board.cols, 1, hold, frames)?)
+}
+
+/// A feed of fixed frames, described by what makes them (so that a child process of
+/// `swarm run --processes` rebuilds the very frames of its parent from a few settings).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum ScheduledFeed {
+    /// The lines of a readings file (one board of zeros without one), see [`lines_schedule`].
+    Lines {
+        /// The readings file (`ncasense infer`'s format).
+        readings: Option<PathBuf>,
+        /// None, one, or one true centre per line.
+        truth: Vec<[f32; 2]>,
+        /// How long each line is shown (default: the run split evenly).
+        hold: Option<Duration>,
+        /// Reverse the rows of every reading.
+        flip_rows: bool,
+    },
+    /// The board twin's placements, see [`PlacementPlan`].
+    Twin {
+        /// Placements shown one after the other.
+        placements: usize,
+        /// The only catalogue object put down (default: the paper's nine in turn).
+        object: Option<String>,
+        /// Seed of the twin's board, calibration and placements.
+        twin_seed: u64,
+        /// The uncalibrated readings instead of the calibrated grams.
+        uncalibrated: bool,
+        /// How long each placement is held (default: the run split evenly).
+        hold: Option<Duration>,
+        /// Reverse the rows of every reading.
+        flip_rows: bool,
+    },
 }
 
 /// How a run of twin placements is generated and ordered.

@@ -6,8 +6,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use ncasense_swarm::fault_options::{FaultOptions, PlannedFaults};
-#[cfg(feature = "zenoh")]
-use ncasense_swarm::FaultPlan;
+use ncasense_swarm::schedule::ScheduledFeed;
 use ncasense_swarm::{BoardSpec, CellId, ClockSpec, LinkFaults};
 
 use crate::options::{BoardOptions, PortOptions};
@@ -68,8 +67,8 @@ pub struct CommonArgs {
     pub sensor_values: Vec<String>,
     #[command(flatten)]
     pub port: PortOptions,
-    /// Twin: objects placed one after the other (default: 4).
-    #[arg(long, default_value_t = 4)]
+    /// Twin: objects placed one after the other (default: 4), 1..=100000.
+    #[arg(long, default_value_t = 4, value_parser = crate::args::count(1, 100_000))]
     pub placements: usize,
     /// Twin: put only this catalogue object down (e.g. `A`, `T`; default: the paper's nine in turn).
     #[arg(long)]
@@ -199,6 +198,28 @@ impl CommonArgs {
         SensorKind::parse(&self.sensor_values)
     }
 
+    /// The fixed frames `--sensor file` or `--sensor twin` asks for (a port has none).
+    pub fn scheduled_feed(&self) -> Result<ScheduledFeed> {
+        let (hold, flip_rows) = (self.hold()?, self.board.flip_rows);
+        match self.sensor()? {
+            SensorKind::File => {
+                Ok(ScheduledFeed::Lines { readings: self.readings.clone(), truth: self.truth.clone(), hold, flip_rows })
+            }
+            SensorKind::Twin if self.readings.is_some() || !self.truth.is_empty() => {
+                bail!("--sensor twin makes its own readings and truth; drop --readings and --truth")
+            }
+            SensorKind::Twin => Ok(ScheduledFeed::Twin {
+                placements: self.placements,
+                object: self.object.clone(),
+                twin_seed: self.twin_seed,
+                uncalibrated: self.uncalibrated,
+                hold,
+                flip_rows,
+            }),
+            SensorKind::Port(path) => bail!("--sensor port {path} reads a live board, not fixed frames"),
+        }
+    }
+
     /// The hold time of `--hold`, when given.
     pub fn hold(&self) -> Result<Option<Duration>> {
         self.hold.map(|s| ncasense_swarm::schedule::hold_seconds(s).context("--hold")).transpose()
@@ -257,26 +278,5 @@ impl FaultArgs {
                 .collect::<Result<_>>()?,
         };
         options.plan(board, duration, seed).context("fault options")
-    }
-
-    #[cfg(feature = "zenoh")]
-    /// Command-line arguments (`--drop`, `--delay`, `--delay-jitter`, `--event ...`) that
-    /// reproduce `plan` in a child `swarm agent` process: explicit cells, times in seconds.
-    pub fn to_child_args(plan: &FaultPlan) -> Vec<String> {
-        let l = plan.link;
-        let mut out = vec![
-            "--drop".to_string(),
-            l.drop.to_string(),
-            "--delay".to_string(),
-            (l.delay.as_secs_f64() * 1000.0).to_string(),
-            "--delay-jitter".to_string(),
-            (l.jitter.as_secs_f64() * 1000.0).to_string(),
-        ];
-        for e in &plan.events {
-            let kind = ncasense_swarm::notation::kind_name(e.kind);
-            out.push("--event".to_string());
-            out.push(format!("{kind}:{}:{}@{}", e.cell.row, e.cell.col, e.at.as_secs_f64()));
-        }
-        out
     }
 }
