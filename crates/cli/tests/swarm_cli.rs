@@ -142,6 +142,25 @@ fn bad_input_is_refused_with_the_range() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.safetensors"));
 }
 
+/// Readings too large for the agents' f32 arithmetic: the run fails naming the agent and tick
+/// at which a state left the finite range, and every line it printed before is valid JSON (a
+/// non-finite mean was printed as `null`, or as a bare `NaN` by the text-formatted line).
+#[test]
+fn a_state_that_leaves_the_finite_range_is_an_error_not_a_null() {
+    let readings = tmp("huge.txt", &format!("{}\n", vec!["3.4e38"; 16].join(" ")));
+    let model = kit("Calibrated.safetensors");
+    let args = ["run", "--model", &model, "--readings", readings.to_str().unwrap(), "--transport", "sim"];
+    let out = swarm(&[&args[..], &["--duration", "2", "--every", "0.25", "--json"]].concat());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "a non-finite estimate exited 0: {}", String::from_utf8_lossy(&out.stdout));
+    assert!(err.contains("is not a finite number") && err.contains("left the finite range at its tick"), "{err}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    for line in stdout.lines().filter(|l| l.starts_with("{\"t\"")) {
+        let v: Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{line:?} is not JSON: {e}"));
+        assert!(v["mean_x"].is_f64() || v["agents"] == 0, "a mean is a number unless no agent spoke: {line}");
+    }
+}
+
 #[cfg(feature = "zenoh")]
 #[test]
 fn one_process_per_agent_over_zenoh() {

@@ -396,7 +396,9 @@ mod tests {
         let b = Predictor::predict(&cnn, &zeroed, None, &mut rng);
         assert_eq!(a, b);
         assert!(a[0].is_some(), "{a:?}");
-        // Readings too large for f32 arithmetic give no estimate, never a NaN figure.
-        assert_eq!(Predictor::predict(&cnn, &[f32::INFINITY; 16], None, &mut rng), vec![None]);
+        // An answer that is not a finite number is no estimate, never a NaN figure.
+        let mut broken = cnn.clone();
+        broken.tensors[ncasense_baseline::TENSOR_COUNT - 1][0] = f32::NAN;
+        assert_eq!(Predictor::predict(&broken, &reading, None, &mut rng), vec![None]);
     }
 }
