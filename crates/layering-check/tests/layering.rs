@@ -19,7 +19,7 @@ const LAYERS: &[&[&str]] = &[
     &["ncasense-model", "ncasense-board"],
     &["ncasense-engine", "ncasense-data", "ncasense-baseline", "ncasense-vision", "ncasense-firmware"],
     &["ncasense-train", "ncasense-device"],
-    &["ncasense-eval", "ncasense-swarm", "ncasense-tui", "ncasense-ros2"],
+    &["ncasense-eval", "ncasense-swarm", "ncasense-tui", "ncasense-ros2", "ncasense-web"],
     &["ncasense"],
     &["ncasense-cli"],
 ];

@@ -169,6 +169,7 @@ pub struct LiveSession {
     flip_rows: bool,
     recorder: Option<SessionRecorder>,
     sinks: Vec<Box<dyn UpdateSink>>,
+    codes_per_unit: f64,
     arrivals: VecDeque<Instant>,
     started: Instant,
 }
@@ -212,6 +213,7 @@ impl LiveSession {
             flip_rows: config.flip_rows,
             recorder,
             sinks: Vec::new(),
+            codes_per_unit,
             arrivals: VecDeque::new(),
             started: Instant::now(),
         })
@@ -333,6 +335,24 @@ impl LiveSession {
         let (rows, cols) = self.board();
         self.agents.reset(&vec![0.0; rows * cols])?;
         Ok(())
+    }
+
+    /// Start recording every frame from the next one on (a dashboard's button), in place of
+    /// any recording already open; a labelled one needs calibrated readings, as at
+    /// [`LiveSession::open`].
+    pub fn start_recording(&mut self, config: &RecordingConfig) -> Result<(), SessionError> {
+        if config.dataset.is_some() && !self.is_calibrated() {
+            return Err(SessionError::DatasetNeedsCalibration);
+        }
+        let (rows, cols) = self.board();
+        self.recorder = Some(SessionRecorder::create(config, rows, cols, self.codes_per_unit)?);
+        Ok(())
+    }
+
+    /// Close the recording, if one is open, and say how far it got (every frame is already
+    /// flushed).
+    pub fn stop_recording(&mut self) -> Option<RecordingProgress> {
+        self.recorder.take().map(|r| r.progress())
     }
 
     /// The counters so far.
