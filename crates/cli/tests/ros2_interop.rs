@@ -143,6 +143,7 @@ fn live_ros2_reaches_cyclone_dds_and_its_mcap_reads_back() {
     let got = received.join().unwrap();
     let _ = sub.0.wait();
     assert!(got.len() >= 30, "the subscriber heard {} of 60 points", got.len());
+    eprintln!("Cyclone DDS heard {} of the 60 points; bridge: {}", got.len(), stderr.lines().last().unwrap_or(""));
     let got_points: Vec<[f64; 2]> = got.iter().map(|g| [g["x"].as_f64().unwrap(), g["y"].as_f64().unwrap()]).collect();
     // None missing after the first: what arrived is the tail of what was sent, in order.
     assert_eq!(got_points[..], expected[expected.len() - got.len()..], "received points vs live --json / 1000");
