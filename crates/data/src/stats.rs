@@ -2,11 +2,11 @@
 //! flagged samples, and the spread of the true centres.
 
 use super::{Dataset, ReadingKind};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
 /// Placements and samples of one object.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ObjectCount {
     /// Object name.
     pub object: String,

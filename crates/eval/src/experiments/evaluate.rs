@@ -117,15 +117,6 @@ pub fn evaluate(
     let pitch = model.config.pitch;
     let nca_accuracy = accuracy(&nca, set, &indices, pitch, &mut rng)?;
     let centre = accuracy(&ConstantGuess::board_centre(set.rows, set.cols), set, &indices, pitch, &mut rng)?;
-    let mut per_object: Vec<(String, Vec<f64>)> = Vec::new();
-    // The errors are those of the samples with an estimate: their names, in the same order.
-    let names = nca_accuracy.estimated(objects.map_or(&[][..], |o| &o[..n]));
-    for (name, &error) in names.iter().zip(&nca_accuracy.errors) {
-        match per_object.iter_mut().find(|(o, _)| o == name) {
-            Some((_, errors)) => errors.push(error),
-            None => per_object.push((name.to_string(), vec![error])),
-        }
-    }
     Ok(Evaluation {
         samples: n,
         steps,
@@ -133,11 +124,21 @@ pub fn evaluate(
         error: nca_accuracy.summary,
         mean_fraction_of_pitch: nca_accuracy.mean_fraction_of_pitch,
         board_centre: centre.summary,
-        per_object: per_object
-            .into_iter()
-            .map(|(object, e)| ObjectMean { object, samples: e.len(), mean: stats::mean(&e) })
-            .collect(),
+        per_object: per_object_means(objects.map(|o| nca_accuracy.estimated(&o[..n])).as_deref(), &nca_accuracy.errors),
     })
+}
+
+/// The mean error per object, in order of first appearance: `objects[i]` names the object of
+/// the sample whose error is `errors[i]` (empty without names).
+pub(crate) fn per_object_means(objects: Option<&[&str]>, errors: &[f64]) -> Vec<ObjectMean> {
+    let mut per_object: Vec<(String, Vec<f64>)> = Vec::new();
+    for (name, &error) in objects.unwrap_or(&[]).iter().zip(errors) {
+        match per_object.iter_mut().find(|(o, _)| o == name) {
+            Some((_, errors)) => errors.push(error),
+            None => per_object.push((name.to_string(), vec![error])),
+        }
+    }
+    per_object.into_iter().map(|(object, e)| ObjectMean { object, samples: e.len(), mean: stats::mean(&e) }).collect()
 }
 
 /// [`evaluate`] on a data set's `kind` readings (below `threshold` set to 0 when given), with

@@ -8,10 +8,12 @@ pub mod bench;
 pub mod engine_predictor;
 pub mod evaluate;
 pub mod faults;
+pub mod int8_cost;
 pub mod predictor;
 pub mod protocols;
 pub mod reproduce;
 pub mod results;
+pub mod saved_model;
 pub mod scalability;
 pub mod stats;
 
@@ -19,4 +21,5 @@ pub use engine_predictor::EngineNca;
 pub use faults::{FaultKind, NoiseKind};
 pub use predictor::{ConstantGuess, NcaPredictor, Predictor};
 pub use protocols::{Accuracy, ConvergencePoint, Curve, CurvePoint, ExperimentError, SampleSet};
+pub use saved_model::{evaluate_saved, FaultOptions, SavedEvaluation, SavedModel, SavedModelError};
 pub use scalability::{ContactSample, ScaleMode, ScalePoint, ScaleSettings};

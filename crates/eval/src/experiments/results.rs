@@ -100,6 +100,14 @@ impl ModelId {
         self.label().to_lowercase().replace(' ', "_")
     }
 
+    /// The models of `kinds`, in the report's order (NCAs, then CNNs).
+    pub fn of_kinds(kinds: &[DataKind]) -> Vec<ModelId> {
+        [Architecture::Nca, Architecture::Cnn]
+            .into_iter()
+            .flat_map(|architecture| kinds.iter().map(move |&data| ModelId { architecture, data }))
+            .collect()
+    }
+
     /// The four models in the report's order.
     pub fn all() -> [ModelId; 4] {
         [
@@ -152,6 +160,50 @@ pub struct DataSummary {
     pub units: Vec<(DataKind, String)>,
     /// What the readings were divided by before any model saw them (1 = as recorded).
     pub input_divisor: Vec<(DataKind, f64)>,
+    /// The user's data set, when the run was on one (`None`: the board twin).
+    #[serde(default)]
+    pub dataset: Option<DatasetDescription>,
+}
+
+/// A user's data set, as the report names it (instead of the twin's parameters).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DatasetDescription {
+    /// Where it came from: the folder(s) and how they were split.
+    pub source: String,
+    /// Its origin as the data set records it (kit import, recording, merge, ...).
+    pub origin: String,
+    /// Placements and samples per object (the whole set, before the split).
+    pub per_object: Vec<ncasense_data::stats::ObjectCount>,
+    /// The reading kinds recorded.
+    pub reading_kinds: Vec<DataKind>,
+    /// Which row order the readings are in.
+    pub row_order: String,
+    /// Placement centres per 25 mm bin over the board: (bins per row, rows of bins, counts
+    /// row-major from the smallest y), as `ncasense data stats` maps them.
+    pub coverage: (usize, usize, Vec<u32>),
+    /// What was found and done about the real board's quirks, one line each.
+    pub quirks: Vec<String>,
+}
+
+/// A protocol the data could not support, and why.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SkippedProtocol {
+    /// Which protocol.
+    pub protocol: String,
+    /// Why it was skipped.
+    pub reason: String,
+}
+
+/// A saved model of the run, scored by `ncasense eval` on the test data
+/// ([`crate::experiments::evaluate_saved`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SavedModelFigures {
+    /// Which model.
+    pub model: ModelId,
+    /// Its file, relative to the report directory.
+    pub file: String,
+    /// The accuracy protocol's figures.
+    pub evaluation: crate::experiments::evaluate::Evaluation,
 }
 
 /// One training run.
@@ -291,8 +343,8 @@ pub struct ReproduceResults {
     pub training: Vec<TrainingSummary>,
     /// Accuracy of the four models.
     pub accuracy: Vec<ModelAccuracy>,
-    /// Calibrated vs uncalibrated NCA.
-    pub significance: Significance,
+    /// Calibrated vs uncalibrated NCA (`None` when the data hold one reading kind).
+    pub significance: Option<Significance>,
     /// Fault curves (every model, every fault kind).
     pub faults: Vec<ModelCurve>,
     /// Noise curves (every model, both noise kinds).
@@ -305,6 +357,12 @@ pub struct ReproduceResults {
     pub targets: Vec<TargetCheck>,
     /// CNN training step, median ms (paper setting, stand-in data).
     pub cnn_train_step_ms: f64,
+    /// Protocols the data could not support, with why.
+    #[serde(default)]
+    pub skipped: Vec<SkippedProtocol>,
+    /// The saved models scored on the test data as `ncasense eval` scores them (user data).
+    #[serde(default)]
+    pub saved_models: Vec<SavedModelFigures>,
 }
 
 impl ReproduceResults {

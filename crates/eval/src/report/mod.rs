@@ -23,6 +23,42 @@ pub use figure_set::write_figures;
 pub use figures::{save, BoxPlot, CurvePlot, CurveSeries, DrawError, FigureFiles, Histogram, Plot};
 pub use markdown::{render_markdown, write_report};
 
+/// Why a whole run could not be written.
+#[derive(Debug, Error)]
+pub enum RunWriteError {
+    /// The report.
+    #[error(transparent)]
+    Report(#[from] ReportError),
+    /// The models.
+    #[error(transparent)]
+    Models(#[from] crate::experiments::reproduce::ReproduceError),
+    /// The test data.
+    #[error("{path}: {source}")]
+    TestData {
+        /// The folder.
+        path: String,
+        /// What the data set writer said.
+        source: ncasense_data::DatasetError,
+    },
+}
+
+/// Write a whole run into `dir`: the report ([`write_report`]), every model in `models/`, and,
+/// on a user's data, the test data the saved models were scored on in `test_data/` (so that
+/// `ncasense eval --model models/<file> --data test_data` prints the report's figures).
+pub fn write_run(
+    run: &crate::experiments::reproduce::Reproduction,
+    dir: &std::path::Path,
+) -> Result<(), RunWriteError> {
+    write_report(&run.results, dir, Some(&run.animation))?;
+    run.save_models(dir)?;
+    if let Some(test) = &run.test_data {
+        let path = dir.join("test_data");
+        test.save_new(&path, &[], true)
+            .map_err(|source| RunWriteError::TestData { path: path.display().to_string(), source })?;
+    }
+    Ok(())
+}
+
 /// DejaVu Sans (Bitstream Vera licence; see `assets/fonts/DejaVuSans-LICENSE.txt`).
 pub static FONT_DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
@@ -95,7 +131,8 @@ mod tests {
         assert_eq!(r.scalability[2].mode, crate::experiments::ScaleMode::Window);
         assert_eq!(r.convergence.len(), 2);
         assert_eq!(r.convergence[0].points.len(), settings.max_steps + 1);
-        assert!(r.significance.mann_whitney.p_value >= 0.0 && r.significance.mann_whitney.p_value <= 1.0);
+        let sig = r.significance.expect("both reading kinds on the twin");
+        assert!(sig.mann_whitney.p_value >= 0.0 && sig.mann_whitney.p_value <= 1.0);
         let names: Vec<&str> = r.timings.iter().map(|t| t.stage.as_str()).collect();
         assert!(names.contains(&"accuracy") && names.contains(&"scalability"));
         let dir = std::env::temp_dir().join(format!("ncasense-reproduce-{}", std::process::id()));

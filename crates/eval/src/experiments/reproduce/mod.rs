@@ -1,19 +1,54 @@
-//! The whole evaluation of the paper in one call: generate the twin's data set, split it by
-//! placement, train the four models (NCA and CNN, calibrated and uncalibrated) and the
+//! The whole evaluation of the paper in one call: generate the twin's data set (or take the
+//! user's, [`DataSource`]), split it by placement, train the four models (NCA and CNN, calibrated and uncalibrated) and the
 //! scalability NCA, run every protocol on the test split, and collect every number.
 //!
 //! [`reproduce`] reports its progress through [`Progress`] (the CLI draws a bar per stage) and
 //! returns the [`ReproduceResults`] plus the animation of one test sample; the report module
 //! writes them out. Every stage derives its seed from the master seed, so a run is repeatable.
 
+use super::evaluate::EvaluateOptions;
 use super::protocols::ExperimentError;
-use super::results::{ReproduceResults, ReproduceSettings, SampleAnimation};
+use super::results::{ModelId, ReproduceResults, ReproduceSettings, SampleAnimation, SavedModelFigures};
+use super::saved_model::{evaluate_saved, SavedModel};
 use super::scalability::ScaleSettings;
 use ncasense_baseline::CnnModel;
 use ncasense_model::NcaModel;
 
 mod pipeline;
 mod stages;
+mod user_data;
+
+/// Where a run's data come from.
+#[derive(Clone, Debug)]
+pub enum DataSource {
+    /// The board twin's data set, generated from the seed (the paper's protocol here).
+    Twin,
+    /// A user's data set, split by placement (seeded from the master seed).
+    Split {
+        /// The data set.
+        data: ncasense_data::Dataset,
+        /// Its name in the report (the folder).
+        name: String,
+        /// Share of the placements in the test set, in (0, 1).
+        test_fraction: f64,
+    },
+    /// A user's training and test sets as given.
+    TrainTest {
+        /// The training set.
+        train: ncasense_data::Dataset,
+        /// Its name in the report.
+        train_name: String,
+        /// The test set.
+        test: ncasense_data::Dataset,
+        /// Its name in the report.
+        test_name: String,
+    },
+}
+
+/// The file of a model of the run, relative to the report directory.
+pub fn model_file(model: &ModelId) -> String {
+    format!("models/{}.safetensors", model.slug())
+}
 
 use stages::Stage;
 pub use stages::{reading_scale, stage_seed, tetromino_on_board, Progress, Silent};
@@ -39,6 +74,12 @@ pub enum ReproduceError {
     /// A setting is out of range.
     #[error("setting {0}")]
     Setting(String),
+    /// A model could not be written.
+    #[error("saving a model: {0}")]
+    Save(String),
+    /// A saved model could not be scored.
+    #[error("scoring a saved model: {0}")]
+    Evaluate(#[from] super::evaluate::EvaluateError),
 }
 
 impl ReproduceSettings {
@@ -146,13 +187,50 @@ pub struct Reproduction {
     pub cnns: Vec<CnnModel>,
     /// The scalability NCA (relative variant, tiles).
     pub scale_model: NcaModel,
+    /// The models of [`Self::ncas`] and [`Self::cnns`], in that order.
+    pub models: Vec<ModelId>,
+    /// The user's test data the saved models were scored on (`None` for the twin).
+    pub test_data: Option<ncasense_data::Dataset>,
 }
 
-/// Run everything (see the module docs).
+impl Reproduction {
+    /// Write every model to `dir` under its [`model_file`] name (plus
+    /// `models/nca_scalability.safetensors`).
+    pub fn save_models(&self, dir: &std::path::Path) -> Result<(), ReproduceError> {
+        let models = dir.join("models");
+        std::fs::create_dir_all(&models)
+            .map_err(|e| ReproduceError::Setting(format!("creating {}: {e}", models.display())))?;
+        let (ncas, cnns) = self.models.split_at(self.ncas.len());
+        for (m, nca) in ncas.iter().zip(&self.ncas) {
+            nca.save(dir.join(model_file(m))).map_err(|e| ReproduceError::Save(e.to_string()))?;
+        }
+        for (m, cnn) in cnns.iter().zip(&self.cnns) {
+            ncasense_baseline::io::save_cnn(cnn, &dir.join(model_file(m)))
+                .map_err(|e| ReproduceError::Save(e.to_string()))?;
+        }
+        self.scale_model
+            .save(models.join("nca_scalability.safetensors"))
+            .map_err(|e| ReproduceError::Save(e.to_string()))
+    }
+}
+
+/// Run everything on the board twin's data (see the module docs).
 pub fn reproduce(settings: &ReproduceSettings, progress: &mut dyn Progress) -> Result<Reproduction, ReproduceError> {
+    reproduce_on(settings, &DataSource::Twin, progress)
+}
+
+/// Run everything on the data of `source`: every protocol the data allow, the scalability
+/// section on the twin (it needs boards of every size); what the data cannot support is
+/// listed in [`ReproduceResults::skipped`]. On a user's data, the saved models are also scored
+/// on the test data as `ncasense eval` scores them ([`ReproduceResults::saved_models`]).
+pub fn reproduce_on(
+    settings: &ReproduceSettings,
+    source: &DataSource,
+    progress: &mut dyn Progress,
+) -> Result<Reproduction, ReproduceError> {
     settings.check()?;
     let mut stage = Stage { progress, timings: Vec::new(), started: None };
-    let data = pipeline::prepare_data(settings, &mut stage)?;
+    let data = pipeline::prepare_data(settings, source, &mut stage)?;
     let trained = pipeline::train_models(settings, &data, &mut stage)?;
     let predictors = pipeline::Predictors::new(&trained, &data)?;
     let (accuracy, significance) = pipeline::measure_accuracy(settings, &data, &predictors, &mut stage)?;
@@ -163,6 +241,20 @@ pub fn reproduce(settings: &ReproduceSettings, progress: &mut dyn Progress) -> R
     let cnn_train_step_ms = pipeline::time_cnn_step(settings, &mut stage);
     let targets = pipeline::check_targets(&data, &accuracy, &faults, &scalability);
     drop(predictors);
+    let models = data.models();
+    let mut saved_models = Vec::new();
+    if let Some(test) = &data.test_dataset {
+        let options = EvaluateOptions { max_samples: settings.accuracy_samples, seed: settings.seed };
+        let objects = test.sample_objects();
+        let pitch = data.geometry.pitch as f32;
+        let saved =
+            trained.ncas.iter().cloned().map(SavedModel::Nca).chain(trained.cnns.iter().cloned().map(SavedModel::Cnn));
+        for (m, model) in models.iter().zip(saved) {
+            let set = &data.test_sets[data.index_of(m.data)];
+            let evaluation = evaluate_saved(&model, set, Some(&objects), pitch, &options, None)?.accuracy;
+            saved_models.push(SavedModelFigures { model: *m, file: model_file(m), evaluation });
+        }
+    }
     let results = ReproduceResults {
         settings: settings.clone(),
         timings: stage.timings,
@@ -176,8 +268,18 @@ pub fn reproduce(settings: &ReproduceSettings, progress: &mut dyn Progress) -> R
         convergence,
         targets,
         cnn_train_step_ms,
+        skipped: data.skipped.clone(),
+        saved_models,
     };
-    Ok(Reproduction { results, animation, ncas: trained.ncas, cnns: trained.cnns, scale_model: trained.scale_model })
+    Ok(Reproduction {
+        results,
+        animation,
+        ncas: trained.ncas,
+        cnns: trained.cnns,
+        scale_model: trained.scale_model,
+        models,
+        test_data: data.test_dataset,
+    })
 }
 
 #[cfg(test)]

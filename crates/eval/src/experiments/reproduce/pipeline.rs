@@ -10,6 +10,8 @@ use super::stages::{
     best_of_restarts, reading_scale, run_name, sample_set, stage_seed, tetromino_on_board, train_baseline, train_nca,
     Stage,
 };
+use super::user_data::{prepare_user_data, UserSplit};
+use super::DataSource;
 use super::ReproduceError;
 use crate::experiments::engine_predictor::EngineNca;
 use crate::experiments::faults::{FaultKind, NoiseKind};
@@ -17,7 +19,7 @@ use crate::experiments::predictor::{NcaPredictor, Predictor};
 use crate::experiments::protocols::{self, all_fault_counts, pick_samples, SampleSet};
 use crate::experiments::results::{
     targets, Architecture, DataKind, DataSummary, ModelAccuracy, ModelConvergence, ModelCurve, ModelId,
-    ReproduceSettings, SampleAnimation, Significance, TargetCheck, TrainingSummary,
+    ReproduceSettings, SampleAnimation, Significance, SkippedProtocol, TargetCheck, TrainingSummary,
 };
 use crate::experiments::scalability::{run_contact_sample, scalability, ScaleMode, ScalePoint, ScaleSettings};
 use crate::experiments::stats::{self, mann_whitney_u, welch_t};
@@ -35,6 +37,14 @@ const KINDS: [(DataKind, ReadingKind); 2] =
 /// The sample sets of every split, per data kind (calibrated, uncalibrated), already divided
 /// by their kind's divisor, and what the report says about them.
 pub(super) struct PreparedData {
+    /// The data kinds the sets hold, in the order of every per-kind vector below.
+    pub(super) kinds: Vec<(DataKind, ReadingKind)>,
+    /// Training runs per model (the settings' unless too few placements to hold some out).
+    pub(super) restarts: usize,
+    /// The user's test data (after the quirks were handled); `None` for the twin.
+    pub(super) test_dataset: Option<Dataset>,
+    /// Protocols the data cannot support.
+    pub(super) skipped: Vec<SkippedProtocol>,
     pub(super) geometry: BoardGeometry,
     pub(super) pitch: f32,
     pub(super) train_sets: Vec<SampleSet>,
@@ -50,8 +60,28 @@ pub(super) struct PreparedData {
 /// placements when there are restarts), rescale if asked.
 pub(super) fn prepare_data(
     settings: &ReproduceSettings,
+    source: &DataSource,
     stage: &mut Stage<'_>,
 ) -> Result<PreparedData, ReproduceError> {
+    match source {
+        DataSource::Twin => prepare_twin_data(settings, stage),
+        user => {
+            stage.start("data set (yours)", 2);
+            let split = prepare_user_data(settings, user)?;
+            stage.progress.advance(1, "split by placement");
+            let data = prepare_split(settings, split, stage)?;
+            stage.progress.advance(1, "");
+            stage.done(&format!(
+                "{} train / {} test samples, {} shared placements",
+                data.summary.train_samples, data.summary.test_samples, data.summary.shared_placements
+            ));
+            Ok(data)
+        }
+    }
+}
+
+/// Stage 1 on the twin.
+fn prepare_twin_data(settings: &ReproduceSettings, stage: &mut Stage<'_>) -> Result<PreparedData, ReproduceError> {
     let seed = settings.seed;
     stage.start("data set (board twin)", 2);
     let opts = GenerateOptions {
@@ -66,21 +96,71 @@ pub(super) fn prepare_data(
     let generated = generate(&opts)?;
     stage.progress.advance(1, "split by placement");
     let (train, test) = generated.dataset.split_by_placement(0.5, stage_seed(seed, 11))?;
+    let source = format!(
+        "board twin, {} objects, {} placements x {} samples (seed {})",
+        generated.dataset.info.objects.len(),
+        generated.dataset.info.placements.len(),
+        settings.samples_per_placement,
+        opts.seed
+    );
+    let split = UserSplit {
+        train,
+        test,
+        source,
+        kinds: KINDS.to_vec(),
+        description: None,
+        skipped: Vec::new(),
+        user: false,
+        units: vec![
+            (DataKind::Calibrated, generated.dataset.info.calibrated_unit.clone()),
+            (DataKind::Uncalibrated, generated.dataset.info.uncalibrated_unit.clone()),
+        ],
+    };
+    let data = prepare_split(settings, split, stage)?;
+    stage.progress.advance(1, "");
+    stage.done(&format!(
+        "{} train / {} test samples, {} shared placements",
+        data.summary.train_samples, data.summary.test_samples, data.summary.shared_placements
+    ));
+    Ok(data)
+}
+
+/// The sample sets of a split (validation placements held out with restarts), rescaled if
+/// asked, and the summary.
+fn prepare_split(
+    settings: &ReproduceSettings,
+    split: UserSplit,
+    _stage: &mut Stage<'_>,
+) -> Result<PreparedData, ReproduceError> {
+    let seed = settings.seed;
+    let UserSplit { train, test, source, kinds, description, mut skipped, user, units } = split;
     let parents = |d: &Dataset| -> Vec<u32> { d.info.placements.iter().filter_map(|p| p.parent_id).collect() };
     let (tp, sp) = (parents(&train), parents(&test));
     // (The validation placements, if any, are a subset of the training side.)
     let shared = tp.iter().filter(|p| sp.contains(p)).count();
     // With restarts, a tenth of the training placements is held out to choose among them.
-    let (fit, val) = if settings.restarts > 1 {
+    let mut restarts = settings.restarts;
+    if restarts > 1 && train.info.placements.len() < 3 {
+        skipped.push(SkippedProtocol {
+            protocol: format!("choice among {restarts} training runs"),
+            reason: format!(
+                "the training side has {} placement(s); holding some out to choose among runs needs 3 or more, so one \
+                 run per model is trained",
+                train.info.placements.len()
+            ),
+        });
+        restarts = 1;
+    }
+    let (fit, val) = if restarts > 1 {
         let (f, v) = train.split_by_placement(0.1, stage_seed(seed, 12))?;
         (f, Some(v))
     } else {
         (train.clone(), None)
     };
-    let mut train_sets: Vec<SampleSet> = KINDS.iter().map(|k| sample_set(&fit, k.1)).collect();
+    let mut train_sets: Vec<SampleSet> = kinds.iter().map(|k| sample_set(&fit, k.1)).collect();
     let mut val_sets: Vec<SampleSet> =
-        val.as_ref().map(|v| KINDS.iter().map(|k| sample_set(v, k.1)).collect()).unwrap_or_default();
-    let mut test_sets: Vec<SampleSet> = KINDS.iter().map(|k| sample_set(&test, k.1)).collect();
+        val.as_ref().map(|v| kinds.iter().map(|k| sample_set(v, k.1)).collect()).unwrap_or_default();
+    let mut test_sets: Vec<SampleSet> = kinds.iter().map(|k| sample_set(&test, k.1)).collect();
     // Optional global rescaling (one constant per data kind, from the training split): a
     // change of unit, not a per-coil calibration.
     let divisors: Vec<f64> = train_sets
@@ -96,17 +176,11 @@ pub(super) fn prepare_data(
         let inv = (1.0 / divisors[i]) as f32;
         set.readings.iter_mut().for_each(|v| *v *= inv);
     }
-    let geometry = generated.dataset.info.geometry;
+    let geometry = test.info.geometry;
     let pitch = geometry.pitch as f32;
     let scales: Vec<f64> = test_sets.iter().map(reading_scale).collect();
     let summary = DataSummary {
-        source: format!(
-            "board twin, {} objects, {} placements x {} samples (seed {})",
-            generated.dataset.info.objects.len(),
-            generated.dataset.info.placements.len(),
-            settings.samples_per_placement,
-            opts.seed
-        ),
+        source,
         rows: geometry.rows,
         cols: geometry.cols,
         pitch_mm: geometry.pitch,
@@ -117,19 +191,42 @@ pub(super) fn prepare_data(
         train_placements: fit.info.placements.len(),
         test_placements: test.info.placements.len(),
         shared_placements: shared,
-        reading_scale: KINDS.iter().zip(&scales).map(|(k, s)| (k.0, *s)).collect(),
-        input_divisor: KINDS.iter().zip(&divisors).map(|(k, d)| (k.0, *d)).collect(),
-        units: vec![
-            (DataKind::Calibrated, generated.dataset.info.calibrated_unit.clone()),
-            (DataKind::Uncalibrated, generated.dataset.info.uncalibrated_unit.clone()),
-        ],
+        reading_scale: kinds.iter().zip(&scales).map(|(k, s)| (k.0, *s)).collect(),
+        input_divisor: kinds.iter().zip(&divisors).map(|(k, d)| (k.0, *d)).collect(),
+        units,
+        dataset: description,
     };
-    stage.progress.advance(1, "");
-    stage.done(&format!(
-        "{} train / {} test samples, {} shared placements",
-        summary.train_samples, summary.test_samples, shared
-    ));
-    Ok(PreparedData { geometry, pitch, train_sets, val_sets, test_sets, scales, summary })
+    let test_dataset = user.then_some(test);
+    Ok(PreparedData {
+        kinds,
+        restarts,
+        test_dataset,
+        skipped,
+        geometry,
+        pitch,
+        train_sets,
+        val_sets,
+        test_sets,
+        scales,
+        summary,
+    })
+}
+
+impl PreparedData {
+    /// The models of the data's kinds, in the report's order.
+    pub(super) fn models(&self) -> Vec<ModelId> {
+        ModelId::of_kinds(&self.kinds.iter().map(|k| k.0).collect::<Vec<_>>())
+    }
+
+    /// The NCAs of the data's kinds.
+    pub(super) fn nca_models(&self) -> Vec<ModelId> {
+        self.models().into_iter().filter(|m| m.architecture == Architecture::Nca).collect()
+    }
+
+    /// The index of a data kind's sets.
+    pub(super) fn index_of(&self, kind: DataKind) -> usize {
+        self.kinds.iter().position(|k| k.0 == kind).unwrap_or(0)
+    }
 }
 
 /// The models the experiments use and every training run that led to them.
@@ -156,14 +253,15 @@ pub(super) fn train_models(
     let val_indices =
         val_sets.first().map(|v| pick_samples(v.len(), 500.min(v.len()), &mut val_rng)).unwrap_or_default();
     let mut ncas = Vec::new();
-    for (i, (k, set)) in KINDS.iter().zip(&data.train_sets).enumerate() {
+    let restarts = data.restarts;
+    for (i, (k, set)) in data.kinds.iter().zip(&data.train_sets).enumerate() {
         let td = TrainingData::new(set.rows, set.cols, set.readings.clone(), set.targets.clone())
             .map_err(ncasense_train::TrainError::from)?;
         let id = ModelId { architecture: Architecture::Nca, data: k.0 };
         let mut config = NcaConfig::paper_absolute();
         config.pitch = pitch;
-        let m = best_of_restarts(settings.restarts, &mut training, |r| {
-            let name = run_name(&id.label(), settings.restarts, r);
+        let m = best_of_restarts(restarts, &mut training, |r| {
+            let name = run_name(&id.label(), restarts, r);
             let run_seed = stage_seed(seed, 20 + i as u64 + 100 * r as u64);
             let (m, mut s) = train_nca(&name, config, &td, settings.nca_train_steps, run_seed, stage)?;
             if let Some(v) = val_sets.get(i) {
@@ -175,10 +273,10 @@ pub(super) fn train_models(
         ncas.push(m);
     }
     let mut cnns = Vec::new();
-    for (i, (k, set)) in KINDS.iter().zip(&data.train_sets).enumerate() {
+    for (i, (k, set)) in data.kinds.iter().zip(&data.train_sets).enumerate() {
         let id = ModelId { architecture: Architecture::Cnn, data: k.0 };
-        let m = best_of_restarts(settings.restarts, &mut training, |r| {
-            let name = run_name(&id.label(), settings.restarts, r);
+        let m = best_of_restarts(restarts, &mut training, |r| {
+            let name = run_name(&id.label(), restarts, r);
             let run_seed = stage_seed(seed, 30 + i as u64 + 100 * r as u64);
             let (m, mut s) = train_baseline(&name, set, settings.cnn_train_steps, run_seed, stage)?;
             if let Some(v) = val_sets.get(i) {
@@ -225,6 +323,7 @@ fn train_scalability_model(
 pub(super) struct Predictors<'m> {
     engines: Vec<EngineNca<'m>>,
     cnns: &'m [CnnModel],
+    kinds: Vec<DataKind>,
 }
 
 impl<'m> Predictors<'m> {
@@ -234,15 +333,12 @@ impl<'m> Predictors<'m> {
             .iter()
             .map(|m| EngineNca::new(m, data.geometry.rows, data.geometry.cols))
             .collect::<Result<_, _>>()?;
-        Ok(Predictors { engines, cnns: &trained.cnns })
+        Ok(Predictors { engines, cnns: &trained.cnns, kinds: data.kinds.iter().map(|k| k.0).collect() })
     }
 
     /// A model's predictor and the index of its data kind's sample sets.
     fn get(&self, m: &ModelId) -> (&dyn Predictor, usize) {
-        let i = match m.data {
-            DataKind::Calibrated => 0,
-            DataKind::Uncalibrated => 1,
-        };
+        let i = self.kinds.iter().position(|k| *k == m.data).unwrap_or(0);
         match m.architecture {
             Architecture::Nca => (&self.engines[i], i),
             Architecture::Cnn => (&self.cnns[i], i),
@@ -257,8 +353,8 @@ pub(super) fn measure_accuracy(
     data: &PreparedData,
     predictors: &Predictors<'_>,
     stage: &mut Stage<'_>,
-) -> Result<(Vec<ModelAccuracy>, Significance), ReproduceError> {
-    let models = ModelId::all();
+) -> Result<(Vec<ModelAccuracy>, Option<Significance>), ReproduceError> {
+    let models = data.models();
     stage.start("accuracy", models.len() as u64);
     let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(settings.seed, 50));
     let indices = pick_samples(data.test_sets[0].len(), settings.accuracy_samples, &mut rng);
@@ -269,17 +365,13 @@ pub(super) fn measure_accuracy(
         stage.progress.advance(1, &format!("{}: {:.2} mm", m.label(), a.summary.mean));
         accuracy.push(ModelAccuracy { model: *m, accuracy: a });
     }
-    let significance = Significance {
+    let significance = (data.kinds.len() == 2).then(|| Significance {
         mann_whitney: mann_whitney_u(&accuracy[0].accuracy.errors, &accuracy[1].accuracy.errors),
         welch: welch_t(&accuracy[0].accuracy.errors, &accuracy[1].accuracy.errors),
-    };
-    stage.done(&format!(
-        "NCA {:.2} / {:.2} mm, CNN {:.2} / {:.2} mm",
-        accuracy[0].accuracy.summary.mean,
-        accuracy[1].accuracy.summary.mean,
-        accuracy[2].accuracy.summary.mean,
-        accuracy[3].accuracy.summary.mean
-    ));
+    });
+    let means: Vec<String> =
+        accuracy.iter().map(|a| format!("{} {:.2}", a.model.label(), a.accuracy.summary.mean)).collect();
+    stage.done(&format!("{} mm", means.join(", ")));
     Ok((accuracy, significance))
 }
 
@@ -304,7 +396,8 @@ pub(super) fn measure_faults(
             FaultKind::DeadAgent,
         ]
     };
-    let jobs: Vec<(ModelId, FaultKind)> = ModelId::all()
+    let jobs: Vec<(ModelId, FaultKind)> = data
+        .models()
         .iter()
         .flat_map(|m| {
             let i = predictors.get(m).1;
@@ -322,7 +415,11 @@ pub(super) fn measure_faults(
         stage.progress.advance(1, &format!("{} {}", m.label(), kind.name()));
         faults.push(ModelCurve { model: m, curve });
     }
-    stage.done(&format!("NCA calibrated at 3 faults: {:.2} mm", mean_at_3_faults(&faults[0]).unwrap_or(f64::NAN)));
+    stage.done(&format!(
+        "{} at 3 faults: {:.2} mm",
+        faults[0].model.label(),
+        mean_at_3_faults(&faults[0]).unwrap_or(f64::NAN)
+    ));
     Ok(faults)
 }
 
@@ -333,7 +430,7 @@ pub(super) fn measure_noise(
     predictors: &Predictors<'_>,
     stage: &mut Stage<'_>,
 ) -> Result<Vec<ModelCurve>, ReproduceError> {
-    let models = ModelId::all();
+    let models = data.models();
     stage.start("noise tolerance", 2 * models.len() as u64);
     let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(settings.seed, 70));
     let mut noise = Vec::new();
@@ -402,7 +499,7 @@ pub(super) fn measure_convergence(
     let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(settings.seed, 90));
     let conv_idx = pick_samples(data.test_sets[0].len(), settings.convergence_samples, &mut rng);
     let mut convergence = Vec::new();
-    for (i, m) in ModelId::all().iter().take(2).enumerate() {
+    for (i, m) in data.nca_models().iter().enumerate() {
         let nca = NcaPredictor::new(&ncas[i], geometry.rows, geometry.cols);
         let points = protocols::convergence(&nca, &data.test_sets[i], &conv_idx, settings.max_steps, &mut rng)?;
         convergence.push(ModelConvergence { model: *m, points });
@@ -422,7 +519,7 @@ pub(super) fn measure_convergence(
         frames,
         means,
         truth: data.test_sets[0].targets[sample],
-        title: "NCA calibrated".into(),
+        title: data.nca_models()[0].label(),
     };
     stage.progress.advance(1, "animation");
     stage.done("");
@@ -446,14 +543,18 @@ pub(super) fn check_targets(
     scale_points: &[ScalePoint],
 ) -> Vec<TargetCheck> {
     let cells = data.geometry.rows * data.geometry.cols;
-    let mut checks = vec![
-        TargetCheck::at_most("NCA calibrated mean error (mm)", accuracy[0].accuracy.summary.mean, targets::NCA_MEAN_MM),
-        TargetCheck::at_most(
-            "NCA uncalibrated mean error (mm)",
-            accuracy[1].accuracy.summary.mean,
-            targets::NCA_MEAN_MM,
-        ),
-    ];
+    let mut checks: Vec<TargetCheck> = data
+        .nca_models()
+        .iter()
+        .zip(accuracy)
+        .map(|(m, a)| {
+            TargetCheck::at_most(
+                format!("{} mean error (mm)", m.label()),
+                a.accuracy.summary.mean,
+                targets::NCA_MEAN_MM,
+            )
+        })
+        .collect();
     for p in scale_points {
         checks.push(TargetCheck::at_most(
             format!("scalability {0}x{0} mean error (tiles)", p.size),
@@ -461,7 +562,7 @@ pub(super) fn check_targets(
             targets::SCALABILITY_TILES,
         ));
     }
-    for (i, m) in ModelId::all().iter().take(2).enumerate() {
+    for (i, m) in data.nca_models().iter().enumerate() {
         let idx = faults.iter().position(|c| c.model == *m && c.curve.kind == "zeroed").unwrap_or(i);
         if let Some(v) = faults.get(idx).and_then(mean_at_3_faults) {
             checks.push(TargetCheck::at_most(
