@@ -1,6 +1,7 @@
 //! `ncasense live`: read frames from a board (or the simulator), turn them into readings, run the
 //! agents continuously and show them: a terminal view (the `ncasense-tui` crate) or one JSON line per
-//! frame (`--json`), optionally recording every frame to disk. The session itself is the
+//! frame (`--json`), optionally recording every frame to disk; with `--web [ADDR]` the browser
+//! dashboard of `ncasense-web` instead of the terminal view (beside `--json`). The session itself is the
 //! library's [`LiveSession`]; this module parses the options and wires them up.
 //!
 //! Board size: `--rows/--cols` (default 4 x 4, the paper's board). A frame must carry
@@ -65,6 +66,8 @@ pub struct LiveArgs {
     /// Seed of the agents' asynchronous fire mask (and of the untrained model).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    #[command(flatten)]
+    pub web: crate::web::WebArgs,
     #[cfg(feature = "ros2")]
     #[command(flatten)]
     pub ros: crate::ros::RosArgs,
@@ -76,7 +79,7 @@ fn session_config(args: &LiveArgs) -> Result<(SessionConfig, Labels)> {
         bail!("--label needs --record DIR and --calibration FILE (a data set holds both reading kinds)");
     }
     let (stream, scale) = args.readings.stream(&args.port, &args.board)?;
-    let (model, model_name) = load_model(args)?;
+    let (model, model_name) = load_model(args.model.as_deref(), args.seed)?;
     let recording = match &args.record {
         None => None,
         Some(dir) => {
@@ -102,8 +105,9 @@ fn session_config(args: &LiveArgs) -> Result<(SessionConfig, Labels)> {
     Ok((config, Labels { model: model_name, readings: scale }))
 }
 
-fn load_model(args: &LiveArgs) -> Result<(NcaModel, String)> {
-    match &args.model {
+/// The model of `--model`, or an untrained one with the paper's initialisation from `seed`.
+pub fn load_model(path: Option<&std::path::Path>, seed: u64) -> Result<(NcaModel, String)> {
+    match path {
         Some(path) => {
             let loaded = ncasense::model::io::load(path, &ncasense::model::io::LoadOptions::default())?;
             if !loaded.info.defaulted.is_empty() {
@@ -116,7 +120,7 @@ fn load_model(args: &LiveArgs) -> Result<(NcaModel, String)> {
             Ok((loaded.model, path.display().to_string()))
         }
         None => {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
             Ok((NcaModel::new(NcaConfig::paper_absolute(), &mut rng), "untrained (paper init)".into()))
         }
     }
@@ -145,7 +149,16 @@ pub fn run(args: LiveArgs) -> Result<()> {
     let mut session = LiveSession::open(config).map_err(|e| explain(e.into(), &args.board, &args.port))?;
     #[cfg(feature = "ros2")]
     let bridge = args.ros.attach(&mut session, args.record.as_deref(), &args.port, args.readings.codes_per_unit)?;
-    let result = if args.json {
+    let result = if let Some(addr) = args.web.web {
+        let source = crate::web::Source {
+            name: args.port.clone(),
+            model: labels.model.clone(),
+            reading_scale: labels.readings.clone(),
+            truth: None,
+            replay: None,
+        };
+        crate::web::serve(&mut session, addr, &args.web, source, args.json, args.frames, args.settle_frames)
+    } else if args.json {
         run_json(&args, &mut session)
     } else {
         ncasense_tui::run_view(&mut session, &labels, &args.port, args.frames).map_err(Into::into)

@@ -14,12 +14,14 @@ mod export;
 mod infer;
 mod live;
 mod options;
+mod replay;
 mod reproduce;
 #[cfg(feature = "ros2")]
 mod ros;
 mod swarm;
 mod train;
 mod vision;
+mod web;
 
 /// Decentralized sensing with Neural Cellular Automata on sensor arrays.
 #[derive(Parser)]
@@ -60,6 +62,8 @@ enum Command {
     Device(device::DeviceCommand),
     /// Live sensing from a board or the simulator: readings, agents, estimates.
     Live(live::LiveArgs),
+    /// Play a recording of `live --record` into the browser dashboard (pause, speed).
+    Replay(replay::ReplayArgs),
     /// Truly decentralized runs: every agent a node with its own clock (in-process or zenoh).
     Swarm(Box<swarm::SwarmArgs>),
 }
@@ -82,6 +86,7 @@ fn main() -> Result<()> {
         Command::Reproduce(args) => reproduce::run(args)?,
         Command::Device(command) => device::run(command)?,
         Command::Live(args) => live::run(args)?,
+        Command::Replay(args) => replay::run(args)?,
         Command::Swarm(args) => swarm::run(*args)?,
     }
     Ok(())

@@ -27,7 +27,7 @@ pub mod replay;
 pub mod server;
 
 pub use drive::{drive, DriveEnd, DriveError, DriveOptions};
-pub use message::{BoardDrawing, Command, CommandError, Hello, ReplayState, Reply, Snapshot};
+pub use message::{BoardDrawing, Command, CommandError, Hello, ReplayState, Reply, Snapshot, SPEED_RANGE};
 pub use replay::{spawn_player, Recording, ReplayControl, ReplayError};
 pub use server::{DashboardServer, PendingCommand, ServerConfig, ServerError};
 
