@@ -1,6 +1,7 @@
-//! `ncasense eval`: the accuracy protocol's figures for a saved NCA model on a data-set folder
-//! (`ncasense::experiments::evaluate`): mean, median, sd, quartiles, per-object means, and the
-//! board-centre guess for scale.
+//! `ncasense eval`: the accuracy protocol's figures for a saved model of either kind (NCA or
+//! CNN, told apart by the file's metadata) on a data-set folder
+//! (`ncasense::experiments::evaluate_saved`): mean, median, sd, quartiles, per-object means,
+//! the board-centre guess for scale, and with `--faults` every fault curve.
 
 use std::path::PathBuf;
 
@@ -8,13 +9,14 @@ use crate::args::{write_output, ReadingsArgs, Seed};
 use anyhow::{Context, Result};
 use clap::Args;
 use ncasense::dataset::Dataset;
-use ncasense::experiments::evaluate::{evaluate_dataset, EvaluateOptions};
-use ncasense::model::NcaModel;
+use ncasense::experiments::evaluate::EvaluateOptions;
+use ncasense::experiments::{evaluate_saved, FaultOptions, SavedModel};
+use ncasense::train::TrainingData;
 
 /// Arguments of `ncasense eval`.
 #[derive(Args, Debug)]
 pub struct EvalArgs {
-    /// Model weight file (safetensors).
+    /// Model weight file (safetensors): an NCA or a CNN.
     #[arg(long)]
     pub model: PathBuf,
     /// Data-set folder (dataset.json + samples.csv).
@@ -30,14 +32,23 @@ pub struct EvalArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Also run the fault protocols (zeroed, stuck, drift, dead agent; every count).
+    #[arg(long)]
+    pub faults: bool,
+    /// Trials per fault count (with `--faults`).
+    #[arg(long, default_value_t = 100)]
+    pub trials: usize,
 }
 
 /// Run `ncasense eval`.
 pub fn run(args: EvalArgs) -> Result<()> {
-    let model = NcaModel::load(&args.model).with_context(|| format!("loading model {}", args.model.display()))?;
+    let model = SavedModel::load(&args.model)?;
     let data = Dataset::load(&args.data).with_context(|| format!("loading data set {}", args.data.display()))?;
     let options = EvaluateOptions { max_samples: args.samples, seed: args.seed.seed };
-    let ev = evaluate_dataset(&model, &data, args.readings.kind(), args.readings.threshold, &options)
+    let set = TrainingData::from(data.training_arrays(args.readings.kind(), args.readings.threshold));
+    let faults = args.faults.then_some(FaultOptions { trials: args.trials });
+    let pitch = data.info.geometry.pitch as f32;
+    let ev = evaluate_saved(&model, &set, Some(&data.sample_objects()), pitch, &options, faults)
         .with_context(|| format!("evaluating {} on {}", args.model.display(), args.data.display()))?;
     let text = if args.json {
         serde_json::to_string_pretty(&ev)? + "\n"

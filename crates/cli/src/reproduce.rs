@@ -1,4 +1,5 @@
-//! `ncasense reproduce`: run the paper's whole evaluation on the board twin's data and write
+//! `ncasense reproduce`: run the paper's whole evaluation on the board twin's data (or on a
+//! user's data set: `--data DIR`, or `--train DIR --test DIR`) and write
 //! the report directory (report.md, results.json, PNG and SVG figures, the GIF), with a
 //! progress bar per stage.
 
@@ -8,9 +9,9 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use ncasense::baseline::io::save_cnn;
-use ncasense::experiments::reproduce::{reproduce, Progress};
-use ncasense::report::{write_report, ReproduceSettings};
+use ncasense::dataset::Dataset;
+use ncasense::experiments::reproduce::{reproduce_on, DataSource, Progress};
+use ncasense::report::{write_run, ReproduceSettings};
 
 /// Arguments of `ncasense reproduce`.
 #[derive(Args, Debug)]
@@ -40,6 +41,23 @@ pub struct ReproduceArgs {
     /// Print the results as JSON on standard output when done.
     #[arg(long)]
     pub json: bool,
+    /// Run on this data-set folder instead of the twin, split by placement (`--seed`,
+    /// `--test-fraction`).
+    #[arg(long, conflicts_with_all = ["train", "test"])]
+    pub data: Option<PathBuf>,
+    /// Share of `--data`'s placements in the test set, in (0, 1).
+    #[arg(long, default_value_t = 0.5, requires = "data")]
+    pub test_fraction: f64,
+    /// Run on this training data-set folder (with `--test`).
+    #[arg(long, requires = "test")]
+    pub train: Option<PathBuf>,
+    /// The test data-set folder (with `--train`).
+    #[arg(long, requires = "train")]
+    pub test: Option<PathBuf>,
+}
+
+fn load(p: &PathBuf) -> Result<Dataset> {
+    Dataset::load(p).with_context(|| format!("loading data set {}", p.display()))
 }
 
 /// One indicatif bar per stage.
@@ -94,17 +112,21 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
     }
     let mut bars = Bars { bar: None, hidden: args.json };
     let t0 = std::time::Instant::now();
-    let run = reproduce(&settings, &mut bars)?;
+    let source = match (&args.data, &args.train, &args.test) {
+        (Some(d), _, _) => {
+            DataSource::Split { data: load(d)?, name: d.display().to_string(), test_fraction: args.test_fraction }
+        }
+        (None, Some(tr), Some(te)) => DataSource::TrainTest {
+            train: load(tr)?,
+            train_name: tr.display().to_string(),
+            test: load(te)?,
+            test_name: te.display().to_string(),
+        },
+        _ => DataSource::Twin,
+    };
+    let run = reproduce_on(&settings, &source, &mut bars)?;
     let results = &run.results;
-    write_report(results, &args.out, Some(&run.animation))
-        .with_context(|| format!("writing the report to {}", args.out.display()))?;
-    let models = args.out.join("models");
-    std::fs::create_dir_all(&models).with_context(|| format!("creating {}", models.display()))?;
-    for ((nca, cnn), kind) in run.ncas.iter().zip(&run.cnns).zip(["calibrated", "uncalibrated"]) {
-        nca.save(models.join(format!("nca_{kind}.safetensors")))?;
-        save_cnn(cnn, &models.join(format!("cnn_{kind}.safetensors")))?;
-    }
-    run.scale_model.save(models.join("nca_scalability.safetensors"))?;
+    write_run(&run, &args.out).with_context(|| format!("writing the report to {}", args.out.display()))?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(results)?);
     } else {
