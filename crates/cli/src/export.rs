@@ -8,15 +8,10 @@ use crate::args::{write_output, ReadingsArgs, Seed};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use ncasense::dataset::Dataset;
-use ncasense::firmware::compat::{check_calibration_board, quantize_from_readings, CalibrationBoard};
+use ncasense::experiments::int8_cost::{int8_cost, quantize_on_dataset, Int8Options};
 use ncasense::firmware::{footprint_report, ExportFormat, FirmwareWeights, Precision};
-use ncasense::model::precision::{compare_precision, EvalSample};
 use ncasense::model::precision_report::distance_unit;
-use ncasense::model::quantize::QuantizedModel;
 use ncasense::model::{NcaConfig, NcaModel};
-use rand::seq::SliceRandom;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 
 /// The most samples `--samples` and `--calibration-samples` draw (the paper's data set holds
 /// 90,000).
@@ -92,29 +87,12 @@ fn load_dataset(path: &Path) -> Result<Dataset> {
     Dataset::load(path).with_context(|| format!("loading data set {}", path.display()))
 }
 
-/// The board a data set was recorded on, checked against the model.
-fn board_of(data: &Dataset, config: &NcaConfig, path: &Path) -> Result<(usize, usize)> {
-    let g = &data.info.geometry;
-    let board = CalibrationBoard { rows: g.rows, cols: g.cols, pitch_mm: g.pitch, samples: data.samples.len() };
-    check_calibration_board(config, &board).with_context(|| format!("{}", path.display()))?;
-    Ok((g.rows, g.cols))
-}
-
-/// Per-sample reading vectors of a data set (thresholded when asked).
-fn sample_readings(data: &Dataset, calib: &CalibrationArgs) -> Vec<Vec<f32>> {
-    let (flat, _) = data.readings_and_targets(calib.readings.kind(), calib.readings.threshold);
-    flat.chunks(data.coils()).map(<[f32]>::to_vec).collect()
-}
-
-/// Quantize `model` with activation ranges from a random `--calibration-samples` of `readings`.
-fn quantize_with(
-    model: &NcaModel,
-    board: (usize, usize),
-    readings: &[&[f32]],
-    calib: &CalibrationArgs,
-    rng: &mut ChaCha8Rng,
-) -> Result<QuantizedModel> {
-    Ok(quantize_from_readings(model, board.0, board.1, readings, calib.calibration_samples, rng)?)
+impl CalibrationArgs {
+    /// The readings and draws of the int8 calibration.
+    fn options(&self) -> Int8Options {
+        let (kind, threshold) = (self.readings.kind(), self.readings.threshold);
+        Int8Options { kind, threshold, calibration_samples: self.calibration_samples, seed: self.seed.seed }
+    }
 }
 
 /// Run `ncasense export`.
@@ -136,12 +114,7 @@ pub fn run_export(args: ExportArgs) -> Result<()> {
             let path = args.activation_data.as_deref().context(
                 "--precision int8 needs --activation-data DATASET (the training set) to calibrate the activation ranges",
             )?;
-            let data = load_dataset(path)?;
-            let board = board_of(&data, &model.config, path)?;
-            let readings = sample_readings(&data, &args.calib);
-            let refs: Vec<&[f32]> = readings.iter().map(Vec::as_slice).collect();
-            let mut rng = ChaCha8Rng::seed_from_u64(args.calib.seed.seed);
-            Some(quantize_with(&model, board, &refs, &args.calib, &mut rng)?)
+            Some(quantize_on_dataset(&model, &load_dataset(path)?, path, &args.calib.options())?)
         }
     };
     let weights = match &quantized {
@@ -155,44 +128,21 @@ pub fn run_export(args: ExportArgs) -> Result<()> {
 pub fn run_int8_report(args: Int8ReportArgs) -> Result<()> {
     let model = load_model(&args.model)?;
     let test = load_dataset(&args.data)?;
-    let (rows, cols) = board_of(&test, &model.config, &args.data)?;
-    let seed = args.calib.seed.seed;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let readings = sample_readings(&test, &args.calib);
-    let mut order: Vec<usize> = (0..readings.len()).collect();
-    order.shuffle(&mut rng);
-    let (eval_idx, rest) = order.split_at(args.samples.min(order.len()));
-    let quantized = match &args.activation_data {
-        Some(path) => {
-            let data = load_dataset(path)?;
-            let board = board_of(&data, &model.config, path)?;
-            if board != (rows, cols) {
-                bail!("{}: board {}x{} differs from the test set's {rows}x{cols}", path.display(), board.0, board.1);
-            }
-            let calib = sample_readings(&data, &args.calib);
-            let refs: Vec<&[f32]> = calib.iter().map(Vec::as_slice).collect();
-            quantize_with(&model, board, &refs, &args.calib, &mut rng)?
-        }
-        None => {
-            if rest.is_empty() {
-                bail!("every test sample is evaluated, none is left to calibrate on: pass --activation-data or fewer --samples");
-            }
-            let refs: Vec<&[f32]> = rest.iter().map(|&i| readings[i].as_slice()).collect();
-            quantize_with(&model, (rows, cols), &refs, &args.calib, &mut rng)?
-        }
+    let activation = match &args.activation_data {
+        Some(path) => Some((load_dataset(path)?, path.as_path())),
+        None => None,
     };
-    let samples: Vec<EvalSample> =
-        eval_idx.iter().map(|&i| EvalSample { readings: &readings[i], centre: Some(test.samples[i].centre) }).collect();
-    let cmp = compare_precision(&model, &quantized, rows, cols, &samples, seed)?;
-    let unit = distance_unit(model.config.variant);
+    let options = args.calib.options();
+    let activation = activation.as_ref().map(|(data, path)| (data, *path));
+    let cmp = int8_cost(&model, (&test, &args.data), activation, args.samples, &options)?;
     let mut s = format!(
         "int8 accuracy cost: {} on {} ({} samples, {} calibration samples, seed {})\n",
         args.model.display(),
         args.data.display(),
         cmp.samples,
         args.calib.calibration_samples,
-        seed
+        options.seed
     );
-    s.push_str(&cmp.to_text(unit));
+    s.push_str(&cmp.to_text(distance_unit(model.config.variant)));
     write_output(None, &s)
 }
