@@ -246,11 +246,7 @@ impl Bridge {
                         publish_loop(&shared, &topics, &config);
                     }
                 })
-                .map_err(|e| BridgeError::Dds {
-                    domain,
-                    what: "thread".into(),
-                    message: e.to_string(),
-                })?
+                .map_err(|e| BridgeError::Dds { domain, what: "thread".into(), message: e.to_string() })?
         };
         let started = ready_rx.recv().unwrap_or_else(|_| {
             Err(BridgeError::Dds {
