@@ -42,6 +42,9 @@ pub struct ReplayArgs {
     pub frames: Option<u64>,
     #[command(flatten)]
     pub web: WebArgs,
+    #[cfg(feature = "ros2")]
+    #[command(flatten)]
+    pub ros: crate::ros::RosArgs,
 }
 
 /// Run `ncasense replay`.
@@ -76,12 +79,16 @@ pub fn run(args: ReplayArgs) -> Result<()> {
     };
     let (events, link) = link_channel();
     let mut session = LiveSession::from_events(link, config)?;
+    #[cfg(feature = "ros2")]
+    let bridge = args.ros.attach(&mut session, None, &name, args.readings.codes_per_unit)?;
     let control = ReplayControl::new(args.speed);
     let truth = recording.truth;
     let player = spawn_player(recording, control.clone(), events);
     let source = Source { name, model: model_name, reading_scale: scale, truth, replay: Some(control.clone()) };
     let result = serve(&mut session, addr, &args.web, source, args.json, args.frames, 0);
     control.stop();
+    #[cfg(feature = "ros2")]
+    crate::ros::report(bridge);
     drop(session);
     let _ = player.join();
     result
