@@ -250,7 +250,7 @@ mod tests {
         assert_eq!(Command::Pause.validate(&board(), true), Ok(()));
         assert_eq!(Command::Speed { value: 2.0 }.validate(&board(), true), Ok(()));
         assert_eq!(Command::Speed { value: 0.0 }.validate(&board(), true), Err(CommandError::Speed(0.0)));
-        assert_eq!(Command::Speed { value: f64::NAN }.validate(&board(), true).is_err(), true);
+        assert!(Command::Speed { value: f64::NAN }.validate(&board(), true).is_err());
         assert_eq!(Command::Rebaseline.validate(&board(), false), Ok(()));
     }
 
