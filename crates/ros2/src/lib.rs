@@ -19,17 +19,25 @@
 //! - [`config`]: names, domain, QoS and their checks;
 //! - [`msg`]: the message types, their CDR form and `ros2msg` schemas;
 //! - [`convert`]: frame to messages, board clock, diagnostics;
-//! - [`bridge`]: the DDS side (a thread behind a bounded hand-off);
-//! - [`recording`]: the MCAP file.
+//! - `bridge`: the DDS side (a thread behind a bounded hand-off);
+//! - `recording`: the MCAP file.
+//!
+//! `bridge`, `recording` and [`msg::cdr_bytes`] need the cargo feature `dds` (rustdds,
+//! ros2-client and mcap: heavy to compile, so off by default; `ncasense-cli`'s `ros2` feature
+//! turns it on).
 
 #![deny(missing_docs)]
 
+#[cfg(feature = "dds")]
 pub mod bridge;
 pub mod config;
 pub mod convert;
 pub mod msg;
+#[cfg(feature = "dds")]
 pub mod recording;
 
+#[cfg(feature = "dds")]
 pub use bridge::{Bridge, BridgeError, BridgeSink, BridgeStats, LatencySummary};
 pub use config::{domain_from, parse_qos, BridgeConfig, ConfigError, StreamQos, MAX_DOMAIN_ID};
+#[cfg(feature = "dds")]
 pub use recording::{McapError, McapRecording, MCAP_FILE};

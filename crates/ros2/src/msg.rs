@@ -258,6 +258,7 @@ pub const DIAGNOSTIC_ARRAY: MessageType = MessageType {
 
 /// The CDR bytes of `message` as a ROS 2 node sends them and `ros2 bag` stores them: the
 /// 4-byte encapsulation header (CDR, little endian) and the little-endian body.
+#[cfg(feature = "dds")]
 pub fn cdr_bytes<T: Serialize>(message: &T) -> Vec<u8> {
     let mut bytes = vec![0x00, 0x01, 0x00, 0x00];
     // The messages are plain structs of numbers, strings and sequences: serialising them cannot
