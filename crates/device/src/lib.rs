@@ -16,6 +16,7 @@
 //!   baseline, calibration and faults) and the agents run continuously on it;
 //! - [`record`]: frames written to disk as they arrive;
 //! - [`playback`]: a simulated board played out to a capture file or, paced, to a terminal;
+//!   [`simulate`]: `device simulate` as settings checked up front and run;
 //!   [`capture`]: a captured byte stream decoded back into frames and counts;
 //! - [`cobs`] and [`crc`]: the byte stuffing and the checksum.
 #![forbid(unsafe_code)]
@@ -31,6 +32,7 @@ pub mod playback;
 pub mod protocol;
 pub mod record;
 pub mod session;
+pub mod simulate;
 pub mod simulator;
 pub mod source;
 pub mod twin_source;

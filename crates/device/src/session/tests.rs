@@ -243,9 +243,10 @@ impl UpdateSink for SeqSink {
 
 #[test]
 fn sinks_get_every_frame_in_order_and_their_error_stops_the_session() {
-    let bytes: Vec<u8> = [0u32, 1, 2, 3].into_iter().flat_map(|seq| frame_bytes(seq, 16, 6, 25_600)).collect();
+    // One link chunk per frame, so the counters a sink is given are those of its own frame.
+    let bytes: Vec<Vec<u8>> = [0u32, 1, 2, 3].into_iter().map(|seq| frame_bytes(seq, 16, 6, 25_600)).collect();
     let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-    let mut session = session_over(config(4, 4), vec![bytes.clone()]);
+    let mut session = session_over(config(4, 4), bytes.clone());
     session.add_sink(Box::new(SeqSink { seen: seen.clone(), fail_at: None }));
     let (frames, failure) = drain(&mut session);
     assert!(failure.is_none(), "{failure:?}");
@@ -253,7 +254,7 @@ fn sinks_get_every_frame_in_order_and_their_error_stops_the_session() {
     assert_eq!(*seen.lock().unwrap(), vec![(0, 1), (1, 2), (2, 3), (3, 4)]);
 
     let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-    let mut session = session_over(config(4, 4), vec![bytes]);
+    let mut session = session_over(config(4, 4), bytes);
     session.add_sink(Box::new(SeqSink { seen: seen.clone(), fail_at: Some(2) }));
     let (frames, failure) = drain(&mut session);
     assert_eq!(frames.len(), 2, "the frame the sink refused is not reported");
