@@ -22,7 +22,7 @@ use ncasense::device::session::{
 use ncasense::model::{NcaConfig, NcaModel};
 use rand::SeedableRng;
 
-use crate::options::{BoardOptions, PortOptions};
+use ncasense::device::session::{BoardOptions, PortOptions};
 use ncasense_tui::Labels;
 
 /// Options of `ncasense live`.

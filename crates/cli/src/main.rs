@@ -13,7 +13,6 @@ mod eval;
 mod export;
 mod infer;
 mod live;
-mod options;
 mod replay;
 mod reproduce;
 #[cfg(feature = "ros2")]

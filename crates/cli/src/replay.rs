@@ -10,8 +10,8 @@ use ncasense::device::link::link_channel;
 use ncasense::device::session::{LiveSession, SessionConfig};
 use ncasense_web::{spawn_player, Recording, ReplayControl, SPEED_RANGE};
 
-use crate::options::{BoardOptions, PortOptions};
 use crate::web::{serve, Source, WebArgs};
+use ncasense::device::session::{BoardOptions, PortOptions};
 
 /// Options of `ncasense replay`.
 #[derive(Args)]

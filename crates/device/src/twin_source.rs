@@ -115,6 +115,56 @@ impl ReadingSource for TwinSource<'_> {
     }
 }
 
+/// Why [`twin_objects`] or [`placement_samples`] cannot make a twin run's placements.
+#[derive(Debug, thiserror::Error)]
+pub enum TwinPlacementsError {
+    /// The object is not in the catalogue.
+    #[error("--object {name:?} is not in the catalogue (the paper's: {paper})")]
+    UnknownObject {
+        /// The name asked for.
+        name: String,
+        /// The paper's objects, comma-separated.
+        paper: String,
+    },
+    /// The twin could not generate the readings.
+    #[error("generating readings with the board twin")]
+    Generate(#[source] ncasense_data::DatasetError),
+}
+
+/// The objects a twin run puts down: the catalogue object `name`, or the paper's nine.
+pub fn twin_objects(name: Option<&str>) -> Result<Vec<ObjectShape>, TwinPlacementsError> {
+    use ncasense_board::objects::paper_objects;
+    match name {
+        None => Ok(paper_objects()),
+        Some(name) => catalogue_object(name).map(|o| vec![o]).ok_or_else(|| {
+            let names: Vec<String> = paper_objects().into_iter().map(|o| o.name).collect();
+            TwinPlacementsError::UnknownObject { name: name.to_string(), paper: names.join(", ") }
+        }),
+    }
+}
+
+/// The readings (calibrated grams, or `uncalibrated`) and true centre of every sample of
+/// `per_object` placements of each of `objects`, `samples_per_placement` samples each, on a
+/// `rows x cols` twin of the data sets (seed `twin_seed`): object by object, placement by
+/// placement, as [`ncasense_data::generate`] makes them.
+pub fn placement_samples(
+    (rows, cols): (usize, usize),
+    objects: Vec<ObjectShape>,
+    twin_seed: u64,
+    (per_object, samples_per_placement): (usize, usize),
+    uncalibrated: bool,
+) -> Result<Vec<(Vec<f32>, [f32; 2])>, TwinPlacementsError> {
+    use ncasense_data::{generate, GenerateOptions, ReadingKind};
+    let mut opts = GenerateOptions::quick(twin_seed);
+    opts.geometry = ncasense_board::BoardGeometry { rows, cols, ..ncasense_board::BoardGeometry::PAPER };
+    opts.objects = objects;
+    opts.placements_per_object = Some(per_object);
+    opts.samples_per_placement = samples_per_placement;
+    let g = generate(&opts).map_err(TwinPlacementsError::Generate)?;
+    let kind = if uncalibrated { ReadingKind::Uncalibrated } else { ReadingKind::Calibrated };
+    Ok(g.dataset.samples.iter().map(|s| (s.readings(kind).to_vec(), s.centre)).collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -157,5 +207,20 @@ mod tests {
         src.last = Some(placed("B", 1.0, 0.5));
         src.seated_loads(&placed("B", 30.0, 0.5), &shape);
         assert_ne!(src.seating, first);
+    }
+
+    #[test]
+    fn twin_placements_are_generated_object_by_object() {
+        let e = twin_objects(Some("nope")).unwrap_err().to_string();
+        assert!(e.starts_with("--object \"nope\" is not in the catalogue (the paper's: A, B"), "{e}");
+        assert_eq!(twin_objects(None).unwrap().len(), 9);
+        let objects = twin_objects(Some("A")).unwrap();
+        let samples = placement_samples((4, 4), objects.clone(), 3, (2, 3), false).unwrap();
+        assert_eq!(samples.len(), 2 * 3);
+        assert!(samples.iter().all(|(r, _)| r.len() == 16));
+        assert_eq!(samples[0].1, samples[2].1, "3 samples of one placement share its centre");
+        assert_ne!(samples[0].1, samples[3].1, "the next placement is elsewhere");
+        let raw = placement_samples((4, 4), objects, 3, (2, 3), true).unwrap();
+        assert_ne!(raw[0].0, samples[0].0, "uncalibrated readings are not the grams");
     }
 }

@@ -34,6 +34,7 @@ pub mod processes;
 pub mod runtime;
 pub mod schedule;
 pub mod sensor;
+pub mod settings;
 pub mod sim;
 pub mod summary;
 pub mod transport;

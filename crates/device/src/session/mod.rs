@@ -25,6 +25,7 @@
 //! ```
 
 pub mod agents;
+pub mod options;
 pub mod readings;
 pub mod recording;
 pub mod sink;
@@ -39,6 +40,7 @@ use std::time::{Duration, Instant};
 use ncasense_model::NcaModel;
 
 pub use agents::{AgentsError, BatchedAgents};
+pub use options::{BoardOptions, PortOptions, PortOptionsError};
 pub use readings::{CoilCurve, FrameReadings, Processed, ReadingPipeline};
 pub use recording::{DatasetConfig, RecordingConfig, RecordingProgress};
 pub use sink::{SinkError, UpdateSink};

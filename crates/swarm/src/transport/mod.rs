@@ -30,6 +30,44 @@ pub enum TransportError {
     Config(String),
 }
 
+/// How a group's zenoh session finds the others (the settings of the `zenoh` transport, kept
+/// here so that a command line takes them without the feature; a clap group under `clap`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::Args))]
+pub struct ZenohOptions {
+    /// zenoh endpoint to listen on, e.g. `tcp/127.0.0.1:7447` (repeatable; default: an
+    /// ephemeral loopback port).
+    #[cfg_attr(feature = "clap", arg(long))]
+    pub listen: Vec<String>,
+    /// zenoh endpoint of another agent, group or watcher to connect to (repeatable).
+    #[cfg_attr(feature = "clap", arg(long))]
+    pub connect: Vec<String>,
+    /// Enable zenoh's UDP multicast scouting (off by default: it is often unavailable in
+    /// sandboxes).
+    #[cfg_attr(feature = "clap", arg(long = "multicast"))]
+    pub multicast_scouting: bool,
+    /// zenoh's gossip scouting: sessions tell each other about the peers they know and connect
+    /// to them (on by default; `--no-gossip` keeps only the links given by --connect).
+    #[cfg_attr(feature = "clap", arg(long = "no-gossip", action = clap::ArgAction::SetFalse))]
+    pub gossip: bool,
+    /// Board name in the zenoh keys (the second part of every key).
+    #[cfg_attr(feature = "clap", arg(long, default_value = "board"))]
+    pub board: String,
+}
+
+impl ZenohOptions {
+    /// Options for `board` with no endpoints yet.
+    pub fn new(board: &str) -> Self {
+        ZenohOptions {
+            board: board.to_string(),
+            listen: Vec::new(),
+            connect: Vec::new(),
+            multicast_scouting: false,
+            gossip: true,
+        }
+    }
+}
+
 /// One endpoint of the swarm's network, serving a group of agents.
 pub trait Transport: Send {
     /// Publish the encoded state `frame` of the local agent at `from`.

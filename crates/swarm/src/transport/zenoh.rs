@@ -15,34 +15,9 @@ use crate::message::{CellId, StateMessage};
 use crate::node::BoardSpec;
 use crate::view::BoardView;
 
-/// How a group's zenoh session finds the others.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct ZenohOptions {
-    /// Board name, the second part of every key.
-    pub board: String,
-    /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7447` (empty: an ephemeral local port).
-    pub listen: Vec<String>,
-    /// Endpoints of other groups to connect to.
-    pub connect: Vec<String>,
-    /// Enable UDP multicast scouting (off by default: it is often unavailable in sandboxes).
-    pub multicast_scouting: bool,
-    /// Enable gossip scouting: sessions tell each other about the peers they know and connect
-    /// to them (on by default; off keeps the links to the ones configured).
-    pub gossip: bool,
-}
+pub use super::ZenohOptions;
 
 impl ZenohOptions {
-    /// Options for `board` with no endpoints yet.
-    pub fn new(board: &str) -> Self {
-        ZenohOptions {
-            board: board.to_string(),
-            listen: Vec::new(),
-            connect: Vec::new(),
-            multicast_scouting: false,
-            gossip: true,
-        }
-    }
-
     /// The zenoh configuration: peer mode, these endpoints, gossip and multicast as asked.
     pub fn config(&self) -> Result<Config, TransportError> {
         for e in self.listen.iter().chain(&self.connect) {
