@@ -11,7 +11,7 @@ use std::path::Path;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use thiserror::Error;
 
-use super::{CnnConfig, CnnModel, TENSOR_COUNT, TENSOR_NAMES};
+use super::{CnnConfig, CnnModel, CnnTrainSettings, TENSOR_COUNT, TENSOR_NAMES};
 
 /// The `model` metadata value of a file written by ncasense.
 pub const CNN_MODEL_KIND: &str = "ncasense-centralized-cnn";
@@ -87,8 +87,20 @@ pub enum CnnFileError {
     },
 }
 
+/// The metadata key of the training settings a file was trained with (JSON of
+/// [`CnnTrainSettings`]), as the NCA's files record theirs.
+pub const CNN_TRAINING_KEY: &str = "ncasense_training";
+
 /// The model as safetensors bytes, with metadata `model`, `rows`, `cols`.
 pub fn cnn_to_bytes(model: &CnnModel) -> Result<Vec<u8>, CnnFileError> {
+    cnn_to_bytes_with_training(model, None)
+}
+
+/// [`cnn_to_bytes`] plus, when given, the training settings under [`CNN_TRAINING_KEY`].
+pub fn cnn_to_bytes_with_training(
+    model: &CnnModel,
+    training: Option<&CnnTrainSettings>,
+) -> Result<Vec<u8>, CnnFileError> {
     let shapes = model.config.tensor_shapes();
     let bytes: Vec<Vec<u8>> = model.tensors.iter().map(|t| t.iter().flat_map(|v| v.to_le_bytes()).collect()).collect();
     let mut views = Vec::with_capacity(TENSOR_COUNT);
@@ -97,20 +109,46 @@ pub fn cnn_to_bytes(model: &CnnModel) -> Result<Vec<u8>, CnnFileError> {
             .map_err(|e| CnnFileError::Format { path: "(in memory)".into(), message: e.to_string() })?;
         views.push((TENSOR_NAMES[i], view));
     }
-    let metadata = HashMap::from([
+    let mut metadata = HashMap::from([
         ("model".to_string(), CNN_MODEL_KIND.to_string()),
         ("rows".to_string(), model.config.rows.to_string()),
         ("cols".to_string(), model.config.cols.to_string()),
     ]);
+    if let Some(t) = training {
+        let json = serde_json::to_string(t)
+            .map_err(|e| CnnFileError::Format { path: "(in memory)".into(), message: e.to_string() })?;
+        metadata.insert(CNN_TRAINING_KEY.to_string(), json);
+    }
     safetensors::serialize(views, Some(metadata))
         .map_err(|e| CnnFileError::Format { path: "(in memory)".into(), message: e.to_string() })
 }
 
 /// Write the model to `path`.
 pub fn save_cnn(model: &CnnModel, path: &Path) -> Result<(), CnnFileError> {
-    let bytes = cnn_to_bytes(model)?;
+    write_bytes(&cnn_to_bytes(model)?, path)
+}
+
+/// Write the model to `path` with the settings it was trained with in the metadata
+/// ([`cnn_training_settings`] reads them back).
+pub fn save_cnn_trained(model: &CnnModel, training: &CnnTrainSettings, path: &Path) -> Result<(), CnnFileError> {
+    write_bytes(&cnn_to_bytes_with_training(model, Some(training))?, path)
+}
+
+/// The training settings a file's metadata records, if any (files of PyTorch or of
+/// [`save_cnn`] have none); `Err` when the bytes are not safetensors or the entry is not
+/// [`CnnTrainSettings`] JSON.
+pub fn cnn_training_settings(bytes: &[u8]) -> Result<Option<CnnTrainSettings>, CnnFileError> {
+    let format = |message: String| CnnFileError::Format { path: "(in memory)".into(), message };
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| format(e.to_string()))?;
+    match header.metadata().as_ref().and_then(|m| m.get(CNN_TRAINING_KEY)) {
+        None => Ok(None),
+        Some(json) => serde_json::from_str(json).map(Some).map_err(|e| format(format!("{CNN_TRAINING_KEY}: {e}"))),
+    }
+}
+
+fn write_bytes(bytes: &[u8], path: &Path) -> Result<(), CnnFileError> {
     // A temporary sibling renamed over the old file: an interrupted save never truncates it.
-    ncasense_fsio::replace_file_atomically(path, &bytes).map_err(|e| {
+    ncasense_fsio::replace_file_atomically(path, bytes).map_err(|e| {
         let (path, source) = e.into_path_and_io();
         CnnFileError::Io { path: path.display().to_string(), source }
     })
@@ -229,6 +267,24 @@ mod tests {
         let bytes = cnn_to_bytes(&m).unwrap();
         let back = cnn_from_bytes(&bytes, "mem").unwrap();
         assert_eq!(back, m);
+        assert_eq!(cnn_training_settings(&bytes).unwrap(), None);
+    }
+
+    #[test]
+    fn training_settings_travel_in_the_metadata() {
+        let c = CnnConfig { rows: 2, cols: 3, conv_channels: 2, hidden_units: 3 };
+        let m = CnnModel::new(c, &mut rand_chacha::ChaCha8Rng::seed_from_u64(4));
+        let settings = CnnTrainSettings { steps: 123, seed: 7, ..CnnTrainSettings::default() };
+        let bytes = cnn_to_bytes_with_training(&m, Some(&settings)).unwrap();
+        assert_eq!(cnn_training_settings(&bytes).unwrap(), Some(settings));
+        assert_eq!(cnn_from_bytes(&bytes, "mem").unwrap(), m, "the weights read as before");
+        let dir = std::env::temp_dir().join(format!("ncasense-cnn-trained-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.safetensors");
+        save_cnn_trained(&m, &settings, &path).unwrap();
+        assert_eq!(cnn_training_settings(&std::fs::read(&path).unwrap()).unwrap(), Some(settings));
+        assert!(cnn_training_settings(b"not safetensors").is_err());
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     /// `save_cnn` over an existing model replaces it in one rename: a reader of the old file

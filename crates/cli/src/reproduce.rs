@@ -113,13 +113,15 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
     let mut bars = Bars { bar: None, hidden: args.json };
     let t0 = std::time::Instant::now();
     let source = match (&args.data, &args.train, &args.test) {
-        (Some(d), _, _) => {
-            DataSource::Split { data: load(d)?, name: d.display().to_string(), test_fraction: args.test_fraction }
-        }
+        (Some(d), _, _) => DataSource::Split {
+            data: Box::new(load(d)?),
+            name: d.display().to_string(),
+            test_fraction: args.test_fraction,
+        },
         (None, Some(tr), Some(te)) => DataSource::TrainTest {
-            train: load(tr)?,
+            train: Box::new(load(tr)?),
             train_name: tr.display().to_string(),
-            test: load(te)?,
+            test: Box::new(load(te)?),
             test_name: te.display().to_string(),
         },
         _ => DataSource::Twin,

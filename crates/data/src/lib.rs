@@ -10,6 +10,8 @@
 //! - [`split`]: train/test by placement (seeded, no placement in both), thresholding, subsets;
 //! - [`stats`] and [`heatmap`]: counts, value ranges, a PNG coverage map;
 //! - [`combine`]: merging recordings into one set, appending placements atomically;
+//! - [`folders`]: the commands on data-set folders (outputs checked first, written atomically,
+//!   a printable summary of what was written);
 //! - [`quirks`]: what real boards' data have (flagged coils, truth off the board, ...).
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
@@ -19,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 pub mod combine;
+pub mod folders;
 pub mod format;
 pub mod generate;
 pub mod heatmap;
@@ -29,9 +32,10 @@ pub mod split;
 pub mod stats;
 
 pub use combine::{append_placements, merge, MergeError};
+pub use folders::{merge_folders, WrittenSet};
 pub use generate::{generate, GenerateOptions, Generated};
-pub use quirks::QuirkReport;
 pub use kit_import::{import_kit, ImportPolicy, ImportProblem, ImportReport, KitImportOptions};
+pub use quirks::QuirkReport;
 pub use split::split_placement_ids;
 pub use stats::DatasetStats;
 

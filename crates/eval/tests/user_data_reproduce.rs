@@ -78,7 +78,12 @@ fn the_report_of_a_kit_recording_equals_eval_of_its_saved_models() {
         import_kit(p, BoardGeometry::PAPER, options).unwrap().0
     };
     let (train, test) = (import(&dir.join("train")), import(&dir.join("test")));
-    let source = DataSource::TrainTest { train, train_name: "train".into(), test, test_name: "test".into() };
+    let source = DataSource::TrainTest {
+        train: Box::new(train),
+        train_name: "train".into(),
+        test: Box::new(test),
+        test_name: "test".into(),
+    };
     let settings = short(4);
     let run = reproduce_on(&settings, &source, &mut Silent).unwrap();
     let r = &run.results;
@@ -125,7 +130,7 @@ fn one_reading_kind_and_one_object_are_skipped_with_reasons() {
     data.samples[0].flags[2] = 0x10;
     data.info.placements[1].x_mm = 400.0;
     data.samples.iter_mut().filter(|s| s.placement == 1).for_each(|s| s.centre[0] = 400.0);
-    let source = DataSource::Split { data, name: "kit".into(), test_fraction: 0.5 };
+    let source = DataSource::Split { data: Box::new(data), name: "kit".into(), test_fraction: 0.5 };
     let run = reproduce_on(&short(5), &source, &mut Silent).unwrap();
     let r = &run.results;
     assert_eq!(r.accuracy.len(), 2, "uncalibrated NCA and CNN only");

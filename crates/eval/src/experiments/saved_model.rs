@@ -43,6 +43,10 @@ pub enum SavedModelError {
         /// The underlying error.
         source: std::io::Error,
     },
+    /// The file is larger than [`ncasense_fsio::limits::MODEL_FILE`] (nothing past the limit
+    /// was read).
+    #[error(transparent)]
+    TooLarge(ncasense_fsio::ReadError),
     /// The file says it is a CNN but does not load as one.
     #[error("{path}: a CNN file (metadata model = {CNN_MODEL_KIND:?}) that does not load: {source}")]
     Cnn {
@@ -73,7 +77,11 @@ impl SavedModel {
     /// tensor names; anything else is read as an NCA.
     pub fn load(path: &Path) -> Result<SavedModel, SavedModelError> {
         let p = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| SavedModelError::Io { path: p.clone(), source })?;
+        // Bounded as every model reader is: nothing past the limit is read.
+        let bytes = ncasense_fsio::limits::MODEL_FILE.read(path).map_err(|e| match e {
+            ncasense_fsio::ReadError::Io { source, .. } => SavedModelError::Io { path: p.clone(), source },
+            other => SavedModelError::TooLarge(other),
+        })?;
         let is_cnn = match safetensors::SafeTensors::read_metadata(&bytes) {
             Ok((_, header)) => {
                 let meta = header.metadata().clone().unwrap_or_default();
@@ -260,6 +268,12 @@ mod tests {
         assert!(matches!(e, SavedModelError::Neither { .. }) && e.to_string().contains("neither"), "{e}");
         let e = SavedModel::load(&dir.join("absent.safetensors")).unwrap_err();
         assert!(matches!(e, SavedModelError::Io { .. }), "{e}");
+        // A file past the model-file limit is refused without reading it whole (sparse here).
+        let huge = std::fs::File::create(dir.join("huge.safetensors")).unwrap();
+        huge.set_len(ncasense_fsio::limits::MODEL_FILE.max_bytes + 1).unwrap();
+        let e = SavedModel::load(&dir.join("huge.safetensors")).unwrap_err();
+        assert!(matches!(e, SavedModelError::TooLarge(_)) && e.to_string().contains("model file"), "{e}");
+        std::fs::remove_file(dir.join("huge.safetensors")).ok();
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -25,8 +25,8 @@ pub enum DataSource {
     Twin,
     /// A user's data set, split by placement (seeded from the master seed).
     Split {
-        /// The data set.
-        data: ncasense_data::Dataset,
+        /// The data set (boxed: a data set is large beside the twin's empty variant).
+        data: Box<ncasense_data::Dataset>,
         /// Its name in the report (the folder).
         name: String,
         /// Share of the placements in the test set, in (0, 1).
@@ -34,12 +34,12 @@ pub enum DataSource {
     },
     /// A user's training and test sets as given.
     TrainTest {
-        /// The training set.
-        train: ncasense_data::Dataset,
+        /// The training set (boxed, as above).
+        train: Box<ncasense_data::Dataset>,
         /// Its name in the report.
         train_name: String,
-        /// The test set.
-        test: ncasense_data::Dataset,
+        /// The test set (boxed, as above).
+        test: Box<ncasense_data::Dataset>,
         /// Its name in the report.
         test_name: String,
     },
@@ -52,6 +52,7 @@ pub fn model_file(model: &ModelId) -> String {
 
 use stages::Stage;
 pub use stages::{reading_scale, stage_seed, tetromino_on_board, Progress, Silent};
+pub use user_data::MIN_SPLIT_PLACEMENTS;
 
 /// Why a run failed.
 #[derive(Debug, thiserror::Error)]
@@ -74,6 +75,19 @@ pub enum ReproduceError {
     /// A setting is out of range.
     #[error("setting {0}")]
     Setting(String),
+    /// A data set split by placement has too few placements for a training and a test side.
+    #[error(
+        "data set {name}: {placements} placement(s) usable; a split by placement needs at least {minimum} (one to \
+         train on, one to test on): record more placements, or give the training and test sets apart"
+    )]
+    TooFewPlacements {
+        /// The data set's name.
+        name: String,
+        /// Its placements (after the quirks were handled).
+        placements: usize,
+        /// The fewest accepted ([`MIN_SPLIT_PLACEMENTS`]).
+        minimum: usize,
+    },
     /// A model could not be written.
     #[error("saving a model: {0}")]
     Save(String),

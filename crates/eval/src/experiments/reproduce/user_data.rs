@@ -22,6 +22,9 @@ pub(super) struct UserSplit {
     pub(super) units: Vec<(DataKind, String)>,
 }
 
+/// The fewest placements a data set split by placement can have: one on each side.
+pub const MIN_SPLIT_PLACEMENTS: usize = 2;
+
 /// The bin of the coverage map, mm (as `ncasense data stats` draws it).
 const COVERAGE_BIN_MM: f64 = 25.0;
 
@@ -51,6 +54,14 @@ pub(super) fn prepare_user_data(
         }
         DataSource::Split { data, name, test_fraction } => {
             let (clean, q) = data.for_evaluation()?;
+            let placements = clean.info.placements.len();
+            if placements < MIN_SPLIT_PLACEMENTS {
+                return Err(ReproduceError::TooFewPlacements {
+                    name: name.clone(),
+                    placements,
+                    minimum: MIN_SPLIT_PLACEMENTS,
+                });
+            }
             let (train, test) = clean.split_by_placement(*test_fraction, stage_seed(settings.seed, 11))?;
             let words = format!(
                 "{name}, split by placement: test fraction {test_fraction}, split seed {} (from seed {})",
