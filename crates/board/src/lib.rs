@@ -11,6 +11,8 @@
 //! - [`physics`]: [`TwinParameters`] and the step functions;
 //! - [`ldc_codes`]: resonance frequency, 28-bit codes, error flags;
 //! - [`twin`]: [`BoardTwin`], sampling with noise, drift and faults;
+//! - [`paths`]: objects moving along lines, circles and walks, recorded frame by frame;
+//! - [`motion`]: the JSON motion script (objects over time) that simulations and data sets share;
 //! - [`polyfit`], [`calibration`]: indentation procedure, per-coil polynomial, apply to codes;
 //! - [`characterize`]: sensitivity, range, crosstalk, RMSE, hysteresis, repeatability;
 //! - [`report`]: one placement's mean readings as JSON or board-shaped tables, indentation runs
@@ -25,7 +27,9 @@ pub mod characterize;
 pub mod csv;
 pub mod geometry;
 pub mod ldc_codes;
+pub mod motion;
 pub mod objects;
+pub mod paths;
 pub mod physics;
 pub mod polyfit;
 pub mod polygon;

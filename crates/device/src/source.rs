@@ -18,19 +18,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-/// One object resting on the board.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct PlacedObject {
-    /// Catalogue name (SPEC §2: A, B, H, J, L, S, T, Z, X, O, I).
-    pub object: String,
-    /// Centre of the contact face, board frame, mm.
-    pub x: f64,
-    /// Centre of the contact face, board frame, mm.
-    pub y: f64,
-    /// Rotation about the centre, degrees counter-clockwise.
-    #[serde(default)]
-    pub angle_deg: f64,
-}
+pub use ncasense_board::motion::PlacedObject;
 
 /// Anything that turns what lies on the board into one scan of channel readings.
 pub trait ReadingSource {
