@@ -66,6 +66,7 @@ pub fn merge(sets: &[(&str, &Dataset)]) -> Result<Dataset, MergeError> {
     let mut out = Dataset { info: first.info.clone(), samples: Vec::new() };
     out.info.placements.clear();
     out.info.objects.clear();
+    out.info.sequences.clear();
     out.info.notes = vec![format!(
         "merged from {} data sets: {}",
         sets.len(),
@@ -98,6 +99,10 @@ pub fn merge(sets: &[(&str, &Dataset)]) -> Result<Dataset, MergeError> {
             }
         }
         let base = out.info.placements.len() as u32;
+        let sequence_base = out.info.sequences.len() as u32;
+        out.info
+            .sequences
+            .extend(d.info.sequences.iter().map(|q| super::SequenceInfo { id: sequence_base + q.id, ..q.clone() }));
         for p in &d.info.placements {
             let source = match &p.source {
                 Some(s) => format!("{name}: {s}"),
@@ -108,6 +113,9 @@ pub fn merge(sets: &[(&str, &Dataset)]) -> Result<Dataset, MergeError> {
         out.samples.extend(d.samples.iter().map(|s| {
             let mut s = s.clone();
             s.placement += base;
+            if let Some(f) = &mut s.frame {
+                f.sequence += sequence_base;
+            }
             s
         }));
     }
@@ -158,6 +166,7 @@ mod tests {
             uncalibrated_unit: unit.into(),
             threshold: None,
             notes: vec![],
+            sequences: vec![],
         };
         let samples = (0..3)
             .map(|i| Sample {
@@ -168,6 +177,7 @@ mod tests {
                 uncalibrated: vec![x + i as f32; 16],
                 calibrated: vec![1.0; 16],
                 flags: vec![0; 16],
+                frame: None,
             })
             .collect();
         Dataset { info, samples }

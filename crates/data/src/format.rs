@@ -6,8 +6,14 @@
 //! with the coils row-major; `raw_k` empty when no codes were recorded (imported kit data);
 //! `flags` empty when every coil is clean, else `coil:hex` pairs joined by `;` (LDC1614 error
 //! bits, `board::ldc_codes::FLAG_*`). Full description: `docs/dataset-format.md`.
+//!
+//! Version 2 adds sequences of a moving object: when `dataset.json` lists `sequences`, each
+//! row ends with two more columns, `...,flags,sequence,frame` (both empty for a sample that
+//! belongs to no sequence), and `x_mm,y_mm` are the true centre at that frame. A data set
+//! without sequences is written exactly as in version 1 but for the version number, and files
+//! of version 1 still load.
 
-use super::{Dataset, DatasetError, DatasetInfo, Sample};
+use super::{Dataset, DatasetError, DatasetInfo, Sample, SequenceFrame};
 use ncasense_board::csv::{parse_csv, parse_number};
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -17,8 +23,10 @@ use std::path::Path;
 pub const INFO_FILE: &str = "dataset.json";
 /// Name of the samples file.
 pub const SAMPLES_FILE: &str = "samples.csv";
-/// The format version this code writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The format version this code writes (it reads this one and every earlier one).
+pub const FORMAT_VERSION: u32 = 2;
+/// The oldest format version this code reads.
+pub const OLDEST_FORMAT_VERSION: u32 = 1;
 
 /// What a value that is finite as f64 but not as f32 is told.
 pub(crate) const F32_RANGE_MESSAGE: &str =
@@ -30,7 +38,9 @@ pub(crate) fn finite_f32(v: f64) -> Option<f32> {
     x.is_finite().then_some(x)
 }
 
-fn header(n: usize) -> String {
+/// The header of `samples.csv` for `n` coils, with the `sequence,frame` columns of version 2
+/// when `sequences`.
+pub fn header(n: usize, sequences: bool) -> String {
     let mut h = String::from("object,placement,sample,x_mm,y_mm");
     for prefix in ["raw", "unc", "cal"] {
         for k in 0..n {
@@ -38,6 +48,9 @@ fn header(n: usize) -> String {
         }
     }
     h.push_str(",flags");
+    if sequences {
+        h.push_str(",sequence,frame");
+    }
     h
 }
 
@@ -139,7 +152,8 @@ impl Dataset {
         let file = std::fs::File::create(&path).map_err(io)?;
         let mut w = std::io::BufWriter::new(file);
         let n = self.coils();
-        writeln!(w, "{}", header(n)).map_err(io)?;
+        let sequences = !self.info.sequences.is_empty();
+        writeln!(w, "{}", header(n, sequences)).map_err(io)?;
         let mut line = String::with_capacity(512);
         for s in &self.samples {
             line.clear();
@@ -155,6 +169,13 @@ impl Dataset {
             }
             line.push(',');
             line.push_str(&encode_flags(&s.flags));
+            match (sequences, s.frame) {
+                (false, _) => {}
+                (true, None) => line.push_str(",,"),
+                (true, Some(f)) => {
+                    let _ = write!(line, ",{},{}", f.sequence, f.frame);
+                }
+            }
             writeln!(w, "{line}").map_err(io)?;
         }
         w.flush().map_err(io)
@@ -167,12 +188,22 @@ impl Dataset {
         let text = ncasense_fsio::limits::DATASET_INFO.read_to_string(&info_path)?;
         let info: DatasetInfo = serde_json::from_str(&text)
             .map_err(|e| DatasetError::Json { path: info_path.clone(), message: e.to_string() })?;
-        if info.format_version != FORMAT_VERSION {
+        if !(OLDEST_FORMAT_VERSION..=FORMAT_VERSION).contains(&info.format_version) {
             return Err(DatasetError::Json {
                 path: info_path,
-                message: format!("format_version {} is not the supported {FORMAT_VERSION}", info.format_version),
+                message: format!(
+                    "format_version {} is not one this build reads ({OLDEST_FORMAT_VERSION}..={FORMAT_VERSION})",
+                    info.format_version
+                ),
             });
         }
+        if info.format_version < 2 && !info.sequences.is_empty() {
+            return Err(DatasetError::Json {
+                path: info_path,
+                message: format!("format_version {} has no sequences; they came with version 2", info.format_version),
+            });
+        }
+        let sequences = !info.sequences.is_empty();
         // Before anything is sized from it: at most `MAX_COILS` coils, counted without overflow.
         info.geometry
             .validate()
@@ -182,9 +213,12 @@ impl Dataset {
         let text = ncasense_fsio::limits::DATASET_SAMPLES.read_to_string(&path)?;
         let err = |line: usize, message: String| DatasetError::Csv { path: path.clone(), line, message };
         let table = parse_csv(&text).map_err(|e| err(e.line(), e.to_string()))?;
-        let expected: Vec<String> = header(n).split(',').map(str::to_string).collect();
+        let expected: Vec<String> = header(n, sequences).split(',').map(str::to_string).collect();
         if table.header != expected {
-            return Err(err(1, format!("header does not match a {n}-coil data set: expected {}", header(n))));
+            return Err(err(
+                1,
+                format!("header does not match a {n}-coil data set: expected {}", header(n, sequences)),
+            ));
         }
         let cols = expected.len();
         let mut samples = Vec::with_capacity(table.rows.len());
@@ -213,6 +247,14 @@ impl Dataset {
             let unc = (0..n).map(|k| num(5 + n + k)).collect::<Result<Vec<_>, _>>()?;
             let cal = (0..n).map(|k| num(5 + 2 * n + k)).collect::<Result<Vec<_>, _>>()?;
             let flags = decode_flags(&f[5 + 3 * n], n).map_err(|m| err(*line, format!("column \"flags\": {m}")))?;
+            let frame =
+                match (sequences, f.get(6 + 3 * n).map(String::is_empty), f.get(7 + 3 * n).map(String::is_empty)) {
+                    (true, Some(false), Some(false)) => {
+                        Some(SequenceFrame { sequence: whole(6 + 3 * n)?, frame: whole(7 + 3 * n)? })
+                    }
+                    (true, Some(true), Some(true)) | (false, _, _) => None,
+                    _ => return Err(err(*line, "columns \"sequence\" and \"frame\": give both or neither".into())),
+                };
             samples.push(Sample {
                 placement,
                 index: whole(2)?,
@@ -221,6 +263,7 @@ impl Dataset {
                 uncalibrated: unc,
                 calibrated: cal,
                 flags,
+                frame,
             });
         }
         let d = Dataset { info, samples };
@@ -231,7 +274,7 @@ impl Dataset {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{DatasetSource, ObjectInfo, PlacementInfo};
+    use super::super::{DatasetSource, ObjectInfo, PlacementInfo, SequenceInfo, SequenceMotion};
     use super::*;
     use ncasense_board::testdir::TestDir;
     use ncasense_board::BoardGeometry;
@@ -255,6 +298,7 @@ mod tests {
             uncalibrated_unit: "codes/256".into(),
             threshold: None,
             notes: vec![],
+            sequences: vec![],
         };
         let s = |i: u32, raw: Option<Vec<u32>>| Sample {
             placement: 0,
@@ -264,6 +308,7 @@ mod tests {
             uncalibrated: vec![0.25, -1.0],
             calibrated: vec![10.5, 0.0],
             flags: vec![0, 0xA],
+            frame: None,
         };
         Dataset { info, samples: vec![s(0, Some(vec![25_000_000, 7])), s(1, None)] }
     }
@@ -274,6 +319,91 @@ mod tests {
         let d = tiny();
         d.save(dir.path()).unwrap();
         assert_eq!(Dataset::load(dir.path()).unwrap(), d);
+        let text = std::fs::read_to_string(dir.path().join(SAMPLES_FILE)).unwrap();
+        assert!(text.starts_with(&format!("{}\n", header(2, false))), "no sequence columns: {text}");
+    }
+
+    pub(crate) fn tiny_sequence() -> Dataset {
+        let mut d = tiny();
+        d.info.sequences = vec![SequenceInfo {
+            id: 0,
+            frame_rate_hz: 20.0,
+            frames: 3,
+            motion: SequenceMotion::Recorded { note: "by hand".into() },
+            parent_id: None,
+        }];
+        d.samples[0].frame = Some(SequenceFrame { sequence: 0, frame: 0 });
+        d.samples[1].frame = Some(SequenceFrame { sequence: 0, frame: 2 });
+        d.samples[1].centre = [4.0, -2.5];
+        let mut still = d.samples[0].clone();
+        still.index = 2;
+        still.frame = None;
+        d.samples.push(still);
+        d
+    }
+
+    #[test]
+    fn sequences_round_trip_with_their_columns() {
+        let dir = TestDir::new("format_seq");
+        let d = tiny_sequence();
+        d.save(dir.path()).unwrap();
+        assert_eq!(Dataset::load(dir.path()).unwrap(), d);
+        let p = dir.path().join(SAMPLES_FILE);
+        let text = std::fs::read_to_string(&p).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], header(2, true));
+        assert!(lines[1].ends_with(",1:a,0,0") && lines[2].ends_with(",1:a,0,2") && lines[3].ends_with(",1:a,,"));
+        // One of the two given: refused naming the line.
+        std::fs::write(&p, text.replacen(",1:a,0,2", ",1:a,0,", 1)).unwrap();
+        let e = Dataset::load(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("samples.csv:3") && e.contains("give both or neither"), "{e}");
+        // A frame past the sequence's frames is refused.
+        std::fs::write(&p, text.replacen(",1:a,0,2", ",1:a,0,3", 1)).unwrap();
+        let e = Dataset::load(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("frame 3 of sequence 0"), "{e}");
+        // Sequences in a version-1 side-car are refused.
+        std::fs::write(&p, &text).unwrap();
+        let info = dir.path().join(INFO_FILE);
+        let json = std::fs::read_to_string(&info).unwrap();
+        std::fs::write(&info, json.replacen("\"format_version\": 2", "\"format_version\": 1", 1)).unwrap();
+        let e = Dataset::load(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("format_version 1 has no sequences"), "{e}");
+        std::fs::write(&info, json.replacen("\"format_version\": 2", "\"format_version\": 3", 1)).unwrap();
+        let e = Dataset::load(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("format_version 3 is not one this build reads (1..=2)"), "{e}");
+    }
+
+    /// A folder as version 1 wrote it (side-car without sequences, version 1) still loads.
+    #[test]
+    fn a_version_1_folder_loads() {
+        let dir = TestDir::new("format_v1");
+        let json = r#"{
+  "format_version": 1,
+  "geometry": GEOMETRY,
+  "source": {"kind": "kit", "root": "x"},
+  "objects": [{"name": "T", "mass_g": 72.0, "face": null}],
+  "placements": [{"id": 0, "object": "T", "x_mm": 1.5, "y_mm": -2.0, "rotation_deg": null, "source": null}],
+  "calibrated_unit": "g",
+  "uncalibrated_unit": "codes/256",
+  "threshold": null,
+  "notes": []
+}"#;
+        let geometry = serde_json::to_string(&tiny().info.geometry).unwrap();
+        std::fs::write(dir.path().join(INFO_FILE), json.replace("GEOMETRY", &geometry)).unwrap();
+        let csv = "object,placement,sample,x_mm,y_mm,raw_0,raw_1,unc_0,unc_1,cal_0,cal_1,flags\n\
+                   T,0,0,1.5,-2,25000000,7,0.25,-1,10.5,0,1:a\n\
+                   T,0,1,1.5,-2,,,0.25,-1,10.5,0,1:a\n";
+        std::fs::write(dir.path().join(SAMPLES_FILE), csv).unwrap();
+        let d = Dataset::load(dir.path()).unwrap();
+        let mut expected = tiny();
+        expected.info.format_version = 1;
+        assert_eq!(d, expected);
+        // Written again, it is a version-2 file that reads back the same samples.
+        let again = TestDir::new("format_v1_again");
+        let mut d2 = d.clone();
+        d2.info.format_version = FORMAT_VERSION;
+        d2.save(again.path()).unwrap();
+        assert_eq!(Dataset::load(again.path()).unwrap().samples, d.samples);
     }
 
     #[test]

@@ -10,7 +10,7 @@
 //! H 150, A 124, J L S T Z 97, X 78, B 50: 887 placements, 44,350 samples.
 
 use super::format::FORMAT_VERSION;
-use super::{Dataset, DatasetError, DatasetInfo, DatasetSource, ObjectInfo, PlacementInfo, Sample};
+use super::{Dataset, DatasetError, DatasetInfo, DatasetSource, ObjectInfo, PlacementInfo, Sample, SequenceFrame};
 use ncasense_board::calibration::simulate_indentation;
 use ncasense_board::objects::paper_objects;
 use ncasense_board::{
@@ -101,7 +101,7 @@ pub fn placements_for(objects: &[ObjectShape], scale: f64) -> Vec<usize> {
         .collect()
 }
 
-fn mix(seed: u64, k: u64) -> u64 {
+pub(crate) fn mix(seed: u64, k: u64) -> u64 {
     let mut z = seed ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
@@ -143,74 +143,59 @@ pub fn check_generated_size(
     }
 }
 
-/// Generate a data set (see the module docs).
-pub fn generate(opts: &GenerateOptions) -> Result<Generated, DatasetError> {
-    if opts.objects.is_empty() {
-        return Err(DatasetError::Invalid("no objects to place".into()));
-    }
-    if opts.samples_per_placement == 0 {
-        return Err(DatasetError::Invalid("samples per placement must be at least 1".into()));
-    }
-    if !(opts.placements_scale.is_finite() && opts.placements_scale > 0.0) {
-        return Err(DatasetError::Invalid(format!("placements scale must be > 0, got {}", opts.placements_scale)));
-    }
-    let counts = match opts.placements_per_object {
-        Some(n) if n > 0 => vec![n; opts.objects.len()],
-        Some(_) => return Err(DatasetError::Invalid("placements per object must be at least 1".into())),
-        None => placements_for(&opts.objects, opts.placements_scale),
-    };
-    let total = check_generated_size(&counts, opts.samples_per_placement, opts.geometry.coils())?;
+/// The twin of `opts` (seed, geometry, parameters), calibrated by its indentation run on the
+/// healthy board, then given the faults.
+pub(crate) fn calibrated_twin(opts: &GenerateOptions) -> Result<(BoardTwin, Calibration), DatasetError> {
     let healthy = BoardTwin::new(opts.geometry, opts.params.clone(), opts.seed)?;
     let records = simulate_indentation(&healthy, &opts.protocol)?;
     let calibration = Calibration::fit(&records, opts.geometry.rows, opts.geometry.cols, opts.calibration_degree)?;
-    let twin = healthy.with_faults(opts.faults.clone())?;
-    let n = opts.geometry.coils();
-    let unit = opts.params.uncalibrated_codes_per_unit;
-    let extent = opts.geometry.extent();
-    let mut rng = ChaCha8Rng::seed_from_u64(mix(opts.seed, 0xD47A));
-    let mut placements = Vec::new();
-    let mut samples = Vec::new();
-    samples.try_reserve_exact(total).map_err(|_| {
-        DatasetError::Invalid(format!(
-            "{total} samples: not enough memory to hold them (try fewer --samples or placements)"
-        ))
-    })?;
-    for (object, &count) in opts.objects.iter().zip(&counts) {
-        for _ in 0..count {
-            let id = placements.len() as u32;
-            let pl = Placement::random(object, extent, &mut rng);
-            let rec = twin.record_placement(object, &pl, opts.samples_per_placement, mix(opts.seed, id as u64 + 1));
-            let centre = [pl.x_mm as f32, pl.y_mm as f32];
-            for (index, readings) in rec.samples.iter().enumerate() {
-                let flags: Vec<u8> = readings.iter().map(|r| r.flags).collect();
-                let uncalibrated = readings
-                    .iter()
-                    .zip(&rec.baseline)
-                    .map(|(r, b)| if r.flags != 0 { 0.0 } else { ((b - r.code as f64) / unit) as f32 })
-                    .collect();
-                samples.push(Sample {
-                    placement: id,
-                    index: index as u32,
-                    centre,
-                    raw: Some(readings.iter().map(|r| r.code).collect()),
-                    uncalibrated,
-                    calibrated: calibration.apply(readings, &rec.baseline),
-                    flags,
-                });
-            }
-            placements.push(PlacementInfo {
-                id,
-                object: object.name.clone(),
-                x_mm: centre[0],
-                y_mm: centre[1],
-                rotation_deg: Some(pl.rotation_deg as f32),
-                source: None,
-                parent_id: None,
-            });
+    Ok((healthy.with_faults(opts.faults.clone())?, calibration))
+}
+
+/// One twin sample's codes with what turns them into readings.
+pub(crate) struct TwinReading<'a> {
+    /// The codes and flags, row-major coils.
+    pub readings: &'a [ncasense_board::LdcReading],
+    /// The pre-placement baseline per coil.
+    pub baseline: &'a [f64],
+    /// The calibration giving grams.
+    pub calibration: &'a Calibration,
+    /// Codes per uncalibrated unit.
+    pub unit: f64,
+}
+
+impl TwinReading<'_> {
+    /// The sample: flagged coils read 0 in both readings.
+    pub fn sample(&self, placement: u32, index: u32, centre: [f32; 2], frame: Option<SequenceFrame>) -> Sample {
+        let flags: Vec<u8> = self.readings.iter().map(|r| r.flags).collect();
+        let uncalibrated = self
+            .readings
+            .iter()
+            .zip(self.baseline)
+            .map(|(r, b)| if r.flags != 0 { 0.0 } else { ((b - r.code as f64) / self.unit) as f32 })
+            .collect();
+        Sample {
+            placement,
+            index,
+            centre,
+            raw: Some(self.readings.iter().map(|r| r.code).collect()),
+            uncalibrated,
+            calibrated: self.calibration.apply(self.readings, self.baseline),
+            flags,
+            frame,
         }
     }
-    debug_assert!(samples.iter().all(|s| s.calibrated.len() == n));
-    let info = DatasetInfo {
+}
+
+/// The side-car of a data set generated by the twin of `opts`.
+pub(crate) fn twin_info(
+    opts: &GenerateOptions,
+    placements: Vec<PlacementInfo>,
+    notes: Vec<String>,
+    sequences: Vec<super::SequenceInfo>,
+) -> DatasetInfo {
+    let unit = opts.params.uncalibrated_codes_per_unit;
+    DatasetInfo {
         format_version: FORMAT_VERSION,
         geometry: opts.geometry,
         source: DatasetSource::Twin {
@@ -229,11 +214,67 @@ pub fn generate(opts: &GenerateOptions) -> Result<Generated, DatasetError> {
             "LDC1614 codes relative to the pre-placement baseline (baseline - code), divided by {unit}"
         ),
         threshold: None,
-        notes: vec![format!(
-            "board twin, seed {}, {} samples per placement; flagged coils read 0 in both readings",
-            opts.seed, opts.samples_per_placement
-        )],
+        notes,
+        sequences,
+    }
+}
+
+/// Generate a data set (see the module docs).
+pub fn generate(opts: &GenerateOptions) -> Result<Generated, DatasetError> {
+    if opts.objects.is_empty() {
+        return Err(DatasetError::Invalid("no objects to place".into()));
+    }
+    if opts.samples_per_placement == 0 {
+        return Err(DatasetError::Invalid("samples per placement must be at least 1".into()));
+    }
+    if !(opts.placements_scale.is_finite() && opts.placements_scale > 0.0) {
+        return Err(DatasetError::Invalid(format!("placements scale must be > 0, got {}", opts.placements_scale)));
+    }
+    let counts = match opts.placements_per_object {
+        Some(n) if n > 0 => vec![n; opts.objects.len()],
+        Some(_) => return Err(DatasetError::Invalid("placements per object must be at least 1".into())),
+        None => placements_for(&opts.objects, opts.placements_scale),
     };
+    let total = check_generated_size(&counts, opts.samples_per_placement, opts.geometry.coils())?;
+    let (twin, calibration) = calibrated_twin(opts)?;
+    let n = opts.geometry.coils();
+    let unit = opts.params.uncalibrated_codes_per_unit;
+    let extent = opts.geometry.extent();
+    let mut rng = ChaCha8Rng::seed_from_u64(mix(opts.seed, 0xD47A));
+    let mut placements = Vec::new();
+    let mut samples = Vec::new();
+    samples.try_reserve_exact(total).map_err(|_| {
+        DatasetError::Invalid(format!(
+            "{total} samples: not enough memory to hold them (try fewer --samples or placements)"
+        ))
+    })?;
+    for (object, &count) in opts.objects.iter().zip(&counts) {
+        for _ in 0..count {
+            let id = placements.len() as u32;
+            let pl = Placement::random(object, extent, &mut rng);
+            let rec = twin.record_placement(object, &pl, opts.samples_per_placement, mix(opts.seed, id as u64 + 1));
+            let centre = [pl.x_mm as f32, pl.y_mm as f32];
+            for (index, readings) in rec.samples.iter().enumerate() {
+                let read = TwinReading { readings, baseline: &rec.baseline, calibration: &calibration, unit };
+                samples.push(read.sample(id, index as u32, centre, None));
+            }
+            placements.push(PlacementInfo {
+                id,
+                object: object.name.clone(),
+                x_mm: centre[0],
+                y_mm: centre[1],
+                rotation_deg: Some(pl.rotation_deg as f32),
+                source: None,
+                parent_id: None,
+            });
+        }
+    }
+    debug_assert!(samples.iter().all(|s| s.calibrated.len() == n));
+    let notes = vec![format!(
+        "board twin, seed {}, {} samples per placement; flagged coils read 0 in both readings",
+        opts.seed, opts.samples_per_placement
+    )];
+    let info = twin_info(opts, placements, notes, Vec::new());
     Ok(Generated { dataset: Dataset { info, samples }, calibration, twin })
 }
 

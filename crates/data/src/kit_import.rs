@@ -286,6 +286,7 @@ pub fn import_kit(
                 uncalibrated: unc,
                 calibrated: cal,
                 flags: vec![0; coils],
+                frame: None,
             });
         }
         placements.push(PlacementInfo {
@@ -331,6 +332,7 @@ pub fn import_kit(
         uncalibrated_unit: "the kit's uncalibrated_sensor_data.csv values (raw, baseline-relative)".into(),
         threshold: None,
         notes,
+        sequences: Vec::new(),
     };
     Ok((Dataset { info, samples }, report))
 }

@@ -7,7 +7,9 @@
 //! - [`generate`]: the paper's data set from the board twin (9 objects, 50–150 placements,
 //!   50 samples each; calibrated and uncalibrated readings);
 //! - [`kit_import`]: the reference kit's folder-per-placement layout (SPEC §2);
-//! - [`split`]: train/test by placement (seeded, no placement in both), thresholding, subsets;
+//! - [`motion`]: moving objects from the twin (sequences of frames, the true centre per frame);
+//! - [`split`]: train/test by placement or, for sequences, by sequence (seeded, none in both),
+//!   thresholding, subsets;
 //! - [`stats`] and [`heatmap`]: counts, value ranges, a PNG coverage map;
 //! - [`combine`]: merging recordings into one set, appending placements atomically;
 //! - [`folders`]: the commands on data-set folders (outputs checked first, written atomically,
@@ -27,6 +29,7 @@ pub mod generate;
 pub mod heatmap;
 pub mod kit_import;
 pub mod load;
+pub mod motion;
 pub mod quirks;
 pub mod split;
 pub mod stats;
@@ -35,6 +38,7 @@ pub use combine::{append_placements, merge, MergeError};
 pub use folders::{merge_folders, WrittenSet};
 pub use generate::{generate, GenerateOptions, Generated};
 pub use kit_import::{import_kit, ImportPolicy, ImportProblem, ImportReport, KitImportOptions};
+pub use motion::{generate_motion, MotionSettings};
 pub use quirks::QuirkReport;
 pub use split::split_placement_ids;
 pub use stats::DatasetStats;
@@ -125,7 +129,7 @@ pub enum DatasetSource {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DatasetInfo {
-    /// Format version (1).
+    /// Format version (2; files of version 1, which have no sequences, still load).
     pub format_version: u32,
     /// Board geometry (rows, cols, coil size, pitch).
     pub geometry: BoardGeometry,
@@ -144,6 +148,59 @@ pub struct DatasetInfo {
     /// Free notes (derivation history).
     #[serde(default)]
     pub notes: Vec<String>,
+    /// Sequences of frames (format version 2; empty for data sets of objects lying still,
+    /// and then not written): id = index, each sample of a sequence names it in
+    /// [`Sample::frame`].
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sequences: Vec<SequenceInfo>,
+}
+
+/// How the object of a sequence moved.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum SequenceMotion {
+    /// Along a path of the twin (line, circle, walk) at a speed and rotation rate.
+    Path {
+        /// The path as generated.
+        path: ncasense_board::paths::PathSpec,
+    },
+    /// As a motion script said (the file as given).
+    Script {
+        /// The script file.
+        file: String,
+    },
+    /// Recorded; what moved it, in words.
+    Recorded {
+        /// Where the frames came from.
+        note: String,
+    },
+}
+
+/// One sequence: consecutive frames at a frame rate, the true centre per frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SequenceInfo {
+    /// Sequence id, equal to its index in [`DatasetInfo::sequences`].
+    pub id: u32,
+    /// Frames per second (the board's sample rate; 20 Hz for the paper's board).
+    pub frame_rate_hz: f64,
+    /// Frames in the sequence (frame indices run `0..frames`; frames with nothing on the
+    /// board are not stored).
+    pub frames: u32,
+    /// How the object moved.
+    pub motion: SequenceMotion,
+    /// The sequence's id in the data set this one was derived from (splits, subsets).
+    #[serde(default)]
+    pub parent_id: Option<u32>,
+}
+
+/// Where a sample sits in a sequence.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct SequenceFrame {
+    /// Sequence id (index into [`DatasetInfo::sequences`]).
+    pub sequence: u32,
+    /// Frame index within the sequence, 0-based.
+    pub frame: u32,
 }
 
 /// A threshold that was applied: readings of `kind` below `value` set to 0.
@@ -156,14 +213,15 @@ pub struct Threshold {
     pub value: f32,
 }
 
-/// One sample: a moment of one placement.
+/// One sample: a moment of one placement (for a moving object, one frame of a sequence; its
+/// centre is the true centre at that frame).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sample {
     /// Placement id (index into [`DatasetInfo::placements`]).
     pub placement: u32,
     /// Sample index within the placement (0-based, 20 Hz).
     pub index: u32,
-    /// True centre, mm (the placement's).
+    /// True centre, mm (the placement's; a moving object's at this frame).
     pub centre: [f32; 2],
     /// Raw 28-bit codes per coil (row-major), when recorded.
     pub raw: Option<Vec<u32>>,
@@ -173,6 +231,9 @@ pub struct Sample {
     pub calibrated: Vec<f32>,
     /// Per-coil LDC1614 error flags (`board::ldc_codes::FLAG_*`), 0 when clean.
     pub flags: Vec<u8>,
+    /// The sequence and frame of a moving-object sample (format version 2); `None` for an
+    /// object lying still.
+    pub frame: Option<SequenceFrame>,
 }
 
 impl Sample {
@@ -239,6 +300,26 @@ pub enum ConsistencyError {
         placement: u32,
         /// How many placements there are.
         placements: usize,
+    },
+    /// A sequence's id is not its index.
+    #[error("sequence at index {index} has id {id}")]
+    SequenceId {
+        /// Its index in the sequence list.
+        index: usize,
+        /// The id it holds.
+        id: u32,
+    },
+    /// A sample names a sequence that does not exist, or a frame past the sequence's frames.
+    #[error("sample {sample} names frame {frame} of sequence {sequence}, which is not among the {sequences} sequences or past its frames")]
+    UnknownFrame {
+        /// The sample's index.
+        sample: usize,
+        /// The sequence it names.
+        sequence: u32,
+        /// The frame it names.
+        frame: u32,
+        /// How many sequences there are.
+        sequences: usize,
     },
     /// A sample's reading vectors do not have one value per coil.
     #[error("sample {sample} does not have {coils} values per reading")]
@@ -374,6 +455,11 @@ impl Dataset {
                 return Err(ConsistencyError::UnknownObject { placement: i, object: p.object.clone() });
             }
         }
+        for (i, q) in self.info.sequences.iter().enumerate() {
+            if q.id as usize != i {
+                return Err(ConsistencyError::SequenceId { index: i, id: q.id });
+            }
+        }
         for (i, s) in self.samples.iter().enumerate() {
             if s.placement as usize >= self.info.placements.len() {
                 return Err(ConsistencyError::UnknownPlacement {
@@ -381,6 +467,17 @@ impl Dataset {
                     placement: s.placement,
                     placements: self.info.placements.len(),
                 });
+            }
+            if let Some(f) = s.frame {
+                let known = self.info.sequences.get(f.sequence as usize).is_some_and(|q| f.frame < q.frames);
+                if !known {
+                    return Err(ConsistencyError::UnknownFrame {
+                        sample: i,
+                        sequence: f.sequence,
+                        frame: f.frame,
+                        sequences: self.info.sequences.len(),
+                    });
+                }
             }
             let raw_ok = s.raw.as_ref().is_none_or(|r| r.len() == n);
             if s.calibrated.len() != n || s.uncalibrated.len() != n || s.flags.len() != n || !raw_ok {

@@ -1,7 +1,8 @@
 //! Deriving data sets: the train/test split by placement (seeded; a placement's samples all
-//! go to one side), subsets of placements, and thresholding (readings under N set to 0).
+//! go to one side; a sequence of a moving object, with its placements, all to one side),
+//! subsets of placements, and thresholding (readings under N set to 0).
 
-use super::{Dataset, DatasetError, DatasetInfo, DatasetSource, PlacementInfo, ReadingKind, Threshold};
+use super::{Dataset, DatasetError, DatasetInfo, DatasetSource, PlacementInfo, ReadingKind, SequenceInfo, Threshold};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -58,6 +59,21 @@ impl Dataset {
             })
             .collect();
         samples.sort_by_key(|s| (s.placement, s.index));
+        let mut used: Vec<u32> = samples.iter().filter_map(|s| s.frame.map(|f| f.sequence)).collect();
+        used.sort_unstable();
+        used.dedup();
+        let sequences = used
+            .iter()
+            .enumerate()
+            .map(|(new, &old)| SequenceInfo {
+                id: new as u32,
+                parent_id: Some(old),
+                ..self.info.sequences[old as usize].clone()
+            })
+            .collect();
+        for f in samples.iter_mut().filter_map(|s| s.frame.as_mut()) {
+            f.sequence = used.binary_search(&f.sequence).expect("listed above") as u32;
+        }
         let names: Vec<&str> = placements.iter().map(|p| p.object.as_str()).collect();
         let objects = self.info.objects.iter().filter(|o| names.contains(&o.name.as_str())).cloned().collect();
         let mut notes = self.info.notes.clone();
@@ -67,17 +83,80 @@ impl Dataset {
             placements,
             source: DatasetSource::Derived { note: note.to_string() },
             notes,
+            sequences,
             ..self.info.clone()
         };
         Ok(Dataset { info, samples })
     }
 
     /// Split 50/50 (or `test_fraction`) by placement: (train, test), no placement in both.
+    /// A data set with sequences is split by sequence: the placements of one sequence (and
+    /// any placement sharing a sequence with them) all go to one side, each static placement
+    /// is a unit of its own.
     pub fn split_by_placement(&self, test_fraction: f64, seed: u64) -> Result<(Dataset, Dataset), DatasetError> {
+        if !self.info.sequences.is_empty() {
+            return self.split_by_sequence(test_fraction, seed);
+        }
         let (train, test) = split_placement_ids(self.info.placements.len(), test_fraction, seed)?;
         Ok((
             self.subset_placements(&train, &format!("train split (test fraction {test_fraction}, seed {seed})"))?,
             self.subset_placements(&test, &format!("test split (test fraction {test_fraction}, seed {seed})"))?,
+        ))
+    }
+
+    /// The units a split keeps whole: groups of placement ids, two placements in one group
+    /// when a sequence holds samples of both (in order of their smallest placement id).
+    pub fn split_units(&self) -> Vec<Vec<u32>> {
+        let n = self.info.placements.len();
+        let mut parent: Vec<usize> = (0..n).collect();
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        let mut first_of_sequence: Vec<Option<usize>> = vec![None; self.info.sequences.len()];
+        for s in &self.samples {
+            let Some(f) = s.frame else { continue };
+            let Some(slot) = first_of_sequence.get_mut(f.sequence as usize) else { continue };
+            let p = s.placement as usize;
+            match *slot {
+                None => *slot = Some(p),
+                Some(q) => {
+                    let (a, b) = (root(&mut parent, p), root(&mut parent, q));
+                    parent[a.max(b)] = a.min(b);
+                }
+            }
+        }
+        let mut groups: Vec<Vec<u32>> = Vec::new();
+        let mut group_of_root = vec![usize::MAX; n];
+        for p in 0..n {
+            let r = root(&mut parent, p);
+            if group_of_root[r] == usize::MAX {
+                group_of_root[r] = groups.len();
+                groups.push(Vec::new());
+            }
+            groups[group_of_root[r]].push(p as u32);
+        }
+        groups
+    }
+
+    /// Split by sequence (see [`Dataset::split_by_placement`]): the units of
+    /// [`Dataset::split_units`] shuffled with `seed` and cut at `test_fraction`.
+    pub fn split_by_sequence(&self, test_fraction: f64, seed: u64) -> Result<(Dataset, Dataset), DatasetError> {
+        let units = self.split_units();
+        let (train_units, test_units) = split_placement_ids(units.len(), test_fraction, seed)
+            .map_err(|e| DatasetError::Invalid(format!("{e} (counting each sequence, with its placements, as one)")))?;
+        let ids = |chosen: &[u32]| {
+            let mut v: Vec<u32> = chosen.iter().flat_map(|&u| units[u as usize].iter().copied()).collect();
+            v.sort_unstable();
+            v
+        };
+        let note = |side: &str| format!("{side} split by sequence (test fraction {test_fraction}, seed {seed})");
+        Ok((
+            self.subset_placements(&ids(&train_units), &note("train"))?,
+            self.subset_placements(&ids(&test_units), &note("test"))?,
         ))
     }
 

@@ -250,6 +250,7 @@ impl DatasetRecorder {
             uncalibrated_unit,
             threshold: None,
             notes: vec!["recorded live; placement centre as labelled by the operator".into()],
+            sequences: Vec::new(),
         };
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         let info_path = dir.join(INFO_FILE);

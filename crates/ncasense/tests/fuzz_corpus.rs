@@ -192,6 +192,7 @@ fn write_seed_corpus() {
         uncalibrated_unit: "codes/256".into(),
         threshold: None,
         notes: vec![],
+        sequences: vec![],
     };
     let sample = |index: u32, raw: Option<Vec<u32>>| Sample {
         placement: 0,
@@ -201,6 +202,7 @@ fn write_seed_corpus() {
         uncalibrated: vec![0.25, -1.0],
         calibrated: vec![10.5, 0.0],
         flags: vec![0, 0xA],
+        frame: None,
     };
     let scratch = checks::Scratch::new("seed");
     let dataset = Dataset { info, samples: vec![sample(0, Some(vec![25_000_000, 7])), sample(1, None)] };
