@@ -8,7 +8,10 @@ use ncasense::board::{BoardGeometry, ObjectShape};
 use ncasense::dataset::format::check_output;
 use ncasense::dataset::heatmap::write_coverage_png;
 use ncasense::dataset::load::choose_objects;
-use ncasense::dataset::{generate, import_kit, Dataset, GenerateOptions, ImportPolicy, KitImportOptions, ReadingKind};
+use ncasense::dataset::{
+    generate, generate_motion, import_kit, Dataset, GenerateOptions, ImportPolicy, KitImportOptions, MotionSettings,
+    ReadingKind,
+};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -64,6 +67,9 @@ pub struct GenerateArgs {
     /// Also save the calibration used for the calibrated readings.
     #[arg(long)]
     calibration_out: Option<PathBuf>,
+    /// Moving objects (sequences of frames, format version 2) instead of placements.
+    #[command(flatten)]
+    motion: MotionSettings,
     /// Replace an existing data set at the output (never an input, never a folder that is not a data set).
     #[arg(long)]
     force: bool,
@@ -167,7 +173,7 @@ fn generate_cmd(a: GenerateArgs) -> Result<()> {
         ..base
     };
     let t0 = Instant::now();
-    let g = generate(&opts)?;
+    let g = if a.motion.kind.is_some() { generate_motion(&opts, &a.motion)? } else { generate(&opts)? };
     let t_gen = t0.elapsed();
     g.dataset.save_new(&a.out, &inputs, a.force)?;
     let t_all = t0.elapsed();
