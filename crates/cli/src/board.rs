@@ -9,7 +9,7 @@ use ncasense::board::objects::all_catalogue;
 use ncasense::board::report::{
     characterize_twin, fit_rmse_g, indentation_records, paper_calibration, OverloadSweep, PlacementReadout,
 };
-use ncasense::board::{Calibration, IndentationProtocol, ObjectShape, Placement};
+use ncasense::board::{BoardTwin, Calibration, IndentationProtocol, IndentationRecord, ObjectShape, Placement};
 use ncasense::dataset::load::find_object;
 use std::path::PathBuf;
 
@@ -106,19 +106,33 @@ pub struct SimulateArgs {
     json: bool,
 }
 
-/// `board calibrate`.
+/// Where indentation records come from: the twin pressed with the protocol, or a CSV file.
 #[derive(Args, Debug)]
-pub struct CalibrateArgs {
+pub struct IndentationArgs {
     #[command(flatten)]
     twin: TwinArgs,
     #[command(flatten)]
     protocol: ProtocolArgs,
+    /// Use these recorded indentation records (CSV) instead of simulating.
+    #[arg(long)]
+    from_records: Option<PathBuf>,
+}
+
+impl IndentationArgs {
+    /// The records on `twin`: read from `--from-records`, or simulated with the protocol.
+    fn records(&self, twin: &BoardTwin) -> Result<Vec<IndentationRecord>> {
+        Ok(indentation_records(twin, &self.protocol.protocol()?, self.from_records.as_deref())?)
+    }
+}
+
+/// `board calibrate`.
+#[derive(Args, Debug)]
+pub struct CalibrateArgs {
+    #[command(flatten)]
+    source: IndentationArgs,
     /// Polynomial degree (1 to 6).
     #[arg(long, default_value_t = 2)]
     degree: usize,
-    /// Fit to these recorded indentation records (CSV) instead of simulating.
-    #[arg(long)]
-    from_records: Option<PathBuf>,
     /// Also write the (simulated) records as CSV.
     #[arg(long)]
     records_out: Option<PathBuf>,
@@ -131,15 +145,10 @@ pub struct CalibrateArgs {
 #[derive(Args, Debug)]
 pub struct CharacterizeArgs {
     #[command(flatten)]
-    twin: TwinArgs,
-    #[command(flatten)]
-    protocol: ProtocolArgs,
+    source: IndentationArgs,
     /// Polynomial degree of the fit whose RMSE is reported.
     #[arg(long, default_value_t = 2)]
     degree: usize,
-    /// Use these recorded indentation records (CSV) instead of simulating.
-    #[arg(long)]
-    from_records: Option<PathBuf>,
     /// Largest load of the simulated overload sweep that measures the range, g (0: none;
     /// at most 100000).
     #[arg(long, default_value_t = 1400.0, value_parser = crate::args::real::<f64>(0.0, MAX_LOAD_G))]
@@ -176,8 +185,8 @@ fn simulate(a: SimulateArgs) -> Result<()> {
 }
 
 fn calibrate(a: CalibrateArgs) -> Result<()> {
-    let twin = a.twin.twin()?.with_faults(a.twin.build.fault_specs()?)?;
-    let recs = indentation_records(&twin, &a.protocol.protocol()?, a.from_records.as_deref())?;
+    let twin = a.source.twin.twin()?.with_faults(a.source.twin.build.fault_specs()?)?;
+    let recs = a.source.records(&twin)?;
     if let Some(p) = &a.records_out {
         write_records_csv(p, &recs)?;
         println!("wrote {} indentation records to {}", recs.len(), p.display());
@@ -196,12 +205,13 @@ fn calibrate(a: CalibrateArgs) -> Result<()> {
 }
 
 fn characterize_cmd(a: CharacterizeArgs) -> Result<()> {
-    let twin = a.twin.twin()?;
-    let recs = indentation_records(&twin, &a.protocol.protocol()?, a.from_records.as_deref())?;
-    let overload = (a.from_records.is_none() && a.overload_g > 0.0).then_some(OverloadSweep {
+    let twin = a.source.twin.twin()?;
+    let recs = a.source.records(&twin)?;
+    let (protocol, from_records) = (&a.source.protocol, &a.source.from_records);
+    let overload = (from_records.is_none() && a.overload_g > 0.0).then_some(OverloadSweep {
         max_g: a.overload_g,
-        samples_per_level: a.protocol.samples,
-        seed: a.protocol.seed.seed ^ 0x5EED,
+        samples_per_level: protocol.samples,
+        seed: protocol.seed.seed ^ 0x5EED,
     });
     let report = characterize_twin(&twin, &recs, a.degree, overload)?;
     let md = report.to_markdown();

@@ -202,10 +202,7 @@ fn replayed_capture_with_corrupted_frames_yields_every_good_frame() {
         truth.iter().filter(|t| t["damaged"] == true).map(|t| t["seq"].as_u64().unwrap()).collect();
     assert!(corrupted.len() > 10, "{}", corrupted.len());
 
-    let live =
-        Command::new(BIN).args(["live", "--json", "--baseline-frames", "1", "--port"]).arg(&capture).output().unwrap();
-    assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
-    let lines: Vec<Value> = common::json_lines(&live.stdout);
+    let lines = common::live_json(&[&"--baseline-frames", &"1", &"--port", &capture]);
     let got: Vec<u64> = lines.iter().map(|l| l["seq"].as_u64().unwrap()).collect();
     // A frame that only had garbage before it arrives intact; a bit-flipped one never does.
     let flipped: Vec<u64> = truth
@@ -261,15 +258,7 @@ fn calibrated_readings_weigh_the_object() {
     .unwrap();
     let capture = dir.join("capture.bin");
     common::simulate_to_file(&capture, Some(&script), &["--frames", "60", "--rate", "20"]);
-    let live = Command::new(BIN)
-        .args(["live", "--json", "--baseline-frames", "10", "--calibration"])
-        .arg(&cal)
-        .arg("--port")
-        .arg(&capture)
-        .output()
-        .unwrap();
-    assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
-    let lines: Vec<Value> = common::json_lines(&live.stdout);
+    let lines = common::live_json(&[&"--baseline-frames", &"10", &"--calibration", &cal, &"--port", &capture]);
     assert_eq!(lines.len(), 60);
     // Coils cover (30 / 37.5)^2 = 64 % of the surface: a face spanning several coils puts
     // about that share of its weight on them (crosstalk adds a little).
@@ -319,15 +308,18 @@ fn a_saved_model_runs_live_exactly_as_the_agent_rule_does() {
     ncasense::model::io::save(&model, &path).unwrap();
     let capture = dir.join("capture.bin");
     common::simulate_to_file(&capture, None, &["--walk", "T", "--frames", "30", "--seed", "4"]);
-    let live = Command::new(BIN)
-        .args(["live", "--json", "--baseline-frames", "5", "--steps-per-frame", "3", "--seed", "9", "--model"])
-        .arg(&path)
-        .arg("--port")
-        .arg(&capture)
-        .output()
-        .unwrap();
-    assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
-    let lines: Vec<Value> = common::json_lines(&live.stdout);
+    let lines = common::live_json(&[
+        &"--baseline-frames",
+        &"5",
+        &"--steps-per-frame",
+        &"3",
+        &"--seed",
+        &"9",
+        &"--model",
+        &path,
+        &"--port",
+        &capture,
+    ]);
     assert_eq!(lines.len(), 30);
     // Replay the readings live printed through the agent rule with the same fire-mask seed.
     let mut agents = BatchedAgents::new(model, 4, 4, 9).unwrap();
@@ -386,17 +378,18 @@ fn a_trained_model_follows_the_scripted_object() {
     std::fs::write(&script, format!("[{}]", entries.join(","))).unwrap();
     let capture = dir.join("capture.bin");
     common::simulate_to_file(&capture, Some(&script), &["--twin-seed", "0", "--frames", "180"]);
-    let live = Command::new(BIN)
-        .args(["live", "--json", "--baseline-frames", "15", "--steps-per-frame", "2", "--model"])
-        .arg(&model)
-        .arg("--calibration")
-        .arg(&cal)
-        .arg("--port")
-        .arg(&capture)
-        .output()
-        .unwrap();
-    assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
-    let lines: Vec<Value> = common::json_lines(&live.stdout);
+    let lines = common::live_json(&[
+        &"--baseline-frames",
+        &"15",
+        &"--steps-per-frame",
+        &"2",
+        &"--model",
+        &model,
+        &"--calibration",
+        &cal,
+        &"--port",
+        &capture,
+    ]);
     assert_eq!(lines.len(), 180);
     let mean_at = |seq: usize| {
         let m = lines[seq]["mean"].as_array().unwrap();
@@ -438,15 +431,18 @@ fn an_8x8_board_streams_calibrates_and_reads_and_a_size_mismatch_is_named() {
         Some(&script),
         &["--rows", "8", "--cols", "8", "--frames", "20", "--rate", "20"],
     );
-    let live = Command::new(BIN)
-        .args(["live", "--json", "--rows", "8", "--cols", "8", "--baseline-frames", "5", "--calibration"])
-        .arg(&cal)
-        .arg("--port")
-        .arg(&capture)
-        .output()
-        .unwrap();
-    assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
-    let lines: Vec<Value> = common::json_lines(&live.stdout);
+    let lines = common::live_json(&[
+        &"--rows",
+        &"8",
+        &"--cols",
+        &"8",
+        &"--baseline-frames",
+        &"5",
+        &"--calibration",
+        &cal,
+        &"--port",
+        &capture,
+    ]);
     assert_eq!(lines.len(), 20);
     let last = &lines[19];
     assert_eq!(last["codes"].as_array().unwrap().len(), 64);

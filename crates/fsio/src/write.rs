@@ -131,6 +131,23 @@ fn sibling(target: &Path, tag: &str) -> Result<PathBuf, WriteError> {
     Ok(target.with_file_name(s))
 }
 
+/// Write `bytes` to a new temporary sibling of `path` (`.<name>.tmp-<pid>`) and sync it; the
+/// sibling is removed again when the write fails.
+fn write_temp_sibling(path: &Path, bytes: &[u8]) -> Result<PathBuf, WriteError> {
+    let temp = sibling(path, "tmp")?;
+    let written = std::fs::File::create(&temp).and_then(|mut f| {
+        f.write_all(bytes)?;
+        f.sync_all()
+    });
+    match written {
+        Ok(()) => Ok(temp),
+        Err(source) => {
+            let _ = std::fs::remove_file(&temp);
+            Err(WriteError::Io { path: temp, source })
+        }
+    }
+}
+
 fn remove_any(path: &Path) -> std::io::Result<()> {
     match std::fs::symlink_metadata(path) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
@@ -226,15 +243,7 @@ pub fn write_atomically(path: &Path, bytes: &[u8], inputs: &[&Path], force: bool
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(io_error(parent))?;
     }
-    let temp = sibling(path, "tmp")?;
-    let written = std::fs::File::create(&temp).and_then(|mut f| {
-        f.write_all(bytes)?;
-        f.sync_all()
-    });
-    if let Err(source) = written {
-        let _ = std::fs::remove_file(&temp);
-        return Err(WriteError::Io { path: temp, source });
-    }
+    let temp = write_temp_sibling(path, bytes)?;
     rename_into_place(&temp, path).inspect_err(|_| {
         let _ = std::fs::remove_file(&temp);
     })
@@ -253,15 +262,7 @@ pub fn replace_file_atomically(path: &Path, bytes: &[u8]) -> Result<(), WriteErr
     }
     let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(parent).map_err(io_error(parent))?;
-    let temp = sibling(path, "tmp")?;
-    let written = std::fs::File::create(&temp).and_then(|mut f| {
-        f.write_all(bytes)?;
-        f.sync_all()
-    });
-    if let Err(source) = written {
-        let _ = std::fs::remove_file(&temp);
-        return Err(WriteError::Io { path: temp, source });
-    }
+    let temp = write_temp_sibling(path, bytes)?;
     if let Err(source) = std::fs::rename(&temp, path) {
         let _ = std::fs::remove_file(&temp);
         return Err(WriteError::Io { path: path.to_path_buf(), source });

@@ -288,30 +288,29 @@ fn gaussian_blur(buf: &mut [[f32; 3]], w: usize, h: usize, sigma: f64) {
     let s: f32 = k.iter().sum();
     k.iter_mut().for_each(|v| *v /= s);
     let mut tmp = vec![[0.0f32; 3]; w * h];
+    blur_pass(buf, &mut tmp, w, h, &k, true);
+    blur_pass(&tmp, buf, w, h, &k, false);
+}
+
+/// One separable pass of the kernel `k` (odd length) from `src` into `dst`: along the rows
+/// (`horizontal`) or the columns, edges clamped.
+fn blur_pass(src: &[[f32; 3]], dst: &mut [[f32; 3]], w: usize, h: usize, k: &[f32], horizontal: bool) {
+    let r = (k.len() / 2) as i64;
     for y in 0..h {
         for x in 0..w {
             let mut acc = [0.0f32; 3];
             for (j, kv) in k.iter().enumerate() {
-                let xx = (x as i64 + j as i64 - r).clamp(0, w as i64 - 1) as usize;
-                let p = buf[y * w + xx];
+                let d = j as i64 - r;
+                let p = if horizontal {
+                    src[y * w + (x as i64 + d).clamp(0, w as i64 - 1) as usize]
+                } else {
+                    src[(y as i64 + d).clamp(0, h as i64 - 1) as usize * w + x]
+                };
                 for c in 0..3 {
                     acc[c] += kv * p[c];
                 }
             }
-            tmp[y * w + x] = acc;
-        }
-    }
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = [0.0f32; 3];
-            for (j, kv) in k.iter().enumerate() {
-                let yy = (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize;
-                let p = tmp[yy * w + x];
-                for c in 0..3 {
-                    acc[c] += kv * p[c];
-                }
-            }
-            buf[y * w + x] = acc;
+            dst[y * w + x] = acc;
         }
     }
 }

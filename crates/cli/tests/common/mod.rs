@@ -106,3 +106,11 @@ pub fn json_lines(stdout: &[u8]) -> Vec<serde_json::Value> {
         .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not a JSON line ({e}): {l}")))
         .collect()
 }
+
+/// `ncasense live --json ARGS...`, which must succeed: the JSON lines it printed.
+pub fn live_json(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Vec<serde_json::Value> {
+    let out =
+        command().args(["live", "--json"]).args(args.iter().map(|a| a.as_ref())).output().expect("run ncasense live");
+    assert!(out.status.success(), "live --json: {}", String::from_utf8_lossy(&out.stderr));
+    json_lines(&out.stdout)
+}

@@ -69,13 +69,7 @@ pub(super) fn prepare_data(
             stage.start("data set (yours)", 2);
             let split = prepare_user_data(settings, user)?;
             stage.progress.advance(1, "split by placement");
-            let data = prepare_split(settings, split, stage)?;
-            stage.progress.advance(1, "");
-            stage.done(&format!(
-                "{} train / {} test samples, {} shared placements",
-                data.summary.train_samples, data.summary.test_samples, data.summary.shared_placements
-            ));
-            Ok(data)
+            finish_split(settings, split, stage)
         }
     }
 }
@@ -116,6 +110,15 @@ fn prepare_twin_data(settings: &ReproduceSettings, stage: &mut Stage<'_>) -> Res
             (DataKind::Uncalibrated, generated.dataset.info.uncalibrated_unit.clone()),
         ],
     };
+    finish_split(settings, split, stage)
+}
+
+/// The last step of stage 1 for either source: [`prepare_split`], then the stage's summary line.
+fn finish_split(
+    settings: &ReproduceSettings,
+    split: UserSplit,
+    stage: &mut Stage<'_>,
+) -> Result<PreparedData, ReproduceError> {
     let data = prepare_split(settings, split, stage)?;
     stage.progress.advance(1, "");
     stage.done(&format!(
