@@ -13,7 +13,7 @@
 //!   per-step mean estimates.
 //! - [`Simulation`]: the same, one call at a time, with the state carried between calls (write
 //!   new sensor values, run a few steps, read the estimates): live sensing.
-//! - [`Engine::loss_and_gradients`]: the training pass: forward with records, the loss over all
+//! - [`Engine::loss_and_gradients_into`]: the training pass: forward with records, the loss over all
 //!   frames ([`LossKind`]), and the gradient of `w1, b1, w2, b2` (PyTorch order, as in
 //!   [`NcaModel`]).
 //!
@@ -298,7 +298,7 @@ pub struct Engine {
     core: Core<f32>,
 }
 
-/// Reusable buffers of [`Engine::loss_and_gradients`] (keep one across training steps).
+/// Reusable buffers of [`Engine::loss_and_gradients_into`] (keep one across training steps).
 #[derive(Clone, Debug)]
 pub struct TrainWorkspace {
     inner: Workspace<f32>,
@@ -480,7 +480,7 @@ impl Engine {
         Ok((0..shape.cells()).map(|g| self.core.agent_estimate(&geo, states, g)).collect())
     }
 
-    /// A workspace for [`Engine::loss_and_gradients`].
+    /// A workspace for [`Engine::loss_and_gradients_into`].
     pub fn workspace(&self) -> TrainWorkspace {
         TrainWorkspace { inner: Workspace::new(&self.core) }
     }
@@ -488,26 +488,8 @@ impl Engine {
     /// The training pass: run `steps` steps from `states` (overwritten with the final states),
     /// take the loss of every frame against each sample's `centres` (absolute: the centre in
     /// board units for every cell; relative: centre in tiles, board frame, so a contact cell's
-    /// target is centre − its position), and return the per-sample losses and the gradient of
-    /// their mean with respect to `w1, b1, w2, b2`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn loss_and_gradients<R: Rng + ?Sized>(
-        &self,
-        shape: BoardShape,
-        states: &mut [f32],
-        centres: &[[f32; 2]],
-        steps: usize,
-        fire: Fire<'_>,
-        loss: LossKind,
-        rng: &mut R,
-        workspace: &mut TrainWorkspace,
-    ) -> Result<LossAndGradients, EngineError> {
-        let mut out = LossAndGradients::default();
-        self.loss_and_gradients_into(shape, states, centres, steps, fire, loss, rng, workspace, &mut out)?;
-        Ok(out)
-    }
-
-    /// [`Engine::loss_and_gradients`] writing into `out` (reuses its buffers).
+    /// target is centre − its position), and write into `out` (its buffers are reused) the
+    /// per-sample losses and the gradient of their mean with respect to `w1, b1, w2, b2`.
     #[allow(clippy::too_many_arguments)]
     pub fn loss_and_gradients_into<R: Rng + ?Sized>(
         &self,

@@ -5,7 +5,7 @@ use ncasense_agent::{step_board, Neighbourhood, Variant};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{Backend, BoardShape, Engine, EngineError, Fire, ForwardOptions, LossKind};
+use super::{Backend, BoardShape, Engine, EngineError, Fire, ForwardOptions, LossAndGradients, LossKind};
 use ncasense_model::{NcaConfig, NcaModel};
 
 pub(crate) fn config(variant: Variant, neighbourhood: Neighbourhood) -> NcaConfig {
@@ -221,7 +221,18 @@ fn a_board_shape_too_large_for_the_kernels_is_an_error_not_a_crash() {
         let mut ws = engine.workspace();
         let centres = vec![[0.0f32; 2]; batch.min(16)];
         let fire = Fire::Rate(1.0);
-        let r = engine.loss_and_gradients(shape, &mut s, &centres, 1, fire, LossKind::Mse, &mut rng, &mut ws);
+        let mut out = LossAndGradients::default();
+        let r = engine.loss_and_gradients_into(
+            shape,
+            &mut s,
+            &centres,
+            1,
+            fire,
+            LossKind::Mse,
+            &mut rng,
+            &mut ws,
+            &mut out,
+        );
         assert_eq!(r.unwrap_err(), too_large);
         assert_eq!(engine.mean_estimates(shape, &s, None).unwrap_err(), too_large);
         assert_eq!(engine.agent_estimates(shape, &s).unwrap_err(), too_large);

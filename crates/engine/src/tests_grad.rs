@@ -9,7 +9,7 @@ use super::driver::Core;
 use super::grad::Workspace;
 use super::packed::Packed;
 use super::tests_forward::{backends, config, random_states};
-use super::{Backend, BoardShape, Engine, Fire, LossKind};
+use super::{Backend, BoardShape, Engine, Fire, LossAndGradients, LossKind};
 use ncasense_model::NcaModel;
 
 struct Problem {
@@ -124,8 +124,9 @@ fn f32_kernels_match_the_f64_gradient() {
                 let engine = Engine::with_backend(&p.model, backend).unwrap();
                 let mut ws = engine.workspace();
                 let mut states = p.states.clone();
-                let out = engine
-                    .loss_and_gradients(
+                let mut out = LossAndGradients::default();
+                engine
+                    .loss_and_gradients_into(
                         p.shape,
                         &mut states,
                         &p.centres,
@@ -134,6 +135,7 @@ fn f32_kernels_match_the_f64_gradient() {
                         LossKind::Mse,
                         &mut ChaCha8Rng::seed_from_u64(0),
                         &mut ws,
+                        &mut out,
                     )
                     .unwrap();
                 assert!(((out.loss as f64 - l64) / l64).abs() < 1e-5, "loss {} vs {l64}", out.loss);
