@@ -16,6 +16,7 @@ pub mod results;
 pub mod saved_model;
 pub mod scalability;
 pub mod stats;
+pub mod tracking;
 
 pub use engine_predictor::EngineNca;
 pub use faults::{FaultKind, NoiseKind};
