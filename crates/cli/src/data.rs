@@ -1,16 +1,16 @@
 //! `ncasense data ...`: data sets from the command line: generate from the twin, import the
-//! reference kit, split by placement, threshold, statistics and coverage map.
+//! reference kit, split by placement, threshold, merge, statistics and coverage map.
 
 use crate::args::{Seed, TwinBuild};
 use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
-use ncasense::board::{BoardGeometry, ObjectShape};
+use ncasense::board::ObjectShape;
+use ncasense::dataset::folders::{import_folder, merge_folders, split_folder, threshold_folder};
 use ncasense::dataset::format::check_output;
 use ncasense::dataset::heatmap::write_coverage_png;
 use ncasense::dataset::load::choose_objects;
 use ncasense::dataset::{
-    generate, generate_motion, import_kit, Dataset, GenerateOptions, ImportPolicy, KitImportOptions, MotionSettings,
-    ReadingKind,
+    generate, generate_motion, Dataset, GenerateOptions, ImportPolicy, KitImportOptions, MotionSettings, ReadingKind,
 };
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -19,7 +19,7 @@ use std::time::Instant;
 #[derive(Subcommand, Debug)]
 pub enum DataCommand {
     /// Generate the paper's data set (or a smaller one) from the board twin.
-    Generate(GenerateArgs),
+    Generate(Box<GenerateArgs>),
     /// Import the reference kit's folder layout into the project's format.
     Import(ImportArgs),
     /// Split a data set 50/50 (or --test-fraction) by placement into train and test folders.
@@ -28,6 +28,23 @@ pub enum DataCommand {
     Threshold(ThresholdArgs),
     /// Counts per object, value ranges, and a PNG coverage map of the placements.
     Stats(StatsArgs),
+    /// Merge data sets of one board into one: placements renumbered, each one's source
+    /// recorded; geometry, units, threshold and reading kinds must be equal.
+    Merge(MergeArgs),
+}
+
+/// `data merge`.
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// The data set folders, in the order their placements go in.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Output folder (never one of the inputs).
+    #[arg(long)]
+    out: PathBuf,
+    /// Replace an existing data set at the output (never an input, never a folder that is not a data set).
+    #[arg(long)]
+    force: bool,
 }
 
 /// `data generate`.
@@ -193,21 +210,10 @@ fn generate_cmd(a: GenerateArgs) -> Result<()> {
 }
 
 fn import_cmd(a: ImportArgs) -> Result<()> {
-    check_output(&a.out, &[&a.kit], a.force)?;
     let policy = if a.skip_bad { ImportPolicy::Skip } else { ImportPolicy::Refuse };
-    let (d, rep) = import_kit(&a.kit, BoardGeometry::PAPER, KitImportOptions { policy, flip_rows: a.flip_rows })?;
-    for p in &rep.skipped {
-        eprintln!("skipped {p}");
-    }
-    d.save_new(&a.out, &[&a.kit], a.force)?;
-    println!(
-        "imported {} placements, {} samples ({} folders skipped) into {}{}",
-        rep.placements,
-        rep.samples,
-        rep.skipped.len(),
-        a.out.display(),
-        if a.flip_rows { "; reading rows flipped to the SPEC order (row 0 at -y)" } else { "" }
-    );
+    let s = import_folder(&a.kit, &a.out, KitImportOptions { policy, flip_rows: a.flip_rows }, a.force)?;
+    s.report.skipped.iter().for_each(|p| eprintln!("skipped {p}"));
+    println!("{s}");
     Ok(())
 }
 
@@ -215,36 +221,18 @@ fn split_cmd(a: SplitArgs) -> Result<()> {
     if a.train_out == a.test_out {
         bail!("--train-out and --test-out must differ");
     }
-    // Each output checked against the input and the other output (neither may hold the other).
-    check_output(&a.train_out, &[&a.data, &a.test_out], a.force)?;
-    check_output(&a.test_out, &[&a.data, &a.train_out], a.force)?;
-    let d = Dataset::load(&a.data)?;
-    let (train, test) = d.split_by_placement(a.test_fraction, a.seed.seed)?;
-    train.save_new(&a.train_out, &[&a.data, &a.test_out], a.force)?;
-    test.save_new(&a.test_out, &[&a.data, &a.train_out], a.force)?;
-    println!(
-        "train: {} placements, {} samples -> {}; test: {} placements, {} samples -> {}",
-        train.info.placements.len(),
-        train.samples.len(),
-        a.train_out.display(),
-        test.info.placements.len(),
-        test.samples.len(),
-        a.test_out.display()
-    );
+    println!("{}", split_folder(&a.data, &a.train_out, &a.test_out, a.test_fraction, a.seed.seed, a.force)?);
     Ok(())
 }
 
 fn threshold_cmd(a: ThresholdArgs) -> Result<()> {
-    check_output(&a.out, &[&a.data], a.force)?;
-    let d = Dataset::load(&a.data)?.thresholded(a.kind, a.value)?;
-    d.save_new(&a.out, &[&a.data], a.force)?;
-    println!(
-        "{:?} readings under {} set to 0; {} samples written to {}",
-        a.kind,
-        a.value,
-        d.samples.len(),
-        a.out.display()
-    );
+    println!("{}", threshold_folder(&a.data, &a.out, a.kind, a.value, a.force)?);
+    Ok(())
+}
+
+fn merge_cmd(a: MergeArgs) -> Result<()> {
+    let inputs: Vec<&Path> = a.inputs.iter().map(PathBuf::as_path).collect();
+    println!("{}", merge_folders(&inputs, &a.out, a.force)?);
     Ok(())
 }
 
@@ -266,10 +254,11 @@ fn stats_cmd(a: StatsArgs) -> Result<()> {
 /// Run a `data` subcommand.
 pub fn run(cmd: DataCommand) -> Result<()> {
     match cmd {
-        DataCommand::Generate(a) => generate_cmd(a),
+        DataCommand::Generate(a) => generate_cmd(*a),
         DataCommand::Import(a) => import_cmd(a),
         DataCommand::Split(a) => split_cmd(a),
         DataCommand::Threshold(a) => threshold_cmd(a),
         DataCommand::Stats(a) => stats_cmd(a),
+        DataCommand::Merge(a) => merge_cmd(a),
     }
 }

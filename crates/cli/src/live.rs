@@ -15,6 +15,7 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
+use ncasense::device::append::{append_recording, check_append_target};
 use ncasense::device::record::PlacementLabel;
 use ncasense::device::session::{
     DatasetConfig, LiveSession, RecordingConfig, SessionConfig, SessionError, StreamError, Update,
@@ -57,6 +58,11 @@ pub struct LiveArgs {
     /// --record and --calibration).
     #[arg(long)]
     pub label: Option<String>,
+    /// Add the labelled placement to this existing data set when the recording ends well (needs
+    /// --label; written atomically: a recording that fails, or stops before --frames, leaves
+    /// the set as it was).
+    #[arg(long)]
+    pub append_to: Option<PathBuf>,
     /// Frames after the baseline left out of the data set (time to put the object down).
     #[arg(long, default_value_t = 0)]
     pub settle_frames: u64,
@@ -77,6 +83,12 @@ pub struct LiveArgs {
 fn session_config(args: &LiveArgs) -> Result<(SessionConfig, Labels)> {
     if args.label.is_some() && (args.record.is_none() || args.readings.calibration.is_none()) {
         bail!("--label needs --record DIR and --calibration FILE (a data set holds both reading kinds)");
+    }
+    if let Some(ds) = &args.append_to {
+        if args.label.is_none() {
+            bail!("--append-to needs --label OBJECT@X,Y (only a labelled recording is a placement)");
+        }
+        check_append_target(ds, args.board.rows, args.board.cols).context("--append-to")?;
     }
     let (stream, scale) = args.readings.stream(&args.port, &args.board)?;
     let (model, model_name) = load_model(args.model.as_deref(), args.seed)?;
@@ -165,7 +177,22 @@ pub fn run(args: LiveArgs) -> Result<()> {
     };
     #[cfg(feature = "ros2")]
     crate::ros::report(bridge);
-    result.map_err(|e| explain(e, &args.board, &args.port))
+    let recorded = session.stats().recording.map_or(0, |r| r.frames);
+    drop(session);
+    append(result.map_err(|e| explain(e, &args.board, &args.port)), recorded, &args)
+}
+
+/// With --append-to: the recording's placement added to the set, once it ended well.
+fn append(result: Result<()>, recorded: u64, args: &LiveArgs) -> Result<()> {
+    let (Some(ds), Some(rec)) = (&args.append_to, &args.record) else { return result };
+    let not_appended = || format!("{}: the placement was not appended to {}", rec.display(), ds.display());
+    match args.frames.filter(|&n| recorded < n) {
+        Some(n) => Err(anyhow::anyhow!("the recording stopped after {recorded} of --frames {n}")),
+        None => result,
+    }
+    .with_context(not_appended)?;
+    eprintln!("{}", append_recording(rec, ds).with_context(not_appended)?);
+    Ok(())
 }
 
 fn run_json(args: &LiveArgs, session: &mut LiveSession) -> Result<()> {

@@ -3,7 +3,7 @@
 //! the report directory (report.md, results.json, PNG and SVG figures, the GIF), with a
 //! progress bar per stage.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Context, Result};
@@ -56,7 +56,7 @@ pub struct ReproduceArgs {
     pub test: Option<PathBuf>,
 }
 
-fn load(p: &PathBuf) -> Result<Dataset> {
+fn load(p: &Path) -> Result<Dataset> {
     Dataset::load(p).with_context(|| format!("loading data set {}", p.display()))
 }
 

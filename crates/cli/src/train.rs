@@ -1,19 +1,21 @@
-//! `ncasense train`: train an NCA with the pool trainer and save the model and its loss curve.
+//! `ncasense train`: train an NCA with the pool trainer, or the centralized CNN baseline with
+//! the paper's settings (`--model cnn`), and save the model and its loss curve.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use crate::args::{ReadingsArgs, Seed};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use ncasense::dataset::load::{load_training_arrays, quick_twin_split};
-use ncasense::dataset::Dataset;
+use ncasense::baseline::CnnTrainSettings;
+use ncasense::dataset::load::quick_twin_split;
 use ncasense::engine::LossKind;
-use ncasense::experiments::evaluate::{evaluate, EvaluateOptions};
+use ncasense::experiments::evaluate::EvaluateOptions;
+use ncasense::experiments::{evaluate_saved, finish_training, train_cnn_model, SavedModel, ScoredSet};
 use ncasense::model::{NcaConfig, StepRange};
 use ncasense::train::scalability::{scalability_data, ScalabilityConfig};
 use ncasense::train::synthetic::{disc_press, DiscPressConfig};
-use ncasense::train::{PoolTrainer, TrainConfig, TrainError, TrainingData};
+use ncasense::train::{train_with_plan, LossCurve, TrainConfig, TrainError, TrainProtocol};
 use ncasense_agent::{Neighbourhood, Variant};
 
 /// Built-in absolute training data.
@@ -25,9 +27,21 @@ pub enum BuiltinArg {
     Disc,
 }
 
+/// Which model `train` trains.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ModelArg {
+    /// The decentralized NCA (the pool trainer).
+    Nca,
+    /// The centralized CNN baseline (SPEC §4; absolute, MSE; `--steps`, `--batch`, `--lr`, `--seed`).
+    Cnn,
+}
+
 /// Arguments of `ncasense train`.
 #[derive(Args, Debug)]
 pub struct TrainArgs {
+    /// The model to train; its file records the settings it was trained with.
+    #[arg(long, value_enum, default_value = "nca")]
+    pub model: ModelArg,
     /// Training data: a data-set folder (`ncasense data generate|import|split`: dataset.json +
     /// samples.csv), or a JSON file `{"rows", "cols", "readings": [...], "targets": [[x, y],
     /// ...]}` (readings row-major per sample; targets in mm for absolute, tiles for relative).
@@ -53,6 +67,11 @@ pub struct TrainArgs {
     pub steps: usize,
     #[command(flatten)]
     pub seed: Seed,
+    /// NCA training protocol: `improved` (readings scaled from the training split, warm-up and
+    /// cosine decay of the learning rate, weight averaging; README "Training protocols") or
+    /// `paper` (the paper's exactly, as `reproduce` trains); the other flags apply to both.
+    #[arg(long, value_enum, default_value = "improved")]
+    pub protocol: TrainProtocol,
     /// Where to write the model: safetensors with the PyTorch names and self-describing
     /// metadata (SPEC §6).
     #[arg(long, default_value = "model.safetensors")]
@@ -124,33 +143,8 @@ fn flag_of(setting: &str) -> &'static str {
         "nca_steps" => "--min-steps/--max-steps",
         "fire_rate" => "--fire-rate",
         "adam" => "--lr",
+        "reading_scale_target" | "schedule" | "ema_decay" => "--protocol",
         _ => "a setting",
-    }
-}
-
-/// Samples to evaluate on, with their objects when they come from a data-set folder.
-struct Scored {
-    set: TrainingData,
-    objects: Option<Vec<String>>,
-    what: String,
-}
-
-impl Scored {
-    fn of_dataset(d: &Dataset, readings: &ReadingsArgs, what: String) -> Result<Self> {
-        let set = TrainingData::from(d.training_arrays(readings.kind(), readings.threshold));
-        set.validate().with_context(|| what.clone())?;
-        Ok(Scored { set, objects: Some(d.sample_objects().into_iter().map(String::from).collect()), what })
-    }
-
-    /// A data-set folder or a training data JSON file.
-    fn read(path: &Path, readings: &ReadingsArgs) -> Result<Self> {
-        let what = format!("samples of {}", path.display());
-        if path.is_dir() {
-            return Self::of_dataset(&Dataset::load(path)?, readings, what);
-        }
-        let set = TrainingData::from(load_training_arrays(path, readings.kind(), readings.threshold)?);
-        set.validate().with_context(|| format!("{}", path.display()))?;
-        Ok(Scored { set, objects: None, what })
     }
 }
 
@@ -162,6 +156,10 @@ pub fn run(args: TrainArgs) -> Result<()> {
             args.out.display()
         );
     }
+    let nca_only = matches!(args.variant, Variant::Relative) || args.loss != LossKind::Mse;
+    if matches!(args.model, ModelArg::Cnn) && nca_only {
+        bail!("--model cnn trains the paper's centralized CNN: the absolute variant with the MSE loss only");
+    }
     let mut config = match args.variant {
         Variant::Absolute => NcaConfig::paper_absolute(),
         Variant::Relative => NcaConfig::paper_relative(),
@@ -171,128 +169,87 @@ pub fn run(args: TrainArgs) -> Result<()> {
         bail!("--min-steps {} --max-steps {}: need 1 <= min <= max", args.min_steps, args.max_steps);
     }
     config.steps = StepRange { min: args.min_steps, max: args.max_steps };
-    let seed = args.seed.seed;
-    let mut held_out: Option<Scored> = None;
+    let (seed, kind, threshold) = (args.seed.seed, args.readings.kind(), args.readings.threshold);
+    let mut held_out: Option<ScoredSet> = None;
     let data = match &args.data {
-        Some(path) => Scored::read(path, &args.readings)?,
+        Some(path) => ScoredSet::read(path, kind, threshold)?,
         None => match args.variant {
             Variant::Absolute if matches!(args.builtin, BuiltinArg::Twin) => {
                 let (train, test) = quick_twin_split(seed)?;
                 let what = "test samples of the twin's quick data set (placements unseen in training)";
-                held_out = Some(Scored::of_dataset(&test, &args.readings, what.into())?);
-                Scored::of_dataset(&train, &args.readings, "training samples".into())?
+                held_out = Some(ScoredSet::of_dataset(&test, kind, threshold, what)?);
+                ScoredSet::of_dataset(&train, kind, threshold, "training samples")?
             }
-            Variant::Absolute => Scored {
-                set: disc_press(&DiscPressConfig { samples: args.samples, seed, ..Default::default() }),
-                objects: None,
-                what: "training samples".into(),
-            },
-            Variant::Relative => Scored {
-                set: scalability_data(&ScalabilityConfig { samples: args.samples, seed, ..Default::default() }),
-                objects: None,
-                what: "training samples".into(),
-            },
+            Variant::Absolute => ScoredSet::of_samples(
+                disc_press(&DiscPressConfig { samples: args.samples, seed, ..Default::default() }),
+                "training samples",
+            )?,
+            Variant::Relative => ScoredSet::of_samples(
+                scalability_data(&ScalabilityConfig { samples: args.samples, seed, ..Default::default() }),
+                "training samples",
+            )?,
         },
     };
-    let train = TrainConfig {
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(args.steps as u64) };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} [{elapsed_precise}<{eta_precise}] {msg}")
+            .expect("valid template"),
+    );
+    let (model, curve) = match args.model {
+        ModelArg::Nca => train_nca(&args, config, &data, &bar)?,
+        ModelArg::Cnn => {
+            let settings = CnnTrainSettings { steps: args.steps, batch: args.batch, learning_rate: args.lr, seed };
+            let trained = train_cnn_model(&data.set, settings, |step, loss| {
+                bar.set_position(step as u64);
+                if step % 10 == 0 {
+                    bar.set_message(format!("loss {loss:.4}"));
+                }
+            })?;
+            trained.save(&args.out)?;
+            (SavedModel::Cnn(trained.model), trained.curve)
+        }
+    };
+    bar.finish();
+    if let Some(path) = &args.test {
+        held_out = Some(ScoredSet::read(path, kind, threshold)?);
+    }
+    let scored = held_out.as_ref().unwrap_or(&data);
+    let options = EvaluateOptions { max_samples: 1000, seed };
+    let ev = evaluate_saved(&model, &scored.set, scored.object_names().as_deref(), scored.pitch_mm, &options, None)?;
+    eprint!("{}: {}", scored.what, ev.to_text());
+    eprintln!("{}", finish_training(model.architecture(), &curve, &args.out, args.loss_curve.as_deref())?);
+    Ok(())
+}
+
+/// Train the NCA of `config` on `data` with the pool trainer and save it to `--out`.
+fn train_nca(
+    args: &TrainArgs,
+    config: NcaConfig,
+    data: &ScoredSet,
+    bar: &ProgressBar,
+) -> Result<(SavedModel, LossCurve)> {
+    let mut plan = args.protocol.plan(args.seed.seed);
+    plan.config = TrainConfig {
         pool_size: args.pool,
         batch_size: args.batch,
         steps: args.steps,
         loss: args.loss,
         adam: ncasense::train::AdamConfig { learning_rate: args.lr, ..Default::default() },
         fire_rate: args.fire_rate,
-        seed,
-        ..Default::default()
+        ..plan.config
     };
-    let mut trainer = PoolTrainer::new(config, train, &data.set).map_err(|e| match &e {
-        TrainError::Setting { name, .. } => anyhow::anyhow!("{}: {e}", flag_of(name)),
-        _ => e.into(),
-    })?;
-    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(args.steps as u64) };
-    bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} [{elapsed_precise}<{eta_precise}] {msg}")
-            .expect("valid template"),
-    );
-    trainer.run(|r| {
+    let trained = train_with_plan(config, &plan, &data.set, |r| {
         bar.set_position(r.step as u64);
         if r.step % 10 == 0 || r.step == r.total {
             let rate = r.step as f64 / r.elapsed_s.max(1e-9);
             bar.set_message(format!("loss {:.4} | {:.0} steps/s", r.loss, rate));
         }
+    })
+    .map_err(|e| match &e {
+        TrainError::Setting { name, .. } => anyhow::anyhow!("{}: {e}", flag_of(name)),
+        _ => e.into(),
     })?;
-    bar.finish();
-    let curve = trainer.curve().clone();
-    let mut extra = std::collections::BTreeMap::new();
-    extra.insert("ncasense_training".to_string(), serde_json::to_string(trainer.config())?);
-    let secs = curve.points.last().map_or(0.0, |p| p.elapsed_s);
-    let model = trainer.into_model();
-    ncasense::model::io::save_with_metadata(&model, &args.out, &extra)
+    ncasense::model::io::save_with_metadata(&trained.model, &args.out, &trained.metadata())
         .with_context(|| format!("writing {}", args.out.display()))?;
-    if let Some(path) = &args.test {
-        held_out = Some(Scored::read(path, &args.readings)?);
-    }
-    let scored = held_out.as_ref().unwrap_or(&data);
-    let objects: Option<Vec<&str>> = scored.objects.as_ref().map(|o| o.iter().map(String::as_str).collect());
-    let ev = evaluate(&model, &scored.set, objects.as_deref(), &EvaluateOptions { max_samples: 1000, seed })?;
-    eprint!("{}: {}", scored.what, ev.to_text());
-    let csv = args.loss_curve.clone().unwrap_or_else(|| with_suffix(&args.out, ".loss.csv"));
-    curve.write_csv(&csv).with_context(|| format!("writing {}", csv.display()))?;
-    let json = csv.with_extension("json");
-    curve.write_json(&json).with_context(|| format!("writing {}", json.display()))?;
-    eprintln!(
-        "trained {} steps in {secs:.2} s; final loss (mean of last 100) {:.4}; model {}; loss curve {} and {}",
-        curve.points.len(),
-        curve.tail_mean(100),
-        args.out.display(),
-        csv.display(),
-        json.display()
-    );
-    Ok(())
-}
-
-fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
-    let mut s = path.as_os_str().to_owned();
-    s.push(suffix);
-    PathBuf::from(s)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use clap::Parser;
-
-    #[derive(Parser)]
-    struct Wrap {
-        #[command(flatten)]
-        args: TrainArgs,
-    }
-
-    fn quick(out: &Path, steps: &str) -> TrainArgs {
-        let small = ["--pool", "20", "--samples", "20", "--min-steps", "2", "--max-steps", "4", "--quiet"];
-        let mut argv = vec!["x", "--builtin", "disc", "--steps", steps];
-        argv.extend(small);
-        argv.extend(["--out", out.to_str().unwrap()]);
-        Wrap::parse_from(argv).args
-    }
-
-    #[test]
-    fn train_writes_model_and_curves_and_refuses_json_models() {
-        let dir = std::env::temp_dir().join(format!("ncasense-train-cli-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let st = dir.join("m.safetensors");
-        run(quick(&st, "3")).unwrap();
-        let back = ncasense::model::io::load(&st, &Default::default()).unwrap().model;
-        assert_eq!(back.w1.len(), 128 * 45);
-        let csv = std::fs::read_to_string(dir.join("m.safetensors.loss.csv")).unwrap();
-        assert_eq!(csv.lines().count(), 4);
-        assert!(dir.join("m.safetensors.loss.json").exists());
-        let e = run(quick(&dir.join("m.json"), "1")).unwrap_err();
-        assert!(format!("{e:#}").contains("use a path ending in .safetensors"), "{e:#}");
-        assert!(!dir.join("m.json").exists());
-        let bad =
-            Wrap::parse_from(["x", "--steps", "1", "--data", dir.join("missing.json").to_str().unwrap(), "--quiet"]);
-        let e = run(bad.args).unwrap_err();
-        assert!(format!("{e:#}").contains("missing.json"), "{e:#}");
-        std::fs::remove_dir_all(&dir).ok();
-    }
+    Ok((SavedModel::Nca(trained.model), trained.curve))
 }

@@ -65,11 +65,13 @@ fn train_cnn_on_a_data_set_saves_its_settings_and_scores_as_eval_does() {
     assert_eq!((settings.steps, settings.batch, settings.learning_rate), (300, 10, 1e-3));
 
     // eval tells the kind from the file and prints the figures train printed.
+    let train_err = err;
     let (ok, out, err) = ncasense(&["eval", "--model", &path(&model), "--data", &path(&test), "--seed", "3"]);
     assert!(ok, "{err}");
     assert!(out.contains("CNN model"), "{out}");
     let mean_line = |text: &str| text.lines().find(|l| l.contains("mean ") && l.contains(" mm")).map(str::to_string);
-    assert_eq!(mean_line(&out), mean_line(&err), "eval: {out}\ntrain: {err}");
+    assert!(mean_line(&out).is_some(), "{out}");
+    assert_eq!(mean_line(&out), mean_line(&train_err), "eval: {out}\ntrain: {train_err}");
 
     // A CNN is absolute only; NCA-only refusals are named.
     let (ok, _, err) = ncasense(&[

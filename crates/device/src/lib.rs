@@ -14,7 +14,8 @@
 //! - [`link`]: serial ports and pseudo-terminals, read on a thread that survives unplugging;
 //! - [`session`]: the live session: one frame-stream reader (link, decoder, readings with
 //!   baseline, calibration and faults) and the agents run continuously on it;
-//! - [`record`]: frames written to disk as they arrive;
+//! - [`record`]: frames written to disk as they arrive; [`append`]: a labelled recording's
+//!   placement added to an existing data set, atomically;
 //! - [`playback`]: a simulated board played out to a capture file or, paced, to a terminal;
 //!   [`simulate`]: `device simulate` as settings checked up front and run;
 //!   [`capture`]: a captured byte stream decoded back into frames and counts;
@@ -22,6 +23,7 @@
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
+pub mod append;
 pub mod capture;
 pub mod cobs;
 pub mod crc;

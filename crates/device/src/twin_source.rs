@@ -143,6 +143,9 @@ pub fn twin_objects(name: Option<&str>) -> Result<Vec<ObjectShape>, TwinPlacemen
     }
 }
 
+/// One sample's readings (row-major) and its true centre, mm.
+pub type PlacementSample = (Vec<f32>, [f32; 2]);
+
 /// The readings (calibrated grams, or `uncalibrated`) and true centre of every sample of
 /// `per_object` placements of each of `objects`, `samples_per_placement` samples each, on a
 /// `rows x cols` twin of the data sets (seed `twin_seed`): object by object, placement by
@@ -153,7 +156,7 @@ pub fn placement_samples(
     twin_seed: u64,
     (per_object, samples_per_placement): (usize, usize),
     uncalibrated: bool,
-) -> Result<Vec<(Vec<f32>, [f32; 2])>, TwinPlacementsError> {
+) -> Result<Vec<PlacementSample>, TwinPlacementsError> {
     use ncasense_data::{generate, GenerateOptions, ReadingKind};
     let mut opts = GenerateOptions::quick(twin_seed);
     opts.geometry = ncasense_board::BoardGeometry { rows, cols, ..ncasense_board::BoardGeometry::PAPER };

@@ -160,12 +160,16 @@ impl Evaluation {
     pub fn to_text(&self) -> String {
         let u = &self.unit;
         let e = &self.error;
+        // A CNN takes no steps: its one estimate, not the agents' mean.
+        let estimate = match self.steps {
+            0 => "the estimate".to_string(),
+            n => format!("the agents' mean estimate ({n} NCA steps)"),
+        };
         let mut s = format!(
-            "mean distance of the agents' mean estimate from the true centre on {} samples ({} NCA steps):\n  \
+            "mean distance of {estimate} from the true centre on {} samples:\n  \
              mean {:.3} {u}, median {:.3}, sd {:.3}, quartiles {:.3} .. {:.3}, min {:.3}, max {:.3} ({:.1} % of the pitch)\n  \
              guessing the board centre: mean {:.3} {u}, median {:.3}\n",
             self.samples,
-            self.steps,
             e.mean,
             e.median,
             e.sd,

@@ -17,6 +17,7 @@ pub mod saved_model;
 pub mod scalability;
 pub mod stats;
 pub mod tracking;
+pub mod training;
 
 pub use engine_predictor::EngineNca;
 pub use faults::{FaultKind, NoiseKind};
@@ -24,3 +25,4 @@ pub use predictor::{ConstantGuess, NcaPredictor, Predictor};
 pub use protocols::{Accuracy, ConvergencePoint, Curve, CurvePoint, ExperimentError, SampleSet};
 pub use saved_model::{evaluate_saved, FaultOptions, SavedEvaluation, SavedModel, SavedModelError};
 pub use scalability::{ContactSample, ScaleMode, ScalePoint, ScaleSettings};
+pub use training::{finish_training, train_cnn_model, ScoredSet, TrainedCnn, TrainingDone, TrainingError};
