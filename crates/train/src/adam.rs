@@ -52,9 +52,19 @@ impl Adam {
     /// # Panics
     /// If the tensors' count or lengths differ from those given to [`Adam::new`].
     pub fn update(&mut self, params: &mut [&mut [f32]], grads: &[&[f32]]) {
+        self.update_scaled(params, grads, 1.0);
+    }
+
+    /// One update with the learning rate multiplied by `factor` (a schedule's value for this
+    /// step); `factor` 1 is [`Adam::update`] exactly.
+    ///
+    /// # Panics
+    /// If the tensors' count or lengths differ from those given to [`Adam::new`].
+    pub fn update_scaled(&mut self, params: &mut [&mut [f32]], grads: &[&[f32]], factor: f32) {
         assert_eq!(params.len(), self.m.len());
         self.step += 1;
         let AdamConfig { learning_rate, beta1, beta2, eps } = self.config;
+        let learning_rate = learning_rate * factor;
         let bc1 = 1.0 - (beta1 as f64).powi(self.step as i32);
         let bc2 = 1.0 - (beta2 as f64).powi(self.step as i32);
         let step_size = (learning_rate as f64 / bc1) as f32;

@@ -1,5 +1,6 @@
 //! Training: the pool trainer of the paper ([`PoolTrainer`]), Adam with per-tensor gradient
-//! normalisation, the loss curve, the trainer's input type ([`TrainingData`]) and two built-in
+//! normalisation, the training protocols (the paper's and a measured improvement,
+//! [`protocol`]) with their schedule and weight averaging ([`schedule`]), the loss curve, the trainer's input type ([`TrainingData`]) and two built-in
 //! data sources: the scalability data of SPEC §3 ([`scalability`]) and a synthetic stand-in for
 //! real sensor maps ([`synthetic`]) until the board twin provides physically modelled ones.
 //!
@@ -12,7 +13,9 @@ mod adam;
 mod curve;
 mod data;
 mod pool;
+pub mod protocol;
 pub mod scalability;
+pub mod schedule;
 pub mod synthetic;
 
 #[cfg(test)]
@@ -25,3 +28,5 @@ pub use pool::{
     check_sizes, PoolTrainer, StepReport, TrainConfig, TrainError, MAX_POOL, MAX_POOL_CELLS, MAX_RECORDED_CELL_STEPS,
     MAX_TRAIN_STEPS,
 };
+pub use protocol::{train_with_plan, TrainPlan, TrainProtocol, Trained};
+pub use schedule::LrSchedule;

@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 use super::adam::{normalize_gradient, Adam, AdamConfig};
 use super::curve::{CurvePoint, LossCurve};
 use super::data::{DataError, TrainingData};
+use super::schedule::{Ema, LrSchedule};
 use ncasense_engine::{BoardShape, Engine, EngineError, Fire, LossAndGradients, LossKind, TrainWorkspace};
 use ncasense_model::{NcaConfig, NcaModel, StepRange};
 
@@ -56,6 +57,11 @@ pub struct TrainConfig {
     pub fire_rate: Option<f32>,
     /// Seed of every random choice (model init, pool, batches, fire masks).
     pub seed: u64,
+    /// Learning-rate schedule (constant, as in the paper).
+    pub schedule: LrSchedule,
+    /// Decay of an exponential moving average of the weights, in `0..1`
+    /// ([`PoolTrainer::averaged_model`]); `None` (the paper): no average.
+    pub ema_decay: Option<f32>,
 }
 
 impl Default for TrainConfig {
@@ -71,6 +77,8 @@ impl Default for TrainConfig {
             nca_steps: None,
             fire_rate: None,
             seed: 0,
+            schedule: LrSchedule::Constant,
+            ema_decay: None,
         }
     }
 }
@@ -179,6 +187,7 @@ pub struct PoolTrainer<'d> {
     pool_targets: Vec<[f32; 2]>,
     rng: ChaCha8Rng,
     adam: Adam,
+    ema: Option<Ema>,
     workspace: TrainWorkspace,
     pass: LossAndGradients,
     batch: Vec<f32>,
@@ -224,6 +233,14 @@ impl<'d> PoolTrainer<'d> {
         if !adam_ok {
             return setting("adam", format!("{a:?}"), "finite learning_rate > 0, betas in 0..1, finite eps > 0");
         }
+        if train.schedule.check().is_err() {
+            return setting("schedule", format!("{:?}", train.schedule), "final_fraction in 0..=1");
+        }
+        if let Some(d) = train.ema_decay {
+            if !(0.0..1.0).contains(&d) {
+                return setting("ema_decay", d.to_string(), "0 <= decay < 1");
+            }
+        }
         let engine = Engine::new(&model)?;
         let mut rng = ChaCha8Rng::seed_from_u64(train.seed);
         rng.set_stream(1);
@@ -243,9 +260,11 @@ impl<'d> PoolTrainer<'d> {
         let pool = engine.initial_states(pool_shape, &readings)?;
         let lengths: Vec<usize> = model.parameters().iter().map(|t| t.len()).collect();
         let workspace = engine.workspace();
+        let ema = train.ema_decay.map(|d| Ema::new(d, &model.parameters()));
         Ok(PoolTrainer {
             config: train,
             adam: Adam::new(train.adam, &lengths),
+            ema,
             shape: BoardShape::new(train.batch_size, data.rows, data.cols),
             model,
             engine,
@@ -273,9 +292,21 @@ impl<'d> PoolTrainer<'d> {
         &self.model
     }
 
-    /// Take the trained model.
+    /// Take the trained model (the last weights, as the paper keeps them).
     pub fn into_model(self) -> NcaModel {
         self.model
+    }
+
+    /// The model to keep: the moving average of the weights when
+    /// [`TrainConfig::ema_decay`] is set, otherwise the last weights.
+    pub fn averaged_model(&self) -> NcaModel {
+        let mut m = self.model.clone();
+        if let Some(ema) = &self.ema {
+            for (dst, src) in m.parameters_mut().into_iter().zip(ema.tensors()) {
+                dst.copy_from_slice(src);
+            }
+        }
+        m
     }
 
     /// The loss of every step so far.
@@ -339,8 +370,12 @@ impl<'d> PoolTrainer<'d> {
                 normalize_gradient(g);
             }
         }
-        self.adam.update(&mut self.model.parameters_mut(), &self.pass.gradients.tensors());
+        let factor = cfg.schedule.factor(self.step - 1, cfg.steps);
+        self.adam.update_scaled(&mut self.model.parameters_mut(), &self.pass.gradients.tensors(), factor);
         self.engine.set_weights(&self.model)?;
+        if let Some(ema) = &mut self.ema {
+            ema.update(&self.model.parameters());
+        }
 
         // Reset the worst samples to fresh initial states, then write the batch back.
         let n_reset = ((cfg.reset_fraction as f64) * batch as f64 + 1e-9).floor() as usize;

@@ -15,7 +15,7 @@ use ncasense_baseline::{train_cnn, CnnConfig, CnnModel, CnnTrainSettings};
 use ncasense_data::{Dataset, ReadingKind};
 use ncasense_model::{NcaConfig, NcaModel};
 use ncasense_train::scalability::{place, rasterize, TETROMINOES};
-use ncasense_train::{PoolTrainer, TrainConfig, TrainingData};
+use ncasense_train::{PoolTrainer, TrainConfig, TrainProtocol, TrainingData};
 
 /// Receives the progress of a run: one stage at a time, each with a known amount of work.
 pub trait Progress {
@@ -98,7 +98,8 @@ pub(super) fn train_nca(
 ) -> Result<(NcaModel, TrainingSummary), ReproduceError> {
     stage.start(&format!("train {name}"), steps as u64);
     let t0 = Instant::now();
-    let cfg = TrainConfig { steps, seed, ..TrainConfig::default() };
+    // `reproduce` reproduces the paper: its protocol, never the improved one.
+    let cfg = TrainConfig { steps, ..TrainProtocol::Paper.plan(seed).config };
     let mut trainer = PoolTrainer::new(config, cfg, data)?;
     let mut losses = Vec::with_capacity(steps);
     let progress = &mut *stage.progress;
