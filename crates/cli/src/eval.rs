@@ -1,7 +1,8 @@
 //! `ncasense eval`: the accuracy protocol's figures for a saved model of either kind (NCA or
 //! CNN, told apart by the file's metadata) on a data-set folder
 //! (`ncasense::experiments::evaluate_saved`): mean, median, sd, quartiles, per-object means,
-//! the board-centre guess for scale, and with `--faults` every fault curve.
+//! the board-centre guess for scale, with `--faults` every fault curve, and for a data set of
+//! moving objects the tracking error and lag (`experiments::tracking::track_dataset`).
 
 use std::path::PathBuf;
 
@@ -10,6 +11,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use ncasense::dataset::Dataset;
 use ncasense::experiments::evaluate::EvaluateOptions;
+use ncasense::experiments::tracking::{markdown_table, track_dataset};
 use ncasense::experiments::{evaluate_saved, FaultOptions, SavedModel};
 use ncasense::train::TrainingData;
 
@@ -50,10 +52,21 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let pitch = data.info.geometry.pitch as f32;
     let ev = evaluate_saved(&model, &set, Some(&data.sample_objects()), pitch, &options, faults)
         .with_context(|| format!("evaluating {} on {}", args.model.display(), args.data.display()))?;
+    let (kind, threshold, seed) = (args.readings.kind(), args.readings.threshold, args.seed.seed);
+    let tracking = match &model {
+        SavedModel::Nca(m) => track_dataset(m, &data, kind, threshold, seed)?,
+        SavedModel::Cnn(_) => None,
+    };
     let text = if args.json {
-        serde_json::to_string_pretty(&ev)? + "\n"
+        let mut v = serde_json::to_value(&ev)?;
+        if let Some(points) = &tracking {
+            v["tracking"] = serde_json::to_value(points)?;
+        }
+        serde_json::to_string_pretty(&v)? + "\n"
     } else {
-        format!("{} on {}: {}", args.model.display(), args.data.display(), ev.to_text())
+        let track = tracking
+            .map_or(String::new(), |p| format!("tracking its sequences (error / lag):\n{}", markdown_table(&p)));
+        format!("{} on {}: {}{track}", args.model.display(), args.data.display(), ev.to_text())
     };
     write_output(None, &text)
 }

@@ -378,6 +378,51 @@ pub fn tracking_table(
     Ok(out)
 }
 
+/// The mean speed of the true centre over `tracks`, mm/s (path length over duration, frames
+/// across gaps left out).
+pub fn mean_speed(tracks: &[SequenceTrack]) -> f64 {
+    let (mut length, mut seconds) = (0.0, 0.0);
+    for t in tracks {
+        for (w, f) in t.truth.windows(2).zip(t.frames.windows(2)) {
+            if f[1] == f[0] + 1 {
+                length += distance(w[0], w[1]);
+                seconds += 1.0 / t.frame_rate_hz;
+            }
+        }
+    }
+    if seconds > 0.0 {
+        length / seconds
+    } else {
+        0.0
+    }
+}
+
+/// Tracking on a data set's own sequences (what `ncasense eval` adds for a data set with
+/// sequences): `model` run both ways at 1, 2, 5 and 10 steps per frame, the speed the
+/// sequences' mean speed; `None` when the data set has no sequences.
+pub fn track_dataset(
+    model: &NcaModel,
+    data: &Dataset,
+    kind: ReadingKind,
+    threshold: Option<f32>,
+    seed: u64,
+) -> Result<Option<Vec<TrackingPoint>>, TrackingError> {
+    let tracks = sequence_tracks(data, kind, threshold);
+    if tracks.is_empty() {
+        return Ok(None);
+    }
+    let speed = (mean_speed(&tracks) * 10.0).round() / 10.0;
+    let (rows, cols) = (data.info.geometry.rows, data.info.geometry.cols);
+    let mut out = Vec::new();
+    for running in [Running::Carried, Running::Reset] {
+        for n in [1, 2, 5, 10] {
+            let mut t = tracks.clone();
+            out.push(track(model, rows, cols, &mut t, running, n, speed, LagSearch::default(), seed)?);
+        }
+    }
+    Ok(Some(out))
+}
+
 /// The points as a Markdown table: one row per speed and way of running, one column per
 /// step count, each cell `error mm / lag ms`.
 pub fn markdown_table(points: &[TrackingPoint]) -> String {
@@ -504,6 +549,30 @@ mod tests {
         assert!(e.to_string().contains("steps per frame 0: accepted range is 1..=1000"), "{e}");
         let e = run_tracks(&model, 3, 4, &mut a, Running::Carried, 1, 9).unwrap_err();
         assert!(e.to_string().contains("16 readings but the board is 3x4"), "{e}");
+    }
+
+    #[test]
+    fn a_data_sets_sequences_are_tracked_at_their_speed() {
+        use ncasense_board::objects::catalogue_object;
+        let twin = GenerateOptions { objects: vec![catalogue_object("A").unwrap()], ..GenerateOptions::quick(2) };
+        let motion = MotionSettings {
+            kind: Some(MotionKind::Line),
+            frames: 30,
+            sequences: 2,
+            speed_mm_s: 40.0,
+            ..Default::default()
+        };
+        let data = generate_motion(&twin, &motion).unwrap().dataset;
+        let tracks = sequence_tracks(&data, ReadingKind::Calibrated, None);
+        assert_eq!((tracks.len(), tracks[0].readings.len(), tracks[0].readings[0].len()), (2, 30, 16));
+        assert!((mean_speed(&tracks) - 40.0).abs() < 2.0, "{}", mean_speed(&tracks));
+        let model = NcaModel::new(NcaConfig::paper_absolute(), &mut ChaCha8Rng::seed_from_u64(3));
+        let points = track_dataset(&model, &data, ReadingKind::Calibrated, None, 1).unwrap().unwrap();
+        assert_eq!(points.len(), 8);
+        assert!(points.iter().all(|p| p.frames == 20 && p.mean_error_mm.is_finite() && p.lag.is_some()));
+        let still = GenerateOptions { placements_per_object: Some(1), ..GenerateOptions::quick(1) };
+        let still = ncasense_data::generate(&still).unwrap().dataset;
+        assert_eq!(track_dataset(&model, &still, ReadingKind::Calibrated, None, 1).unwrap(), None);
     }
 
     #[test]
