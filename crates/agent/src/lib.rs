@@ -48,7 +48,7 @@ pub use layout::{LayoutError, StateLayout, Variant};
 pub use perception::{perceive, Neighbourhood, PerceptionKernels};
 pub use quant::{QuantRuleError, QuantizedRule, QuantizedWeights};
 pub use readout::{is_active, is_active_reading, EstimateMean, EstimateOrder, Readout};
-pub use rule::{MlpWeights, RuleError, UpdateRule};
+pub use rule::{MlpWeights, Rule, RuleError, RuleWeights, UpdateRule};
 pub use state::{
     assemble_block, Agent, AgentState, CellRule, StateBlock, StateSizeError, PAPER_ABSOLUTE_CHANNELS,
     PAPER_RELATIVE_CHANNELS,

@@ -33,9 +33,9 @@
 //! the generated C reference computes bit-identical results when compiled without FMA
 //! contraction.
 
-use crate::layout::{StateLayout, Variant};
-use crate::perception::{perceive, Neighbourhood, PerceptionKernels};
-use crate::rule::RuleError;
+use crate::layout::StateLayout;
+use crate::perception::perceive;
+use crate::rule::{check_lengths, Rule, RuleError, RuleWeights};
 use crate::{FILTERS_PER_CHANNEL, MAX_CHANNELS, MAX_HIDDEN_UNITS};
 
 /// Largest magnitude of a symmetric int8 value (weights and perception features).
@@ -129,49 +129,31 @@ pub fn round_clamped(v: f32, lo: f32, hi: f32) -> i32 {
 }
 
 /// One agent's int8 update rule: layout, neighbourhood, variant and quantized weights.
-#[derive(Clone, Copy, Debug)]
-pub struct QuantizedRule<'a> {
-    layout: StateLayout,
-    neighbourhood: Neighbourhood,
-    variant: Variant,
-    kernels: PerceptionKernels,
-    weights: QuantizedWeights<'a>,
-}
+pub type QuantizedRule<'a> = Rule<QuantizedWeights<'a>>;
 
-impl<'a> QuantizedRule<'a> {
-    /// Build a rule, checking the layout, every tensor length and every scale.
-    pub fn new(
-        layout: StateLayout,
-        neighbourhood: Neighbourhood,
-        variant: Variant,
-        weights: QuantizedWeights<'a>,
-    ) -> Result<Self, QuantRuleError> {
-        layout.check().map_err(RuleError::from)?;
-        let hu = weights.hidden_units;
-        if hu == 0 || hu > MAX_HIDDEN_UNITS {
-            return Err(RuleError::HiddenUnits { hidden_units: hu, max: MAX_HIDDEN_UNITS }.into());
-        }
-        let pw = layout.perception_width();
-        let uw = layout.update_width();
-        for (tensor, expected, found) in [
-            ("input_inv_scale", pw, weights.input_inv_scale.len()),
-            ("w1", hu * pw, weights.w1.len()),
-            ("w1_scale", hu, weights.w1_scale.len()),
-            ("b1", hu, weights.b1.len()),
-            ("w2", uw * hu, weights.w2.len()),
-            ("w2_scale", uw, weights.w2_scale.len()),
-            ("b2", uw, weights.b2.len()),
-        ] {
-            if expected != found {
-                return Err(RuleError::WeightLength { tensor, expected, found }.into());
-            }
-        }
-        // (tensor, values, whether 0 is allowed): inverse scales must be > 0, factors >= 0.
+impl RuleWeights for QuantizedWeights<'_> {
+    type Error = QuantRuleError;
+    fn hidden_units(&self) -> usize {
+        self.hidden_units
+    }
+    /// Every tensor length, and every scale: inverse scales must be > 0, factors >= 0.
+    fn check(&self, layout: StateLayout) -> Result<(), QuantRuleError> {
+        let (hu, pw, uw) = (self.hidden_units, layout.perception_width(), layout.update_width());
+        check_lengths(&[
+            ("input_inv_scale", pw, self.input_inv_scale.len()),
+            ("w1", hu * pw, self.w1.len()),
+            ("w1_scale", hu, self.w1_scale.len()),
+            ("b1", hu, self.b1.len()),
+            ("w2", uw * hu, self.w2.len()),
+            ("w2_scale", uw, self.w2_scale.len()),
+            ("b2", uw, self.b2.len()),
+        ])?;
+        // (tensor, values, whether 0 is allowed).
         let checks: [(&'static str, &[f32], bool); 4] = [
-            ("input_inv_scale", weights.input_inv_scale, false),
-            ("w1_scale", weights.w1_scale, true),
-            ("hidden_inv_scale", core::slice::from_ref(&weights.hidden_inv_scale), false),
-            ("w2_scale", weights.w2_scale, true),
+            ("input_inv_scale", self.input_inv_scale, false),
+            ("w1_scale", self.w1_scale, true),
+            ("hidden_inv_scale", core::slice::from_ref(&self.hidden_inv_scale), false),
+            ("w2_scale", self.w2_scale, true),
         ];
         for (tensor, values, zero_ok) in checks {
             let ok = |v: f32| v.is_finite() && (v > 0.0 || (zero_ok && v == 0.0));
@@ -179,32 +161,29 @@ impl<'a> QuantizedRule<'a> {
                 return Err(QuantRuleError::Scale { tensor, index, value });
             }
         }
-        Ok(QuantizedRule { layout, neighbourhood, variant, kernels: neighbourhood.kernels(), weights })
+        Ok(())
     }
+    /// The int8 MLP's residual: integer sums of both layers, dequantized per output.
+    fn residual(rule: &Rule<Self>, block: &[f32], delta: &mut [f32]) {
+        let uw = rule.layout().update_width();
+        let w = rule.weights();
+        let hu = w.hidden_units;
+        let mut features = [0i8; FILTERS_PER_CHANNEL * MAX_CHANNELS];
+        let mut hidden = [0u8; MAX_HIDDEN_UNITS];
+        rule.activations(block, &mut features, &mut hidden);
+        let hidden = &hidden[..hu];
+        for (k, d) in delta[..uw].iter_mut().enumerate() {
+            let row = &w.w2[k * hu..(k + 1) * hu];
+            let mut acc: i32 = 0;
+            for (&wt, &p) in row.iter().zip(hidden) {
+                acc += wt as i32 * p as i32;
+            }
+            *d = acc as f32 * w.w2_scale[k] + w.b2[k];
+        }
+    }
+}
 
-    /// The state layout.
-    pub fn layout(&self) -> StateLayout {
-        self.layout
-    }
-    /// The neighbourhood.
-    pub fn neighbourhood(&self) -> Neighbourhood {
-        self.neighbourhood
-    }
-    /// The variant.
-    pub fn variant(&self) -> Variant {
-        self.variant
-    }
-    /// The quantized weights.
-    pub fn weights(&self) -> &QuantizedWeights<'a> {
-        &self.weights
-    }
-
-    /// Whether a cell with this state updates when it fires (see
-    /// [`UpdateRule::is_active`](crate::UpdateRule::is_active)).
-    pub fn is_active(&self, state: &[f32]) -> bool {
-        crate::readout::is_active(&self.layout, self.variant, state)
-    }
-
+impl QuantizedRule<'_> {
     /// The integer activations for a neighbourhood `block`: the int8 perception vector to
     /// `features[..perception_width]` and the uint8 hidden activations to
     /// `hidden[..hidden_units]`.
@@ -212,12 +191,12 @@ impl<'a> QuantizedRule<'a> {
     /// # Panics
     /// If `block`, `features` or `hidden` is too short.
     pub fn activations(&self, block: &[f32], features: &mut [i8], hidden: &mut [u8]) {
-        let c = self.layout.channels();
-        let pw = self.layout.perception_width();
-        let hu = self.weights.hidden_units;
-        let w = &self.weights;
+        let c = self.layout().channels();
+        let pw = self.layout().perception_width();
+        let w = self.weights();
+        let hu = w.hidden_units;
         let mut real = [0.0f32; FILTERS_PER_CHANNEL * MAX_CHANNELS];
-        perceive(&self.kernels, c, block, &mut real);
+        perceive(self.kernels(), c, block, &mut real);
         let features = &mut features[..pw];
         for ((q, &x), &inv) in features.iter_mut().zip(&real[..pw]).zip(w.input_inv_scale) {
             *q = round_clamped(x * inv, -INT8_LIMIT, INT8_LIMIT) as i8;
@@ -233,43 +212,12 @@ impl<'a> QuantizedRule<'a> {
             *p = round_clamped(h * w.hidden_inv_scale, 0.0, UINT8_LIMIT) as u8;
         }
     }
-
-    /// The residual outputs for a neighbourhood `block`, written to `delta[..update_width]`.
-    /// Does not apply the activity rule.
-    pub fn residual(&self, block: &[f32], delta: &mut [f32]) {
-        let uw = self.layout.update_width();
-        let hu = self.weights.hidden_units;
-        let w = &self.weights;
-        let mut features = [0i8; FILTERS_PER_CHANNEL * MAX_CHANNELS];
-        let mut hidden = [0u8; MAX_HIDDEN_UNITS];
-        self.activations(block, &mut features, &mut hidden);
-        let hidden = &hidden[..hu];
-        for (k, d) in delta[..uw].iter_mut().enumerate() {
-            let row = &w.w2[k * hu..(k + 1) * hu];
-            let mut acc: i32 = 0;
-            for (&wt, &p) in row.iter().zip(hidden) {
-                acc += wt as i32 * p as i32;
-            }
-            *d = acc as f32 * w.w2_scale[k] + w.b2[k];
-        }
-    }
-
-    /// One firing of the agent, as [`UpdateRule::step`](crate::UpdateRule::step) but with the
-    /// int8 MLP: `out[..channels]` becomes the centre state of `block` plus the residual on the
-    /// estimate and hidden channels.
-    pub fn step(&self, block: &[f32], out: &mut [f32]) {
-        crate::firing::fire(&self.layout, self.variant, block, out, |block, delta| self.residual(block, delta));
-    }
-
-    /// Multiply-adds of one firing: the f32 perception and the two integer layers.
-    pub fn multiply_adds(&self) -> usize {
-        crate::MultiplyAdds::of(&self.layout, self.neighbourhood, self.weights.hidden_units).total()
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::{Neighbourhood, Variant};
 
     #[test]
     fn rounding_is_half_away_from_zero_and_saturates() {

@@ -68,42 +68,52 @@ impl From<LayoutError> for RuleError {
     }
 }
 
-/// One agent's complete update rule: layout, neighbourhood, variant and MLP weights.
+/// The numbers of one kind of MLP a [`Rule`] runs: the f32 [`MlpWeights`] or the int8
+/// [`QuantizedWeights`](crate::QuantizedWeights). A rule's layout, neighbourhood, activity rule,
+/// firing and multiply-add count are the same for both; only the checks of the weights and the
+/// residual's arithmetic differ.
+pub trait RuleWeights: Sized {
+    /// Why the weights do not fit a layout.
+    type Error: From<RuleError>;
+    /// Width of the hidden layer.
+    fn hidden_units(&self) -> usize;
+    /// Check every tensor's length (and, where there are any, its scales) against `layout`;
+    /// the hidden-unit count is checked before this is called.
+    fn check(&self, layout: StateLayout) -> Result<(), Self::Error>;
+    /// The MLP's residual outputs of `rule` for a neighbourhood `block` (see [`perceive`] for
+    /// its layout), written to `delta[..update_width]`. Does not apply the activity rule.
+    fn residual(rule: &Rule<Self>, block: &[f32], delta: &mut [f32]);
+}
+
+/// One agent's complete update rule: layout, neighbourhood, variant and MLP weights `W`
+/// ([`UpdateRule`] for f32, [`QuantizedRule`](crate::QuantizedRule) for int8).
 #[derive(Clone, Copy, Debug)]
-pub struct UpdateRule<'a> {
+pub struct Rule<W> {
     layout: StateLayout,
     neighbourhood: Neighbourhood,
     variant: Variant,
     kernels: PerceptionKernels,
-    weights: MlpWeights<'a>,
+    weights: W,
 }
 
-impl<'a> UpdateRule<'a> {
-    /// Build a rule, checking the layout and every weight length.
+/// The f32 update rule, as trained.
+pub type UpdateRule<'a> = Rule<MlpWeights<'a>>;
+
+impl<W: RuleWeights> Rule<W> {
+    /// Build a rule, checking the layout, the hidden-unit count and the weights.
     pub fn new(
         layout: StateLayout,
         neighbourhood: Neighbourhood,
         variant: Variant,
-        weights: MlpWeights<'a>,
-    ) -> Result<Self, RuleError> {
-        layout.check()?;
-        let hu = weights.hidden_units;
+        weights: W,
+    ) -> Result<Self, W::Error> {
+        layout.check().map_err(RuleError::from)?;
+        let hu = weights.hidden_units();
         if hu == 0 || hu > MAX_HIDDEN_UNITS {
-            return Err(RuleError::HiddenUnits { hidden_units: hu, max: MAX_HIDDEN_UNITS });
+            return Err(RuleError::HiddenUnits { hidden_units: hu, max: MAX_HIDDEN_UNITS }.into());
         }
-        let pw = layout.perception_width();
-        let uw = layout.update_width();
-        for (tensor, expected, found) in [
-            ("w1", hu * pw, weights.w1.len()),
-            ("b1", hu, weights.b1.len()),
-            ("w2", uw * hu, weights.w2.len()),
-            ("b2", uw, weights.b2.len()),
-        ] {
-            if expected != found {
-                return Err(RuleError::WeightLength { tensor, expected, found });
-            }
-        }
-        Ok(UpdateRule { layout, neighbourhood, variant, kernels: neighbourhood.kernels(), weights })
+        weights.check(layout)?;
+        Ok(Rule { layout, neighbourhood, variant, kernels: neighbourhood.kernels(), weights })
     }
 
     /// The state layout.
@@ -119,7 +129,7 @@ impl<'a> UpdateRule<'a> {
         self.variant
     }
     /// The MLP weights.
-    pub fn weights(&self) -> &MlpWeights<'a> {
+    pub fn weights(&self) -> &W {
         &self.weights
     }
     /// The masked perception filters.
@@ -133,10 +143,71 @@ impl<'a> UpdateRule<'a> {
         crate::readout::is_active(&self.layout, self.variant, state)
     }
 
+    /// The MLP's residual outputs for a neighbourhood `block` (see [`perceive`] for its
+    /// layout), written to `delta[..update_width]`. Does not apply the activity rule.
+    pub fn residual(&self, block: &[f32], delta: &mut [f32]) {
+        W::residual(self, block, delta)
+    }
+
+    /// One firing of the agent: `out` becomes the centre state of `block` plus the residual
+    /// on the estimate and hidden channels (or the unchanged centre state when the relative
+    /// variant's cell is not in contact). `out` must be `channels` long.
+    pub fn step(&self, block: &[f32], out: &mut [f32]) {
+        crate::firing::fire(&self.layout, self.variant, block, out, |block, delta| self.residual(block, delta));
+    }
+
+    /// Number of multiply-adds of one firing (perception plus both layers; for int8, the f32
+    /// perception and the two integer layers).
+    pub fn multiply_adds(&self) -> usize {
+        crate::MultiplyAdds::of(&self.layout, self.neighbourhood, self.weights.hidden_units()).total()
+    }
+}
+
+/// Check each `(tensor, expected, found)` length.
+pub(crate) fn check_lengths(lengths: &[(&'static str, usize, usize)]) -> Result<(), RuleError> {
+    match lengths.iter().find(|(_, expected, found)| expected != found) {
+        Some(&(tensor, expected, found)) => Err(RuleError::WeightLength { tensor, expected, found }),
+        None => Ok(()),
+    }
+}
+
+impl RuleWeights for MlpWeights<'_> {
+    type Error = RuleError;
+    fn hidden_units(&self) -> usize {
+        self.hidden_units
+    }
+    fn check(&self, layout: StateLayout) -> Result<(), RuleError> {
+        let (hu, pw, uw) = (self.hidden_units, layout.perception_width(), layout.update_width());
+        check_lengths(&[
+            ("w1", hu * pw, self.w1.len()),
+            ("b1", hu, self.b1.len()),
+            ("w2", uw * hu, self.w2.len()),
+            ("b2", uw, self.b2.len()),
+        ])
+    }
+    fn residual(rule: &Rule<Self>, block: &[f32], delta: &mut [f32]) {
+        let uw = rule.layout.update_width();
+        let hu = rule.weights.hidden_units;
+        let mut features = [0.0f32; FILTERS_PER_CHANNEL * MAX_CHANNELS];
+        let mut hidden = [0.0f32; MAX_HIDDEN_UNITS];
+        rule.activations(block, &mut features, &mut hidden);
+        let hidden = &hidden[..hu];
+        for (k, d) in delta[..uw].iter_mut().enumerate() {
+            let row = &rule.weights.w2[k * hu..(k + 1) * hu];
+            let mut acc = rule.weights.b2[k];
+            for (w, h) in row.iter().zip(hidden) {
+                acc += w * h;
+            }
+            *d = acc;
+        }
+    }
+}
+
+impl UpdateRule<'_> {
     /// The first half of the MLP for a neighbourhood `block`: the perception vector goes to
     /// `features[..perception_width]` and the hidden layer's activations (after the ReLU) to
-    /// `hidden[..hidden_units]`. Used by [`UpdateRule::residual`] and by quantizers that need
-    /// the activation ranges.
+    /// `hidden[..hidden_units]`. Used by [`Rule::residual`] and by quantizers that need the
+    /// activation ranges.
     ///
     /// # Panics
     /// If `block`, `features` or `hidden` is too short.
@@ -154,37 +225,6 @@ impl<'a> UpdateRule<'a> {
             }
             *h = if acc > 0.0 { acc } else { 0.0 };
         }
-    }
-
-    /// The MLP's residual outputs for a neighbourhood `block` (see [`perceive`] for its
-    /// layout), written to `delta[..update_width]`. Does not apply the activity rule.
-    pub fn residual(&self, block: &[f32], delta: &mut [f32]) {
-        let uw = self.layout.update_width();
-        let hu = self.weights.hidden_units;
-        let mut features = [0.0f32; FILTERS_PER_CHANNEL * MAX_CHANNELS];
-        let mut hidden = [0.0f32; MAX_HIDDEN_UNITS];
-        self.activations(block, &mut features, &mut hidden);
-        let hidden = &hidden[..hu];
-        for (k, d) in delta[..uw].iter_mut().enumerate() {
-            let row = &self.weights.w2[k * hu..(k + 1) * hu];
-            let mut acc = self.weights.b2[k];
-            for (w, h) in row.iter().zip(hidden) {
-                acc += w * h;
-            }
-            *d = acc;
-        }
-    }
-
-    /// One firing of the agent: `out` becomes the centre state of `block` plus the residual
-    /// on the estimate and hidden channels (or the unchanged centre state when the relative
-    /// variant's cell is not in contact). `out` must be `channels` long.
-    pub fn step(&self, block: &[f32], out: &mut [f32]) {
-        crate::firing::fire(&self.layout, self.variant, block, out, |block, delta| self.residual(block, delta));
-    }
-
-    /// Number of multiply-adds of one firing (perception plus both layers).
-    pub fn multiply_adds(&self) -> usize {
-        crate::MultiplyAdds::of(&self.layout, self.neighbourhood, self.weights.hidden_units).total()
     }
 }
 
