@@ -10,6 +10,13 @@ let latest = null;
 let drawn = true;
 let nextId = 1;
 const history = []; // {t, x, y, err}
+// The page's latency: drawing time minus the time the session handed the frame over, ms, for
+// the last LATENCY_SAMPLES frames drawn (a ring).
+const LATENCY_SAMPLES = 2000;
+const latency = [];
+let latencyNext = 0;
+let measuredFrames = -1;
+let latencyShown = 0;
 
 function socketUrl() {
   const token = new URLSearchParams(location.search).get("token");
@@ -80,8 +87,31 @@ function frameDone() {
   if (drawn) return;
   drawBoard();
   drawPlot();
+  measureLatency();
   drawn = true;
   send({ type: "ready" });
+}
+
+// Wall-clock now, ms since the Unix epoch (sub-millisecond where the browser allows).
+function wallMs() {
+  return performance.timeOrigin + performance.now();
+}
+
+function measureLatency() {
+  if (!latest || !latest.frame || typeof latest.decoded_unix_ms !== "number" || latest.frames === measuredFrames) return;
+  measuredFrames = latest.frames;
+  const ms = wallMs() - latest.decoded_unix_ms;
+  if (latency.length < LATENCY_SAMPLES) latency.push(ms); else latency[latencyNext] = ms;
+  latencyNext = (latencyNext + 1) % LATENCY_SAMPLES;
+  // The figures at most twice a second (sorting is the page's cost, not the server's).
+  const now = performance.now();
+  if (now - latencyShown < 500 && latency.length > 1) return;
+  latencyShown = now;
+  const sorted = latency.slice().sort((a, b) => a - b);
+  const rank = (p) => sorted[Math.min(sorted.length - 1, Math.max(0, Math.ceil(p * sorted.length) - 1))];
+  $("latency-median").textContent = fmt(rank(0.5), 2);
+  $("latency-p99").textContent = fmt(rank(0.99), 2);
+  $("latency-n").textContent = sorted.length;
 }
 
 function fmt(v, digits) {

@@ -80,6 +80,8 @@ pub fn drive(
     server.publish(&state);
     let mut ended = false;
     let mut recordings = 0u32;
+    // When the newest frame was handed over (the pages measure their latency from it).
+    let mut decoded_at = None;
     let end = loop {
         if server.interrupted() {
             break DriveEnd::Interrupted;
@@ -98,6 +100,7 @@ pub fn drive(
         match update {
             None => {}
             Some(Update::Frame(frame)) => {
+                decoded_at = Some(SystemTime::now());
                 on_frame(&frame)?;
                 state.frames += 1;
                 state.frame = Some(*frame);
@@ -115,7 +118,7 @@ pub fn drive(
             state.stats = stats.stream;
             state.recording = stats.recording;
             state.replay = options.replay.as_ref().map(|r| r.state());
-            server.publish(&state);
+            server.publish_decoded(&state, decoded_at);
         }
         if options.frames.is_some_and(|n| state.frames >= n) {
             break DriveEnd::FrameLimit;

@@ -88,14 +88,27 @@ pub struct Snapshot {
     pub replay: Option<ReplayState>,
 }
 
+/// A [`Snapshot`] as it goes on the socket: its fields and, when it brings a new frame, the
+/// wall-clock time at which the session handed that frame over.
+#[derive(Clone, Debug, Serialize)]
+pub struct StampedSnapshot<'a> {
+    /// The snapshot.
+    #[serde(flatten)]
+    pub snapshot: &'a Snapshot,
+    /// Milliseconds since the Unix epoch at which the session handed the frame over (decoded,
+    /// turned into readings, the agents stepped); the page keeps the distribution of its
+    /// drawing time minus this (the dashboard's latency, shown on the page).
+    pub decoded_unix_ms: Option<f64>,
+}
+
 /// Server to page.
 #[derive(Clone, Debug, Serialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum ServerMessage<'a> {
     /// See [`Hello`].
     Hello(&'a Hello),
-    /// See [`Snapshot`].
-    Snapshot(&'a Snapshot),
+    /// See [`StampedSnapshot`].
+    Snapshot(StampedSnapshot<'a>),
     /// See [`Reply`].
     Reply(&'a Reply),
 }

@@ -21,6 +21,7 @@ use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
+use std::time::{SystemTime, UNIX_EPOCH};
 
 use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
 use axum::extract::State;
@@ -30,7 +31,7 @@ use axum::routing::get;
 use axum::Router;
 use tokio::sync::{mpsc, watch};
 
-use crate::message::{ClientMessage, Command, Hello, Reply, ServerMessage, Snapshot};
+use crate::message::{ClientMessage, Command, Hello, Reply, ServerMessage, Snapshot, StampedSnapshot};
 
 /// Commands queued for the live loop at most; more are answered "busy".
 pub const COMMAND_QUEUE: usize = 16;
@@ -180,7 +181,16 @@ impl DashboardServer {
     /// Make `snapshot` the newest; pages get it when they ask for the next one (older ones
     /// not yet sent are dropped).
     pub fn publish(&self, snapshot: &Snapshot) {
-        let text = serde_json::to_string(&ServerMessage::Snapshot(snapshot)).expect("plain data serialises");
+        self.publish_decoded(snapshot, None);
+    }
+
+    /// [`DashboardServer::publish`], with the time at which the session handed the snapshot's
+    /// frame over (the page measures its latency from it; see [`StampedSnapshot`]).
+    pub fn publish_decoded(&self, snapshot: &Snapshot, decoded_at: Option<SystemTime>) {
+        let decoded_unix_ms =
+            decoded_at.and_then(|t| t.duration_since(UNIX_EPOCH).ok()).map(|d| d.as_secs_f64() * 1000.0);
+        let message = ServerMessage::Snapshot(StampedSnapshot { snapshot, decoded_unix_ms });
+        let text = serde_json::to_string(&message).expect("plain data serialises");
         self.snapshots.send_replace(Utf8Bytes::from(text));
     }
 

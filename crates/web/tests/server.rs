@@ -131,6 +131,16 @@ fn pages_get_the_hello_and_snapshots_with_the_expected_fields() {
             assert!(s["stats"][field].is_u64(), "{field}");
         }
         assert_eq!(s["truth"], serde_json::json!([0.5, 0.5]));
+        assert!(s["decoded_unix_ms"].is_null(), "no hand-over time given");
+        // With the time the frame was handed over, in ms since the Unix epoch (the page's
+        // latency is measured from it).
+        send(&mut ws, serde_json::json!({"type": "ready"})).await;
+        let at = std::time::UNIX_EPOCH + Duration::from_micros(1_700_000_000_123_456);
+        server.publish_decoded(&snapshot(8, 16), Some(at));
+        let s = next_json(&mut ws).await;
+        assert_eq!(s["frames"], 8);
+        let ms = s["decoded_unix_ms"].as_f64().unwrap();
+        assert!((ms - 1_700_000_000_123.456).abs() < 1e-3, "{ms}");
     });
 }
 
