@@ -62,14 +62,15 @@ pub struct TrainArgs {
     /// Model variant.
     #[arg(long, value_enum, default_value = "absolute")]
     pub variant: Variant,
-    /// Training steps (1..=10000000, MAX_TRAIN_STEPS).
-    #[arg(long, default_value_t = 5000, value_parser = train_steps)]
-    pub steps: usize,
+    /// Training steps (1..=10000000, MAX_TRAIN_STEPS); default: the NCA protocol's (paper
+    /// 5000, improved 12000), 5000 for the CNN.
+    #[arg(long, value_parser = train_steps)]
+    pub steps: Option<usize>,
     #[command(flatten)]
     pub seed: Seed,
-    /// NCA training protocol: `improved` (readings scaled from the training split, warm-up and
-    /// cosine decay of the learning rate, weight averaging; README "Training protocols") or
-    /// `paper` (the paper's exactly, as `reproduce` trains); the other flags apply to both.
+    /// NCA training protocol: `improved` (warm-up and cosine decay of the learning rate, weight
+    /// averaging, 12000 steps unless --steps; README "Training protocols") or `paper` (the
+    /// paper's exactly, as `reproduce` trains); the other flags apply to both.
     #[arg(long, value_enum, default_value = "improved")]
     pub protocol: TrainProtocol,
     /// Where to write the model: safetensors with the PyTorch names and self-describing
@@ -111,6 +112,17 @@ pub struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+impl TrainArgs {
+    /// `--steps`, or the default of the model and protocol.
+    fn steps(&self) -> usize {
+        match (self.steps, self.model) {
+            (Some(n), _) => n,
+            (None, ModelArg::Nca) => self.protocol.plan(0).config.steps,
+            (None, ModelArg::Cnn) => CnnTrainSettings::default().steps,
+        }
+    }
 }
 
 /// The most samples of the built-in disc-press or scalability data (`--samples`).
@@ -190,7 +202,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
             )?,
         },
     };
-    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(args.steps as u64) };
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(args.steps() as u64) };
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} [{elapsed_precise}<{eta_precise}] {msg}")
             .expect("valid template"),
@@ -198,7 +210,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let (model, curve) = match args.model {
         ModelArg::Nca => train_nca(&args, config, &data, &bar)?,
         ModelArg::Cnn => {
-            let settings = CnnTrainSettings { steps: args.steps, batch: args.batch, learning_rate: args.lr, seed };
+            let settings = CnnTrainSettings { steps: args.steps(), batch: args.batch, learning_rate: args.lr, seed };
             let trained = train_cnn_model(&data.set, settings, |step, loss| {
                 bar.set_position(step as u64);
                 if step % 10 == 0 {
@@ -232,7 +244,7 @@ fn train_nca(
     plan.config = TrainConfig {
         pool_size: args.pool,
         batch_size: args.batch,
-        steps: args.steps,
+        steps: args.steps(),
         loss: args.loss,
         adam: ncasense::train::AdamConfig { learning_rate: args.lr, ..Default::default() },
         fire_rate: args.fire_rate,
