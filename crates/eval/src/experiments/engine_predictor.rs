@@ -79,11 +79,8 @@ impl<'m> EngineNca<'m> {
 }
 
 impl Predictor for EngineNca<'_> {
-    fn rows(&self) -> usize {
-        self.rows
-    }
-    fn cols(&self) -> usize {
-        self.cols
+    fn board(&self) -> (usize, usize) {
+        (self.rows, self.cols)
     }
     fn predict(&self, readings: &[f32], alive: Option<&[bool]>, rng: &mut dyn RngCore) -> Vec<Option<[f32; 2]>> {
         let cells = self.rows * self.cols;

@@ -14,10 +14,8 @@ use ncasense_model::NcaModel;
 
 /// A model whose estimates the protocols measure.
 pub trait Predictor {
-    /// Board rows the model expects.
-    fn rows(&self) -> usize;
-    /// Board columns the model expects.
-    fn cols(&self) -> usize;
+    /// The board the model expects: (rows, columns).
+    fn board(&self) -> (usize, usize);
     /// Estimates for `readings` (`[n][rows*cols]`, row-major maps), one per map: `[x, y]`, or
     /// `None` for a map without a finite estimate (no agent counts, the model refused the map,
     /// or its answer is not a finite number). The protocols leave such maps out of their
@@ -35,11 +33,8 @@ fn finite(estimate: [f32; 2]) -> Option<[f32; 2]> {
 }
 
 impl Predictor for CnnModel {
-    fn rows(&self) -> usize {
-        self.config.rows
-    }
-    fn cols(&self) -> usize {
-        self.config.cols
+    fn board(&self) -> (usize, usize) {
+        (self.config.rows, self.config.cols)
     }
     fn predict(&self, readings: &[f32], alive: Option<&[bool]>, _rng: &mut dyn RngCore) -> Vec<Option<[f32; 2]>> {
         let estimates = match alive {
@@ -73,11 +68,8 @@ impl ConstantGuess {
 }
 
 impl Predictor for ConstantGuess {
-    fn rows(&self) -> usize {
-        self.rows
-    }
-    fn cols(&self) -> usize {
-        self.cols
+    fn board(&self) -> (usize, usize) {
+        (self.rows, self.cols)
     }
     fn predict(&self, readings: &[f32], _alive: Option<&[bool]>, _rng: &mut dyn RngCore) -> Vec<Option<[f32; 2]>> {
         let maps = readings.len().checked_div(self.rows * self.cols).unwrap_or(0);
@@ -243,11 +235,8 @@ pub(crate) fn map_steps(fixed: Option<usize>, model: &NcaModel, rng: &mut dyn Rn
 }
 
 impl Predictor for NcaPredictor<'_> {
-    fn rows(&self) -> usize {
-        self.rows
-    }
-    fn cols(&self) -> usize {
-        self.cols
+    fn board(&self) -> (usize, usize) {
+        (self.rows, self.cols)
     }
     fn predict(&self, readings: &[f32], alive: Option<&[bool]>, rng: &mut dyn RngCore) -> Vec<Option<[f32; 2]>> {
         let cells = self.rows * self.cols;

@@ -22,8 +22,8 @@ pub type SampleSet = TrainingData;
 /// the predictor's board.
 pub fn check_for(set: &SampleSet, predictor: &dyn Predictor) -> Result<(), ExperimentError> {
     set.validate()?;
-    if (predictor.rows(), predictor.cols()) != (set.rows, set.cols) {
-        return Err(ExperimentError::Board { model: (predictor.rows(), predictor.cols()), data: (set.rows, set.cols) });
+    if predictor.board() != (set.rows, set.cols) {
+        return Err(ExperimentError::Board { model: predictor.board(), data: (set.rows, set.cols) });
     }
     Ok(())
 }
@@ -350,11 +350,8 @@ mod tests {
     /// real, simple estimator; exact when the truth is that centroid).
     struct Centroid;
     impl Predictor for Centroid {
-        fn rows(&self) -> usize {
-            4
-        }
-        fn cols(&self) -> usize {
-            4
+        fn board(&self) -> (usize, usize) {
+            (4, 4)
         }
         fn predict(&self, readings: &[f32], alive: Option<&[bool]>, _rng: &mut dyn RngCore) -> Vec<Option<[f32; 2]>> {
             readings
@@ -409,11 +406,8 @@ mod tests {
     fn maps_without_an_estimate_are_counted_not_averaged() {
         struct EveryOther;
         impl Predictor for EveryOther {
-            fn rows(&self) -> usize {
-                4
-            }
-            fn cols(&self) -> usize {
-                4
+            fn board(&self) -> (usize, usize) {
+                (4, 4)
             }
             fn predict(&self, readings: &[f32], _: Option<&[bool]>, _: &mut dyn RngCore) -> Vec<Option<[f32; 2]>> {
                 (0..readings.len() / 16).map(|k| (k % 2 == 0).then_some([0.0, 0.0])).collect()
