@@ -15,6 +15,7 @@ pub mod reproduce;
 pub mod results;
 pub mod saved_model;
 pub mod scalability;
+pub mod several;
 pub mod stats;
 pub mod tracking;
 pub mod training;
