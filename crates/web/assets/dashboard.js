@@ -187,7 +187,9 @@ function drawBoard() {
   const b = hello.board;
   const W = b.cols * b.pitch_mm, H = b.rows * b.pitch_mm;
   const margin = 24 * (window.devicePixelRatio || 1);
-  const scale = Math.min((canvas.width - 2 * margin) / W, (canvas.height - 2 * margin) / H);
+  // Half a coil pitch around the board stays in view: estimates just off the board are drawn.
+  const reach = b.pitch_mm / 2;
+  const scale = Math.min((canvas.width - 2 * margin) / (W + 2 * reach), (canvas.height - 2 * margin) / (H + 2 * reach));
   const cx = canvas.width / 2, cy = canvas.height / 2;
   const px = (x) => cx + x * scale;
   const py = (y) => cy - y * scale; // +y up
