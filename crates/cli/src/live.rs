@@ -11,14 +11,13 @@
 //! columns.
 
 use std::path::PathBuf;
-use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use ncasense::device::append::{append_recording, check_append_target};
 use ncasense::device::record::PlacementLabel;
 use ncasense::device::session::{
-    DatasetConfig, LiveSession, RecordingConfig, SessionConfig, SessionError, StreamError, Update,
+    DatasetConfig, LiveSession, RecordingConfig, SessionConfig, SessionError, StreamError,
 };
 use ncasense::model::{NcaConfig, NcaModel};
 use rand::SeedableRng;
@@ -73,10 +72,10 @@ pub struct LiveArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     #[command(flatten)]
-    pub web: crate::web::WebArgs,
+    pub web: ncasense_web::WebOptions,
     #[cfg(feature = "ros2")]
     #[command(flatten)]
-    pub ros: crate::ros::RosArgs,
+    pub ros: ncasense_ros2::RosOptions,
 }
 
 /// The session's settings from the options, and the view's labels.
@@ -171,7 +170,7 @@ pub fn run(args: LiveArgs) -> Result<()> {
         };
         crate::web::serve(&mut session, addr, &args.web, source, args.json, args.frames, args.settle_frames)
     } else if args.json {
-        run_json(&args, &mut session)
+        run_json(&mut session, args.frames)
     } else {
         ncasense_tui::run_view(&mut session, &labels, &args.port, args.frames).map_err(Into::into)
     };
@@ -195,34 +194,15 @@ fn append(result: Result<()>, recorded: u64, args: &LiveArgs) -> Result<()> {
     Ok(())
 }
 
-fn run_json(args: &LiveArgs, session: &mut LiveSession) -> Result<()> {
-    use std::io::Write;
-    let stdout = std::io::stdout();
-    let mut done = 0u64;
-    let result = (|| -> Result<()> {
-        loop {
-            match session.next_update(Duration::from_millis(200))? {
-                None => {}
-                Some(Update::Frame(report)) => {
-                    let mut out = stdout.lock();
-                    serde_json::to_writer(&mut out, &report)?;
-                    writeln!(out)?;
-                    out.flush().context("writing to stdout")?;
-                    done += 1;
-                    if args.frames.is_some_and(|n| done >= n) {
-                        return Ok(());
-                    }
-                }
-                Some(Update::Connected(p)) => eprintln!("connected to {p}"),
-                Some(Update::Lost(why)) => eprintln!("{why}"),
-                Some(Update::Ended) => return Ok(()),
-            }
-        }
-    })();
-    let s = session.stats().stream;
-    eprintln!(
-        "{} frames; dropped {}, CRC errors {}, malformed {}, resyncs {}, flagged readings {}",
-        s.frames, s.dropped, s.crc_errors, s.malformed, s.resyncs, s.flagged
-    );
-    result
+/// One JSON line per frame until the stream ends, `frames` or Ctrl-C/SIGTERM (a clean end:
+/// the session's sinks close), then the counters on stderr.
+pub fn run_json(session: &mut LiveSession, frames: Option<u64>) -> Result<()> {
+    use ncasense::device::session::run::{catch_interrupts, json_lines, stats_line, RunError};
+    let stop = catch_interrupts()?;
+    let result = json_lines(session, &mut std::io::stdout().lock(), frames, &stop, &mut |n| eprintln!("{n}"));
+    eprintln!("{}", stats_line(&session.stats().stream));
+    result.map(|_| ()).map_err(|e| match e {
+        RunError::Session(e) => e.into(),
+        e => e.into(),
+    })
 }

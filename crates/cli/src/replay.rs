@@ -1,6 +1,8 @@
-//! `ncasense replay RECORDING_DIR --web`: a recording of `ncasense live --record` played into a
-//! live session at its recorded pace (pause and speed on the page), the agents running on it,
-//! shown by the dashboard; a labelled recording's placement is the truth on the page.
+//! `ncasense replay RECORDING_DIR`: a recording of `ncasense live --record` played into a live
+//! session at its recorded pace (times `--rate`, again and again with `--loop`), the agents
+//! running on it, to the consumers of `live`: the dashboard (`--web`, with pause and speed; a
+//! labelled recording's placement is the truth on the page), JSON lines (`--json`), ROS 2
+//! (`--ros2`) or the terminal view.
 
 use std::path::PathBuf;
 
@@ -10,7 +12,7 @@ use ncasense::device::link::link_channel;
 use ncasense::device::session::{LiveSession, SessionConfig};
 use ncasense_web::{spawn_player, Recording, ReplayControl, SPEED_RANGE};
 
-use crate::web::{serve, Source, WebArgs};
+use crate::web::{serve, Source};
 use ncasense::device::session::{BoardOptions, PortOptions};
 
 /// Options of `ncasense replay`.
@@ -19,8 +21,11 @@ pub struct ReplayArgs {
     /// Folder of a recording (`frames.csv`, `recording.json`).
     pub dir: PathBuf,
     /// Times real time at the start (0.1..=20).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, visible_alias = "rate", default_value_t = 1.0)]
     pub speed: f64,
+    /// Play the recording again from its start when it ends (until --frames or Ctrl-C).
+    #[arg(long = "loop")]
+    pub repeat: bool,
     #[command(flatten)]
     pub board: BoardOptions,
     #[command(flatten)]
@@ -34,24 +39,21 @@ pub struct ReplayArgs {
     /// Seed of the agents' fire mask (and of the untrained model).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// One JSON line per frame on stdout too.
+    /// One JSON line per frame on stdout (beside --web; instead of the terminal view).
     #[arg(long)]
     pub json: bool,
     /// Stop after this many frames (default: serve until Ctrl-C).
     #[arg(long)]
     pub frames: Option<u64>,
     #[command(flatten)]
-    pub web: WebArgs,
+    pub web: ncasense_web::WebOptions,
     #[cfg(feature = "ros2")]
     #[command(flatten)]
-    pub ros: crate::ros::RosArgs,
+    pub ros: ncasense_ros2::RosOptions,
 }
 
 /// Run `ncasense replay`.
 pub fn run(args: ReplayArgs) -> Result<()> {
-    let Some(addr) = args.web.web else {
-        bail!("ncasense replay shows the recording in the browser: give --web [ADDR]")
-    };
     if !SPEED_RANGE.contains(&args.speed) {
         bail!("--speed {}: accepted range is 0.1..=20 times real time", args.speed);
     }
@@ -81,11 +83,18 @@ pub fn run(args: ReplayArgs) -> Result<()> {
     let mut session = LiveSession::from_events(link, config)?;
     #[cfg(feature = "ros2")]
     let bridge = args.ros.attach(&mut session, None, &name, args.readings.codes_per_unit)?;
-    let control = ReplayControl::new(args.speed);
+    let control = ReplayControl::new(args.speed).with_loop(args.repeat);
     let truth = recording.truth;
     let player = spawn_player(recording, control.clone(), events);
-    let source = Source { name, model: model_name, reading_scale: scale, truth, replay: Some(control.clone()) };
-    let result = serve(&mut session, addr, &args.web, source, args.json, args.frames, 0);
+    let result = if let Some(addr) = args.web.web {
+        let source = Source { name, model: model_name, reading_scale: scale, truth, replay: Some(control.clone()) };
+        serve(&mut session, addr, &args.web, source, args.json, args.frames, 0)
+    } else if args.json {
+        crate::live::run_json(&mut session, args.frames)
+    } else {
+        let labels = ncasense_tui::Labels { model: model_name, readings: scale };
+        ncasense_tui::run_view(&mut session, &labels, &name, args.frames).map_err(Into::into)
+    };
     control.stop();
     #[cfg(feature = "ros2")]
     crate::ros::report(bridge);

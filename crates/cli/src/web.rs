@@ -4,31 +4,10 @@
 
 use std::io::Write;
 use std::net::SocketAddr;
-use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
-use clap::Args;
+use anyhow::{Context, Result};
 use ncasense::device::session::LiveSession;
-use ncasense_web::{BoardDrawing, DashboardServer, DriveOptions, Hello, ReplayControl, ServerConfig};
-
-/// The dashboard's options.
-#[derive(Args)]
-pub struct WebArgs {
-    /// Serve the live dashboard in the browser at this address (default 127.0.0.1:8080; port 0
-    /// picks a free one). Its address is printed on stderr.
-    #[arg(long, num_args = 0..=1, default_missing_value = ncasense_web::DEFAULT_ADDR, value_name = "ADDR")]
-    pub web: Option<SocketAddr>,
-    /// Allow --web on an address other than loopback: a random access token is printed, and
-    /// the page's commands need it.
-    #[arg(long)]
-    pub web_allow_remote: bool,
-    /// With --web-allow-remote: pages without the token may watch (read-only).
-    #[arg(long)]
-    pub web_public_view: bool,
-    /// Folder of the recordings started from the page (one subfolder each).
-    #[arg(long, default_value = "recordings")]
-    pub web_record_dir: PathBuf,
-}
+use ncasense_web::{BoardDrawing, DashboardServer, DriveOptions, Hello, ReplayControl, WebOptions};
 
 /// What the page shows about the source besides the frames.
 pub struct Source {
@@ -48,19 +27,12 @@ pub struct Source {
 pub fn serve(
     session: &mut LiveSession,
     addr: SocketAddr,
-    web: &WebArgs,
+    web: &WebOptions,
     source: Source,
     json: bool,
     frames: Option<u64>,
     settle_frames: u64,
 ) -> Result<()> {
-    let token = if addr.ip().is_loopback() {
-        None
-    } else if web.web_allow_remote {
-        Some(format!("{:032x}", rand::random::<u128>()))
-    } else {
-        bail!("--web {addr}: not a loopback address; binding it needs --web-allow-remote (commands then need a token)");
-    };
     let (rows, cols) = session.board();
     let unit = if session.is_calibrated() { "g".to_string() } else { source.reading_scale.clone() };
     let hello = Hello {
@@ -71,11 +43,9 @@ pub fn serve(
         replay: source.replay.is_some(),
         control: true,
     };
-    let config =
-        ServerConfig { addr, hello, token: token.clone(), public_view: web.web_public_view, catch_ctrl_c: true };
-    let server = DashboardServer::start(config)?;
-    let query = token.map(|t| format!("?token={t}")).unwrap_or_default();
-    eprintln!("dashboard at http://{}/{query} (Ctrl-C stops)", server.local_addr());
+    let config = web.server_config(addr, hello)?;
+    let server = DashboardServer::start(config.clone())?;
+    eprintln!("{}", ncasense_web::address_line(&server, &config));
     let options = DriveOptions {
         frames,
         truth: source.truth,

@@ -19,6 +19,7 @@
 //! - [`playback`]: a simulated board played out to a capture file or, paced, to a terminal;
 //!   [`simulate`]: `device simulate` as settings checked up front and run;
 //!   [`capture`]: a captured byte stream decoded back into frames and counts;
+//! - [`estimates`]: the agents' estimates as an onlooker of separate agent nodes hears them;
 //! - [`cobs`] and [`crc`]: the byte stuffing and the checksum.
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
@@ -28,6 +29,7 @@ pub mod capture;
 pub mod cobs;
 pub mod crc;
 pub mod decoder;
+pub mod estimates;
 pub mod link;
 pub mod motion;
 pub mod playback;

@@ -10,13 +10,16 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use ncasense_device::estimates::HeardEstimates;
 use ncasense_device::session::{FrameUpdate, SinkError, StreamStats, UpdateSink};
 use ros2_client::qos::{History, Reliability, WhenFull};
 use ros2_client::{Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile};
 use serde::Serialize;
 
 use crate::config::{BridgeConfig, ConfigError, StreamQos};
-use crate::convert::{diagnostics, frame_messages, unix_nanos_now, BoardClock, FrameMessages, LinkHealth};
+use crate::convert::{
+    diagnostics, estimate_messages, frame_messages, unix_nanos_now, BoardClock, FrameMessages, LinkHealth,
+};
 use crate::msg::{self, MessageType, Time};
 
 /// Frames the hand-off holds before it drops the oldest.
@@ -90,6 +93,8 @@ struct State {
     stats: BridgeStats,
     latencies_us: Vec<u32>,
     next_latency: usize,
+    /// When the latest swarm observation was handed over.
+    last_estimates: Option<Instant>,
 }
 
 impl State {
@@ -104,6 +109,22 @@ impl State {
 
     fn stats(&self) -> BridgeStats {
         BridgeStats { latency: summarise(&self.latencies_us), ..self.stats }
+    }
+}
+
+impl std::fmt::Display for BridgeStats {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "ros2: {} frames published, {} dropped (DDS behind), {} write errors, {} diagnostics; ",
+            self.published, self.backlog_dropped, self.write_errors, self.diagnostics
+        )?;
+        match self.latency {
+            None => write!(f, "no frame published"),
+            Some(l) => {
+                write!(f, "decode-to-DDS latency median {} us, p99 {} us, max {} us", l.median_us, l.p99_us, l.max_us)
+            }
+        }
     }
 }
 
@@ -126,6 +147,23 @@ impl Shared {
     fn lock(&self) -> MutexGuard<'_, State> {
         // A panic on the DDS thread leaves plain counters behind: keep using them.
         self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Queue one frame's messages (the oldest dropped past [`BACKLOG`]) and wake the DDS
+    /// thread; never waits for it.
+    fn hand_over(&self, messages: Option<FrameMessages>, health: LinkHealth, handed_at: Instant) {
+        let mut state = self.lock();
+        state.stats.frames += 1;
+        state.health = Some((health, handed_at));
+        if let Some(messages) = messages {
+            if state.pending.len() >= BACKLOG {
+                state.pending.pop_front();
+                state.stats.backlog_dropped += 1;
+            }
+            state.pending.push_back(Pending { messages, handed_at });
+        }
+        drop(state);
+        self.wake.notify_one();
     }
 }
 
@@ -214,7 +252,7 @@ impl Topics {
         [
             self.contact.publish(m.contact).is_err(),
             self.agents.publish(m.agents).is_err(),
-            self.readings.publish(m.readings).is_err(),
+            m.readings.is_some_and(|r| self.readings.publish(r).is_err()),
             self.contact_present.publish(m.contact_present).is_err(),
         ]
         .into_iter()
@@ -270,6 +308,26 @@ impl Bridge {
             board: self.board,
             clock: BoardClock::new(),
         }
+    }
+
+    /// Publish one observation of a swarm's estimates (`ncasense swarm run` and `swarm watch`:
+    /// [`estimate_messages`], stamped with the host clock now) as the session's frames are, and
+    /// count its agents heard for `/diagnostics`; never waits for DDS. The rate in
+    /// `/diagnostics` is that of these calls.
+    pub fn publish_estimates(&self, e: &HeardEstimates) {
+        let handed_at = Instant::now();
+        let messages = estimate_messages(e, Time::from_unix_nanos(unix_nanos_now()), &self.config);
+        let rate_hz = {
+            let mut state = self.shared.lock();
+            let rate = state.last_estimates.map_or(0.0, |t: Instant| 1.0 / handed_at.duration_since(t).as_secs_f64());
+            state.last_estimates = Some(handed_at);
+            if rate.is_finite() {
+                rate
+            } else {
+                0.0
+            }
+        };
+        self.shared.hand_over(messages, LinkHealth::of_estimates(e, rate_hz), handed_at);
     }
 
     /// What the bridge did so far.
@@ -353,18 +411,7 @@ impl UpdateSink for BridgeSink {
         let handed_at = Instant::now();
         let stamp = Time::from_unix_nanos(self.clock.host_nanos(update.timestamp_us, unix_nanos_now()));
         let messages = frame_messages(update, self.board, stamp, &self.config);
-        let mut state = self.shared.lock();
-        state.stats.frames += 1;
-        state.health = Some((LinkHealth::of(update, stream), handed_at));
-        if let Some(messages) = messages {
-            if state.pending.len() >= BACKLOG {
-                state.pending.pop_front();
-                state.stats.backlog_dropped += 1;
-            }
-            state.pending.push_back(Pending { messages, handed_at });
-        }
-        drop(state);
-        self.shared.wake.notify_one();
+        self.shared.hand_over(messages, LinkHealth::of(update, stream), handed_at);
         Ok(())
     }
 }

@@ -1,4 +1,6 @@
-//! What the bridge publishes where: namespace, node, DDS domain, frame, quality of service.
+//! What the bridge publishes where: namespace, node, DDS domain, frame, quality of service;
+//! [`RosOptions`] is how a user gives them (the `--ros2` and `--ros-*` flags of `ncasense live`,
+//! `replay`, `swarm run` and `swarm watch`, a clap group under the `clap` feature).
 
 /// The highest DDS domain ROS 2 accepts (the RTPS port mapping leaves no room above it).
 pub const MAX_DOMAIN_ID: u16 = 232;
@@ -38,7 +40,7 @@ pub enum ConfigError {
         rule: &'static str,
     },
     /// A `--ros-qos` that is not one of the profiles.
-    #[error("QoS {0:?}: accepted values are sensor-data (best effort, keep last 5) and reliable")]
+    #[error("--ros-qos {0:?}: accepted values are sensor-data (best effort, keep last 5) and reliable")]
     Qos(String),
 }
 
@@ -120,6 +122,70 @@ impl BridgeConfig {
     }
 }
 
+/// The ROS 2 settings as a user gives them.
+#[derive(Clone, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::Args))]
+pub struct RosOptions {
+    /// Publish on ROS 2 (pure-Rust DDS, no ROS install): contact, agents, readings,
+    /// contact_present under --ros-namespace, and /diagnostics once a second.
+    #[cfg_attr(feature = "clap", arg(long))]
+    pub ros2: bool,
+    /// Namespace of the topics.
+    #[cfg_attr(feature = "clap", arg(long, default_value = "/ncasense"))]
+    pub ros_namespace: String,
+    /// ROS 2 node name.
+    #[cfg_attr(feature = "clap", arg(long, default_value = "ncasense"))]
+    pub ros_node: String,
+    /// DDS domain, 0..=232 (default: ROS_DOMAIN_ID, else 0).
+    #[cfg_attr(feature = "clap", arg(long))]
+    pub ros_domain: Option<String>,
+    /// header.frame_id of the stamped messages (origin at the board centre, z up).
+    #[cfg_attr(feature = "clap", arg(long, default_value = "ncasense_board"))]
+    pub ros_frame: String,
+    /// QoS of the streams: sensor-data (best effort, keep last 5) or reliable.
+    #[cfg_attr(feature = "clap", arg(long, default_value = "sensor-data"))]
+    pub ros_qos: String,
+}
+
+impl Default for RosOptions {
+    /// Off; the defaults of [`BridgeConfig::new`].
+    fn default() -> Self {
+        RosOptions {
+            ros2: false,
+            ros_namespace: "/ncasense".into(),
+            ros_node: "ncasense".into(),
+            ros_domain: None,
+            ros_frame: "ncasense_board".into(),
+            ros_qos: "sensor-data".into(),
+        }
+    }
+}
+
+impl RosOptions {
+    /// The bridge's settings, checked: these names, the domain of `--ros-domain` or else
+    /// `env_domain` (`ROS_DOMAIN_ID` as read from the environment), readings in `unit`,
+    /// contact above `presence_threshold`, `hardware_id` named in `/diagnostics`.
+    pub fn bridge_config(
+        &self,
+        env_domain: Option<&str>,
+        unit: impl Into<String>,
+        presence_threshold: f32,
+        hardware_id: &str,
+    ) -> Result<BridgeConfig, ConfigError> {
+        let config = BridgeConfig {
+            namespace: self.ros_namespace.clone(),
+            node: self.ros_node.clone(),
+            domain: domain_from(self.ros_domain.as_deref(), env_domain)?,
+            frame_id: self.ros_frame.clone(),
+            qos: parse_qos(&self.ros_qos)?,
+            hardware_id: hardware_id.to_string(),
+            ..BridgeConfig::new(unit, presence_threshold)
+        };
+        config.check()?;
+        Ok(config)
+    }
+}
+
 /// The domain: `flag` when given, else `ROS_DOMAIN_ID` (`env`, as read from the environment)
 /// when set and not empty, else 0.
 pub fn domain_from(flag: Option<&str>, env: Option<&str>) -> Result<u16, ConfigError> {
@@ -181,6 +247,18 @@ mod tests {
             assert!(e.to_string().starts_with("node name"), "{node}: {e}");
         }
         assert!(BridgeConfig { domain: 233, ..good }.check().is_err());
+    }
+
+    #[test]
+    fn options_give_a_checked_config() {
+        let o = RosOptions { ros_domain: Some("5".into()), ..RosOptions::default() };
+        let c = o.bridge_config(Some("9"), "g", 5.0, "/dev/ttyACM0").unwrap();
+        assert_eq!((c.domain, c.hardware_id.as_str(), c.qos), (5, "/dev/ttyACM0", StreamQos::SensorData));
+        assert_eq!(RosOptions::default().bridge_config(Some("9"), "g", 5.0, "").unwrap().domain, 9);
+        let bad_qos = RosOptions { ros_qos: "fast".into(), ..RosOptions::default() };
+        assert!(bad_qos.bridge_config(None, "g", 5.0, "").unwrap_err().to_string().starts_with("--ros-qos"));
+        let bad_ns = RosOptions { ros_namespace: "ncasense".into(), ..RosOptions::default() };
+        assert!(bad_ns.bridge_config(None, "g", 5.0, "").is_err());
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! estimates in metres (REP 103), the readings as a 2-D array, and the link's health as a
 //! diagnostic status.
 
+use ncasense_device::estimates::HeardEstimates;
 use ncasense_device::session::{FrameUpdate, Phase, StreamStats};
 
 use crate::config::BridgeConfig;
@@ -65,8 +66,9 @@ pub struct FrameMessages {
     pub contact: PointStamped,
     /// `agents`: every agent's estimate, row-major, m.
     pub agents: PoseArray,
-    /// `readings`: what the agents were given, `rows x cols`.
-    pub readings: Float32MultiArray,
+    /// `readings`: what the agents were given, `rows x cols` (`None` for a swarm's
+    /// estimates, whose readings stay on the agents' nodes).
+    pub readings: Option<Float32MultiArray>,
     /// `contact_present`: whether a reading exceeds the presence threshold.
     pub contact_present: Bool,
 }
@@ -104,14 +106,40 @@ pub fn frame_messages(
                 .map(|e| Pose { position: metres(*e), orientation: Quaternion::IDENTITY })
                 .collect(),
         },
-        readings: Float32MultiArray {
+        readings: Some(Float32MultiArray {
             layout: MultiArrayLayout {
                 dim: vec![dim("rows", rows, rows * cols), dim("cols", cols, cols)],
                 data_offset: 0,
             },
             data: readings.clone(),
-        },
+        }),
         contact_present: Bool { data: readings.iter().any(|r| *r > config.presence_threshold) },
+    })
+}
+
+/// The messages of a swarm's estimates (`ncasense swarm run` and `swarm watch`), stamped
+/// `stamp`: `contact` is the mean of the counted agents, `agents` has one pose per agent,
+/// row-major, an agent not heard (or not counting) at NaN with a zero quaternion, and
+/// `contact_present` says whether any agent's estimate counts (the relative variant's agents
+/// count only under contact; the absolute variant's whenever heard). `None` while no agent
+/// counts (nothing to say where the object is). No `readings`: they stay on the nodes.
+pub fn estimate_messages(e: &HeardEstimates, stamp: Time, config: &BridgeConfig) -> Option<FrameMessages> {
+    let mean = e.mean?;
+    let header = Header { stamp, frame_id: config.frame_id.clone() };
+    let silent = Pose {
+        position: Point { x: f64::NAN, y: f64::NAN, z: f64::NAN },
+        orientation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 0.0 },
+    };
+    let poses = e
+        .agents
+        .iter()
+        .map(|a| a.map_or(silent, |p| Pose { position: metres(p), orientation: Quaternion::IDENTITY }))
+        .collect();
+    Some(FrameMessages {
+        contact: PointStamped { header: header.clone(), point: metres(mean) },
+        agents: PoseArray { header, poses },
+        readings: None,
+        contact_present: Bool { data: e.counted().next().is_some() },
     })
 }
 
@@ -127,6 +155,12 @@ pub struct LinkHealth {
 }
 
 impl LinkHealth {
+    /// The figures of a swarm's estimates arriving at `rate_hz` (no link counters: each node
+    /// reads its own sensor).
+    pub fn of_estimates(e: &HeardEstimates, rate_hz: f64) -> Self {
+        LinkHealth { frame_rate_hz: rate_hz, stream: StreamStats::default(), agents_heard: e.heard }
+    }
+
     /// The figures of `update` and the counters after it.
     pub fn of(update: &FrameUpdate, stream: &StreamStats) -> Self {
         LinkHealth { frame_rate_hz: update.fps, stream: *stream, agents_heard: update.estimates.len() }
@@ -232,9 +266,9 @@ mod tests {
         assert_eq!(m.agents.poses[1].position, Point { x: 0.03, y: 0.04, z: 0.0 });
         assert_eq!(m.agents.poses[1].orientation, Quaternion::IDENTITY);
         let dims: Vec<(String, u32, u32)> =
-            m.readings.layout.dim.iter().map(|d| (d.label.clone(), d.size, d.stride)).collect();
+            m.readings.as_ref().unwrap().layout.dim.iter().map(|d| (d.label.clone(), d.size, d.stride)).collect();
         assert_eq!(dims, vec![("rows [g]".to_string(), 2, 4), ("cols [g]".to_string(), 2, 2)]);
-        assert_eq!(m.readings.data, vec![0.0, 12.5, 1.0, 0.0]);
+        assert_eq!(m.readings.unwrap().data, vec![0.0, 12.5, 1.0, 0.0]);
         assert!(m.contact_present.data);
         let light = BridgeConfig::new("g", 20.0);
         assert!(!frame_messages(&update(Phase::Live), (2, 2), stamp, &light).unwrap().contact_present.data);
@@ -266,5 +300,33 @@ mod tests {
             diagnostics(Some(&second), Some(&first), 2.5, 4, "", stamp).status[0].level,
             DiagnosticStatus::STALE
         );
+    }
+
+    #[test]
+    fn a_swarms_estimates_become_metres_with_silent_agents_at_nan() {
+        let config = BridgeConfig::new("g", 5.0);
+        let stamp = Time { sec: 7, nanosec: 0 };
+        let mut e = HeardEstimates {
+            at: std::time::Duration::from_secs(1),
+            rows: 1,
+            cols: 3,
+            agents: vec![Some([10.0, 20.0]), None, Some([30.0, 40.0])],
+            mean: Some([20.0, 30.0]),
+            spread: Some(14.1),
+            heard: 3,
+            truth: None,
+        };
+        let m = estimate_messages(&e, stamp, &config).unwrap();
+        assert_eq!(m.contact.point, Point { x: 0.02, y: 0.03, z: 0.0 });
+        assert_eq!(m.contact.header.frame_id, "ncasense_board");
+        assert_eq!(m.agents.poses.len(), 3, "one pose per agent, row-major");
+        assert_eq!(m.agents.poses[2].position, Point { x: 0.03, y: 0.04, z: 0.0 });
+        assert!(m.agents.poses[1].position.x.is_nan() && m.agents.poses[1].orientation.w == 0.0);
+        assert!(m.readings.is_none());
+        assert!(m.contact_present.data);
+        e.mean = None;
+        e.agents = vec![None; 3];
+        assert!(estimate_messages(&e, stamp, &config).is_none(), "no agent counts: nothing to publish");
+        assert_eq!(LinkHealth::of_estimates(&e, 2.0).agents_heard, 3);
     }
 }

@@ -20,14 +20,18 @@
 //! - [`msg`]: the message types, their CDR form and `ros2msg` schemas;
 //! - [`convert`]: frame to messages, board clock, diagnostics;
 //! - `bridge`: the DDS side (a thread behind a bounded hand-off);
+//! - `attach`: the bridge and the MCAP file on a live session, or a bridge for a swarm's
+//!   estimates ([`ncasense_device::estimates::HeardEstimates`]);
 //! - `recording`: the MCAP file.
 //!
-//! `bridge`, `recording` and [`msg::cdr_bytes`] need the cargo feature `dds` (rustdds,
+//! `bridge`, `attach`, `recording` and [`msg::cdr_bytes`] need the cargo feature `dds` (rustdds,
 //! ros2-client and mcap: heavy to compile, so off by default; `ncasense-cli`'s `ros2` feature
 //! turns it on).
 
 #![deny(missing_docs)]
 
+#[cfg(feature = "dds")]
+pub mod attach;
 #[cfg(feature = "dds")]
 pub mod bridge;
 pub mod config;
@@ -37,7 +41,9 @@ pub mod msg;
 pub mod recording;
 
 #[cfg(feature = "dds")]
+pub use attach::AttachError;
+#[cfg(feature = "dds")]
 pub use bridge::{Bridge, BridgeError, BridgeSink, BridgeStats, LatencySummary};
-pub use config::{domain_from, parse_qos, BridgeConfig, ConfigError, StreamQos, MAX_DOMAIN_ID};
+pub use config::{domain_from, parse_qos, BridgeConfig, ConfigError, RosOptions, StreamQos, MAX_DOMAIN_ID};
 #[cfg(feature = "dds")]
 pub use recording::{McapError, McapRecording, MCAP_FILE};

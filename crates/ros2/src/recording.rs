@@ -133,7 +133,9 @@ impl McapRecording {
             let (contact, agents, readings, present) = (c.contact, c.agents, c.readings, c.contact_present);
             self.write(contact, at, &m.contact)?;
             self.write(agents, at, &m.agents)?;
-            self.write(readings, at, &m.readings)?;
+            if let Some(r) = &m.readings {
+                self.write(readings, at, r)?;
+            }
             self.write(present, at, &m.contact_present)?;
             self.frames += 1;
         }

@@ -259,7 +259,7 @@ mod tests {
             let (model, feed, config) = setup();
             let simulated = matches!(driver, Driver::Sim);
             let mut seen = Vec::new();
-            let stats = run_board(model, feed, config, driver, second, half, |o| seen.push(*o)).unwrap();
+            let stats = run_board(model, feed, config, driver, second, half, |o| seen.push(o.clone())).unwrap();
             assert_eq!(seen.len(), 4, "{seen:?}");
             assert!(seen.iter().all(|o| o.error.is_some()), "the truth reaches the observations: {seen:?}");
             assert_eq!(stats.stats.agents, 4);
@@ -294,7 +294,7 @@ mod tests {
         let feed = Arc::new(FrameSchedule::fixed(2, 2, 1, frame).unwrap());
         let mut seen = Vec::new();
         let (second, half) = (Duration::from_secs(1), Duration::from_millis(250));
-        run_board(model, feed, config, Driver::Sim, second, half, |o| seen.push(*o)).unwrap();
+        run_board(model, feed, config, Driver::Sim, second, half, |o| seen.push(o.clone())).unwrap();
         let e = seen.iter().find_map(|o| o.check_finite().err()).expect("the state leaves the finite range");
         let left = e.left_finite.expect("the view heard the state that left the finite range");
         assert!(left.heard_at <= e.at, "{e}");

@@ -14,6 +14,9 @@ use ncasense_agent::{
 use crate::mailbox::{Mailbox, Receipt};
 use crate::message::{CellId, StateMessage};
 
+/// The coil pitch of the paper's board, mm (SPEC §1).
+pub const PAPER_PITCH_MM: f32 = 37.5;
+
 /// The board-level facts every node is built with.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BoardSpec {
@@ -51,6 +54,16 @@ impl BoardSpec {
     /// Whether `cell` lies on the board.
     pub fn contains(&self, cell: CellId) -> bool {
         cell.row < self.rows && cell.col < self.cols
+    }
+
+    /// Millimetres per unit of the estimates: 1 for a board whose pitch is given in mm, the
+    /// paper's pitch ([`PAPER_PITCH_MM`]) for the relative variant's tiles (pitch 1).
+    pub fn mm_per_unit(&self) -> f32 {
+        if self.variant == Variant::Relative {
+            PAPER_PITCH_MM / self.pitch
+        } else {
+            1.0
+        }
     }
 
     /// The board's geometry for the agent crate's board functions.

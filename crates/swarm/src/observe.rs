@@ -9,6 +9,7 @@
 use std::time::Duration;
 
 use ncasense_agent::EstimateMean;
+use ncasense_device::estimates::HeardEstimates;
 
 use crate::message::CellId;
 use crate::node::BoardSpec;
@@ -103,7 +104,7 @@ fn non_finite_message(at: Duration, left: &Option<LeftFinite>) -> String {
 }
 
 /// One row of a run's report.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Observation {
     /// Time since the start of the run.
     pub at: Duration,
@@ -116,6 +117,11 @@ pub struct Observation {
     /// The first agent state the onlooker heard outside the finite range, if any (it names the
     /// agent and the tick in the error of a non-finite estimate).
     pub left_finite: Option<LeftFinite>,
+    /// The true centre, when known.
+    pub truth: Option<[f32; 2]>,
+    /// Each agent's own estimate, row-major (`None`: not heard within the timeout, or not
+    /// counting); empty when the observer did not look at the agents one by one.
+    pub agents: Vec<Option<[f32; 2]>>,
 }
 
 impl Observation {
@@ -125,7 +131,32 @@ impl Observation {
             (Some(e), Some(t)) => Some(distance(e.mean, t)),
             _ => None,
         };
-        Observation { at, estimate, error, publishing, left_finite: None }
+        Observation { at, estimate, error, publishing, left_finite: None, truth, agents: Vec::new() }
+    }
+
+    /// The same observation with every agent's own estimate (row-major, see
+    /// [`Observation::agents`]).
+    pub fn with_agents(self, agents: Vec<Option<[f32; 2]>>) -> Self {
+        Observation { agents, ..self }
+    }
+
+    /// The observation in mm on the board frame, as the ROS 2 bridge and the dashboard take it
+    /// ([`BoardSpec::mm_per_unit`] converts the model's units).
+    pub fn heard_estimates(&self, board: &BoardSpec) -> HeardEstimates {
+        let k = board.mm_per_unit();
+        let mm = |p: [f32; 2]| [p[0] * k, p[1] * k];
+        let mut agents: Vec<Option<[f32; 2]>> = self.agents.iter().map(|a| a.map(mm)).collect();
+        agents.resize(board.cells(), None);
+        HeardEstimates {
+            at: self.at,
+            rows: board.rows as usize,
+            cols: board.cols as usize,
+            agents,
+            mean: self.estimate.map(|e| mm(e.mean)),
+            spread: self.estimate.map(|e| e.spread * k),
+            heard: self.publishing,
+            truth: self.truth.map(mm),
+        }
     }
 
     /// The same observation, naming `left_finite` as the first agent state heard outside the
@@ -218,5 +249,28 @@ mod tests {
         let line = o.to_json_line().unwrap();
         assert!(line.starts_with("{\"t\":1.500,\"mean_x\":-0.2500"), "{line}");
         assert!(line.ends_with("\"publishing\":3,\"error\":1.0000}"), "{line}");
+    }
+
+    #[test]
+    fn heard_estimates_are_in_mm_with_every_agent_in_its_place() {
+        let rel = BoardSpec {
+            rows: 1,
+            cols: 2,
+            pitch: 1.0,
+            layout: StateLayout::PAPER_RELATIVE,
+            variant: Variant::Relative,
+            estimate_order: Default::default(),
+        };
+        let e = BoardEstimate { mean: [0.5, -1.0], spread: 0.25, agents: 1 };
+        let o = Observation::new(Duration::from_secs(2), Some(e), Some([1.0, 0.0]), 2)
+            .with_agents(vec![None, Some([0.5, -1.0])]);
+        let h = o.heard_estimates(&rel);
+        assert_eq!((h.rows, h.cols, h.heard), (1, 2, 2));
+        assert_eq!(h.agents, vec![None, Some([18.75, -37.5])], "tiles of 37.5 mm");
+        assert_eq!((h.mean, h.spread, h.truth), (Some([18.75, -37.5]), Some(9.375), Some([37.5, 0.0])));
+        let abs = BoardSpec { pitch: 37.5, layout: StateLayout::PAPER_ABSOLUTE, variant: Variant::Absolute, ..rel };
+        let h = Observation::new(Duration::ZERO, Some(e), None, 0).heard_estimates(&abs);
+        assert_eq!((h.mean, h.agents.len()), (Some([0.5, -1.0]), 2), "already mm; unlooked agents are None");
+        assert_eq!(h.agents, vec![None, None]);
     }
 }

@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use crate::message::{CellId, StateMessage};
 use crate::node::BoardSpec;
-use crate::observe::{board_estimate, BoardEstimate, LeftFinite, Observation};
+use crate::observe::{agent_estimate, board_estimate, BoardEstimate, LeftFinite, Observation};
 
 /// Latest published state of every cell of a board.
 #[derive(Debug)]
@@ -77,8 +77,13 @@ impl BoardView {
     /// within `timeout`, its error against `truth`, and the first state that left the finite
     /// range.
     pub fn observe(&self, now: Duration, timeout: Duration, truth: Option<[f32; 2]>) -> Observation {
-        let (est, publishing) = self.estimate(now, timeout);
-        Observation::new(now, est, truth, publishing).with_left_finite(self.left_finite())
+        let fresh = self.fresh(now, timeout);
+        let est = board_estimate(&self.board, fresh.iter().map(|(c, s)| (*c, &s[..])));
+        let mut agents = vec![None; self.board.cells()];
+        for (cell, state) in &fresh {
+            agents[self.board.index(*cell)] = agent_estimate(&self.board, *cell, state);
+        }
+        Observation::new(now, est, truth, fresh.len()).with_left_finite(self.left_finite()).with_agents(agents)
     }
 }
 
@@ -109,7 +114,9 @@ mod tests {
         let (e, n) = v.estimate(Duration::from_millis(150), Duration::from_millis(100));
         assert_eq!((e.unwrap().mean[0], n), (8.0, 1));
         assert_eq!(v.left_finite(), None);
-        assert!(v.observe(Duration::from_millis(150), Duration::from_millis(100), None).check_finite().is_ok());
+        let o = v.observe(Duration::from_millis(150), Duration::from_millis(100), None);
+        assert!(o.check_finite().is_ok());
+        assert_eq!(o.agents, vec![None, Some([8.0, 0.0])], "the silent agent has no estimate");
     }
 
     #[test]

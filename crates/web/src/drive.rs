@@ -1,12 +1,13 @@
 //! The live loop of a dashboard: the session's updates published to the pages as they
 //! arrive, the pages' commands carried out between them (new baseline, restart the agents,
 //! start and stop a recording, a replay's pause and speed), until the stream ends, a frame
-//! limit is reached or Ctrl-C is pressed.
+//! limit is reached or Ctrl-C (or SIGTERM) arrives.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use ncasense_device::record::PlacementLabel;
+use ncasense_device::session::run::{catch_interrupts, StopFlag};
 use ncasense_device::session::{
     DatasetConfig, FrameUpdate, LiveSession, RecordingConfig, SessionError, StreamStats, Update,
 };
@@ -82,8 +83,10 @@ pub fn drive(
     let mut recordings = 0u32;
     // When the newest frame was handed over (the pages measure their latency from it).
     let mut decoded_at = None;
+    // SIGTERM as well as Ctrl-C ends the loop cleanly (the session's sinks then close).
+    let stop = catch_interrupts().ok();
     let end = loop {
-        if server.interrupted() {
+        if server.interrupted() || stop.as_ref().is_some_and(StopFlag::is_set) {
             break DriveEnd::Interrupted;
         }
         let mut changed = false;

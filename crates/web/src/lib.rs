@@ -14,7 +14,10 @@
 //! - [`message`]: what travels on the socket, and the commands' checks;
 //! - [`drive`]: the live loop that feeds the server from a session and carries out the
 //!   commands;
-//! - [`replay`]: a recording of `ncasense live --record` played into a session at its pace.
+//! - [`replay`]: a recording of `ncasense live --record` played into a session at its pace
+//!   (once or in a loop);
+//! - [`options`]: the `--web` flags and the server settings they make (loopback, token);
+//! - [`estimates`]: a swarm's estimates (`ncasense swarm run --web`) on the same page.
 //!
 //! [`LiveSession`]: ncasense_device::session::LiveSession
 
@@ -22,12 +25,16 @@
 #![deny(missing_docs)]
 
 pub mod drive;
+pub mod estimates;
 pub mod message;
+pub mod options;
 pub mod replay;
 pub mod server;
 
 pub use drive::{drive, DriveEnd, DriveError, DriveOptions};
+pub use estimates::{EstimatesDashboard, EstimatesDashboardError};
 pub use message::{BoardDrawing, Command, CommandError, Hello, ReplayState, Reply, Snapshot, SPEED_RANGE};
+pub use options::{address_line, RemoteRefused, WebOptions};
 pub use replay::{spawn_player, Recording, ReplayControl, ReplayError};
 pub use server::{DashboardServer, PendingCommand, ServerConfig, ServerError};
 

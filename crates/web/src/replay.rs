@@ -160,16 +160,23 @@ pub struct ReplayControl {
     /// The speed's f64 bits.
     speed: Arc<AtomicU64>,
     stop: Arc<AtomicBool>,
+    repeat: bool,
 }
 
 impl ReplayControl {
-    /// Playing, at `speed` times real time.
+    /// Playing, at `speed` times real time, once.
     pub fn new(speed: f64) -> Self {
         ReplayControl {
             paused: Arc::new(AtomicBool::new(false)),
             speed: Arc::new(AtomicU64::new(speed.to_bits())),
             stop: Arc::new(AtomicBool::new(false)),
+            repeat: false,
         }
+    }
+
+    /// Play the recording again from its start each time it ends (with `repeat`).
+    pub fn with_loop(self, repeat: bool) -> Self {
+        ReplayControl { repeat, ..self }
     }
 
     /// Pause or go on.
@@ -194,46 +201,104 @@ impl ReplayControl {
     pub fn stop(&self) {
         self.stop.store(true, Ordering::SeqCst);
     }
+
+    /// Wait `owed` ms of the recording's time (scaled by the speed, held while paused);
+    /// false when stopped meanwhile.
+    fn wait(&self, mut owed: f64) -> bool {
+        let tick = Duration::from_millis(5);
+        let mut last = Instant::now();
+        loop {
+            if self.stop.load(Ordering::SeqCst) {
+                return false;
+            }
+            let state = self.state();
+            let now = Instant::now();
+            if !state.paused {
+                owed -= now.duration_since(last).as_secs_f64() * 1000.0 * state.speed;
+            }
+            last = now;
+            if owed <= 0.0 {
+                return true;
+            }
+            std::thread::sleep(tick.min(Duration::from_secs_f64(owed / 1000.0 / state.speed.max(0.1))));
+        }
+    }
+}
+
+/// How a looped recording's laps follow each other: lap `k` is the recording with its sequence
+/// numbers and board time stamps moved on by `k` spans (so the session sees one stream going
+/// on, no loss and no clock restart), one frame period after the last frame of lap `k - 1`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Laps {
+    /// Host time between the last frame and the next lap's first, ms.
+    gap_ms: u64,
+    /// Sequence numbers one lap spans.
+    sequences: u32,
+    /// Board time one lap spans, us.
+    board_us: u32,
+}
+
+impl Laps {
+    fn of(frames: &[(u64, Frame)]) -> Self {
+        let (first, last) = (&frames[0], &frames[frames.len() - 1]);
+        let gap_ms = frames.get(1).map_or(50, |f| f.0.saturating_sub(first.0)).max(1);
+        let board_gap_us = frames.get(1).map_or(50_000, |f| f.1.timestamp_us.wrapping_sub(first.1.timestamp_us));
+        Laps {
+            gap_ms,
+            sequences: last.1.sequence.wrapping_sub(first.1.sequence).wrapping_add(1),
+            board_us: last.1.timestamp_us.wrapping_sub(first.1.timestamp_us).wrapping_add(board_gap_us),
+        }
+    }
+
+    /// `frame` as it is sent in lap `lap`.
+    fn moved(&self, frame: &Frame, lap: u32) -> Frame {
+        Frame {
+            sequence: frame.sequence.wrapping_add(lap.wrapping_mul(self.sequences)),
+            timestamp_us: frame.timestamp_us.wrapping_add(lap.wrapping_mul(self.board_us)),
+            channels: frame.channels.clone(),
+        }
+    }
 }
 
 /// Play `recording` into `events` (a [`ncasense_device::link::link_channel`] whose receiver a
 /// [`LiveSession::from_events`] reads): "connected", each frame as a binary wire frame when
 /// its recorded time comes (scaled by the speed, held while paused), then the end of the
-/// file. The thread ends there, when the receiver is gone, or on [`ReplayControl::stop`].
+/// file; with [`ReplayControl::with_loop`] the recording again and again instead of the end.
+/// The thread ends there, when the receiver is gone, or on [`ReplayControl::stop`].
 ///
 /// [`LiveSession::from_events`]: ncasense_device::session::LiveSession::from_events
 pub fn spawn_player(recording: Recording, control: ReplayControl, events: SyncSender<LinkEvent>) -> JoinHandle<()> {
     std::thread::spawn(move || {
-        let tick = Duration::from_millis(5);
         if events.send(LinkEvent::Connected(format!("recording {}", recording.dir.display()))).is_err() {
             return;
         }
-        let mut previous_ms = recording.frames[0].0;
+        let laps = Laps::of(&recording.frames);
         let mut bytes = Vec::new();
-        for (host_ms, frame) in &recording.frames {
-            // Recorded time still to wait, ms of the recording.
-            let mut owed = host_ms.saturating_sub(previous_ms) as f64;
-            previous_ms = *host_ms;
-            let mut last = Instant::now();
-            loop {
-                if control.stop.load(Ordering::SeqCst) {
+        let mut lap = 0u32;
+        loop {
+            let mut previous_ms = None;
+            for (host_ms, frame) in &recording.frames {
+                // Recorded time still to wait, ms of the recording.
+                let owed = match previous_ms {
+                    Some(p) => host_ms.saturating_sub(p),
+                    None if lap == 0 => 0,
+                    None => laps.gap_ms,
+                };
+                previous_ms = Some(*host_ms);
+                if !control.wait(owed as f64) {
                     return;
                 }
-                let state = control.state();
-                let now = Instant::now();
-                if !state.paused {
-                    owed -= now.duration_since(last).as_secs_f64() * 1000.0 * state.speed;
+                bytes.clear();
+                if encode_frame(&laps.moved(frame, lap), &mut bytes).is_err()
+                    || events.send(LinkEvent::Data(bytes.clone())).is_err()
+                {
+                    return;
                 }
-                last = now;
-                if owed <= 0.0 {
-                    break;
-                }
-                std::thread::sleep(tick.min(Duration::from_secs_f64(owed / 1000.0 / state.speed.max(0.1))));
             }
-            bytes.clear();
-            if encode_frame(frame, &mut bytes).is_err() || events.send(LinkEvent::Data(bytes.clone())).is_err() {
-                return;
+            if !control.repeat {
+                break;
             }
+            lap = lap.wrapping_add(1);
         }
         let _ = events.send(LinkEvent::EndOfFile);
     })
@@ -254,5 +319,17 @@ mod tests {
         assert_eq!(parse_row("7,1000,50,10,20,,,,,5:1", 2).unwrap_err().0, 9);
         assert_eq!(parse_row("7,1000,50,10,268435456,,,,,", 2).unwrap_err().0, 4);
         assert!(parse_row("7,1000", 2).is_err());
+    }
+
+    #[test]
+    fn a_looped_lap_goes_on_with_the_sequence_and_the_board_clock() {
+        let frame = |sequence, timestamp_us| Frame { sequence, timestamp_us, channels: vec![] };
+        let frames = vec![(1000, frame(10, 500_000)), (1050, frame(11, 550_000)), (1100, frame(12, 600_000))];
+        let laps = Laps::of(&frames);
+        assert_eq!(laps, Laps { gap_ms: 50, sequences: 3, board_us: 150_000 });
+        let again = laps.moved(&frames[0].1, 1);
+        assert_eq!((again.sequence, again.timestamp_us), (13, 650_000), "one period after the last frame");
+        let wrapped = laps.moved(&frame(u32::MAX, u32::MAX), 1);
+        assert_eq!((wrapped.sequence, wrapped.timestamp_us), (2, 149_999));
     }
 }

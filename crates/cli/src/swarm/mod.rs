@@ -91,6 +91,11 @@ struct RunArgs {
     /// Print JSON lines instead of text.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    web: ncasense_web::WebOptions,
+    #[cfg(feature = "ros2")]
+    #[command(flatten)]
+    ros: ncasense_ros2::RosOptions,
 }
 
 /// Arguments of `ncasense swarm agent`.
@@ -159,6 +164,11 @@ struct WatchArgs {
     /// Print JSON lines instead of text.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    web: ncasense_web::WebOptions,
+    #[cfg(feature = "ros2")]
+    #[command(flatten)]
+    ros: ncasense_ros2::RosOptions,
 }
 
 /// Run `ncasense swarm ...`.
@@ -173,6 +183,34 @@ pub fn run(args: SwarmArgs) -> Result<()> {
 
 fn load_model(path: &std::path::Path) -> Result<NcaModel> {
     Ok(io::load(path, &LoadOptions::default()).with_context(|| format!("loading model {}", path.display()))?.model)
+}
+
+/// The `--web` dashboard and the `--ros2` bridge of a swarm command on `board` (`name` on the
+/// page and in `/diagnostics`).
+fn outputs(
+    board: &BoardSpec,
+    web: &ncasense_web::WebOptions,
+    #[cfg(feature = "ros2")] ros: &ncasense_ros2::RosOptions,
+    name: &str,
+    model: &std::path::Path,
+) -> Result<report::Outputs> {
+    let shape = (board.rows as usize, board.cols as usize);
+    let web = match web.web {
+        None => None,
+        Some(addr) => {
+            let page = ncasense_web::EstimatesDashboard::start(web, addr, shape, name, &model.display().to_string())?;
+            eprintln!("{}", page.address_line());
+            Some(page)
+        }
+    };
+    #[cfg(feature = "ros2")]
+    let ros = ros.start_for_estimates(shape, name)?;
+    Ok(report::Outputs {
+        board: Some(*board),
+        #[cfg(feature = "ros2")]
+        ros,
+        web,
+    })
 }
 
 /// Print the port's counters, if the readings come from a port; fails when the port failed or
@@ -204,7 +242,16 @@ fn run_board(a: RunArgs) -> Result<()> {
             None => return Ok(()),
         },
     };
-    let mut printer = ObservationPrinter::new(board.cells(), a.json);
+    let name = format!("swarm board {}", a.board);
+    let out = outputs(
+        &board,
+        &a.web,
+        #[cfg(feature = "ros2")]
+        &a.ros,
+        &name,
+        &a.common.model,
+    )?;
+    let mut printer = ObservationPrinter::new(board.cells(), a.json).with(out);
     let stats = board_run::run_board(model, feed, config, driver, duration, every, |o| printer.print(o))?;
     printer.finish()?;
     print_stats(&stats, a.json);
@@ -332,7 +379,16 @@ fn run_watch(a: WatchArgs) -> Result<()> {
     let watcher = ZenohWatcher::open(&board, &a.zenoh)?;
     let every = seconds("--every", a.every)?;
     let duration = Some(seconds("--duration", a.duration)?).filter(|d| !d.is_zero());
-    let mut printer = ObservationPrinter::new(board.cells(), a.json);
+    let name = format!("swarm board {}", a.zenoh.board);
+    let out = outputs(
+        &board,
+        &a.web,
+        #[cfg(feature = "ros2")]
+        &a.ros,
+        &name,
+        &a.model,
+    )?;
+    let mut printer = ObservationPrinter::new(board.cells(), a.json).with(out);
     let summary =
         ncasense_swarm::board_run::watch_board(&watcher, duration, every, timeout, a.truth, |o| printer.print(o));
     printer.finish()?;

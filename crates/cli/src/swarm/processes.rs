@@ -48,7 +48,16 @@ pub(super) fn run(
         cmd.args(["swarm", "process", "--settings-json"]).arg(serde_json::to_string(&settings).unwrap_or_default());
         cmd
     };
-    let mut printer = ObservationPrinter::new(config.board.cells(), a.json);
+    let name = format!("swarm board {}", a.board);
+    let out = super::outputs(
+        &config.board,
+        &a.web,
+        #[cfg(feature = "ros2")]
+        &a.ros,
+        &name,
+        &common.model,
+    )?;
+    let mut printer = ObservationPrinter::new(config.board.cells(), a.json).with(out);
     let summary = run_processes(layout, config, feed, duration, every, launch, |o| printer.print(o))?;
     printer.finish()?;
     print_summary(summary, a.json);

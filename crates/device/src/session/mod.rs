@@ -5,7 +5,8 @@
 //!   counters; used alone by consumers that only want the readings (the swarm's port feed);
 //! - [`readings`]: how a frame becomes readings (baseline, calibration, threshold, flags);
 //! - [`agents`]: the board of agents on the batched engine;
-//! - [`recording`]: the recorder hook (frames to disk, a labelled data set).
+//! - [`recording`]: the recorder hook (frames to disk, a labelled data set);
+//! - [`run`]: a session run to its end as JSON lines, stopped cleanly by SIGINT or SIGTERM.
 //!
 //! [`LiveSession`] puts them together for the consumers that show or forward the agents'
 //! estimates (`ncasense live`'s terminal view and JSON lines, a ROS 2 bridge, a dashboard):
@@ -28,6 +29,7 @@ pub mod agents;
 pub mod options;
 pub mod readings;
 pub mod recording;
+pub mod run;
 pub mod sink;
 pub mod stream;
 #[cfg(test)]

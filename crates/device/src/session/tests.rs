@@ -288,3 +288,29 @@ fn a_stream_that_ends_without_readings_is_an_error() {
     let (frames, failure) = drain(&mut session_over(config(4, 4), vec![bytes]));
     assert_eq!((frames.len(), failure.map(|e| e.to_string())), (2, None));
 }
+
+#[test]
+fn json_lines_stop_at_the_frame_limit_the_end_or_the_stop_flag() {
+    use super::run::{json_lines, RunEnd, StopFlag};
+    let chunks = || (0..6).map(|seq| frame_bytes(seq, 16, 5, 40_000)).collect::<Vec<_>>();
+    let seqs = |out: &[u8]| -> Vec<u64> {
+        std::str::from_utf8(out)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["seq"].as_u64().unwrap())
+            .collect()
+    };
+    let (stop, mut out, mut notices) = (StopFlag::manual(), Vec::new(), 0);
+    let mut session = session_over(config(4, 4), chunks());
+    let (end, _) = json_lines(&mut session, &mut out, Some(3), &stop, &mut |_| notices += 1).unwrap();
+    assert_eq!((end, seqs(&out)), (RunEnd::FrameLimit, vec![0, 1, 2]));
+    out.clear();
+    let mut session = session_over(config(4, 4), chunks());
+    let (end, stats) = json_lines(&mut session, &mut out, None, &stop, &mut |_| {}).unwrap();
+    assert_eq!((end, seqs(&out), stats.frames), (RunEnd::Ended, vec![0, 1, 2, 3, 4, 5], 6));
+    out.clear();
+    stop.set();
+    let mut session = session_over(config(4, 4), chunks());
+    let (end, _) = json_lines(&mut session, &mut out, None, &stop, &mut |_| {}).unwrap();
+    assert_eq!((end, out.len()), (RunEnd::Interrupted, 0), "a stop asked for ends the run before the next frame");
+}
