@@ -2,10 +2,8 @@
 //!
 //! Server to page: one [`Hello`] when the page connects (the board's geometry and what the
 //! source is), then [`Snapshot`]s (the newest frame, coalesced to the page's pace: the page
-//! sends `{"type":"ready"}` after drawing one, and after each one it receives while it waits
-//! to draw, and only the newest is sent then; at most
-//! [`PAGE_CREDIT`](crate::server::PAGE_CREDIT) are on the way), and a [`Reply`] to each
-//! command. Page to server: `ready`, and [`ClientMessage::Command`] with an
+//! sends `{"type":"ready"}` after drawing one, and only the newest is sent then), and a
+//! [`Reply`] to each command. Page to server: `ready`, and [`ClientMessage::Command`] with an
 //! `id` the reply carries back.
 
 use ncasense_device::session::{FrameUpdate, RecordingProgress, StreamStats};

@@ -35,7 +35,7 @@ use crate::message::{ClientMessage, Command, Hello, Reply, ServerMessage, Snapsh
 
 /// Commands queued for the live loop at most; more are answered "busy".
 pub const COMMAND_QUEUE: usize = 16;
-/// Snapshots on the way to a page at most: each `ready` it sends lets one more go.
+/// Snapshots a page may be sent before it says it has drawn one.
 pub const PAGE_CREDIT: u8 = 2;
 /// The longest message a page may send, bytes.
 pub const MAX_CLIENT_MESSAGE: usize = 16 * 1024;
