@@ -112,7 +112,9 @@ impl SavedModel {
 pub struct SavedEvaluation {
     /// "NCA" or "CNN".
     pub architecture: String,
-    /// The accuracy protocol's figures.
+    /// The accuracy protocol's figures (flattened: `eval --json` keeps the fields of an
+    /// [`Evaluation`] at the top level, beside `architecture` and `faults`).
+    #[serde(flatten)]
     pub accuracy: Evaluation,
     /// Fault curves (empty unless asked): zeroed, stuck, drift, dead agent.
     pub faults: Vec<Curve>,
@@ -262,6 +264,10 @@ mod tests {
         let en = evaluate_saved(&n, &data, Some(&names), 37.5, &opts, None).unwrap();
         assert_eq!(en.accuracy, evaluate(&nca, &data, Some(&names), &opts).unwrap());
         assert!(en.faults.is_empty() && en.to_text().starts_with("NCA model"));
+        // As JSON the accuracy figures sit at the top level, and read back.
+        let json = serde_json::to_value(&ec).unwrap();
+        assert!(json["error"]["mean"].is_f64() && json["architecture"] == "CNN", "{json}");
+        assert_eq!(serde_json::from_value::<SavedEvaluation>(json).unwrap(), ec);
         // A file that is neither.
         std::fs::write(dir.join("junk.safetensors"), b"not a model").unwrap();
         let e = SavedModel::load(&dir.join("junk.safetensors")).unwrap_err();
