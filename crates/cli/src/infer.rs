@@ -7,6 +7,7 @@ use anyhow::{anyhow, Context, Result};
 use clap::Args;
 use ncasense::agent::{Neighbourhood, Variant};
 use ncasense::engine::inference::{Inference, InferenceError, RunOptions};
+use ncasense::experiments::several::object_estimates;
 use ncasense::model::io::{self, LoadOptions, SettingSource};
 use ncasense::model::readings::{flip_rows, read_readings, ReadingsError, ReadingsFileError};
 use ncasense::model::{notation, EstimateOrder, StepRange};
@@ -122,17 +123,24 @@ pub fn run(args: InferArgs) -> Result<()> {
         }
         other => other.into(),
     })?;
+    // A relative model: one estimate per connected contact region (the model's order of cells).
+    let relative = model.config.variant == Variant::Relative;
+    let objects: Vec<_> = (if relative { &estimates[..] } else { &[] })
+        .iter()
+        .zip(&values)
+        .map(|(e, v)| object_estimates(model, v, &e.agents, args.rows, args.cols))
+        .collect();
     if args.flip_rows {
         // Agent k of the output is cell k of the input.
         for e in &mut estimates {
             flip_rows(&mut e.agents, args.cols);
         }
     }
-    let json = if estimates.len() == 1 && !args.array {
-        serde_json::to_value(&estimates[0])?
-    } else {
-        serde_json::to_value(&estimates)?
-    };
+    let mut each = estimates.iter().map(serde_json::to_value).collect::<Result<Vec<_>, _>>()?;
+    if relative {
+        each.iter_mut().zip(objects).for_each(|(v, o)| v["objects"] = serde_json::json!(o));
+    }
+    let json = if each.len() == 1 && !args.array { each.swap_remove(0) } else { serde_json::Value::Array(each) };
     let text = if args.pretty { serde_json::to_string_pretty(&json)? } else { serde_json::to_string(&json)? };
     println!("{text}");
     Ok(())

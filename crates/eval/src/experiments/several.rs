@@ -186,6 +186,25 @@ pub fn region_estimates(
     Ok(RegionEstimates { regions, estimates, agents })
 }
 
+/// One estimate per connected contact region of `reading` (> 0 is contact; regions through
+/// `model`'s neighbourhood, in order of their first cell): the mean of the region's `agents`
+/// (each agent's estimate, row-major, as `Inference::estimate` gives them). What `ncasense
+/// infer` prints as `"objects"` for a relative model.
+pub fn object_estimates(
+    model: &NcaModel,
+    reading: &[f32],
+    agents: &[[f32; 2]],
+    rows: usize,
+    cols: usize,
+) -> Vec<[f32; 2]> {
+    let mask: Vec<bool> = reading.iter().map(|&v| v > 0.0).collect();
+    let diagonal = model.config.neighbourhood == Neighbourhood::Chebyshev;
+    regions(&mask, rows, cols, diagonal)
+        .iter()
+        .map(|r| mean_of(r.iter().filter_map(|&k| agents.get(k).copied())))
+        .collect()
+}
+
 /// Run `model` on `scene` (its binary contact mask) for `steps` steps and score every object
 /// (see the module docs).
 pub fn run_scene(
@@ -368,6 +387,19 @@ mod tests {
             let alone = Scene { size: 20, objects: vec![o.clone()] };
             let a = run_scene(&model, &alone, 10, &mut rng).unwrap();
             assert!((a.objects[0].error_tiles - r.error_tiles).abs() < 1e-4, "{a:?} vs {r:?}");
+        }
+        let mut reading = vec![0.0f32; 400];
+        for o in &scene.objects {
+            o.cells.iter().for_each(|&(r, c)| reading[r * 20 + c] = 1.0);
+        }
+        let inference = Inference::new(&model, 20, 20).unwrap();
+        let state = inference.run_masked(&reading, 10, |_, _, _| true).unwrap();
+        let agents = inference.estimate(&state, 10).agents;
+        let objects = object_estimates(&model, &reading, &agents, 20, 20);
+        assert_eq!(objects.len(), 3);
+        for (o, r) in scene.objects.iter().zip(&together.objects) {
+            let e = objects.iter().map(|p| dist(*p, o.centre)).fold(f64::INFINITY, f64::min);
+            assert!((e - r.error_tiles).abs() < 1e-4, "{e} vs {r:?}");
         }
         let touching = place_objects(20, 2, Spacing::Touching, &mut rng).unwrap();
         let t = run_scene(&model, &touching, 10, &mut rng).unwrap();
