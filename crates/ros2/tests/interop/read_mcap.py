@@ -1,6 +1,8 @@
 """Read an MCAP file with the independent Python readers (`mcap`, `mcap-ros2-support`: they
 parse the ros2msg schemas stored in the file and decode the CDR messages) and print one JSON
-line per message: topic, schema, log time and the decoded fields this test compares.
+line per message: topic, schema, log time and the decoded fields this test compares. The first
+line holds the header and the message count of the file's summary (null when the file was not
+closed, so it has no summary).
 
 Usage: read_mcap.py FILE
 """
@@ -30,7 +32,14 @@ def main():
     with open(sys.argv[1], "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         header = reader.get_header()
-        print(json.dumps({"profile": header.profile, "library": header.library}))
+        try:
+            # The summary and its statistics sit behind the last message: a file that was not
+            # closed has none.
+            summary = reader.get_summary()
+            closed = None if summary is None or summary.statistics is None else summary.statistics.message_count
+        except Exception:  # noqa: BLE001 (a truncated file raises one of several errors)
+            closed = None
+        print(json.dumps({"profile": header.profile, "library": header.library, "summary_messages": closed}))
         for schema, channel, message, decoded in reader.iter_decoded_messages():
             print(json.dumps({
                 "topic": channel.topic, "schema": schema.name, "schema_encoding": schema.encoding,
