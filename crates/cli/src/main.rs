@@ -61,7 +61,7 @@ enum Command {
     Device(device::DeviceCommand),
     /// Live sensing from a board or the simulator: readings, agents, estimates.
     Live(live::LiveArgs),
-    /// Play a recording of `live --record` into the browser dashboard (pause, speed).
+    /// Play a recording of `live --record` at its pace (--rate, --loop) to --web, --json, --ros2 or the terminal view.
     Replay(replay::ReplayArgs),
     /// Truly decentralized runs: every agent a node with its own clock (in-process or zenoh).
     Swarm(Box<swarm::SwarmArgs>),

@@ -347,3 +347,54 @@ fn swarm_run_ros2_publishes_the_agents_estimates_to_cyclone_dds() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `swarm watch --ros2` (features `ros2` and `zenoh`): a group of agent nodes in one process,
+/// a watcher in another that hears them over zenoh (TCP on the namespace's loopback) and
+/// publishes what it hears; Cyclone DDS receives the watcher's printed means.
+#[cfg(feature = "zenoh")]
+#[test]
+fn swarm_watch_ros2_publishes_what_it_hears_to_cyclone_dds() {
+    let python = python();
+    if ran_in_netns("swarm_watch_ros2_publishes_what_it_hears_to_cyclone_dds") {
+        return;
+    }
+    let dir = temp_dir("watch");
+    let readings = dir.join("reading.txt");
+    std::fs::write(&readings, "0 0 0 0  0 0 0 0  60 30 0 0  120 60 0 0\n").unwrap();
+    let model = common::kit_arg("Calibrated.safetensors");
+    let cells: Vec<String> = (0..16).map(|k| format!("{}:{}", k / 4, k % 4)).collect();
+    // A port of the namespace's own loopback: nothing else listens there.
+    let endpoint = "tcp/127.0.0.1:47447";
+    let _agents = Killed(
+        Command::new(BIN)
+            .args(["swarm", "agent", "--model", &model, "--readings", readings.to_str().unwrap()])
+            .args(["--cells", &cells.join(","), "--listen", endpoint, "--duration", "8", "--every", "0"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let (mut sub, received) = subscriber(&python, "rt/ncasense/contact");
+    let watch = Command::new(BIN)
+        .args(["swarm", "watch", "--model", &model, "--connect", endpoint])
+        .args(["--duration", "3", "--every", "0.1", "--json", "--ros2", "--ros-domain", DOMAIN])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&watch.stderr);
+    assert!(watch.status.success(), "{stderr}");
+    let expected: Vec<[f64; 2]> = common::json_lines(&watch.stdout)
+        .iter()
+        .filter(|o| o["mean_x"].is_number())
+        .map(|o| [o["mean_x"].as_f64().unwrap() / 1000.0, o["mean_y"].as_f64().unwrap() / 1000.0])
+        .collect();
+    assert!(expected.len() >= 20, "the watcher heard the agents in {} of 30 observations", expected.len());
+    assert_eq!(published(&stderr), expected.len() as u64, "{stderr}");
+    let got = received.join().unwrap();
+    let _ = sub.0.wait();
+    assert!(got.len() >= 10, "the subscriber heard {} of {}", got.len(), expected.len());
+    for (g, e) in got.iter().zip(&expected[expected.len() - got.len()..]) {
+        let p = [g["x"].as_f64().unwrap(), g["y"].as_f64().unwrap()];
+        assert!((p[0] - e[0]).abs() < 1e-7 && (p[1] - e[1]).abs() < 1e-7, "received {p:?}, printed {e:?}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -340,7 +340,7 @@ fn run_process(settings_json: &str) -> Result<()> {
 #[cfg(feature = "zenoh")]
 fn run_group(
     model: NcaModel,
-    (feed, port): Readings,
+    (feed, port): ncasense_swarm::settings::Readings,
     config: GroupConfig,
     transports: Vec<(Vec<CellId>, Box<dyn ncasense_swarm::Transport>)>,
     launch: ncasense_swarm::processes::Launch,
