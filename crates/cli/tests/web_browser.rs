@@ -185,6 +185,9 @@ fn dashboard_costs() {
     browser::require_chromium();
     let window = Duration::from_secs(10);
     let settle = Duration::from_secs(2);
+    // The machine's load around the figures (a shared machine's other work shows here).
+    let load = || std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim().to_string();
+    eprintln!("load average at the start: {}", load());
     for rate in [20u32, 200] {
         let dir = temp_dir(&format!("web-costs-{rate}"));
         let served = serve(rate, rate * 400, &[], &dir);
@@ -218,10 +221,14 @@ fn dashboard_costs() {
             let stream = TcpStream::connect(&addr).unwrap();
             let (_silent, _) = tungstenite::client(format!("ws://{addr}/ws").as_str(), stream).expect("handshake");
             let frames_before: u64 = browser.texts(&tabs[0], &["frames"])[0].parse().unwrap();
-            let mut most = before;
-            for _ in 0..60 {
+            let (mut most, mut every_10_s) = (before, Vec::new());
+            for s in 1..=60 {
                 std::thread::sleep(Duration::from_secs(1));
-                most = most.max(rss_kib(pid));
+                let now = rss_kib(pid);
+                most = most.max(now);
+                if s % 10 == 0 {
+                    every_10_s.push(now);
+                }
             }
             let end = rss_kib(pid);
             browser.resume(&tabs[1]);
@@ -232,10 +239,11 @@ fn dashboard_costs() {
                 t[0].parse::<u64>().is_ok_and(|n| n > frames_after && n > stalled_from)
             });
             eprintln!(
-                "{rate} Hz, a tab paused and a socket unread for 60 s: live's RSS {before} KiB before, at most {most} KiB, {end} KiB at the end"
+                "{rate} Hz, a tab paused and a socket unread for 60 s: live's RSS {before} KiB before, at most {most} KiB, {end} KiB at the end (every 10 s: {every_10_s:?} KiB)"
             );
         }
     }
+    eprintln!("load average at the end: {}", load());
 }
 
 #[test]
