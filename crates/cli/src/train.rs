@@ -62,15 +62,15 @@ pub struct TrainArgs {
     /// Model variant.
     #[arg(long, value_enum, default_value = "absolute")]
     pub variant: Variant,
-    /// Training steps (1..=10000000, MAX_TRAIN_STEPS); default: the NCA protocol's (paper
-    /// 5000, improved 12000), 5000 for the CNN.
+    /// Training steps (1..=10000000, MAX_TRAIN_STEPS); default: the NCA protocol's (5000 for
+    /// both), 5000 for the CNN.
     #[arg(long, value_parser = train_steps)]
     pub steps: Option<usize>,
     #[command(flatten)]
     pub seed: Seed,
-    /// NCA training protocol: `improved` (warm-up and cosine decay of the learning rate, weight
-    /// averaging, 12000 steps unless --steps; README "Training protocols") or `paper` (the
-    /// paper's exactly, as `reproduce` trains); the other flags apply to both.
+    /// NCA training protocol: `improved` (the paper's, keeping a moving average of the weights;
+    /// README "Training protocols") or `paper` (the paper's exactly, as `reproduce` trains);
+    /// the other flags apply to both.
     #[arg(long, value_enum, default_value = "improved")]
     pub protocol: TrainProtocol,
     /// Where to write the model: safetensors with the PyTorch names and self-describing

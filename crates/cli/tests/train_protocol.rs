@@ -24,7 +24,6 @@ fn train_records_its_protocol_and_defaults_to_the_improved_one() {
     let default = meta(None);
     assert_eq!(default["ncasense_protocol"], "improved");
     assert!(default["ncasense_training"].contains("\"ema_decay\":0.999"), "{default:?}");
-    assert!(default["ncasense_training"].contains("warmup-cosine"), "{default:?}");
     let paper = meta(Some("paper"));
     assert_eq!(paper["ncasense_protocol"], "paper");
     assert!(paper["ncasense_training"].contains("\"ema_decay\":null"), "{paper:?}");

@@ -78,8 +78,9 @@ pub struct Candidate {
     pub plan: TrainPlan,
 }
 
-/// The paper's protocol, each departure of the improved protocol alone, and the improved
-/// protocol (names: `paper`, `scale`, `cosine`, `ema`, `batch20`, `steps12k`, `improved`).
+/// The paper's protocol, each candidate departure alone, a combination of three, and the
+/// improved protocol (names: `paper`, `scale`, `cosine`, `ema`, `batch20`, `steps12k`,
+/// `combined`, `improved`; `improved` is `ema` under its protocol's name).
 pub fn candidates() -> Vec<Candidate> {
     let paper = TrainProtocol::Paper.plan(0);
     let improved = TrainProtocol::Improved.plan(0);
@@ -99,6 +100,11 @@ pub fn candidates() -> Vec<Candidate> {
         with("ema", "keep the moving average of the weights (decay 0.999)", &|p| p.config.ema_decay = Some(0.999)),
         with("batch20", "batch 20 instead of 10", &|p| p.config.batch_size = 20),
         with("steps12k", "12000 steps instead of 5000", &|p| p.config.steps = 12_000),
+        with("combined", "cosine + ema + steps12k together", &|p| {
+            p.config.schedule = LrSchedule::WarmupCosine { warmup_steps: 500, final_fraction: 0.05 };
+            p.config.ema_decay = Some(0.999);
+            p.config.steps = 12_000;
+        }),
         Candidate {
             name: "improved".into(),
             change: "the improved protocol (`TrainProtocol::Improved`)".into(),
@@ -249,7 +255,7 @@ pub fn run_study(settings: &StudySettings, progress: &(dyn Fn(&str) + Sync)) -> 
         return Err(StudyError::Setting {
             name: "only",
             value: bad.clone(),
-            range: "paper, scale, cosine, ema, batch20, steps12k, improved",
+            range: "paper, scale, cosine, ema, batch20, steps12k, combined, improved",
         });
     }
     let chosen: Vec<Candidate> =

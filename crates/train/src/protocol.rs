@@ -1,6 +1,7 @@
 //! Training protocols: the paper's ([`TrainProtocol::Paper`], exactly what the pool trainer
-//! always did) and an improved one ([`TrainProtocol::Improved`]) whose departures were each
-//! measured against it (`cargo run --release -p ncasense-eval --example training_protocols`;
+//! always did) and an improved one ([`TrainProtocol::Improved`]: the paper's with a moving
+//! average of the weights), chosen from candidate departures each measured against the
+//! paper's (`cargo run --release -p ncasense-eval --example training_protocols`;
 //! the table is in the README).
 //!
 //! A plan may also scale the readings ([`TrainPlan::reading_scale_target`]): divide every
@@ -22,7 +23,6 @@ use serde::{Deserialize, Serialize};
 use super::curve::LossCurve;
 use super::data::TrainingData;
 use super::pool::{PoolTrainer, StepReport, TrainConfig, TrainError};
-use super::schedule::LrSchedule;
 use ncasense_agent::FILTERS_PER_CHANNEL;
 use ncasense_model::{NcaConfig, NcaModel};
 
@@ -34,9 +34,9 @@ pub enum TrainProtocol {
     /// The paper's: readings as recorded, 5000 steps, batch 10, constant learning rate
     /// 1e-3, the last weights kept.
     Paper,
-    /// Warm-up and cosine decay of the learning rate, a moving average of the weights and
-    /// [`IMPROVED_STEPS`] steps; the paper's batch, pool and readings (the README's ablation
-    /// table).
+    /// The paper's protocol, except that the weights kept are an exponential moving average
+    /// of the trained ones (decay 0.999): the one departure that helped in the README's
+    /// ablation; same steps, batch, pool, learning rate and readings, so the same cost.
     #[default]
     Improved,
 }
@@ -57,20 +57,15 @@ impl TrainProtocol {
             TrainProtocol::Paper => TrainPlan { protocol: self, config: paper, reading_scale_target: None },
             TrainProtocol::Improved => TrainPlan {
                 protocol: self,
-                config: TrainConfig {
-                    steps: IMPROVED_STEPS,
-                    schedule: LrSchedule::WarmupCosine { warmup_steps: 500, final_fraction: 0.05 },
-                    ema_decay: Some(0.999),
-                    ..paper
-                },
+                config: TrainConfig { ema_decay: Some(IMPROVED_EMA_DECAY), ..paper },
                 reading_scale_target: None,
             },
         }
     }
 }
 
-/// Optimisation steps of [`TrainProtocol::Improved`].
-pub const IMPROVED_STEPS: usize = 12_000;
+/// The weight-averaging decay of [`TrainProtocol::Improved`].
+pub const IMPROVED_EMA_DECAY: f32 = 0.999;
 
 /// Everything a protocol decides: the trainer's settings and the reading scaling.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -184,6 +179,7 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     use super::*;
+    use crate::schedule::LrSchedule;
     use crate::synthetic::{disc_press, DiscPressConfig};
     use ncasense_engine::{BoardShape, Engine, ForwardOptions};
     use ncasense_model::StepRange;
@@ -250,9 +246,12 @@ mod tests {
         let scale = reading_scale(&data);
         assert!(scale > 1.0, "{scale}");
         let improved = TrainProtocol::Improved.plan(2);
-        assert!(improved.config.ema_decay.is_some() && improved.config.schedule != LrSchedule::Constant);
-        assert_eq!((improved.config.steps, improved.reading_scale_target), (IMPROVED_STEPS, None));
-        let plan = TrainPlan { reading_scale_target: Some(1.0), ..small(improved) };
+        let paper = TrainConfig { seed: 2, ..TrainConfig::default() };
+        assert_eq!(improved.config, TrainConfig { ema_decay: Some(IMPROVED_EMA_DECAY), ..paper });
+        assert_eq!(improved.reading_scale_target, None);
+        let schedule = LrSchedule::WarmupCosine { warmup_steps: 3, final_fraction: 0.1 };
+        let mut plan = TrainPlan { reading_scale_target: Some(1.0), ..small(improved) };
+        plan.config.schedule = schedule;
         let trained = train_with_plan(NcaConfig::paper_absolute(), &plan, &data, |_| {}).unwrap();
         assert_eq!(trained.reading_divisor, scale);
         let meta = trained.metadata();
