@@ -102,3 +102,34 @@ fn swarm_run_web_shows_the_agents_estimates_as_they_arrive() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn ctrl_c_ends_swarm_run_web_at_once() {
+    let mut child = common::command()
+        .args(["swarm", "run", "--model", &common::kit_arg("Calibrated.safetensors"), "--transport", "inproc"])
+        .args(["--duration", "60", "--every", "0.5", "--json", "--web", "127.0.0.1:0"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stderr = BufReader::new(child.stderr.take().unwrap());
+    let mut line = String::new();
+    while !line.contains("dashboard at http://") {
+        line.clear();
+        assert!(stderr.read_line(&mut line).unwrap() > 0, "no dashboard address on stderr");
+    }
+    let sent = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(sent.success());
+    let started = std::time::Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if started.elapsed() > std::time::Duration::from_secs(20) {
+            let _ = child.kill();
+            panic!("swarm run --web did not end on Ctrl-C (a 60 s run)");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    assert!(!status.success(), "ended by the signal: {status:?}");
+}

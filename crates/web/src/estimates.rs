@@ -12,7 +12,7 @@ use ncasense_device::session::{FrameUpdate, Phase, StreamStats};
 
 use crate::message::{BoardDrawing, Hello, Snapshot};
 use crate::options::{address_line, RemoteRefused, WebOptions};
-use crate::server::{DashboardServer, ServerError};
+use crate::server::{DashboardServer, ServerConfig, ServerError};
 
 /// Why the swarm's dashboard could not start.
 #[derive(Debug, thiserror::Error)]
@@ -51,7 +51,8 @@ impl EstimatesDashboard {
             replay: false,
             control: false,
         };
-        let config = options.server_config(addr, hello)?;
+        // Ctrl-C keeps its default (ending the process): a swarm's loop has no stop to look at.
+        let config = ServerConfig { catch_ctrl_c: false, ..options.server_config(addr, hello)? };
         let server = DashboardServer::start(config.clone())?;
         let address = address_line(&server, &config);
         let state = Snapshot {
