@@ -132,10 +132,22 @@ fn the_page_follows_the_session_and_its_button_reaches_it() {
     assert!(number(&later[4], "fps") > 0.0, "the frame rate shows {}", later[4]);
     // The button: the session takes a new baseline, then goes live again.
     let pressed_after: u64 = later[1].parse().unwrap();
-    browser.eval(&tab, "document.getElementById('rebaseline').click()");
-    browser.wait_for(&tab, &["notice", "phase"], "the new baseline is shown", Duration::from_secs(10), |t| {
-        t[0].contains("new baseline") && t[1].starts_with("taking the baseline")
+    // The baseline phase lasts 20 frames (1 s): a watcher in the page notes it however short.
+    browser.eval(
+        &tab,
+        "(() => { const phase = document.getElementById('phase'); window.sawBaseline = false; \
+         new MutationObserver(() => { if (phase.textContent.startsWith('taking the baseline')) window.sawBaseline = true; }) \
+         .observe(phase, { childList: true, characterData: true, subtree: true }); \
+         document.getElementById('rebaseline').click(); })()",
+    );
+    browser.wait_for(&tab, &["notice"], "the reply to New baseline", Duration::from_secs(10), |t| {
+        t[0].contains("new baseline")
     });
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while browser.eval(&tab, "window.sawBaseline") != Value::Bool(true) {
+        assert!(Instant::now() < deadline, "the page never showed the new baseline");
+        std::thread::sleep(Duration::from_millis(50));
+    }
     browser.wait_for(&tab, &["phase"], "live after the new baseline", Duration::from_secs(20), |t| t[0] == "live");
     let (median, p99, n) = latency(&mut browser, &tab);
     eprintln!(
