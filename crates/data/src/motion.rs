@@ -163,6 +163,13 @@ pub fn generate_motion(opts: &GenerateOptions, motion: &MotionSettings) -> Resul
     if !(1..=1_000_000).contains(&motion.sequences) {
         return Err(DatasetError::Invalid(format!("--sequences {}: accepted range is 1..=1000000", motion.sequences)));
     }
+    let (lo, hi) = (ncasense_board::paths::MIN_FRAME_RATE_HZ, ncasense_board::paths::MAX_FRAME_RATE_HZ);
+    if !(lo..=hi).contains(&motion.frame_rate_hz) {
+        return Err(DatasetError::Invalid(format!(
+            "--frame-rate {} Hz: accepted range is {lo}..={hi} Hz",
+            motion.frame_rate_hz
+        )));
+    }
     let script = match kind {
         MotionKind::Script(file) => Some((
             file.display().to_string(),
@@ -392,6 +399,9 @@ mod tests {
         assert_eq!(d.split_units(), vec![vec![0, 1]]);
         let bad = MotionSettings { frames: 0, ..motion.clone() };
         assert!(generate_motion(&quick(&["A"]), &bad).unwrap_err().to_string().contains("--frames 0"));
+        let bad = MotionSettings { frame_rate_hz: 0.0, ..motion.clone() };
+        let e = generate_motion(&quick(&["A"]), &bad).unwrap_err().to_string();
+        assert!(e.contains("--frame-rate 0 Hz: accepted range is 0.1..=10000 Hz"), "{e}");
         let fast = MotionSettings { kind: Some(MotionKind::Line), speed_mm_s: -1.0, ..motion };
         assert!(generate_motion(&quick(&["A"]), &fast).unwrap_err().to_string().contains("path speed -1"));
     }
