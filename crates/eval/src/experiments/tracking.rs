@@ -249,6 +249,33 @@ pub fn estimate_lag(tracks: &[SequenceTrack], warmup: u32, max_ms: f64, step_ms:
         .min_by(|a, b| a.error_at_lag_mm.total_cmp(&b.error_at_lag_mm))
 }
 
+/// The lag of `tracks`' estimates against `reference`'s estimates (the same sequences run
+/// another way, e.g. reset every frame with many steps: the static model's answer at each
+/// frame) instead of the truth. A static model's error depends on where the object lies; the
+/// reference carries the same position-dependent error, so this delay is what running frame by
+/// frame adds, without the bias that makes the lag against the truth uncertain at low speeds.
+/// `None` when the tracks do not pair up or nothing moves.
+pub fn agents_lag(tracks: &[SequenceTrack], reference: &[SequenceTrack], search: LagSearch) -> Option<Lag> {
+    if tracks.len() != reference.len() {
+        return None;
+    }
+    let mut paired = Vec::with_capacity(tracks.len());
+    for (t, r) in tracks.iter().zip(reference) {
+        if t.frames != r.frames || r.estimates.len() != r.frames.len() {
+            return None;
+        }
+        let keep: Vec<usize> = (0..r.frames.len()).filter(|&i| r.estimates[i].is_some()).collect();
+        paired.push(SequenceTrack {
+            frame_rate_hz: t.frame_rate_hz,
+            frames: keep.iter().map(|&i| t.frames[i]).collect(),
+            truth: keep.iter().filter_map(|&i| r.estimates[i]).collect(),
+            readings: Vec::new(),
+            estimates: keep.iter().map(|&i| t.estimates.get(i).copied().flatten()).collect(),
+        });
+    }
+    estimate_lag(&paired, search.warmup_frames, search.max_ms, search.step_ms)
+}
+
 /// What [`track`] measures for one way of running.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct TrackingPoint {
@@ -262,6 +289,9 @@ pub struct TrackingPoint {
     pub mean_error_mm: f64,
     /// The lag (`None` for an object that does not move).
     pub lag: Option<Lag>,
+    /// The lag against a reference run instead of the truth ([`agents_lag`]: what the
+    /// agents' dynamics add to the static model; `None` without a reference or motion).
+    pub agents_lag: Option<Lag>,
     /// Frames scored.
     pub frames: usize,
 }
@@ -304,7 +334,7 @@ pub fn track(
     })?;
     let frames = tracks.iter().map(|t| t.frames.iter().filter(|&&f| f >= warmup).count()).sum();
     let lag = estimate_lag(tracks, warmup, search.max_ms, search.step_ms);
-    Ok(TrackingPoint { speed_mm_s, running, steps_per_frame, mean_error_mm: mean, lag, frames })
+    Ok(TrackingPoint { speed_mm_s, running, steps_per_frame, mean_error_mm: mean, lag, frames, agents_lag: None })
 }
 
 /// What [`tracking_table`] measures.
@@ -327,6 +357,9 @@ pub struct TrackingSettings {
     pub search: LagSearch,
     /// Seed of the fire masks.
     pub seed: u64,
+    /// Steps per frame of the reference run (reset every frame) that [`agents_lag`] compares
+    /// with; `None`: no agents' lag.
+    pub reference_steps: Option<usize>,
 }
 
 impl Default for TrackingSettings {
@@ -347,6 +380,7 @@ impl Default for TrackingSettings {
             threshold: None,
             search: LagSearch::default(),
             seed: 1,
+            reference_steps: Some(20),
         }
     }
 }
@@ -368,10 +402,20 @@ pub fn tracking_table(
             return Err(TrackingError::NoSequences);
         }
         let (rows, cols) = (data.info.geometry.rows, data.info.geometry.cols);
+        let reference = match settings.reference_steps {
+            Some(n) => {
+                let mut r = tracks.clone();
+                run_tracks(model, rows, cols, &mut r, Running::Reset, n, settings.seed ^ 0x5EED)?;
+                Some(r)
+            }
+            None => None,
+        };
         for &running in &settings.runnings {
             for &n in &settings.steps_per_frame {
                 let mut t = tracks.clone();
-                out.push(track(model, rows, cols, &mut t, running, n, speed, settings.search, settings.seed)?);
+                let mut p = track(model, rows, cols, &mut t, running, n, speed, settings.search, settings.seed)?;
+                p.agents_lag = reference.as_ref().and_then(|r| agents_lag(&t, r, settings.search));
+                out.push(p);
             }
         }
     }
@@ -399,7 +443,8 @@ pub fn mean_speed(tracks: &[SequenceTrack]) -> f64 {
 
 /// Tracking on a data set's own sequences (what `ncasense eval` adds for a data set with
 /// sequences): `model` run both ways at 1, 2, 5 and 10 steps per frame, the speed the
-/// sequences' mean speed; `None` when the data set has no sequences.
+/// sequences' mean speed, the agents' lag against a reset run of 20 steps per frame; `None`
+/// when the data set has no sequences.
 pub fn track_dataset(
     model: &NcaModel,
     data: &Dataset,
@@ -413,18 +458,23 @@ pub fn track_dataset(
     }
     let speed = (mean_speed(&tracks) * 10.0).round() / 10.0;
     let (rows, cols) = (data.info.geometry.rows, data.info.geometry.cols);
+    let mut reference = tracks.clone();
+    run_tracks(model, rows, cols, &mut reference, Running::Reset, 20, seed ^ 0x5EED)?;
     let mut out = Vec::new();
     for running in [Running::Carried, Running::Reset] {
         for n in [1, 2, 5, 10] {
             let mut t = tracks.clone();
-            out.push(track(model, rows, cols, &mut t, running, n, speed, LagSearch::default(), seed)?);
+            let mut p = track(model, rows, cols, &mut t, running, n, speed, LagSearch::default(), seed)?;
+            p.agents_lag = agents_lag(&t, &reference, LagSearch::default());
+            out.push(p);
         }
     }
     Ok(Some(out))
 }
 
 /// The points as a Markdown table: one row per speed and way of running, one column per
-/// step count, each cell `error mm / lag ms`.
+/// step count, each cell `error mm / lag ms`, followed by the agents' lag in parentheses when
+/// measured.
 pub fn markdown_table(points: &[TrackingPoint]) -> String {
     let mut steps: Vec<usize> = points.iter().map(|p| p.steps_per_frame).collect();
     steps.sort_unstable();
@@ -446,10 +496,11 @@ pub fn markdown_table(points: &[TrackingPoint]) -> String {
         s.push_str(&format!("| {speed} | {} |", running.name()));
         for n in &steps {
             match points.iter().find(|p| p.speed_mm_s == speed && p.running == running && p.steps_per_frame == *n) {
-                Some(p) => match p.lag {
-                    Some(l) => s.push_str(&format!(" {:.1} mm / {:.0} ms |", p.mean_error_mm, l.lag_ms)),
-                    None => s.push_str(&format!(" {:.1} mm / - |", p.mean_error_mm)),
-                },
+                Some(p) => {
+                    let lag = p.lag.map_or("-".to_string(), |l| format!("{:.0} ms", l.lag_ms));
+                    let agents = p.agents_lag.map_or(String::new(), |l| format!(" ({:.0} ms)", l.lag_ms));
+                    s.push_str(&format!(" {:.1} mm / {lag}{agents} |", p.mean_error_mm));
+                }
                 None => s.push_str(" |"),
             }
         }
@@ -503,6 +554,24 @@ mod tests {
             .collect();
         let lag = estimate_lag(&[t], 5, 500.0, 5.0).unwrap();
         assert!((lag.lag_ms - 25.0).abs() <= 5.0, "{lag:?}");
+    }
+
+    /// A static model's error that depends on the position hides the lag against the truth;
+    /// against a reference with the same error the delay comes out.
+    #[test]
+    fn the_agents_lag_cancels_a_position_dependent_error() {
+        let biased = |p: [f32; 2]| [p[0] + 0.3 * p[1], p[1] - 0.2 * p[0]];
+        let truth = delayed(0, 120);
+        let mut reference = truth.clone();
+        reference.estimates = truth.truth.iter().map(|&p| Some(biased(p))).collect();
+        let mut late = truth.clone();
+        late.estimates = (0..120).map(|k: usize| Some(biased(truth.truth[k.saturating_sub(4)]))).collect();
+        let search = LagSearch { warmup_frames: 10, ..LagSearch::default() };
+        let lag = agents_lag(&[late.clone()], &[reference.clone()], search).unwrap();
+        assert!((lag.lag_ms - 200.0).abs() < 5.1 && lag.error_at_lag_mm < 0.01, "{lag:?}");
+        assert_eq!(agents_lag(&[late.clone()], &[], search), None, "tracks must pair up");
+        reference.frames[3] = 99;
+        assert_eq!(agents_lag(&[late], &[reference], search), None);
     }
 
     #[test]
@@ -584,6 +653,7 @@ mod tests {
             mean_error_mm: 2.0,
             lag: lag.map(|l| Lag { lag_ms: l, error_at_lag_mm: 1.0 }),
             frames: 10,
+            agents_lag: lag.map(|l| Lag { lag_ms: l / 2.0, error_at_lag_mm: 1.0 }),
         };
         let t = markdown_table(&[
             p(0.0, Running::Carried, 1, None),
@@ -593,6 +663,6 @@ mod tests {
         let lines: Vec<&str> = t.lines().collect();
         assert_eq!(lines[0], "| speed (mm/s) | state | 1 step / frame | 2 steps / frame |");
         assert_eq!(lines[2], "| 0 | carried | 2.0 mm / - | 2.0 mm / - |");
-        assert_eq!(lines[3], "| 50 | reset | 2.0 mm / 120 ms | |");
+        assert_eq!(lines[3], "| 50 | reset | 2.0 mm / 120 ms (60 ms) | |");
     }
 }
