@@ -256,7 +256,9 @@ pub fn estimate_lag(tracks: &[SequenceTrack], warmup: u32, max_ms: f64, step_ms:
 /// frame adds, without the bias that makes the lag against the truth uncertain at low speeds.
 /// `None` when the tracks do not pair up or nothing moves.
 pub fn agents_lag(tracks: &[SequenceTrack], reference: &[SequenceTrack], search: LagSearch) -> Option<Lag> {
-    if tracks.len() != reference.len() {
+    // Nothing to tell when the object itself does not move (the reference's noise would pass
+    // for motion).
+    if tracks.len() != reference.len() || estimate_lag(tracks, search.warmup_frames, 0.0, 1.0).is_none() {
         return None;
     }
     let mut paired = Vec::with_capacity(tracks.len());
@@ -570,6 +572,9 @@ mod tests {
         let lag = agents_lag(&[late.clone()], &[reference.clone()], search).unwrap();
         assert!((lag.lag_ms - 200.0).abs() < 5.1 && lag.error_at_lag_mm < 0.01, "{lag:?}");
         assert_eq!(agents_lag(&[late.clone()], &[], search), None, "tracks must pair up");
+        let mut still = late.clone();
+        still.truth = vec![[1.0, 2.0]; 120];
+        assert_eq!(agents_lag(&[still], &[reference.clone()], search), None, "no motion, no lag");
         reference.frames[3] = 99;
         assert_eq!(agents_lag(&[late], &[reference], search), None);
     }
