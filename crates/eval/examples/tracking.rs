@@ -2,11 +2,12 @@
 //! against the object's speed and the steps per frame, the agents' state carried from frame
 //! to frame (as `ncasense live`) or reset every frame.
 //!
-//!     cargo run --release -p ncasense-eval --example tracking [-- --model FILE] [--seed N]
-//!         [--train-steps N] [--path line|circle|walk] [--sequences N] [--frames N] [--json]
+//!     cargo run --release -p ncasense-eval --example tracking [-- --model FILE] [--save FILE]
+//!         [--seed N] [--train-steps N] [--path line|circle|walk] [--sequences N] [--frames N]
+//!         [--json]
 //!
 //! Without `--model` it first trains the paper's NCA (5000 steps) on the train half of the
-//! paper-sized twin data set (calibrated readings) and saves it as `tracking-model.safetensors`.
+//! paper-sized twin data set (calibrated readings); `--save FILE` keeps it for a later `--model`.
 //! The moving-object sequences come from the same twin (same seed: the same board), each of
 //! the nine objects moving `--sequences` times (default 2) for `--frames` frames (default 100,
 //! 5 s at 20 Hz). The error is the mean distance between the board estimate and the true
@@ -39,9 +40,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let mut trainer = PoolTrainer::new(NcaConfig::paper_absolute(), cfg, &data)?;
             trainer.run(|_| {})?;
             let model = trainer.into_model();
-            model.save("tracking-model.safetensors")?;
+            if let Some(path) = value("--save") {
+                model.save(&path)?;
+            }
             eprintln!(
-                "trained the paper's NCA ({train_steps} steps, {} training samples) in {:.1} s; saved as tracking-model.safetensors",
+                "trained the paper's NCA ({train_steps} steps, {} training samples) in {:.1} s",
                 data.len(),
                 t0.elapsed().as_secs_f64()
             );
