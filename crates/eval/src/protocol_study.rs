@@ -79,8 +79,8 @@ pub struct Candidate {
 }
 
 /// The paper's protocol, each candidate departure alone, a combination of three, and the
-/// improved protocol (names: `paper`, `scale`, `cosine`, `ema`, `batch20`, `steps12k`,
-/// `combined`, `improved`; `improved` is `ema` under its protocol's name).
+/// improved protocol (names: `paper`, `scale`, `cosine`, `ema`, `ema9995`, `batch20`,
+/// `steps12k`, `combined`, `improved`; `improved` is `ema` under its protocol's name).
 pub fn candidates() -> Vec<Candidate> {
     let paper = TrainProtocol::Paper.plan(0);
     let improved = TrainProtocol::Improved.plan(0);
@@ -98,6 +98,9 @@ pub fn candidates() -> Vec<Candidate> {
             p.config.schedule = LrSchedule::WarmupCosine { warmup_steps: 500, final_fraction: 0.05 }
         }),
         with("ema", "keep the moving average of the weights (decay 0.999)", &|p| p.config.ema_decay = Some(0.999)),
+        with("ema9995", "keep the moving average of the weights (decay 0.9995)", &|p| {
+            p.config.ema_decay = Some(0.9995)
+        }),
         with("batch20", "batch 20 instead of 10", &|p| p.config.batch_size = 20),
         with("steps12k", "12000 steps instead of 5000", &|p| p.config.steps = 12_000),
         with("combined", "cosine + ema + steps12k together", &|p| {
@@ -255,7 +258,7 @@ pub fn run_study(settings: &StudySettings, progress: &(dyn Fn(&str) + Sync)) -> 
         return Err(StudyError::Setting {
             name: "only",
             value: bad.clone(),
-            range: "paper, scale, cosine, ema, batch20, steps12k, combined, improved",
+            range: "paper, scale, cosine, ema, ema9995, batch20, steps12k, combined, improved",
         });
     }
     let chosen: Vec<Candidate> =
