@@ -35,7 +35,8 @@ pub enum TrainProtocol {
     /// 1e-3, the last weights kept.
     Paper,
     /// The paper's protocol, except that the weights kept are an exponential moving average
-    /// of the trained ones (decay 0.999): the one departure that helped in the README's
+    /// of the trained ones ([`Ema`](crate::schedule::Ema), cap 0.999, which within 5000 steps
+    /// its warm-up never reaches): the one departure that helped in the README's
     /// ablation; same steps, batch, pool, learning rate and readings, so the same cost.
     #[default]
     Improved,

@@ -55,7 +55,8 @@ impl LrSchedule {
 
 /// An exponential moving average of a model's tensors: after each update
 /// `avg = d * avg + (1 - d) * weights` with `d = min(decay, (1 + t) / (10 + t))` at update `t`
-/// (the short warm-up keeps the first weights from dominating a short run).
+/// (the warm-up keeps the first weights from dominating; it stays below 0.999 for the first
+/// 8,990 updates, so within the paper's 5000 steps a cap of 0.999 or more never acts).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Ema {
     decay: f32,
