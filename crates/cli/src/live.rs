@@ -25,15 +25,9 @@ use rand::SeedableRng;
 use ncasense::device::session::{BoardOptions, PortOptions};
 use ncasense_tui::Labels;
 
-/// Options of `ncasense live`.
+/// The board, its readings and the agents run on them: the flags `live` and `replay` share.
 #[derive(Args)]
-pub struct LiveArgs {
-    /// Serial port of the board (e.g. /dev/ttyACM0), the path `device simulate` printed, or a
-    /// file holding a captured stream (replayed once). A port that does not exist yet or is
-    /// unplugged is waited for; a path that can never be one (a directory, /dev/null, no
-    /// permission) is an error.
-    #[arg(long)]
-    pub port: String,
+pub struct SessionArgs {
     #[command(flatten)]
     pub board: BoardOptions,
     #[command(flatten)]
@@ -45,6 +39,22 @@ pub struct LiveArgs {
     /// NCA steps run per frame (state carries over between frames).
     #[arg(long, default_value_t = 2)]
     pub steps_per_frame: usize,
+    /// Seed of the agents' asynchronous fire mask (and of the untrained model).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// Options of `ncasense live`.
+#[derive(Args)]
+pub struct LiveArgs {
+    /// Serial port of the board (e.g. /dev/ttyACM0), the path `device simulate` printed, or a
+    /// file holding a captured stream (replayed once). A port that does not exist yet or is
+    /// unplugged is waited for; a path that can never be one (a directory, /dev/null, no
+    /// permission) is an error.
+    #[arg(long)]
+    pub port: String,
+    #[command(flatten)]
+    pub session: SessionArgs,
     /// One JSON line per frame on stdout instead of the terminal view.
     #[arg(long)]
     pub json: bool,
@@ -68,9 +78,6 @@ pub struct LiveArgs {
     /// Stop after this many frames (default: run until stopped).
     #[arg(long)]
     pub frames: Option<u64>,
-    /// Seed of the agents' asynchronous fire mask (and of the untrained model).
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
     #[command(flatten)]
     pub web: ncasense_web::WebOptions,
     #[cfg(feature = "ros2")]
@@ -80,17 +87,17 @@ pub struct LiveArgs {
 
 /// The session's settings from the options, and the view's labels.
 fn session_config(args: &LiveArgs) -> Result<(SessionConfig, Labels)> {
-    if args.label.is_some() && (args.record.is_none() || args.readings.calibration.is_none()) {
+    if args.label.is_some() && (args.record.is_none() || args.session.readings.calibration.is_none()) {
         bail!("--label needs --record DIR and --calibration FILE (a data set holds both reading kinds)");
     }
     if let Some(ds) = &args.append_to {
         if args.label.is_none() {
             bail!("--append-to needs --label OBJECT@X,Y (only a labelled recording is a placement)");
         }
-        check_append_target(ds, args.board.rows, args.board.cols).context("--append-to")?;
+        check_append_target(ds, args.session.board.rows, args.session.board.cols).context("--append-to")?;
     }
-    let (stream, scale) = args.readings.stream(&args.port, &args.board)?;
-    let (model, model_name) = load_model(args.model.as_deref(), args.seed)?;
+    let (stream, scale) = args.session.readings.stream(&args.port, &args.session.board)?;
+    let (model, model_name) = load_model(args.session.model.as_deref(), args.session.seed)?;
     let recording = match &args.record {
         None => None,
         Some(dir) => {
@@ -108,9 +115,9 @@ fn session_config(args: &LiveArgs) -> Result<(SessionConfig, Labels)> {
     let config = SessionConfig {
         stream,
         model,
-        steps_per_frame: args.steps_per_frame,
-        seed: args.seed,
-        flip_rows: args.board.flip_rows,
+        steps_per_frame: args.session.steps_per_frame,
+        seed: args.session.seed,
+        flip_rows: args.session.board.flip_rows,
         recording,
     };
     Ok((config, Labels { model: model_name, readings: scale }))
@@ -157,9 +164,10 @@ fn explain(e: anyhow::Error, board: &BoardOptions, port: &str) -> anyhow::Error 
 /// Run `ncasense live`.
 pub fn run(args: LiveArgs) -> Result<()> {
     let (config, labels) = session_config(&args)?;
-    let mut session = LiveSession::open(config).map_err(|e| explain(e.into(), &args.board, &args.port))?;
+    let mut session = LiveSession::open(config).map_err(|e| explain(e.into(), &args.session.board, &args.port))?;
     #[cfg(feature = "ros2")]
-    let bridge = args.ros.attach(&mut session, args.record.as_deref(), &args.port, args.readings.codes_per_unit)?;
+    let bridge =
+        args.ros.attach(&mut session, args.record.as_deref(), &args.port, args.session.readings.codes_per_unit)?;
     let result = if let Some(addr) = args.web.web {
         let source = crate::web::Source {
             name: args.port.clone(),
@@ -178,7 +186,7 @@ pub fn run(args: LiveArgs) -> Result<()> {
     crate::ros::report(bridge);
     let recorded = session.stats().recording.map_or(0, |r| r.frames);
     drop(session);
-    append(result.map_err(|e| explain(e, &args.board, &args.port)), recorded, &args)
+    append(result.map_err(|e| explain(e, &args.session.board, &args.port)), recorded, &args)
 }
 
 /// With --append-to: the recording's placement added to the set, once it ended well.

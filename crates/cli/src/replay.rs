@@ -13,7 +13,6 @@ use ncasense::device::session::{LiveSession, SessionConfig};
 use ncasense_web::{spawn_player, Recording, ReplayControl, SPEED_RANGE};
 
 use crate::web::{serve, Source};
-use ncasense::device::session::{BoardOptions, PortOptions};
 
 /// Options of `ncasense replay`.
 #[derive(Args)]
@@ -27,18 +26,7 @@ pub struct ReplayArgs {
     #[arg(long = "loop")]
     pub repeat: bool,
     #[command(flatten)]
-    pub board: BoardOptions,
-    #[command(flatten)]
-    pub readings: PortOptions,
-    /// Trained model (safetensors); default: untrained with the paper's initialisation.
-    #[arg(long)]
-    pub model: Option<PathBuf>,
-    /// NCA steps per frame.
-    #[arg(long, default_value_t = 2)]
-    pub steps_per_frame: usize,
-    /// Seed of the agents' fire mask (and of the untrained model).
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    pub session: crate::live::SessionArgs,
     /// One JSON line per frame on stdout (beside --web; instead of the terminal view).
     #[arg(long)]
     pub json: bool,
@@ -58,31 +46,31 @@ pub fn run(args: ReplayArgs) -> Result<()> {
         bail!("--speed {}: accepted range is 0.1..=20 times real time", args.speed);
     }
     let recording = Recording::read(&args.dir)?;
-    let coils = args.board.rows * args.board.cols;
+    let coils = args.session.board.rows * args.session.board.cols;
     if recording.info.channels != coils {
         bail!(
             "{}: {} channels per frame, but --rows {} --cols {} is {coils} coils",
             args.dir.display(),
             recording.info.channels,
-            args.board.rows,
-            args.board.cols
+            args.session.board.rows,
+            args.session.board.cols
         );
     }
     let name = args.dir.display().to_string();
-    let (stream, scale) = args.readings.stream(&name, &args.board)?;
-    let (model, model_name) = crate::live::load_model(args.model.as_deref(), args.seed)?;
+    let (stream, scale) = args.session.readings.stream(&name, &args.session.board)?;
+    let (model, model_name) = crate::live::load_model(args.session.model.as_deref(), args.session.seed)?;
     let config = SessionConfig {
         stream,
         model,
-        steps_per_frame: args.steps_per_frame,
-        seed: args.seed,
-        flip_rows: args.board.flip_rows,
+        steps_per_frame: args.session.steps_per_frame,
+        seed: args.session.seed,
+        flip_rows: args.session.board.flip_rows,
         recording: None,
     };
     let (events, link) = link_channel();
     let mut session = LiveSession::from_events(link, config)?;
     #[cfg(feature = "ros2")]
-    let bridge = args.ros.attach(&mut session, None, &name, args.readings.codes_per_unit)?;
+    let bridge = args.ros.attach(&mut session, None, &name, args.session.readings.codes_per_unit)?;
     let control = ReplayControl::new(args.speed).with_loop(args.repeat);
     let truth = recording.truth;
     let player = spawn_player(recording, control.clone(), events);

@@ -106,16 +106,7 @@ fn infer_prints_one_estimate_per_contact_region() {
         let (x, y) = (o[0].as_f64().unwrap(), o[1].as_f64().unwrap());
         assert!((x - truth[0]).hypot(y - truth[1]) < 0.5, "{o} vs {truth:?}");
     }
-    let (ok, out, _) = ncasense(&[
-        "infer",
-        "--model",
-        &kit_arg("Calibrated.safetensors"),
-        "--readings",
-        file.to_str().unwrap(),
-        "--rows",
-        "10",
-        "--cols",
-        "10",
-    ]);
+    let absolute = kit_arg("Calibrated.safetensors");
+    let (ok, out, _) = ncasense(&[&args[..2], &[absolute.as_str()], &args[3..9]].concat());
     assert!(!ok || !out.contains("objects"), "absolute models print no objects");
 }

@@ -38,12 +38,7 @@ fn swarm_run_web_shows_the_agents_estimates_as_they_arrive() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut stderr = BufReader::new(child.stderr.take().unwrap());
-    let mut line = String::new();
-    while !line.contains("dashboard at http://") {
-        line.clear();
-        assert!(stderr.read_line(&mut line).unwrap() > 0, "no dashboard address on stderr");
-    }
+    let (mut stderr, line) = dashboard_line(&mut child);
     let addr = line.split("http://").nth(1).unwrap().split('/').next().unwrap().to_string();
     let mut stdout = child.stdout.take().unwrap();
     let printed = std::thread::spawn(move || {
@@ -112,12 +107,7 @@ fn ctrl_c_ends_swarm_run_web_at_once() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut stderr = BufReader::new(child.stderr.take().unwrap());
-    let mut line = String::new();
-    while !line.contains("dashboard at http://") {
-        line.clear();
-        assert!(stderr.read_line(&mut line).unwrap() > 0, "no dashboard address on stderr");
-    }
+    let (_stderr, _) = dashboard_line(&mut child); // stderr stays open until the end
     let sent = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
     assert!(sent.success());
     let started = std::time::Instant::now();
@@ -132,4 +122,15 @@ fn ctrl_c_ends_swarm_run_web_at_once() {
         std::thread::sleep(std::time::Duration::from_millis(50));
     };
     assert!(!status.success(), "ended by the signal: {status:?}");
+}
+
+/// The child's stderr, read up to and including the line that names the dashboard's address.
+fn dashboard_line(child: &mut std::process::Child) -> (BufReader<std::process::ChildStderr>, String) {
+    let mut stderr = BufReader::new(child.stderr.take().unwrap());
+    let mut line = String::new();
+    while !line.contains("dashboard at http://") {
+        line.clear();
+        assert!(stderr.read_line(&mut line).unwrap() > 0, "no dashboard address on stderr");
+    }
+    (stderr, line)
 }

@@ -47,14 +47,14 @@ fn a_4x4_zenoh_board_survives_two_killed_agents() {
     let mut before_kill = None;
     let last = swarm.watch(duration, Duration::from_millis(500), |o| {
         if o.at <= kill {
-            before_kill = Some(*o);
+            before_kill = Some(o.clone());
         }
     });
     let stats = swarm.stop().unwrap();
     let err = last.error.unwrap();
     eprintln!(
         "zenoh 4x4, 2 killed at 1.5 s: final error {err:.2} mm (no-fault simulation {clean:.2} mm); before the kill {:?}; {stats:?}",
-        before_kill.and_then(|o| o.error)
+        before_kill.as_ref().and_then(|o| o.error)
     );
     assert_eq!(before_kill.map(|o| o.publishing), Some(16), "all 16 agents were heard before the kill");
     assert_eq!(last.publishing, 14, "the two killed agents fell silent, the 14 others kept publishing");

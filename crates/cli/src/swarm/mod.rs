@@ -88,14 +88,8 @@ struct RunArgs {
     /// zenoh: first loopback TCP port (group k listens on port + k; default: free ports).
     #[arg(long)]
     port_base: Option<u16>,
-    /// Print JSON lines instead of text.
-    #[arg(long)]
-    json: bool,
     #[command(flatten)]
-    web: ncasense_web::WebOptions,
-    #[cfg(feature = "ros2")]
-    #[command(flatten)]
-    ros: ncasense_ros2::RosOptions,
+    out: Outputs,
 }
 
 /// Arguments of `ncasense swarm agent`.
@@ -161,6 +155,13 @@ struct WatchArgs {
     /// True centre `X,Y`, to report the error.
     #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
     truth: Option<[f32; 2]>,
+    #[command(flatten)]
+    out: Outputs,
+}
+
+/// Where a board's observations go besides the printed report (`swarm run` and `watch`).
+#[derive(Args, Debug)]
+struct Outputs {
     /// Print JSON lines instead of text.
     #[arg(long)]
     json: bool,
@@ -230,7 +231,7 @@ fn run_board(a: RunArgs) -> Result<()> {
     let (config, killed) = a.common.group_config(board, &a.faults, duration, model.config.fire_rate)?;
     a.common.check_transport(a.transport, a.processes)?;
     let (feed, port) = a.common.readings(&board, duration)?;
-    if !killed.is_empty() && !a.json {
+    if !killed.is_empty() && !a.out.json {
         let list: Vec<String> = killed.iter().map(|c| format!("{}:{}", c.row, c.col)).collect();
         println!("killing {} agents: {}", killed.len(), list.join(" "));
     }
@@ -245,17 +246,17 @@ fn run_board(a: RunArgs) -> Result<()> {
     let name = format!("swarm board {}", a.board);
     let out = outputs(
         &board,
-        &a.web,
+        &a.out.web,
         #[cfg(feature = "ros2")]
-        &a.ros,
+        &a.out.ros,
         &name,
         &a.common.model,
     )?;
-    let mut printer = ObservationPrinter::new(board.cells(), a.json).with(out);
+    let mut printer = ObservationPrinter::new(board.cells(), a.out.json).with(out);
     let stats = board_run::run_board(model, feed, config, driver, duration, every, |o| printer.print(o))?;
     printer.finish()?;
-    print_stats(&stats, a.json);
-    report_port(&port, a.json)
+    print_stats(&stats, a.out.json);
+    report_port(&port, a.out.json)
 }
 
 #[cfg(not(feature = "zenoh"))]
@@ -382,16 +383,16 @@ fn run_watch(a: WatchArgs) -> Result<()> {
     let name = format!("swarm board {}", a.zenoh.board);
     let out = outputs(
         &board,
-        &a.web,
+        &a.out.web,
         #[cfg(feature = "ros2")]
-        &a.ros,
+        &a.out.ros,
         &name,
         &a.model,
     )?;
-    let mut printer = ObservationPrinter::new(board.cells(), a.json).with(out);
+    let mut printer = ObservationPrinter::new(board.cells(), a.out.json).with(out);
     let summary =
         ncasense_swarm::board_run::watch_board(&watcher, duration, every, timeout, a.truth, |o| printer.print(o));
     printer.finish()?;
-    report::print_summary(summary, a.json);
+    report::print_summary(summary, a.out.json);
     Ok(())
 }

@@ -51,15 +51,15 @@ pub(super) fn run(
     let name = format!("swarm board {}", a.board);
     let out = super::outputs(
         &config.board,
-        &a.web,
+        &a.out.web,
         #[cfg(feature = "ros2")]
-        &a.ros,
+        &a.out.ros,
         &name,
         &common.model,
     )?;
-    let mut printer = ObservationPrinter::new(config.board.cells(), a.json).with(out);
+    let mut printer = ObservationPrinter::new(config.board.cells(), a.out.json).with(out);
     let summary = run_processes(layout, config, feed, duration, every, launch, |o| printer.print(o))?;
     printer.finish()?;
-    print_summary(summary, a.json);
+    print_summary(summary, a.out.json);
     Ok(())
 }

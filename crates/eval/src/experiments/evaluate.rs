@@ -91,14 +91,13 @@ pub enum EvaluateError {
     },
 }
 
-/// Score `model` on `set`; `objects` (one name per sample of `set`, optional) gives the
-/// per-object means.
-pub fn evaluate(
-    model: &NcaModel,
+/// The samples an evaluation scores: the first `options.max_samples` of `set` (their count and
+/// indices), after checking that some are asked for and that `objects` names every sample.
+pub(crate) fn first_samples(
     set: &SampleSet,
     objects: Option<&[&str]>,
     options: &EvaluateOptions,
-) -> Result<Evaluation, EvaluateError> {
+) -> Result<(usize, Vec<usize>), EvaluateError> {
     if options.max_samples == 0 {
         return Err(EvaluateError::NoSamplesAsked);
     }
@@ -108,7 +107,18 @@ pub fn evaluate(
         }
     }
     let n = set.len().min(options.max_samples);
-    let indices: Vec<usize> = (0..n).collect();
+    Ok((n, (0..n).collect()))
+}
+
+/// Score `model` on `set`; `objects` (one name per sample of `set`, optional) gives the
+/// per-object means.
+pub fn evaluate(
+    model: &NcaModel,
+    set: &SampleSet,
+    objects: Option<&[&str]>,
+    options: &EvaluateOptions,
+) -> Result<Evaluation, EvaluateError> {
+    let (n, indices) = first_samples(set, objects, options)?;
     let mut nca = EngineNca::new(model, set.rows, set.cols)?;
     let steps = (model.config.steps.min + model.config.steps.max) / 2;
     nca.steps = Some(steps);

@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::evaluate::{evaluate, per_object_means, EvaluateError, EvaluateOptions, Evaluation};
+use super::evaluate::{evaluate, first_samples, per_object_means, EvaluateError, EvaluateOptions, Evaluation};
 use super::faults::FaultKind;
 use super::predictor::{ConstantGuess, Predictor};
 use super::protocols::{accuracy, all_fault_counts, fault_curve, Curve, SampleSet};
@@ -35,18 +35,10 @@ pub enum SavedModel {
 /// Why a model file could not be read as either kind.
 #[derive(Debug, Error)]
 pub enum SavedModelError {
-    /// The file could not be read at all.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: String,
-        /// The underlying error.
-        source: std::io::Error,
-    },
-    /// The file is larger than [`ncasense_fsio::limits::MODEL_FILE`] (nothing past the limit
-    /// was read).
+    /// The file could not be read, or is larger than [`ncasense_fsio::limits::MODEL_FILE`]
+    /// (nothing past the limit was read); the error names the file.
     #[error(transparent)]
-    TooLarge(ncasense_fsio::ReadError),
+    Read(ncasense_fsio::ReadError),
     /// The file says it is a CNN but does not load as one.
     #[error("{path}: a CNN file (metadata model = {CNN_MODEL_KIND:?}) that does not load: {source}")]
     Cnn {
@@ -78,10 +70,7 @@ impl SavedModel {
     pub fn load(path: &Path) -> Result<SavedModel, SavedModelError> {
         let p = path.display().to_string();
         // Bounded as every model reader is: nothing past the limit is read.
-        let bytes = ncasense_fsio::limits::MODEL_FILE.read(path).map_err(|e| match e {
-            ncasense_fsio::ReadError::Io { source, .. } => SavedModelError::Io { path: p.clone(), source },
-            other => SavedModelError::TooLarge(other),
-        })?;
+        let bytes = ncasense_fsio::limits::MODEL_FILE.read(path).map_err(SavedModelError::Read)?;
         let is_cnn = match safetensors::SafeTensors::read_metadata(&bytes) {
             Ok((_, header)) => {
                 let meta = header.metadata().clone().unwrap_or_default();
@@ -158,16 +147,7 @@ fn evaluate_cnn(
     pitch_mm: f32,
     options: &EvaluateOptions,
 ) -> Result<Evaluation, EvaluateError> {
-    if options.max_samples == 0 {
-        return Err(EvaluateError::NoSamplesAsked);
-    }
-    if let Some(names) = objects {
-        if names.len() != set.len() {
-            return Err(EvaluateError::ObjectCount { names: names.len(), samples: set.len() });
-        }
-    }
-    let n = set.len().min(options.max_samples);
-    let indices: Vec<usize> = (0..n).collect();
+    let (n, indices) = first_samples(set, objects, options)?;
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0x5eed);
     let a = accuracy(model, set, &indices, pitch_mm, &mut rng)?;
     let centre = accuracy(&ConstantGuess::board_centre(set.rows, set.cols), set, &indices, pitch_mm, &mut rng)?;
@@ -273,12 +253,12 @@ mod tests {
         let e = SavedModel::load(&dir.join("junk.safetensors")).unwrap_err();
         assert!(matches!(e, SavedModelError::Neither { .. }) && e.to_string().contains("neither"), "{e}");
         let e = SavedModel::load(&dir.join("absent.safetensors")).unwrap_err();
-        assert!(matches!(e, SavedModelError::Io { .. }), "{e}");
+        assert!(matches!(e, SavedModelError::Read(ncasense_fsio::ReadError::Io { .. })), "{e}");
         // A file past the model-file limit is refused without reading it whole (sparse here).
         let huge = std::fs::File::create(dir.join("huge.safetensors")).unwrap();
         huge.set_len(ncasense_fsio::limits::MODEL_FILE.max_bytes + 1).unwrap();
         let e = SavedModel::load(&dir.join("huge.safetensors")).unwrap_err();
-        assert!(matches!(e, SavedModelError::TooLarge(_)) && e.to_string().contains("model file"), "{e}");
+        assert!(matches!(e, SavedModelError::Read(_)) && e.to_string().contains("model file"), "{e}");
         std::fs::remove_file(dir.join("huge.safetensors")).ok();
         std::fs::remove_dir_all(&dir).ok();
     }

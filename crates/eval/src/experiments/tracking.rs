@@ -6,7 +6,7 @@
 //! new readings written into the sensor channel and `N` asynchronous steps run per frame (what
 //! `ncasense live` does), or **reset** every frame (fresh initial state from the frame's
 //! readings, then `N` steps: the static protocol applied to each frame alone). For each way
-//! [`track`] gives the mean error (frames after a warm-up) and the **lag**: the delay `d` for
+//! [`score_tracks`] gives the mean error (frames after a warm-up) and the **lag**: the delay `d` for
 //! which the estimate at time `t` lies closest on average to the truth at `t - d`
 //! ([`estimate_lag`], searched in steps of a few milliseconds with the truth interpolated
 //! between frames). [`tracking_table`] measures both against the object's speed and the steps
@@ -278,7 +278,7 @@ pub fn agents_lag(tracks: &[SequenceTrack], reference: &[SequenceTrack], search:
     estimate_lag(&paired, search.warmup_frames, search.max_ms, search.step_ms)
 }
 
-/// What [`track`] measures for one way of running.
+/// What [`score_tracks`] measures for one way of running.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct TrackingPoint {
     /// The object's speed, mm/s.
@@ -298,7 +298,7 @@ pub struct TrackingPoint {
     pub frames: usize,
 }
 
-/// Limits of the lag search and the warm-up, shared by [`track`] and [`tracking_table`].
+/// Limits of the lag search and the warm-up, shared by [`score_tracks`] and [`tracking_table`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct LagSearch {
     /// Frames at the start of each sequence not scored (the agents settle first).
@@ -316,20 +316,15 @@ impl Default for LagSearch {
     }
 }
 
-/// Run `model` through `tracks` one way and score it.
-#[allow(clippy::too_many_arguments)]
-pub fn track(
-    model: &NcaModel,
-    rows: usize,
-    cols: usize,
-    tracks: &mut [SequenceTrack],
+/// Score `tracks` that [`run_tracks`] has filled (run `running`, `steps_per_frame` steps per
+/// frame, objects at `speed_mm_s`): the mean error after the warm-up and the lag.
+pub fn score_tracks(
+    tracks: &[SequenceTrack],
     running: Running,
     steps_per_frame: usize,
     speed_mm_s: f64,
     search: LagSearch,
-    seed: u64,
 ) -> Result<TrackingPoint, TrackingError> {
-    run_tracks(model, rows, cols, tracks, running, steps_per_frame, seed)?;
     let warmup = search.warmup_frames;
     let mean = mean_error_at_delay(tracks, warmup, 0.0).ok_or_else(|| {
         TrackingError::Setting(format!("no frame after the warm-up of {warmup} frames has an estimate"))
@@ -415,7 +410,8 @@ pub fn tracking_table(
         for &running in &settings.runnings {
             for &n in &settings.steps_per_frame {
                 let mut t = tracks.clone();
-                let mut p = track(model, rows, cols, &mut t, running, n, speed, settings.search, settings.seed)?;
+                run_tracks(model, rows, cols, &mut t, running, n, settings.seed)?;
+                let mut p = score_tracks(&t, running, n, speed, settings.search)?;
                 p.agents_lag = reference.as_ref().and_then(|r| agents_lag(&t, r, settings.search));
                 out.push(p);
             }
@@ -466,7 +462,8 @@ pub fn track_dataset(
     for running in [Running::Carried, Running::Reset] {
         for n in [1, 2, 5, 10] {
             let mut t = tracks.clone();
-            let mut p = track(model, rows, cols, &mut t, running, n, speed, LagSearch::default(), seed)?;
+            run_tracks(model, rows, cols, &mut t, running, n, seed)?;
+            let mut p = score_tracks(&t, running, n, speed, LagSearch::default())?;
             p.agents_lag = agents_lag(&t, &reference, LagSearch::default());
             out.push(p);
         }
