@@ -233,7 +233,7 @@ impl<'d> PoolTrainer<'d> {
         if !adam_ok {
             return setting("adam", format!("{a:?}"), "finite learning_rate > 0, betas in 0..1, finite eps > 0");
         }
-        if train.schedule.check().is_err() {
+        if !train.schedule.is_valid() {
             return setting("schedule", format!("{:?}", train.schedule), "final_fraction in 0..=1");
         }
         if let Some(d) = train.ema_decay {

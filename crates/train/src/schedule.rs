@@ -41,14 +41,12 @@ impl LrSchedule {
         }
     }
 
-    /// Why the schedule is unusable, if it is (`final_fraction` outside `0..=1`).
-    pub fn check(&self) -> Result<(), String> {
+    /// Whether the schedule is usable (`final_fraction` inside `0..=1`, not NaN); the trainer
+    /// refuses one that is not with a setting error naming the field and the accepted range.
+    pub fn is_valid(&self) -> bool {
         match *self {
-            LrSchedule::Constant => Ok(()),
-            LrSchedule::WarmupCosine { final_fraction, .. } if (0.0..=1.0).contains(&final_fraction) => Ok(()),
-            LrSchedule::WarmupCosine { final_fraction, .. } => {
-                Err(format!("final_fraction {final_fraction}; accepted range is 0..=1"))
-            }
+            LrSchedule::Constant => true,
+            LrSchedule::WarmupCosine { final_fraction, .. } => (0.0..=1.0).contains(&final_fraction),
         }
     }
 }
@@ -102,8 +100,9 @@ mod tests {
         let mid = s.factor(60, 110);
         assert!((mid - 0.55).abs() < 0.02, "{mid}");
         assert_eq!(LrSchedule::Constant.factor(5, 10), 1.0);
-        assert!(LrSchedule::WarmupCosine { warmup_steps: 0, final_fraction: 1.5 }.check().is_err());
-        assert!(s.check().is_ok());
+        assert!(!LrSchedule::WarmupCosine { warmup_steps: 0, final_fraction: 1.5 }.is_valid());
+        assert!(!LrSchedule::WarmupCosine { warmup_steps: 0, final_fraction: f32::NAN }.is_valid());
+        assert!(s.is_valid());
     }
 
     #[test]
