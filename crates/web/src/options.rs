@@ -27,7 +27,8 @@ pub struct WebOptions {
     /// With --web-allow-remote: pages without the token may watch (read-only).
     #[cfg_attr(feature = "clap", arg(long))]
     pub web_public_view: bool,
-    /// Folder of the recordings started from the page (one subfolder each).
+    /// Folder of the recordings started from the page (one subfolder each). `live` and
+    /// `replay` only: the swarm's page has no recording button, so `swarm` ignores it.
     #[cfg_attr(feature = "clap", arg(long, default_value = "recordings"))]
     pub web_record_dir: PathBuf,
 }
