@@ -108,6 +108,9 @@ pub(crate) fn mix(seed: u64, k: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// How [`check_generated_size`] names a static data set's groups and their samples.
+pub(crate) const PLACEMENT_NAMES: (&str, &str) = ("samples per placement (--samples)", "placements");
+
 /// The most samples [`generate`] makes in one data set (1,000,000: 22 times the paper's 44,350).
 pub const MAX_GENERATED_SAMPLES: usize = 1_000_000;
 
@@ -115,21 +118,26 @@ pub const MAX_GENERATED_SAMPLES: usize = 1_000_000;
 /// about 440 MB in memory; the paper's set has 709,600).
 pub const MAX_GENERATED_READINGS: usize = 1 << 25;
 
-/// The samples `counts` placements of `samples_per_placement` samples make, checked (without
-/// overflow) against [`MAX_GENERATED_SAMPLES`] and, with `coils` per sample, against
-/// [`MAX_GENERATED_READINGS`].
+/// The samples `counts` placements (or motion sequences) of `samples_per_placement` samples
+/// (or frames) make, checked (without overflow) against [`MAX_GENERATED_SAMPLES`] and, with
+/// `coils` per sample, against [`MAX_GENERATED_READINGS`]. `names` words the refusal: what
+/// one group's samples are and their flag, and what the groups are (`("samples per placement
+/// (--samples)", "placements")`, or the frames and sequences of a motion set).
 pub fn check_generated_size(
     counts: &[usize],
     samples_per_placement: usize,
     coils: usize,
+    names: (&str, &str),
 ) -> Result<usize, DatasetError> {
     let placements = counts.iter().try_fold(0usize, |a, &n| a.checked_add(n));
     let samples = placements.and_then(|p| p.checked_mul(samples_per_placement));
     let too_many = |what: String| {
         DatasetError::Invalid(format!(
-            "{what} (samples per placement (--samples) {samples_per_placement}, placements {}); the limits are \
+            "{what} ({} {samples_per_placement}, {} {}); the limits are \
              {MAX_GENERATED_SAMPLES} samples (MAX_GENERATED_SAMPLES) and {MAX_GENERATED_READINGS} readings \
              (MAX_GENERATED_READINGS)",
+            names.0,
+            names.1,
             placements.map_or_else(|| "more than usize".to_string(), |p| p.to_string())
         ))
     };
@@ -235,7 +243,7 @@ pub fn generate(opts: &GenerateOptions) -> Result<Generated, DatasetError> {
         Some(_) => return Err(DatasetError::Invalid("placements per object must be at least 1".into())),
         None => placements_for(&opts.objects, opts.placements_scale),
     };
-    let total = check_generated_size(&counts, opts.samples_per_placement, opts.geometry.coils())?;
+    let total = check_generated_size(&counts, opts.samples_per_placement, opts.geometry.coils(), PLACEMENT_NAMES)?;
     let (twin, calibration) = calibrated_twin(opts)?;
     let n = opts.geometry.coils();
     let unit = opts.params.uncalibrated_codes_per_unit;
@@ -339,10 +347,10 @@ mod tests {
         assert!(e.contains("--samples") && e.contains("1000000000") && e.contains("MAX_GENERATED_SAMPLES"), "{e}");
         let overflow = GenerateOptions { placements_scale: 1e300, ..GenerateOptions::quick(2) };
         assert!(generate(&overflow).unwrap_err().to_string().contains("overflows"));
-        assert_eq!(check_generated_size(&[2, 3], 10, 16).unwrap(), 50);
-        assert!(check_generated_size(&[MAX_GENERATED_SAMPLES], 1, 16).is_ok());
-        assert!(check_generated_size(&[MAX_GENERATED_SAMPLES + 1], 1, 1).is_err());
-        assert!(check_generated_size(&[MAX_GENERATED_SAMPLES], 1, 64).is_err(), "too many readings");
-        assert!(check_generated_size(&[usize::MAX, 1], 1, 1).is_err());
+        assert_eq!(check_generated_size(&[2, 3], 10, 16, PLACEMENT_NAMES).unwrap(), 50);
+        assert!(check_generated_size(&[MAX_GENERATED_SAMPLES], 1, 16, PLACEMENT_NAMES).is_ok());
+        assert!(check_generated_size(&[MAX_GENERATED_SAMPLES + 1], 1, 1, PLACEMENT_NAMES).is_err());
+        assert!(check_generated_size(&[MAX_GENERATED_SAMPLES], 1, 64, PLACEMENT_NAMES).is_err(), "too many readings");
+        assert!(check_generated_size(&[usize::MAX, 1], 1, 1, PLACEMENT_NAMES).is_err());
     }
 }

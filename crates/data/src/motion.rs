@@ -184,7 +184,12 @@ pub fn generate_motion(opts: &GenerateOptions, motion: &MotionSettings) -> Resul
         None => opts.objects.clone(),
     };
     let per_object = if script.is_some() { 1 } else { objects.len() };
-    check_generated_size(&vec![motion.sequences; per_object], motion.frames, opts.geometry.coils())?;
+    check_generated_size(
+        &vec![motion.sequences; per_object],
+        motion.frames,
+        opts.geometry.coils(),
+        ("frames per sequence (--frames)", "sequences (--sequences x objects)"),
+    )?;
     let path = motion.path();
     if let Some(p) = &path {
         p.validate().map_err(|e| DatasetError::Invalid(e.to_string()))?;
