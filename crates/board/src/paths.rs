@@ -11,9 +11,9 @@
 
 use super::geometry::BoardGeometry;
 use super::objects::{ObjectShape, Placement};
-use super::twin::{BoardTwin, PlacementRecording};
+use super::twin::{normal, BoardTwin, PlacementRecording};
 use rand::Rng;
-use rand_distr::{Distribution, Normal};
+use rand_distr::Distribution;
 use serde::{Deserialize, Serialize};
 
 /// The fastest path speed accepted, mm/s (the paper's board is 150 mm across).
@@ -125,7 +125,7 @@ impl PathSpec {
                     PathShape::Walk { turn_rad_per_sqrt_s } => turn_rad_per_sqrt_s,
                     _ => 0.0,
                 };
-                let kick = Normal::new(0.0, turn * dt.sqrt()).expect("finite sd");
+                let kick = normal(turn * dt.sqrt());
                 let mut p = [uniform(region[0], region[2], rng), uniform(region[1], region[3], rng)];
                 let mut heading = heading0;
                 for k in 0..frames {
@@ -191,8 +191,7 @@ impl BoardTwin {
         let mut session = self.session(seed);
         let baseline = session.baseline();
         let n = self.geometry.coils();
-        let gain = Normal::new(0.0, self.params.seating_gain_sd.max(0.0)).expect("finite sd");
-        let offset = Normal::new(0.0, self.params.seating_offset_sd_n.max(0.0)).expect("finite sd");
+        let (gain, offset) = (normal(self.params.seating_gain_sd), normal(self.params.seating_offset_sd_n));
         let seating: Vec<(f64, f64)> =
             (0..n).map(|_| (1.0 + gain.sample(&mut session.rng), offset.sample(&mut session.rng))).collect();
         let mut peaks = vec![0.0f64; n];

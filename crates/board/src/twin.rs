@@ -65,7 +65,9 @@ pub struct PlacementRecording {
     pub samples: Vec<Vec<LdcReading>>,
 }
 
-fn normal(sd: f64) -> Normal<f64> {
+/// A zero-mean normal of standard deviation `sd` (parameters are checked finite and >= 0 when the
+/// twin is built; a negative `sd` is taken as 0).
+pub(crate) fn normal(sd: f64) -> Normal<f64> {
     Normal::new(0.0, sd.max(0.0)).expect("sd is finite and >= 0")
 }
 

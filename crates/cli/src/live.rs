@@ -25,7 +25,8 @@ use rand::SeedableRng;
 use ncasense::device::session::{BoardOptions, PortOptions};
 use ncasense_tui::Labels;
 
-/// The board, its readings and the agents run on them: the flags `live` and `replay` share.
+/// The board, its readings, the agents run on them, how long, and the dashboard and ROS 2
+/// bridge beside: the flags `live` and `replay` share.
 #[derive(Args)]
 pub struct SessionArgs {
     #[command(flatten)]
@@ -42,6 +43,14 @@ pub struct SessionArgs {
     /// Seed of the agents' asynchronous fire mask (and of the untrained model).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Stop after this many frames (default: run until stopped).
+    #[arg(long)]
+    pub frames: Option<u64>,
+    #[command(flatten)]
+    pub web: ncasense_web::WebOptions,
+    #[cfg(feature = "ros2")]
+    #[command(flatten)]
+    pub ros: ncasense_ros2::RosOptions,
 }
 
 /// Options of `ncasense live`.
@@ -75,14 +84,6 @@ pub struct LiveArgs {
     /// Frames after the baseline left out of the data set (time to put the object down).
     #[arg(long, default_value_t = 0)]
     pub settle_frames: u64,
-    /// Stop after this many frames (default: run until stopped).
-    #[arg(long)]
-    pub frames: Option<u64>,
-    #[command(flatten)]
-    pub web: ncasense_web::WebOptions,
-    #[cfg(feature = "ros2")]
-    #[command(flatten)]
-    pub ros: ncasense_ros2::RosOptions,
 }
 
 /// The session's settings from the options, and the view's labels.
@@ -96,9 +97,8 @@ fn session_config(args: &LiveArgs) -> Result<(SessionConfig, Labels)> {
         }
         check_append_target(ds, args.session.board.rows, args.session.board.cols).context("--append-to")?;
     }
-    let (stream, scale) = args.session.readings.stream(&args.port, &args.session.board)?;
-    let (model, model_name) = load_model(args.session.model.as_deref(), args.session.seed)?;
-    let recording = match &args.record {
+    let (mut config, labels) = args.session.config(&args.port)?;
+    config.recording = match &args.record {
         None => None,
         Some(dir) => {
             let dataset = match &args.label {
@@ -109,18 +109,29 @@ fn session_config(args: &LiveArgs) -> Result<(SessionConfig, Labels)> {
                     note: format!("recorded live from {} by ncasense live", args.port),
                 }),
             };
-            Some(RecordingConfig { dir: dir.clone(), source: args.port.clone(), reading_scale: scale.clone(), dataset })
+            let reading_scale = labels.readings.clone();
+            Some(RecordingConfig { dir: dir.clone(), source: args.port.clone(), reading_scale, dataset })
         }
     };
-    let config = SessionConfig {
-        stream,
-        model,
-        steps_per_frame: args.session.steps_per_frame,
-        seed: args.session.seed,
-        flip_rows: args.session.board.flip_rows,
-        recording,
-    };
-    Ok((config, Labels { model: model_name, readings: scale }))
+    Ok((config, labels))
+}
+
+impl SessionArgs {
+    /// The session's settings for the stream named `port` (without a recording), and the
+    /// view's labels (the model's name, the readings' scale).
+    pub fn config(&self, port: &str) -> Result<(SessionConfig, Labels)> {
+        let (stream, scale) = self.readings.stream(port, &self.board)?;
+        let (model, model_name) = load_model(self.model.as_deref(), self.seed)?;
+        let config = SessionConfig {
+            stream,
+            model,
+            steps_per_frame: self.steps_per_frame,
+            seed: self.seed,
+            flip_rows: self.board.flip_rows,
+            recording: None,
+        };
+        Ok((config, Labels { model: model_name, readings: scale }))
+    }
 }
 
 /// The model of `--model`, or an untrained one with the paper's initialisation from `seed`.
@@ -166,9 +177,13 @@ pub fn run(args: LiveArgs) -> Result<()> {
     let (config, labels) = session_config(&args)?;
     let mut session = LiveSession::open(config).map_err(|e| explain(e.into(), &args.session.board, &args.port))?;
     #[cfg(feature = "ros2")]
-    let bridge =
-        args.ros.attach(&mut session, args.record.as_deref(), &args.port, args.session.readings.codes_per_unit)?;
-    let result = if let Some(addr) = args.web.web {
+    let bridge = args.session.ros.attach(
+        &mut session,
+        args.record.as_deref(),
+        &args.port,
+        args.session.readings.codes_per_unit,
+    )?;
+    let result = if let Some(addr) = args.session.web.web {
         let source = crate::web::Source {
             name: args.port.clone(),
             model: labels.model.clone(),
@@ -176,11 +191,19 @@ pub fn run(args: LiveArgs) -> Result<()> {
             truth: None,
             replay: None,
         };
-        crate::web::serve(&mut session, addr, &args.web, source, args.json, args.frames, args.settle_frames)
+        crate::web::serve(
+            &mut session,
+            addr,
+            &args.session.web,
+            source,
+            args.json,
+            args.session.frames,
+            args.settle_frames,
+        )
     } else if args.json {
-        run_json(&mut session, args.frames)
+        run_json(&mut session, args.session.frames)
     } else {
-        ncasense_tui::run_view(&mut session, &labels, &args.port, args.frames).map_err(Into::into)
+        ncasense_tui::run_view(&mut session, &labels, &args.port, args.session.frames).map_err(Into::into)
     };
     #[cfg(feature = "ros2")]
     crate::ros::report(bridge);
@@ -193,7 +216,7 @@ pub fn run(args: LiveArgs) -> Result<()> {
 fn append(result: Result<()>, recorded: u64, args: &LiveArgs) -> Result<()> {
     let (Some(ds), Some(rec)) = (&args.append_to, &args.record) else { return result };
     let not_appended = || format!("{}: the placement was not appended to {}", rec.display(), ds.display());
-    match args.frames.filter(|&n| recorded < n) {
+    match args.session.frames.filter(|&n| recorded < n) {
         Some(n) => Err(anyhow::anyhow!("the recording stopped after {recorded} of --frames {n}")),
         None => result,
     }

@@ -9,7 +9,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use clap::Args;
 use ncasense::device::link::link_channel;
-use ncasense::device::session::{LiveSession, SessionConfig};
+use ncasense::device::session::LiveSession;
+use ncasense_tui::Labels;
 use ncasense_web::{spawn_player, Recording, ReplayControl, SPEED_RANGE};
 
 use crate::web::{serve, Source};
@@ -30,14 +31,6 @@ pub struct ReplayArgs {
     /// One JSON line per frame on stdout (beside --web; instead of the terminal view).
     #[arg(long)]
     pub json: bool,
-    /// Stop after this many frames (default: serve until Ctrl-C).
-    #[arg(long)]
-    pub frames: Option<u64>,
-    #[command(flatten)]
-    pub web: ncasense_web::WebOptions,
-    #[cfg(feature = "ros2")]
-    #[command(flatten)]
-    pub ros: ncasense_ros2::RosOptions,
 }
 
 /// Run `ncasense replay`.
@@ -57,31 +50,22 @@ pub fn run(args: ReplayArgs) -> Result<()> {
         );
     }
     let name = args.dir.display().to_string();
-    let (stream, scale) = args.session.readings.stream(&name, &args.session.board)?;
-    let (model, model_name) = crate::live::load_model(args.session.model.as_deref(), args.session.seed)?;
-    let config = SessionConfig {
-        stream,
-        model,
-        steps_per_frame: args.session.steps_per_frame,
-        seed: args.session.seed,
-        flip_rows: args.session.board.flip_rows,
-        recording: None,
-    };
+    let (config, labels) = args.session.config(&name)?;
     let (events, link) = link_channel();
     let mut session = LiveSession::from_events(link, config)?;
     #[cfg(feature = "ros2")]
-    let bridge = args.ros.attach(&mut session, None, &name, args.session.readings.codes_per_unit)?;
+    let bridge = args.session.ros.attach(&mut session, None, &name, args.session.readings.codes_per_unit)?;
     let control = ReplayControl::new(args.speed).with_loop(args.repeat);
     let truth = recording.truth;
     let player = spawn_player(recording, control.clone(), events);
-    let result = if let Some(addr) = args.web.web {
-        let source = Source { name, model: model_name, reading_scale: scale, truth, replay: Some(control.clone()) };
-        serve(&mut session, addr, &args.web, source, args.json, args.frames, 0)
+    let result = if let Some(addr) = args.session.web.web {
+        let Labels { model, readings: reading_scale } = labels;
+        let source = Source { name, model, reading_scale, truth, replay: Some(control.clone()) };
+        serve(&mut session, addr, &args.session.web, source, args.json, args.session.frames, 0)
     } else if args.json {
-        crate::live::run_json(&mut session, args.frames)
+        crate::live::run_json(&mut session, args.session.frames)
     } else {
-        let labels = ncasense_tui::Labels { model: model_name, readings: scale };
-        ncasense_tui::run_view(&mut session, &labels, &name, args.frames).map_err(Into::into)
+        ncasense_tui::run_view(&mut session, &labels, &name, args.session.frames).map_err(Into::into)
     };
     control.stop();
     #[cfg(feature = "ros2")]

@@ -89,7 +89,7 @@ struct RunArgs {
     #[arg(long)]
     port_base: Option<u16>,
     #[command(flatten)]
-    out: Outputs,
+    out: OutputArgs,
 }
 
 /// Arguments of `ncasense swarm agent`.
@@ -156,12 +156,12 @@ struct WatchArgs {
     #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
     truth: Option<[f32; 2]>,
     #[command(flatten)]
-    out: Outputs,
+    out: OutputArgs,
 }
 
 /// Where a board's observations go besides the printed report (`swarm run` and `watch`).
 #[derive(Args, Debug)]
-struct Outputs {
+struct OutputArgs {
     /// Print JSON lines instead of text.
     #[arg(long)]
     json: bool,
@@ -186,32 +186,30 @@ fn load_model(path: &std::path::Path) -> Result<NcaModel> {
     Ok(io::load(path, &LoadOptions::default()).with_context(|| format!("loading model {}", path.display()))?.model)
 }
 
-/// The `--web` dashboard and the `--ros2` bridge of a swarm command on `board` (`name` on the
-/// page and in `/diagnostics`).
-fn outputs(
-    board: &BoardSpec,
-    web: &ncasense_web::WebOptions,
-    #[cfg(feature = "ros2")] ros: &ncasense_ros2::RosOptions,
-    name: &str,
-    model: &std::path::Path,
-) -> Result<report::Outputs> {
-    let shape = (board.rows as usize, board.cols as usize);
-    let web = match web.web {
-        None => None,
-        Some(addr) => {
-            let page = ncasense_web::EstimatesDashboard::start(web, addr, shape, name, &model.display().to_string())?;
-            eprintln!("{}", page.address_line());
-            Some(page)
-        }
-    };
-    #[cfg(feature = "ros2")]
-    let ros = ros.start_for_estimates(shape, name)?;
-    Ok(report::Outputs {
-        board: Some(*board),
+impl OutputArgs {
+    /// The printer of a run's observations on `board` (named `name`, agents of `model`), which
+    /// also feeds the dashboard (`--web`) and the ROS 2 bridge (`--ros2`) when asked for.
+    fn printer(&self, board: &BoardSpec, name: &str, model: &std::path::Path) -> Result<ObservationPrinter> {
+        let shape = (board.rows as usize, board.cols as usize);
+        let web = match self.web.web {
+            None => None,
+            Some(addr) => {
+                let model = model.display().to_string();
+                let page = ncasense_web::EstimatesDashboard::start(&self.web, addr, shape, name, &model)?;
+                eprintln!("{}", page.address_line());
+                Some(page)
+            }
+        };
         #[cfg(feature = "ros2")]
-        ros,
-        web,
-    })
+        let ros = self.ros.start_for_estimates(shape, name)?;
+        let out = report::Outputs {
+            board: Some(*board),
+            #[cfg(feature = "ros2")]
+            ros,
+            web,
+        };
+        Ok(ObservationPrinter::new(board.cells(), self.json).with(out))
+    }
 }
 
 /// Print the port's counters, if the readings come from a port; fails when the port failed or
@@ -244,15 +242,7 @@ fn run_board(a: RunArgs) -> Result<()> {
         },
     };
     let name = format!("swarm board {}", a.board);
-    let out = outputs(
-        &board,
-        &a.out.web,
-        #[cfg(feature = "ros2")]
-        &a.out.ros,
-        &name,
-        &a.common.model,
-    )?;
-    let mut printer = ObservationPrinter::new(board.cells(), a.out.json).with(out);
+    let mut printer = a.out.printer(&board, &name, &a.common.model)?;
     let stats = board_run::run_board(model, feed, config, driver, duration, every, |o| printer.print(o))?;
     printer.finish()?;
     print_stats(&stats, a.out.json);
@@ -381,15 +371,7 @@ fn run_watch(a: WatchArgs) -> Result<()> {
     let every = seconds("--every", a.every)?;
     let duration = Some(seconds("--duration", a.duration)?).filter(|d| !d.is_zero());
     let name = format!("swarm board {}", a.zenoh.board);
-    let out = outputs(
-        &board,
-        &a.out.web,
-        #[cfg(feature = "ros2")]
-        &a.out.ros,
-        &name,
-        &a.model,
-    )?;
-    let mut printer = ObservationPrinter::new(board.cells(), a.out.json).with(out);
+    let mut printer = a.out.printer(&board, &name, &a.model)?;
     let summary =
         ncasense_swarm::board_run::watch_board(&watcher, duration, every, timeout, a.truth, |o| printer.print(o));
     printer.finish()?;

@@ -10,7 +10,7 @@ use ncasense_swarm::board_run::{run_processes, ZenohLayout};
 use ncasense_swarm::processes::{ChildSettings, Launch};
 use ncasense_swarm::{FaultPlan, GroupConfig, SensorFeed};
 
-use super::report::{print_summary, ObservationPrinter};
+use super::report::print_summary;
 use super::RunArgs;
 
 /// Run the board as child processes of this executable, one per group of `layout`.
@@ -49,15 +49,7 @@ pub(super) fn run(
         cmd
     };
     let name = format!("swarm board {}", a.board);
-    let out = super::outputs(
-        &config.board,
-        &a.out.web,
-        #[cfg(feature = "ros2")]
-        &a.out.ros,
-        &name,
-        &common.model,
-    )?;
-    let mut printer = ObservationPrinter::new(config.board.cells(), a.out.json).with(out);
+    let mut printer = a.out.printer(&config.board, &name, &common.model)?;
     let summary = run_processes(layout, config, feed, duration, every, launch, |o| printer.print(o))?;
     printer.finish()?;
     print_summary(summary, a.out.json);
