@@ -1,7 +1,8 @@
 //! Running a whole board and reporting as it goes, whichever way its agents talk: in virtual
-//! time ([`simulate`]), on threads in this process over channels, or over zenoh (sessions in
-//! this process, or one child process per group with [`crate::processes`]). A front end picks
-//! a [`Driver`] and hands over a callback for the observations; it gets the run's counters.
+//! time ([`simulate_observing`](crate::sim::simulate_observing)), on threads in this process
+//! over channels, or over zenoh (sessions in this process, or one child process per group with
+//! [`crate::processes`]). A front end picks a [`Driver`] and hands over a callback for the
+//! observations; it gets the run's counters.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -12,7 +13,7 @@ use crate::group::GroupConfig;
 use crate::observe::Observation;
 use crate::runtime::{RunStats, Swarm};
 use crate::sensor::SensorFeed;
-use crate::sim::{simulate, SimConfig};
+use crate::sim::{simulate_observing, SimConfig};
 use crate::SwarmError;
 
 /// How the agents of a whole-board run talk.
@@ -61,9 +62,8 @@ pub fn run_board(
     let swarm = match driver {
         Driver::Sim => {
             let sim = SimConfig { group: config, duration, report_every: every };
-            let report = simulate(&model, feed.as_ref(), &sim)?;
-            report.observations.iter().for_each(&mut on);
-            return Ok(RunStats { stats: report.stats, wall: duration, process_cpu: None, worker_cpu: None });
+            let (stats, _) = simulate_observing(&model, feed.as_ref(), &sim, |o| on(&o))?;
+            return Ok(RunStats { stats, wall: duration, process_cpu: None, worker_cpu: None });
         }
         Driver::Inproc { threads } => {
             Swarm::start_inproc(Arc::new(model), feed, config, worker_threads(threads, total))?

@@ -40,7 +40,7 @@ pub struct SimReport {
     /// Counters.
     pub stats: GroupStats,
     /// Every node's final state and liveness, row-major.
-    pub nodes: Vec<(CellId, Vec<f32>, Liveness)>,
+    pub nodes: FinalNodes,
 }
 
 impl SimReport {
@@ -50,15 +50,32 @@ impl SimReport {
     }
 }
 
-/// Run a whole board in virtual time.
+/// Run a whole board in virtual time, keeping every observation (see [`simulate_observing`]
+/// to hand them on as they are made instead).
 pub fn simulate(model: &NcaModel, feed: &dyn SensorFeed, config: &SimConfig) -> Result<SimReport, SwarmError> {
+    let mut observations = Vec::new();
+    let (stats, nodes) = simulate_observing(model, feed, config, |o| observations.push(o))?;
+    Ok(SimReport { observations, stats, nodes })
+}
+
+/// Every node's final state and liveness, row-major.
+pub type FinalNodes = Vec<(CellId, Vec<f32>, Liveness)>;
+
+/// Run a whole board in virtual time, giving each observation (at every `report_every` and at
+/// the end) to `on` as it is made, so a long run holds none of them; returns the counters and
+/// the nodes' final states.
+pub fn simulate_observing(
+    model: &NcaModel,
+    feed: &dyn SensorFeed,
+    config: &SimConfig,
+    mut on: impl FnMut(Observation),
+) -> Result<(GroupStats, FinalNodes), SwarmError> {
     let g = &config.group;
     crate::check_run(model, &g.board, &g.clock, &g.faults)?;
     let rule = model.rule()?;
     let cells: Vec<CellId> = g.board.all_cells().collect();
     let mut group = NodeGroup::new(g, &cells, feed, Duration::ZERO);
     let view = BoardView::new(g.board);
-    let mut observations = Vec::new();
     let mut next_report = if config.report_every.is_zero() { config.duration } else { config.report_every };
     let mut out: Vec<Vec<u8>> = Vec::new();
     let mut buf = [0u8; crate::message::MAX_FRAME_BYTES];
@@ -66,7 +83,7 @@ pub fn simulate(model: &NcaModel, feed: &dyn SensorFeed, config: &SimConfig) -> 
         let next_event = group.next_event_at().unwrap_or(Duration::MAX);
         if next_report <= next_event || next_event > config.duration {
             let at = next_report.min(config.duration);
-            observations.push(view.observe(at, g.timeout, feed.truth(at)));
+            on(view.observe(at, g.timeout, feed.truth(at)));
             if at >= config.duration {
                 break;
             }
@@ -85,7 +102,7 @@ pub fn simulate(model: &NcaModel, feed: &dyn SensorFeed, config: &SimConfig) -> 
         }
     }
     let nodes = group.nodes().map(|(c, s, l)| (c, s.to_vec(), l)).collect();
-    Ok(SimReport { observations, stats: group.stats(), nodes })
+    Ok((group.stats(), nodes))
 }
 
 /// The paper's synchronous simulation: from the initial states with the readings of `feed`
