@@ -20,7 +20,8 @@
 //! The facts every runner of a board shares are defined here once: the board frame and the
 //! initial state ([`board`]: [`cell_position`], [`initial_state`], [`initial_board`]), the
 //! readout of an agent's estimate and of the board's ([`readout`]: [`Readout`],
-//! [`EstimateOrder`], the activity rule [`is_active`]), and the work of one cell update
+//! [`EstimateOrder`], the activity rule [`is_active`], the agents' spread), the stated uncertainty
+//! of a board estimate ([`uncertainty`]: [`UncertaintyCalibration`]), and the work of one cell update
 //! ([`MultiplyAdds`]).
 #![forbid(unsafe_code)]
 #![no_std]
@@ -39,6 +40,7 @@ pub mod quant;
 pub mod readout;
 pub mod rule;
 pub mod state;
+pub mod uncertainty;
 
 pub use board::{
     cell_position, flip_rows, gather_block, initial_board, initial_state, step_board, step_board_with, BoardGeometry,
@@ -47,12 +49,13 @@ pub use firing::MultiplyAdds;
 pub use layout::{LayoutError, StateLayout, Variant};
 pub use perception::{perceive, Neighbourhood, PerceptionKernels};
 pub use quant::{QuantRuleError, QuantizedRule, QuantizedWeights};
-pub use readout::{is_active, is_active_reading, EstimateMean, EstimateOrder, Readout};
+pub use readout::{is_active, is_active_reading, EstimateMean, EstimateOrder, Readout, SpreadEstimate};
 pub use rule::{MlpWeights, Rule, RuleError, RuleWeights, UpdateRule};
 pub use state::{
     assemble_block, Agent, AgentState, CellRule, StateBlock, StateSizeError, PAPER_ABSOLUTE_CHANNELS,
     PAPER_RELATIVE_CHANNELS,
 };
+pub use uncertainty::{UncertaintyCalibration, UncertaintyError};
 
 /// The largest number of state channels an agent may have (fixed-size buffers on the stack).
 pub const MAX_CHANNELS: usize = 32;

@@ -19,6 +19,10 @@
 //!   that count: alive and active. Dead agents never count. When no agent counts (a relative
 //!   board without contact, or every agent dead) there is no estimate: `None`, never NaN and
 //!   never a fall-back to other agents.
+//! * **Spread** ([`Readout::board_estimate_with_spread`], [`EstimateMean::spread`]): the
+//!   root-mean-square distance of the counted agents' estimates from the board estimate,
+//!   `sqrt(mean |e_i - mean|²)`, in the estimate's units: how far the agents disagree, the
+//!   input of the stated uncertainty ([`crate::uncertainty`]).
 
 use crate::geometry::BoardGeometry;
 use crate::layout::{StateLayout, Variant};
@@ -160,6 +164,40 @@ impl Readout {
         }
         mean.mean()
     }
+
+    /// [`Readout::board_estimate`] with the spread of the counted agents' estimates around it
+    /// (see the [module docs](self)), in one pass over the board; `None` when no agent counts.
+    ///
+    /// # Panics
+    /// As [`Readout::board_estimate`].
+    pub fn board_estimate_with_spread(
+        &self,
+        geometry: &BoardGeometry,
+        states: &[f32],
+        alive: Option<&[bool]>,
+    ) -> Option<SpreadEstimate> {
+        let c = self.layout.channels();
+        let mut mean = EstimateMean::new();
+        for cell in 0..geometry.cells() {
+            let state = &states[cell * c..(cell + 1) * c];
+            if alive.is_none_or(|a| a[cell]) && self.counts(state) {
+                mean.add(self.agent_estimate(geometry.position(cell), state));
+            }
+        }
+        mean.with_spread()
+    }
+}
+
+/// A board estimate with the spread of the agents' estimates around it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpreadEstimate {
+    /// The mean of the counted agents' estimates ([`Readout::board_estimate`]).
+    pub mean: [f32; 2],
+    /// Root-mean-square distance of the counted agents' estimates from `mean` (the estimate's
+    /// units; 0 for one agent).
+    pub spread: f32,
+    /// Agents counted.
+    pub agents: usize,
 }
 
 /// The running mean of the estimates of the agents that count (sums in `f64`), for callers
@@ -168,19 +206,23 @@ impl Readout {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct EstimateMean {
     sum: [f64; 2],
+    /// Sum of `x² + y²` of the estimates, for the spread.
+    sum_squares: f64,
     count: usize,
 }
 
 impl EstimateMean {
     /// No agent yet.
     pub const fn new() -> Self {
-        EstimateMean { sum: [0.0; 2], count: 0 }
+        EstimateMean { sum: [0.0; 2], sum_squares: 0.0, count: 0 }
     }
 
     /// Count one agent's estimate.
     pub fn add(&mut self, estimate: [f32; 2]) {
         self.sum[0] += f64::from(estimate[0]);
         self.sum[1] += f64::from(estimate[1]);
+        let (x, y) = (f64::from(estimate[0]), f64::from(estimate[1]));
+        self.sum_squares += x * x + y * y;
         self.count += 1;
     }
 
@@ -196,6 +238,39 @@ impl EstimateMean {
             [(self.sum[0] / n) as f32, (self.sum[1] / n) as f32]
         })
     }
+
+    /// The root-mean-square distance of the counted estimates from their mean,
+    /// `sqrt(mean(x² + y²) - |mean|²)` in `f64` (never negative), `None` when no agent was
+    /// counted. In `f64` the one-pass form loses nothing that matters: for estimates within
+    /// 10⁴ of the origin its rounding is below 10⁻⁵ of the units.
+    pub fn spread(&self) -> Option<f32> {
+        (self.count > 0).then(|| {
+            let n = self.count as f64;
+            let (mx, my) = (self.sum[0] / n, self.sum[1] / n);
+            // Rounding may leave a tiny negative variance for agents that agree; NaN stays NaN.
+            let variance = self.sum_squares / n - (mx * mx + my * my);
+            sqrt(if variance < 0.0 { 0.0 } else { variance }) as f32
+        })
+    }
+
+    /// The mean, the spread and the count together, `None` when no agent was counted.
+    pub fn with_spread(&self) -> Option<SpreadEstimate> {
+        Some(SpreadEstimate { mean: self.mean()?, spread: self.spread()?, agents: self.count })
+    }
+}
+
+/// The square root of `v >= 0` without `std` (`f64::sqrt` is a `std` method): Newton's
+/// iteration from a first guess within a factor 2 (the exponent halved), to within a few ulps
+/// for normal numbers; 0, infinity and NaN give themselves.
+pub(crate) fn sqrt(v: f64) -> f64 {
+    if v == 0.0 || !v.is_finite() {
+        return v;
+    }
+    let mut x = f64::from_bits((v.to_bits() >> 1) + (1023u64 << 51));
+    for _ in 0..6 {
+        x = 0.5 * (x + v / x);
+    }
+    x
 }
 
 #[cfg(test)]
@@ -268,6 +343,58 @@ mod tests {
         assert_eq!(REL.board_estimate(&g, &states, Some(&alive)), None, "the only contact cell is dead");
         initial_board(&REL.layout, REL.variant, &g, &[0.0; 16], &mut states);
         assert_eq!(REL.board_estimate(&g, &states, None), None, "no contact: no estimate, not the board centre");
+    }
+
+    #[test]
+    fn spread_is_the_rms_distance_from_the_mean() {
+        // Hand computation: (0, 0), (6, 0), (0, 8), (6, 8) have mean (3, 4); every point is
+        // 5 from it, so the RMS distance is 5. Three of them, (0, 0), (6, 0), (0, 8): mean
+        // (2, 8/3); squared distances 4 + 64/9, 16 + 64/9, 4 + 256/9, mean 8 + 128/9 = 200/9.
+        let mut m = EstimateMean::new();
+        assert_eq!(m.spread(), None);
+        m.add([0.0, 0.0]);
+        assert_eq!(m.spread(), Some(0.0), "one agent");
+        m.add([6.0, 0.0]);
+        m.add([0.0, 8.0]);
+        let want = (200.0f64 / 9.0).sqrt() as f32;
+        assert!((m.spread().unwrap() - want).abs() < 1e-6, "{:?} vs {want}", m.spread());
+        m.add([6.0, 8.0]);
+        let s = m.with_spread().unwrap();
+        assert_eq!((s.mean, s.agents), ([3.0, 4.0], 4));
+        assert!((s.spread - 5.0).abs() < 1e-6, "{}", s.spread);
+        // Agents that agree far from the origin: no negative variance, no lost precision.
+        let mut far = EstimateMean::new();
+        far.add([1000.0, -1000.0]);
+        far.add([1000.0, -1000.0]);
+        assert_eq!(far.spread(), Some(0.0));
+        far.add([1003.0, -996.0]);
+        // Mean (1001, -998.667); squared distances 1 + 1.778 (twice) and 4 + 7.111: mean 50/9.
+        assert!((far.spread().unwrap() - (50.0f64 / 9.0).sqrt() as f32).abs() < 1e-4, "{:?}", far.spread());
+        let mut nan = EstimateMean::new();
+        nan.add([f32::NAN, 0.0]);
+        assert!(nan.spread().unwrap().is_nan(), "NaN is not hidden as 0");
+        for v in [1e-300, 2.0, 1e300, 12345.678] {
+            assert!((sqrt(v) / v.sqrt() - 1.0).abs() < 1e-15, "{v}");
+        }
+    }
+
+    #[test]
+    fn board_spread_counts_the_same_agents_as_the_estimate() {
+        let g = BoardGeometry { rows: 4, cols: 4, pitch: 37.5 };
+        let mut states = [0.0f32; 16 * 15];
+        initial_board(&ABS.layout, ABS.variant, &g, &[1.0; 16], &mut states);
+        // The 16 cell positions around (0, 0): x and y each take ±18.75, ±56.25, so the mean
+        // squared distance is 2 * (18.75² + 56.25²) / 2 = 3515.625.
+        let s = ABS.board_estimate_with_spread(&g, &states, None).unwrap();
+        assert_eq!((s.mean, s.agents), ([0.0, 0.0], 16));
+        assert!((s.spread - 3515.625f32.sqrt()).abs() < 1e-3, "{}", s.spread);
+        let mut alive = [false; 16];
+        alive[0] = true;
+        alive[3] = true; // cells (0, 0) and (0, 3): 112.5 apart along x, each 56.25 from the mean
+        let s = ABS.board_estimate_with_spread(&g, &states, Some(&alive)).unwrap();
+        assert_eq!((s.mean, s.spread, s.agents), ([0.0, -56.25], 56.25, 2));
+        assert_eq!(ABS.board_estimate(&g, &states, Some(&alive)), Some(s.mean));
+        assert_eq!(ABS.board_estimate_with_spread(&g, &states, Some(&[false; 16])), None);
     }
 
     #[test]

@@ -5,7 +5,8 @@
 //! them to an [`UpdateRule`]. Weight files (safetensors with PyTorch names) are read and written
 //! by the [`io`] submodule; [`notation`] reads settings given as text; [`readings`] parses board
 //! readings as text (the `ncasense-engine` crate runs a model on them); [`precision`] and
-//! [`precision_report`] measure and print what int8 costs.
+//! [`precision_report`] measure and print what int8 costs; [`uncertainty`] is the stated
+//! radius's calibration a model carries.
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
@@ -19,6 +20,9 @@ pub mod precision;
 pub mod precision_report;
 pub mod quantize;
 pub mod readings;
+pub mod uncertainty;
+
+pub use uncertainty::{CalibratedUncertainty, CalibrationMethod};
 
 /// The most cells a board may have (`rows * cols`, 4,194,304 = 2048 x 2048), wherever a board
 /// size comes from a flag or a file: a board state of the paper's 15 channels is then at most
@@ -101,6 +105,10 @@ pub struct NcaConfig {
     /// from the reference kit's relative models); read wherever an estimate is read out.
     #[serde(default, with = "estimate_order_serde")]
     pub estimate_order: EstimateOrder,
+    /// The calibration of the stated 90 % radius from the agents' spread ([`uncertainty`]);
+    /// `None`: uncalibrated, no radius is stated. Metadata key `ncasense_uncertainty`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<CalibratedUncertainty>,
 }
 
 impl NcaConfig {
@@ -116,6 +124,7 @@ impl NcaConfig {
             steps: StepRange::PAPER,
             pitch: 37.5,
             estimate_order: EstimateOrder::XY,
+            uncertainty: None,
         }
     }
 

@@ -15,6 +15,7 @@
 //! | `steps_min`, `steps_max` | step range `[min, max)` |
 //! | `pitch` | board pitch in the estimate's units |
 //! | `estimate_order` | `x-y` or `row-col` ([`EstimateOrder`](crate::EstimateOrder)) |
+//! | `ncasense_uncertainty` | only when calibrated: JSON of [`CalibratedUncertainty`](crate::CalibratedUncertainty) |
 //!
 //! The reference kit's files carry `estimation_dim`, `constant_dim`, `sensor_dim`, `hidden_dim`
 //! (and the derived `state_dim`, `out_dimension`); they are read as the layout when this crate's
@@ -29,7 +30,7 @@ use std::path::Path;
 use ncasense_agent::{Neighbourhood, StateLayout, Variant};
 
 use super::ModelFileError;
-use crate::{EstimateOrder, NcaConfig, StepRange};
+use crate::{CalibratedUncertainty, EstimateOrder, NcaConfig, StepRange};
 
 /// The newest metadata format version this build reads and the one it writes.
 pub const FORMAT_VERSION: u32 = 1;
@@ -52,9 +53,11 @@ const STEPS_MIN: &str = "steps_min";
 const STEPS_MAX: &str = "steps_max";
 const PITCH: &str = "pitch";
 pub(super) const ESTIMATE_ORDER: &str = "estimate_order";
+/// The key of a calibrated model's [`CalibratedUncertainty`](crate::CalibratedUncertainty).
+pub const UNCERTAINTY: &str = "ncasense_uncertainty";
 
 /// Every key this format writes (extra metadata may not reuse them).
-pub(super) const RESERVED: [&str; 14] = [
+pub(super) const RESERVED: [&str; 15] = [
     FORMAT,
     VERSION,
     ESTIMATE,
@@ -69,6 +72,7 @@ pub(super) const RESERVED: [&str; 14] = [
     STEPS_MAX,
     PITCH,
     ESTIMATE_ORDER,
+    UNCERTAINTY,
 ];
 
 const KIT_ESTIMATE: &str = "estimation_dim";
@@ -102,6 +106,7 @@ pub(super) struct Stated {
     pub steps: Option<StepRange>,
     pub pitch: Option<f32>,
     pub estimate_order: Option<EstimateOrder>,
+    pub uncertainty: Option<CalibratedUncertainty>,
 }
 
 /// The fire rate's accepted range, `(0, 1]`.
@@ -151,6 +156,7 @@ pub(super) fn write(config: &NcaConfig) -> BTreeMap<String, String> {
         (ESTIMATE_ORDER, config.estimate_order.name().to_string()),
     ]
     .into_iter()
+    .chain(config.uncertainty.map(|u| (UNCERTAINTY, u.to_json())))
     .map(|(k, v)| (k.to_string(), v))
     .collect()
 }
@@ -280,6 +286,9 @@ pub(super) fn read(meta: &BTreeMap<String, String>, path: &Path) -> Result<State
             EstimateOrder::from_name(v)
                 .ok_or_else(|| bad(ESTIMATE_ORDER, v, format!("accepted: {}", EstimateOrder::NAMES)))?,
         );
+    }
+    if let Some(v) = meta.get(UNCERTAINTY) {
+        stated.uncertainty = Some(CalibratedUncertainty::from_json(v).map_err(|r| bad(UNCERTAINTY, v, r))?);
     }
     Ok(stated)
 }

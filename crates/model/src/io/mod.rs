@@ -358,6 +358,9 @@ fn encode(model: &NcaModel, extra: &BTreeMap<String, String>, path: &Path) -> Re
     metadata::check_fire_rate(c.fire_rate).map_err(|r| bad("fire_rate", c.fire_rate.to_string(), r))?;
     metadata::check_steps(c.steps).map_err(|r| bad("steps_max", format!("{}..{}", c.steps.min, c.steps.max), r))?;
     metadata::check_pitch(c.pitch).map_err(|r| bad("pitch", c.pitch.to_string(), r))?;
+    if let Some(u) = &c.uncertainty {
+        u.check().map_err(|r| bad(metadata::UNCERTAINTY, format!("{u:?}"), r))?;
+    }
     if let Some(key) = extra.keys().find(|k| metadata::RESERVED.contains(&k.as_str())) {
         return Err(ModelFileError::ReservedKey { key: key.clone(), path: p() });
     }

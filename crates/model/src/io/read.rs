@@ -246,7 +246,18 @@ pub(super) fn build_model(
         });
     }
 
-    let config = NcaConfig { layout, variant, neighbourhood, hidden_units, fire_rate, steps, pitch, estimate_order };
+    let uncertainty = stated.uncertainty;
+    let config = NcaConfig {
+        layout,
+        variant,
+        neighbourhood,
+        hidden_units,
+        fire_rate,
+        steps,
+        pitch,
+        estimate_order,
+        uncertainty,
+    };
     let mut take = |name| values.remove(name).unwrap_or_default();
     let model = NcaModel { config, w1: take(W1), b1: take(B1), w2: take(W2), b2: take(B2) };
     model.rule().map_err(|e| ModelFileError::Rule { source: RuleErrorDisplay(e), path: path.to_path_buf() })?;

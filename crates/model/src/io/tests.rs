@@ -109,6 +109,32 @@ fn extra_metadata_is_kept_and_reserved_keys_are_refused() {
 }
 
 #[test]
+fn the_uncertainty_calibration_round_trips_and_is_checked() {
+    let mut m = model(NcaConfig::paper_absolute());
+    let plain = to_bytes(&m, &BTreeMap::new()).unwrap();
+    let loaded = read(&plain).unwrap();
+    assert_eq!(loaded.model.config.uncertainty, None, "no key: uncalibrated");
+    assert!(!loaded.info.metadata.contains_key(metadata::UNCERTAINTY));
+    let u = crate::CalibratedUncertainty {
+        method: crate::CalibrationMethod::Scaled,
+        scale: 2.5,
+        floor: 0.0,
+        nominal_coverage: 0.9,
+        training_coverage: 0.9,
+        samples: 40,
+    };
+    m.config.uncertainty = Some(u);
+    let loaded = read(&to_bytes(&m, &BTreeMap::new()).unwrap()).unwrap();
+    assert_eq!(loaded.model, m, "the calibration comes back with the model");
+    assert_eq!(loaded.info.metadata[metadata::UNCERTAINTY], u.to_json());
+    let reserved: BTreeMap<String, String> = [(metadata::UNCERTAINTY.to_string(), "{}".to_string())].into();
+    assert!(matches!(to_bytes(&m, &reserved).unwrap_err(), ModelFileError::ReservedKey { .. }));
+    m.config.uncertainty = Some(crate::CalibratedUncertainty { scale: f32::NAN, ..u });
+    let e = to_bytes(&m, &BTreeMap::new()).map(|_| ()).unwrap_err();
+    assert!(matches!(&e, ModelFileError::BadMetadata { key: metadata::UNCERTAINTY, .. }), "{e}");
+}
+
+#[test]
 fn refuses_to_save_what_it_could_not_load() {
     let mut m = model(NcaConfig::paper_absolute());
     m.w2[3] = f32::INFINITY;
