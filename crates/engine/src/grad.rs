@@ -58,10 +58,88 @@ impl<T: Ops> Workspace<T> {
     }
 }
 
+/// What a training pass scores: the frames of a run, each `steps_per_frame` steps long, with
+/// the true centre of every sample in every frame and, for a sequence, the readings written into
+/// the sensor channels before each frame's first step.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PassFrames<'a, T> {
+    /// Frames of the run (at least 1).
+    pub frames: usize,
+    /// Steps of each frame (a run of a still object is one frame of all its steps).
+    pub steps_per_frame: usize,
+    /// `[frames][batch]` centres.
+    pub centres: &'a [[T; 2]],
+    /// `[frames][batch * cells * sensor]` readings, or `None`: the sensor channels keep the
+    /// initial state's readings.
+    pub readings: Option<&'a [T]>,
+}
+
+impl<'a, T> PassFrames<'a, T> {
+    /// One frame of `steps` steps with the sensor channels as the states hold them.
+    pub(crate) fn still(centres: &'a [[T; 2]], steps: usize) -> Self {
+        PassFrames { frames: 1, steps_per_frame: steps, centres, readings: None }
+    }
+
+    /// Steps of the whole run.
+    pub(crate) fn steps(&self) -> usize {
+        self.frames * self.steps_per_frame
+    }
+}
+
 impl<T: Ops> Core<T> {
-    /// Run `steps` steps from `states` (overwritten with the final states), compute the loss
-    /// of every frame against the samples' `centres`, and leave the gradient of the batch loss
+    /// Write one frame's readings (`batch * cells * sensor`) into the sensor channels.
+    fn write_readings(&self, states: &mut [T], readings: &[T], alive: Option<&[bool]>) {
+        let c = self.dims.c;
+        let s = self.config.layout.sensor;
+        for (cell, r) in states.chunks_exact_mut(c).zip(readings.chunks_exact(s)) {
+            cell[self.sensor..self.sensor + s].copy_from_slice(r);
+        }
+        if let Some(a) = alive {
+            zero_dead(states, a, c);
+        }
+    }
+
+    /// Per-cell targets and weights of one frame (`[cells][2]` and `[cells]`), from the frame's
+    /// centres and the states holding its readings (which cells count depends on them).
+    fn frame_targets(
+        &self,
+        geo: &super::portable::Geo,
+        states: &[T],
+        centres: &[[T; 2]],
+        alive: Option<&[bool]>,
+        target: &mut [T],
+        weight: &mut [T],
+    ) {
+        let cells = geo.cells();
+        for (b, &centre) in centres.iter().enumerate() {
+            let counted = (b * cells..(b + 1) * cells).filter(|&g| self.counts(states, alive, g)).count();
+            for g in b * cells..(b + 1) * cells {
+                let tgt = match self.config.variant {
+                    ncasense_agent::Variant::Absolute => centre,
+                    ncasense_agent::Variant::Relative => {
+                        let p = self.position(geo, g - b * cells);
+                        [centre[0] - T::from_f64(p[0]), centre[1] - T::from_f64(p[1])]
+                    }
+                };
+                // The target in the model's estimate order (a row-col model's E is (Δy, Δx)).
+                let tgt = self.config.estimate_order.from_xy(tgt);
+                target[2 * g] = tgt[0];
+                target[2 * g + 1] = tgt[1];
+                weight[g] = if counted > 0 && self.counts(states, alive, g) {
+                    T::ONE / T::from_f64(counted as f64)
+                } else {
+                    T::ZERO
+                };
+            }
+        }
+    }
+
+    /// Run the frames of `pass` from `states` (overwritten with the final states), compute the
+    /// loss of every step against its frame's centres, and leave the gradient of the batch loss
     /// (the mean of the per-sample losses) in `ws.grads`. Returns the per-sample losses.
+    ///
+    /// The readings written between frames are inputs: the sensor channels are never an
+    /// output of the rule, so no gradient flows through them.
     ///
     /// Inputs are checked by the public wrapper.
     #[allow(clippy::too_many_arguments)]
@@ -70,8 +148,7 @@ impl<T: Ops> Core<T> {
         rows: usize,
         cols: usize,
         states: &mut [T],
-        centres: &[[T; 2]],
-        steps: usize,
+        pass: PassFrames<'_, T>,
         fire: Fire<'_>,
         alive: Option<&[bool]>,
         loss: LossKind,
@@ -84,35 +161,14 @@ impl<T: Ops> Core<T> {
         let cells = geo.cells();
         let n = states.len() / c;
         let batch = n / cells;
+        let steps = pass.steps();
+        let spf = pass.steps_per_frame.max(1);
         if let Some(a) = alive {
             zero_dead(states, a, c);
         }
-
-        // Per-cell targets and weights (the weights are fixed by the initial state: the sensor
-        // channel never changes within a run).
-        ws.target.resize(n * 2, T::ZERO);
-        ws.weight.resize(n, T::ZERO);
-        for (b, &centre) in centres.iter().enumerate().take(batch) {
-            let counted = (b * cells..(b + 1) * cells).filter(|&g| self.counts(states, alive, g)).count();
-            for g in b * cells..(b + 1) * cells {
-                let tgt = match self.config.variant {
-                    ncasense_agent::Variant::Absolute => centre,
-                    ncasense_agent::Variant::Relative => {
-                        let p = self.position(&geo, g - b * cells);
-                        [centre[0] - T::from_f64(p[0]), centre[1] - T::from_f64(p[1])]
-                    }
-                };
-                // The target in the model's estimate order (a row-col model's E is (Δy, Δx)).
-                let tgt = self.config.estimate_order.from_xy(tgt);
-                ws.target[2 * g] = tgt[0];
-                ws.target[2 * g + 1] = tgt[1];
-                ws.weight[g] = if counted > 0 && self.counts(states, alive, g) {
-                    T::ONE / T::from_f64(counted as f64)
-                } else {
-                    T::ZERO
-                };
-            }
-        }
+        ws.target.resize(pass.frames * n * 2, T::ZERO);
+        ws.weight.resize(pass.frames * n, T::ZERO);
+        let frame_numbers = n * self.config.layout.sensor;
 
         // Forward, recording.
         if ws.records.len() < steps {
@@ -123,6 +179,20 @@ impl<T: Ops> Core<T> {
         ws.cur.extend_from_slice(states);
         ws.next.resize(states.len(), T::ZERO);
         for t in 0..steps {
+            if t % spf == 0 {
+                let f = t / spf;
+                if let Some(r) = pass.readings {
+                    self.write_readings(&mut ws.cur, &r[f * frame_numbers..(f + 1) * frame_numbers], alive);
+                }
+                self.frame_targets(
+                    &geo,
+                    &ws.cur,
+                    &pass.centres[f * batch..(f + 1) * batch],
+                    alive,
+                    &mut ws.target[f * n * 2..(f + 1) * n * 2],
+                    &mut ws.weight[f * n..(f + 1) * n],
+                );
+            }
             let step_fire = match fire {
                 Fire::Rate(r) => FireStep::Rate(r),
                 Fire::Masks(m) => FireStep::Mask(&m[t * n..(t + 1) * n]),
@@ -150,9 +220,11 @@ impl<T: Ops> Core<T> {
         // dl[t][g][e], overwriting the estimates in place once their loss is taken.
         for t in 0..steps {
             let est = &mut ws.est[t * n * 2..(t + 1) * n * 2];
+            let f = t / spf;
+            let (target, weight) = (&ws.target[f * n * 2..(f + 1) * n * 2], &ws.weight[f * n..(f + 1) * n]);
             for g in 0..n {
-                let w = ws.weight[g];
-                let (ex, ey) = (est[2 * g] - ws.target[2 * g], est[2 * g + 1] - ws.target[2 * g + 1]);
+                let w = weight[g];
+                let (ex, ey) = (est[2 * g] - target[2 * g], est[2 * g + 1] - target[2 * g + 1]);
                 let (l, gx, gy) = if w == T::ZERO {
                     (T::ZERO, T::ZERO, T::ZERO)
                 } else {

@@ -41,6 +41,8 @@ mod tests_grad;
 #[cfg(test)]
 mod tests_readout;
 #[cfg(test)]
+mod tests_sequence;
+#[cfg(test)]
 mod tests_speed;
 
 use ncasense_agent::RuleError;
@@ -176,6 +178,46 @@ pub struct ForwardOutput {
     pub means: Vec<Option<[f32; 2]>>,
 }
 
+/// What a training pass scores ([`Engine::training_pass_into`]).
+#[derive(Clone, Copy, Debug)]
+pub enum Targets<'a> {
+    /// A still object: `steps` steps on the states as given, every step scored against the
+    /// sample's centre (`batch` centres). The paper's training.
+    Still {
+        /// One centre per sample.
+        centres: &'a [[f32; 2]],
+        /// Steps of the run.
+        steps: usize,
+    },
+    /// A moving object: frames of new readings, each run for a few steps with the state
+    /// carried over (truncated backpropagation through time over the frames of one call).
+    Sequence(FrameSequence<'a>),
+}
+
+/// Frames of a moving object for a training pass: `frames = centres.len() / batch`, and the
+/// pass runs `frames * steps_per_frame` steps.
+#[derive(Clone, Copy, Debug)]
+pub struct FrameSequence<'a> {
+    /// NCA steps per frame (at least 1).
+    pub steps_per_frame: usize,
+    /// Every frame's readings, `[frames][batch][rows][cols][sensor]`, written into the sensor
+    /// channels before the frame's first step.
+    pub readings: &'a [f32],
+    /// Every frame's true centre, `[frames][batch]` (units as in [`Targets::Still`]).
+    pub centres: &'a [[f32; 2]],
+}
+
+/// How a training pass runs ([`Engine::training_pass_into`]).
+#[derive(Clone, Copy, Debug)]
+pub struct PassOptions<'a> {
+    /// Which cells fire (masks: `steps * batch * rows * cols` flags).
+    pub fire: Fire<'a>,
+    /// `batch * rows * cols` flags, `false` = dead agent; `None` = all alive.
+    pub alive: Option<&'a [bool]>,
+    /// The loss.
+    pub loss: LossKind,
+}
+
 /// Gradients of the batch loss, shaped and ordered as [`NcaModel`]'s tensors (PyTorch order).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Gradients {
@@ -262,6 +304,9 @@ pub enum EngineError {
     /// A fire rate outside 0..=1.
     #[error("fire rate {0}; accepted range is 0..=1")]
     FireRate(f32),
+    /// A sequence's frames need at least one step each.
+    #[error("steps per frame {0}; accepted range is 1 or more")]
+    StepsPerFrame(usize),
     /// A NaN or infinite number in an input.
     #[error("{what} holds a non-finite value ({value}) at index {index}")]
     NotFinite {
@@ -470,6 +515,24 @@ impl Engine {
         Ok(out)
     }
 
+    /// [`Engine::mean_estimates`] with the spread of the counted agents' estimates around each
+    /// sample's board estimate (RMS distance, the estimate's units), by the agent crate's
+    /// [`Readout::board_estimate_with_spread`](ncasense_agent::Readout::board_estimate_with_spread):
+    /// the input of the stated uncertainty ([`ncasense_agent::uncertainty`]).
+    pub fn spread_estimates(
+        &self,
+        shape: BoardShape,
+        states: &[f32],
+        alive: Option<&[bool]>,
+    ) -> Result<Vec<Option<ncasense_agent::SpreadEstimate>>, EngineError> {
+        self.check_shape(shape)?;
+        check_len("states", shape.cells() * self.core.dims.c, states.len())?;
+        if let Some(a) = alive {
+            check_len("alive mask", shape.cells(), a.len())?;
+        }
+        Ok(self.core.spread_estimates(&self.core.geo(shape.rows, shape.cols), states, alive))
+    }
+
     /// Every agent's estimate of the centre in the board frame, `[batch][rows][cols]`, by the
     /// agent crate's [`Readout::agent_estimate`](ncasense_agent::Readout::agent_estimate)
     /// (absolute: `E`; relative: cell position + `E`), whether or not the agent counts.
@@ -490,6 +553,7 @@ impl Engine {
     /// board units for every cell; relative: centre in tiles, board frame, so a contact cell's
     /// target is centre − its position), and write into `out` (its buffers are reused) the
     /// per-sample losses and the gradient of their mean with respect to `w1, b1, w2, b2`.
+    /// [`Engine::training_pass_into`] with [`Targets::Still`], all agents alive.
     #[allow(clippy::too_many_arguments)]
     pub fn loss_and_gradients_into<R: Rng + ?Sized>(
         &self,
@@ -503,11 +567,76 @@ impl Engine {
         workspace: &mut TrainWorkspace,
         out: &mut LossAndGradients,
     ) -> Result<(), EngineError> {
-        self.check_run(shape, states, steps, fire, None)?;
-        check_len("centres", shape.batch, centres.len())?;
-        check_finite("centres", centres.as_flattened())?;
+        let options = PassOptions { fire, alive: None, loss };
+        self.training_pass_into(shape, states, Targets::Still { centres, steps }, &options, rng, workspace, out)
+    }
+
+    /// The training pass, general form: run the `targets`' steps from `states` (overwritten
+    /// with the final states; for a [`Targets::Sequence`] each frame's readings are written
+    /// into the sensor channels before its first step, the rest of the state carries over, as
+    /// [`Simulation::set_readings`] does live), take the loss of every step against the
+    /// centres of its frame, and write into `out` the per-sample losses and the gradient of
+    /// their mean with respect to `w1, b1, w2, b2`. Dead agents (`options.alive`) neither
+    /// update nor pass on a state, and do not count in the loss.
+    #[allow(clippy::too_many_arguments)]
+    pub fn training_pass_into<R: Rng + ?Sized>(
+        &self,
+        shape: BoardShape,
+        states: &mut [f32],
+        targets: Targets<'_>,
+        options: &PassOptions<'_>,
+        rng: &mut R,
+        workspace: &mut TrainWorkspace,
+        out: &mut LossAndGradients,
+    ) -> Result<(), EngineError> {
+        let frames = match targets {
+            Targets::Still { centres, steps } => {
+                check_len("centres", shape.batch, centres.len())?;
+                grad::PassFrames::still(centres, steps)
+            }
+            Targets::Sequence(seq) => {
+                self.check_shape(shape)?;
+                if seq.steps_per_frame == 0 {
+                    return Err(EngineError::StepsPerFrame(0));
+                }
+                if seq.centres.is_empty() || !seq.centres.len().is_multiple_of(shape.batch) {
+                    return Err(EngineError::Length {
+                        what: "sequence centres (frames x batch)",
+                        expected: shape.batch * (seq.centres.len() / shape.batch).max(1),
+                        found: seq.centres.len(),
+                    });
+                }
+                let frames = seq.centres.len() / shape.batch;
+                let sensor = self.core.config.layout.sensor;
+                check_len(
+                    "sequence readings (frames x cells x sensor)",
+                    frames * shape.cells() * sensor,
+                    seq.readings.len(),
+                )?;
+                check_finite("sequence readings", seq.readings)?;
+                grad::PassFrames {
+                    frames,
+                    steps_per_frame: seq.steps_per_frame,
+                    centres: seq.centres,
+                    readings: Some(seq.readings),
+                }
+            }
+        };
+        let steps = frames.steps();
+        self.check_run(shape, states, steps, options.fire, options.alive)?;
+        check_finite("centres", frames.centres.as_flattened())?;
         let ws = &mut workspace.inner;
-        let per = self.core.loss_and_grad(shape.rows, shape.cols, states, centres, steps, fire, None, loss, rng, ws);
+        let per = self.core.loss_and_grad(
+            shape.rows,
+            shape.cols,
+            states,
+            frames,
+            options.fire,
+            options.alive,
+            options.loss,
+            rng,
+            ws,
+        );
         out.per_sample.clear();
         out.per_sample.extend(per.iter().map(|&v| v as f32));
         out.loss = (per.iter().sum::<f64>() / per.len() as f64) as f32;
