@@ -262,4 +262,22 @@ impl Core<f32> {
             out.push(readout.board_estimate(&board, states, alive));
         }
     }
+
+    /// [`Core::mean_estimates`] with the agents' spread: the agent crate's
+    /// [`Readout::board_estimate_with_spread`](ncasense_agent::Readout::board_estimate_with_spread).
+    pub(crate) fn spread_estimates(
+        &self,
+        geo: &Geo,
+        state: &[f32],
+        alive: Option<&[bool]>,
+    ) -> Vec<Option<ncasense_agent::SpreadEstimate>> {
+        let (cells, c) = (geo.cells(), self.dims.c);
+        let (readout, board) = (self.config.readout(), self.config.board(geo.rows, geo.cols));
+        (0..state.len() / (cells * c))
+            .map(|b| {
+                let alive = alive.map(|a| &a[b * cells..(b + 1) * cells]);
+                readout.board_estimate_with_spread(&board, &state[b * cells * c..(b + 1) * cells * c], alive)
+            })
+            .collect()
+    }
 }

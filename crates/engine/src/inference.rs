@@ -176,6 +176,14 @@ pub struct BoardEstimate {
     #[serde(skip)]
     pub steps: usize,
 }
+    /// RMS distance of the counted agents' estimates from `mean`
+    /// ([`Readout::board_estimate_with_spread`](ncasense_agent::Readout::board_estimate_with_spread));
+    /// `None` with `mean`.
+    pub spread: Option<f32>,
+    /// The radius around `mean` that holds the true centre for 90 % of estimates, from the
+    /// spread by the model's calibration ([`ncasense_model::CalibratedUncertainty`]); `None`
+    /// (JSON `null`) for an uncalibrated model or without `mean`.
+    pub radius90: Option<f32>,
 
 /// A model bound to a board size, checked to fit it.
 #[derive(Clone, Debug)]
@@ -323,7 +331,9 @@ impl<'m> Inference<'m> {
 
     /// Read the agents' estimates from a board state (see the module docs): every agent's by
     /// the agent crate's [`Readout::agent_estimate`](ncasense_agent::Readout::agent_estimate),
-    /// the mean by its [`Readout::board_estimate`](ncasense_agent::Readout::board_estimate).
+    /// the mean and the spread by its
+    /// [`Readout::board_estimate_with_spread`](ncasense_agent::Readout::board_estimate_with_spread),
+    /// the radius by the model's calibration.
     ///
     /// # Panics
     /// If `state` is shorter than `rows * cols * channels`.
@@ -333,8 +343,10 @@ impl<'m> Inference<'m> {
         let (readout, board) = (cfg.readout(), cfg.board(self.rows, self.cols));
         let agents =
             (0..board.cells()).map(|i| readout.agent_estimate(board.position(i), &state[i * c..(i + 1) * c])).collect();
-        let mean = readout.board_estimate(&board, state, None);
-        BoardEstimate { agents, mean, steps }
+        let with_spread = readout.board_estimate_with_spread(&board, state, None);
+        let spread = with_spread.map(|e| e.spread);
+        let radius90 = cfg.uncertainty.zip(spread).map(|(u, s)| u.radius90(s));
+        BoardEstimate { agents, mean: with_spread.map(|e| e.mean), spread, radius90, steps }
     }
 
     /// Run every reading with seeded step counts and fire masks (see the module docs). Every

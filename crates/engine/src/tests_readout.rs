@@ -68,6 +68,7 @@ fn engine_and_inference_read_out_as_the_agent_crate_defines() {
             }
             let means = engine.mean_estimates(shape, &states, None).unwrap();
             let live_means = engine.mean_estimates(shape, &states, Some(&alive)).unwrap();
+            let live_spreads = engine.spread_estimates(shape, &states, Some(&alive)).unwrap();
             let agents = engine.agent_estimates(shape, &states).unwrap();
             for b in 0..shape.batch {
                 let s = &states[b * cells * c..(b + 1) * cells * c];
@@ -80,6 +81,8 @@ fn engine_and_inference_read_out_as_the_agent_crate_defines() {
                 assert_same(means[b], readout.board_estimate(&board, s, None), &what);
                 let a = &alive[b * cells..(b + 1) * cells];
                 assert_same(live_means[b], readout.board_estimate(&board, s, Some(a)), &format!("{what}, dead agents"));
+                assert_eq!(live_spreads[b], readout.board_estimate_with_spread(&board, s, Some(a)), "{what}, spread");
+                assert_eq!(live_spreads[b].map(|e| e.mean), live_means[b], "{what}: the spread's mean is the estimate");
                 for i in 0..cells {
                     let want = readout.agent_estimate(board.position(i), &s[i * c..(i + 1) * c]);
                     assert_same(Some(agents[b * cells + i]), Some(want), &format!("{what} agent {i}"));
@@ -98,6 +101,8 @@ fn engine_and_inference_read_out_as_the_agent_crate_defines() {
                 let s = inf.run_masked_reference(reading, steps, |_, _, _| true).unwrap();
                 let e = inf.estimate(&s, steps);
                 assert_eq!(e.mean, readout.board_estimate(&board, &s, None));
+                assert_eq!(e.spread, readout.board_estimate_with_spread(&board, &s, None).map(|x| x.spread));
+                assert_eq!(e.radius90, None, "an uncalibrated model states no radius");
                 let engine_s = inf.run_masked(reading, steps, |_, _, _| true).unwrap();
                 let engine_mean = engine.mean_estimates(BoardShape::new(1, 3, 4), &engine_s, None).unwrap()[0];
                 assert_same(
@@ -138,4 +143,24 @@ fn relative_estimates_are_not_scaled_by_the_pitch() {
     assert_eq!(engine.mean_estimates(shape, &states, None).unwrap()[0], Some([-0.5, -1.0]));
     let inf = Inference::new(&model, 2, 2).unwrap();
     assert_eq!(inf.estimate(&states, 0).mean, Some([-0.5, -1.0]));
+}
+
+#[test]
+fn a_calibrated_model_states_its_radius_from_the_spread() {
+    let mut cfg = config(Variant::Absolute, Neighbourhood::Chebyshev);
+    cfg.uncertainty = Some(ncasense_model::CalibratedUncertainty {
+        method: ncasense_model::CalibrationMethod::Affine,
+        scale: 2.0,
+        floor: 1.0,
+        nominal_coverage: 0.9,
+        training_coverage: 0.9,
+        samples: 10,
+    });
+    let model = NcaModel::random(cfg, 0.2, &mut ChaCha8Rng::seed_from_u64(5));
+    let inf = Inference::new(&model, 2, 2).unwrap();
+    let state = inf.initial_state(&[1.0, 2.0, 0.0, 1.0]).unwrap();
+    let e = inf.estimate(&state, 0);
+    let spread = e.spread.unwrap();
+    assert!(spread > 0.0, "the cells start at their own positions");
+    assert_eq!(e.radius90, Some(1.0 + 2.0 * spread));
 }

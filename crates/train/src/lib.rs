@@ -2,7 +2,9 @@
 //! normalisation, the training protocols (the paper's and a measured improvement,
 //! [`protocol`]) with their schedule and weight averaging ([`schedule`]), the loss curve, the trainer's input type ([`TrainingData`]) and two built-in
 //! data sources: the scalability data of SPEC §3 ([`scalability`]) and a synthetic stand-in for
-//! real sensor maps ([`synthetic`]) until the board twin provides physically modelled ones.
+//! real sensor maps ([`synthetic`]) until the board twin provides physically modelled ones;
+//! and the calibration of a trained model's stated 90 % radius on its training split
+//! ([`uncertainty`]).
 //!
 //! Training is seeded (ChaCha): the same seed, settings and data give bit-identical weights on
 //! the same machine and engine backend.
@@ -17,6 +19,7 @@ pub mod protocol;
 pub mod scalability;
 pub mod schedule;
 pub mod synthetic;
+pub mod uncertainty;
 
 #[cfg(test)]
 mod tests;
