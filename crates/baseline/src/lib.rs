@@ -10,16 +10,24 @@
 //! framework would cost more compile time than the maths); they are generic over the float type
 //! so the gradient can be checked against finite differences in `f64`. Training lives in
 //! [`train`], weight files (safetensors with the reference kit's PyTorch names) in [`io`].
+//!
+//! [`fcn`] is a second baseline, a departure from the paper: a fully convolutional network
+//! with global pooling whose same weights run on a board of any size, so that a centralized
+//! model can enter the scalability experiment too.
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+pub mod fcn;
 pub mod io;
 pub mod net;
 pub mod train;
 
+pub use fcn::io::FcnFileError;
+pub use fcn::train::{train_fcn, FcnTrainError, FcnTrainReport, FcnTrainSettings};
+pub use fcn::{FcnConfig, FcnModel};
 pub use io::CnnFileError;
 pub use train::{cnn_train_step_ms, train_cnn, CnnStepTiming, CnnTrainError, CnnTrainReport, CnnTrainSettings};
 

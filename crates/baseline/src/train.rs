@@ -76,39 +76,42 @@ pub enum CnnTrainError {
     },
 }
 
-/// Adam with PyTorch's update (`p -= lr/bc1 * m / (sqrt(v)/sqrt(bc2) + eps)`).
+/// Adam with PyTorch's update (`p -= lr/bc1 * m / (sqrt(v)/sqrt(bc2) + eps)`), over any
+/// list of tensors (the CNN's and the FCN's trainers share it).
 #[derive(Clone, Debug)]
-struct Adam {
+pub(crate) struct Adam {
     lr: f32,
     beta1: f32,
     beta2: f32,
     eps: f32,
     t: i32,
-    m: [Vec<f32>; TENSOR_COUNT],
-    v: [Vec<f32>; TENSOR_COUNT],
+    m: Vec<Vec<f32>>,
+    v: Vec<Vec<f32>>,
 }
 
 impl Adam {
-    fn new(model: &CnnModel, lr: f32) -> Self {
+    /// Zero moments for `tensors`, learning rate `lr`, PyTorch's betas and eps.
+    pub(crate) fn new(tensors: &[Vec<f32>], lr: f32) -> Self {
         Adam {
             lr,
             beta1: 0.9,
             beta2: 0.999,
             eps: 1e-8,
             t: 0,
-            m: std::array::from_fn(|i| vec![0.0; model.tensors[i].len()]),
-            v: std::array::from_fn(|i| vec![0.0; model.tensors[i].len()]),
+            m: tensors.iter().map(|t| vec![0.0; t.len()]).collect(),
+            v: tensors.iter().map(|t| vec![0.0; t.len()]).collect(),
         }
     }
 
-    fn step(&mut self, params: &mut [Vec<f32>; TENSOR_COUNT], grads: &[Vec<f32>; TENSOR_COUNT]) {
+    /// One update of `params` by `grads` (the same tensors as at [`Adam::new`]).
+    pub(crate) fn step(&mut self, params: &mut [Vec<f32>], grads: &[Vec<f32>]) {
         self.t += 1;
         let bc1 = 1.0 - self.beta1.powi(self.t);
         let bc2 = 1.0 - self.beta2.powi(self.t);
         let step_size = self.lr / bc1;
         let bc2_sqrt = bc2.sqrt();
         let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
-        for i in 0..TENSOR_COUNT {
+        for i in 0..params.len() {
             for (((p, g), m), v) in params[i].iter_mut().zip(&grads[i]).zip(&mut self.m[i]).zip(&mut self.v[i]) {
                 *m = b1 * *m + (1.0 - b1) * g;
                 *v = b2 * *v + (1.0 - b2) * g * g;
@@ -139,7 +142,7 @@ impl CnnTrainer {
         CnnTrainer {
             config: c,
             batch,
-            adam: Adam::new(model, learning_rate),
+            adam: Adam::new(&model.tensors, learning_rate),
             ws: Workspace::new(&c, batch),
             scratch: BackwardScratch::new(&c),
             grads: std::array::from_fn(|i| vec![0.0; model.tensors[i].len()]),
@@ -314,7 +317,7 @@ mod tests {
         // With bias correction, Adam's first step is lr * g/|g| per element.
         let mut m = CnnModel::new(CnnConfig::paper(), &mut ChaCha8Rng::seed_from_u64(2));
         let before = m.tensors.clone();
-        let mut adam = Adam::new(&m, 1e-3);
+        let mut adam = Adam::new(&m.tensors, 1e-3);
         let grads: [Vec<f32>; TENSOR_COUNT] = std::array::from_fn(|i| vec![0.5; m.tensors[i].len()]);
         adam.step(&mut m.tensors, &grads);
         for (a, b) in m.tensors[4].iter().zip(&before[4]) {
