@@ -7,7 +7,7 @@ use anyhow::{anyhow, Context, Result};
 use clap::Args;
 use ncasense::agent::{Neighbourhood, Variant};
 use ncasense::engine::inference::{Inference, InferenceError, RunOptions};
-use ncasense::experiments::several::object_estimates;
+use ncasense::engine::inference::regions::object_estimates;
 use ncasense::model::io::{self, LoadOptions, SettingSource};
 use ncasense::model::readings::{flip_rows, read_readings, ReadingsError, ReadingsFileError};
 use ncasense::model::{notation, EstimateOrder, StepRange};

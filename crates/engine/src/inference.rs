@@ -26,6 +26,10 @@
 //! the CPU has it), fed the fire masks drawn as above, so large boards (1000x1000) run fast;
 //! [`Inference::run_masked_reference`] runs the same steps through the cell-by-cell
 //! [`ncasense_agent::step_board`], the reference the engine is tested against.
+//!
+//! [`regions`]: one estimate per connected contact region of a board (its objects).
+
+pub mod regions;
 
 use ncasense_agent::{initial_board, step_board, RuleError, UpdateRule, Variant};
 use rand::{Rng, SeedableRng};

@@ -378,6 +378,22 @@ impl LiveSession {
         self.stream.last_bad_block()
     }
 
+    /// On a board bigger than 4x4 (more than 16 coils), one estimate (mm) per connected
+    /// contact region of `frame`'s readings (> 0 is contact; the regions of
+    /// [`ncasense_engine::inference::regions`], as `infer` and `eval` find them): the mean of
+    /// the region's agents. `None` on the paper's board and during the baseline.
+    pub fn objects(&self, frame: &FrameUpdate) -> Option<Vec<[f32; 2]>> {
+        let (rows, cols) = self.board();
+        let readings = frame.readings.as_ref().filter(|_| rows * cols > 16)?;
+        Some(ncasense_engine::inference::regions::object_estimates(
+            self.agents.model(),
+            readings,
+            &frame.estimates,
+            rows,
+            cols,
+        ))
+    }
+
     /// The agents.
     pub fn agents(&self) -> &BatchedAgents {
         &self.agents

@@ -1,5 +1,6 @@
 //! Running a session to its end for a plain consumer: one JSON line per frame (`ncasense live
-//! --json`, `ncasense replay --json`), until the stream ends, a frame limit is reached or the
+//! --json`, `ncasense replay --json`; on boards bigger than 4x4 with `"objects"`, one estimate
+//! per contact region), until the stream ends, a frame limit is reached or the
 //! process is asked to stop (Ctrl-C's SIGINT, or SIGTERM). Stopping on a signal is a clean end:
 //! the loop returns, so the session and its sinks (recording, MCAP file, ROS 2 bridge) are
 //! dropped and closed normally instead of the process dying between two writes.
@@ -9,7 +10,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
-use super::{LiveSession, SessionError, StreamStats, Update};
+use super::{FrameUpdate, LiveSession, SessionError, StreamStats, Update};
 
 /// How long one wait for the next update lasts before the stop flag is looked at again.
 pub const POLL: Duration = Duration::from_millis(100);
@@ -80,6 +81,16 @@ pub enum RunError {
     Output(#[from] std::io::Error),
 }
 
+/// One JSON line: the frame's fields, and on boards bigger than 4x4 `"objects"`, one estimate
+/// per connected contact region ([`LiveSession::objects`]).
+#[derive(serde::Serialize)]
+struct FrameLine<'a> {
+    #[serde(flatten)]
+    frame: &'a FrameUpdate,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    objects: Option<Vec<[f32; 2]>>,
+}
+
 /// Write one JSON line per frame of `session` to `out` (flushed per line) until the stream
 /// ends, `frames` lines were written or `stop` is set; `notice` hears the link's news
 /// ("connected to ...", why it was lost). Returns why it stopped and the stream's counters.
@@ -101,7 +112,9 @@ pub fn json_lines(
         match session.next_update(POLL)? {
             None => {}
             Some(Update::Frame(report)) => {
-                serde_json::to_writer(&mut *out, &report).map_err(std::io::Error::from)?;
+                let objects = session.objects(&report);
+                let line = FrameLine { frame: &report, objects };
+                serde_json::to_writer(&mut *out, &line).map_err(std::io::Error::from)?;
                 out.write_all(b"\n")?;
                 out.flush()?;
                 done += 1;

@@ -314,3 +314,48 @@ fn json_lines_stop_at_the_frame_limit_the_end_or_the_stop_flag() {
     let (end, _) = json_lines(&mut session, &mut out, None, &stop, &mut |_| {}).unwrap();
     assert_eq!((end, out.len()), (RunEnd::Interrupted, 0), "a stop asked for ends the run before the next frame");
 }
+
+/// On a board bigger than 4x4 each JSON line names one estimate per contact region (the mean
+/// of its agents); the paper's board and the baseline frames have none.
+#[test]
+fn json_lines_give_one_object_per_contact_region_on_big_boards() {
+    use super::run::{json_lines, StopFlag};
+    // 6x6: coils 0 and 1 pressed (one region), coil 35 pressed (another).
+    let pressed = [0usize, 1, 35];
+    let chunks: Vec<Vec<u8>> = (0..4u32)
+        .map(|seq| {
+            let channels = (0..36)
+                .map(|k| {
+                    let load = if seq > 0 && pressed.contains(&k) { 25_600 } else { 0 };
+                    ChannelReading::from_word(25_000_000 - load)
+                })
+                .collect();
+            let mut bytes = Vec::new();
+            encode_frame(&Frame { sequence: seq, timestamp_us: seq * 50_000, channels }, &mut bytes).unwrap();
+            bytes
+        })
+        .collect();
+    let (stop, mut out) = (StopFlag::manual(), Vec::new());
+    json_lines(&mut session_over(config(6, 6), chunks), &mut out, None, &stop, &mut |_| {}).unwrap();
+    let lines: Vec<serde_json::Value> =
+        std::str::from_utf8(&out).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 4);
+    assert!(lines[0].get("objects").is_none(), "the baseline frame has no readings: {}", lines[0]);
+    for l in &lines[1..] {
+        let objects = l["objects"].as_array().expect("objects on a 6x6 board");
+        let agent = |k: usize| -> [f64; 2] {
+            let e = &l["estimates"][k];
+            [e[0].as_f64().unwrap(), e[1].as_f64().unwrap()]
+        };
+        let (a, b, c) = (agent(0), agent(1), agent(35));
+        let expected = [[(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0], c];
+        assert_eq!(objects.len(), 2, "{l}");
+        for (o, e) in objects.iter().zip(expected) {
+            assert!((o[0].as_f64().unwrap() - e[0]).abs() < 1e-4 && (o[1].as_f64().unwrap() - e[1]).abs() < 1e-4);
+        }
+    }
+    let chunks = (0..3).map(|seq| frame_bytes(seq, 16, 5, 40_000)).collect::<Vec<_>>();
+    out.clear();
+    json_lines(&mut session_over(config(4, 4), chunks), &mut out, None, &stop, &mut |_| {}).unwrap();
+    assert!(!std::str::from_utf8(&out).unwrap().contains("objects"), "none on the paper's board");
+}

@@ -15,9 +15,11 @@ use thiserror::Error;
 use super::engine_predictor::EngineNca;
 use super::predictor::ConstantGuess;
 use super::protocols::{accuracy, ExperimentError, SampleSet};
+use super::several::{dataset_objects, scores_regions, DatasetObjects};
 use super::stats::{self, Summary};
 use ncasense_agent::Variant;
 use ncasense_data::{Dataset, ReadingKind};
+use ncasense_engine::inference::InferenceError;
 use ncasense_engine::EngineError;
 use ncasense_model::NcaModel;
 use ncasense_train::TrainingData;
@@ -67,6 +69,11 @@ pub struct Evaluation {
     /// Mean error per object, in order of first appearance (empty when the objects are not
     /// known).
     pub per_object: Vec<ObjectMean>,
+    /// For a relative model or a board bigger than 4x4: one estimate per contact region of
+    /// each scored sample and the set's centres scored against them
+    /// ([`super::several::dataset_objects`]).
+    #[serde(default, skip_serializing_if = "Option::is_none", flatten)]
+    pub objects: Option<DatasetObjects>,
 }
 
 /// Why a model could not be evaluated.
@@ -78,6 +85,9 @@ pub enum EvaluateError {
     /// The engine refused the model.
     #[error("the model cannot run: {0}")]
     Engine(#[from] EngineError),
+    /// The per-region run refused the model or a reading.
+    #[error("the model cannot run per contact region: {0}")]
+    Inference(#[from] InferenceError),
     /// The protocol refused the set (empty, another board, non-finite numbers).
     #[error(transparent)]
     Experiment(#[from] ExperimentError),
@@ -127,6 +137,9 @@ pub fn evaluate(
     let pitch = model.config.pitch;
     let nca_accuracy = accuracy(&nca, set, &indices, pitch, &mut rng)?;
     let centre = accuracy(&ConstantGuess::board_centre(set.rows, set.cols), set, &indices, pitch, &mut rng)?;
+    let regions = scores_regions(model, set.rows, set.cols)
+        .then(|| dataset_objects(model, set, n, steps, options.seed ^ 0x0b1e))
+        .transpose()?;
     Ok(Evaluation {
         samples: n,
         steps,
@@ -135,6 +148,7 @@ pub fn evaluate(
         mean_fraction_of_pitch: nca_accuracy.mean_fraction_of_pitch,
         board_centre: centre.summary,
         per_object: per_object_means(objects.map(|o| nca_accuracy.estimated(&o[..n])).as_deref(), &nca_accuracy.errors),
+        objects: regions,
     })
 }
 
@@ -193,6 +207,17 @@ impl Evaluation {
         );
         for o in &self.per_object {
             s.push_str(&format!("  object {:<10} {:>5} samples, mean {:.3} {u}\n", o.object, o.samples, o.mean));
+        }
+        if let Some(o) = &self.objects {
+            s.push_str(&format!(
+                "  per contact region: {:.2} regions per sample; the sample's centre against the nearest region's \
+                 estimate: mean {:.3} {u}, median {:.3}; found (within {} {u}) {:.1} %\n",
+                o.mean_regions,
+                o.nearest_error.mean,
+                o.nearest_error.median,
+                o.found_within,
+                100.0 * o.found_share
+            ));
         }
         s
     }

@@ -159,6 +159,7 @@ fn evaluate_cnn(
         mean_fraction_of_pitch: a.mean_fraction_of_pitch,
         board_centre: centre.summary,
         per_object: per_object_means(objects, &a.errors),
+        objects: None,
     })
 }
 

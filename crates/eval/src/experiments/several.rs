@@ -3,21 +3,27 @@
 //! connected contact region's agents should agree on their own object's centre.
 //!
 //! A region is a set of contact cells connected through the model's neighbourhood (8 cells for
-//! Chebyshev, 4 for Manhattan): agents of different regions never see each other, so the
+//! Chebyshev, 4 for Manhattan; the one definition, [`ncasense_engine::inference::regions`], that
+//! `infer`, `eval` and `live` use too): agents of different regions never see each other, so the
 //! region is what a decentralized board can call one object. Its estimate is the mean of its
 //! agents' estimates (cell position + `E`, tiles), as the relative readout takes over the
 //! whole board. [`run_scene`] scores each object against the region holding it: the error
 //! (tiles), found (within 0.5 tile), and, when objects touch and share a region, whether the
 //! agents still tell them apart (the mean of each object's own agents against its centre)
 //! or give one merged estimate (the region's mean against the centre of all its cells).
+//!
+//! [`dataset_objects`] does the same for a data set (`ncasense eval`'s `"objects"`): one
+//! estimate per region of each sample, the set's one centre per sample against the nearest.
 
 use rand::{Rng, RngCore};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::scalability::{random_tetromino, ContactSample};
-use ncasense_agent::Neighbourhood;
-use ncasense_engine::inference::{Inference, InferenceError};
+use super::stats::Summary;
+use ncasense_engine::inference::regions::{contact_regions, mean_point as mean_of, object_estimates};
+use ncasense_engine::inference::{Inference, InferenceError, RunOptions};
 use ncasense_model::NcaModel;
+use ncasense_train::TrainingData;
 
 /// How far apart objects are placed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -77,45 +83,6 @@ pub fn place_objects(size: usize, count: usize, spacing: Spacing, rng: &mut dyn 
     Some(Scene { size, objects })
 }
 
-/// The connected regions of the `true` cells of a `rows x cols` mask (row-major indices, in
-/// order of their first cell), through side neighbours and, with `diagonal`, corners too.
-pub fn regions(mask: &[bool], rows: usize, cols: usize, diagonal: bool) -> Vec<Vec<usize>> {
-    let mut label = vec![usize::MAX; mask.len()];
-    let mut out: Vec<Vec<usize>> = Vec::new();
-    for start in 0..mask.len().min(rows * cols) {
-        if !mask[start] || label[start] != usize::MAX {
-            continue;
-        }
-        let id = out.len();
-        let mut cells = vec![start];
-        label[start] = id;
-        let mut i = 0;
-        while i < cells.len() {
-            let (r, c) = (cells[i] / cols, cells[i] % cols);
-            i += 1;
-            for dr in -1i64..=1 {
-                for dc in -1i64..=1 {
-                    if (dr == 0 && dc == 0) || (!diagonal && dr != 0 && dc != 0) {
-                        continue;
-                    }
-                    let (nr, nc) = (r as i64 + dr, c as i64 + dc);
-                    if nr < 0 || nc < 0 || nr >= rows as i64 || nc >= cols as i64 {
-                        continue;
-                    }
-                    let k = nr as usize * cols + nc as usize;
-                    if mask[k] && label[k] == usize::MAX {
-                        label[k] = id;
-                        cells.push(k);
-                    }
-                }
-            }
-        }
-        cells.sort_unstable();
-        out.push(cells);
-    }
-    out
-}
-
 /// One object's result.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct ObjectResult {
@@ -144,17 +111,6 @@ fn dist(a: [f32; 2], b: [f32; 2]) -> f64 {
     ((a[0] - b[0]) as f64).hypot((a[1] - b[1]) as f64)
 }
 
-fn mean_of(points: impl Iterator<Item = [f32; 2]>) -> [f32; 2] {
-    let (mut s, mut n) = ([0.0f64; 2], 0usize);
-    for p in points {
-        s[0] += p[0] as f64;
-        s[1] += p[1] as f64;
-        n += 1;
-    }
-    let n = n.max(1) as f64;
-    [(s[0] / n) as f32, (s[1] / n) as f32]
-}
-
 /// What [`region_estimates`] gives.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct RegionEstimates {
@@ -179,30 +135,9 @@ pub fn region_estimates(
     let (rows, cols) = (inference.rows(), inference.cols());
     let state = inference.run_masked(reading, steps, |_, _, _| rng.gen::<f32>() < fire_rate)?;
     let agents = inference.estimate(&state, steps).agents;
-    let diagonal = model.config.neighbourhood == Neighbourhood::Chebyshev;
-    let mask: Vec<bool> = reading.iter().map(|&v| v > 0.0).collect();
-    let regions = regions(&mask, rows, cols, diagonal);
+    let regions = contact_regions(model, reading, rows, cols);
     let estimates = regions.iter().map(|r| mean_of(r.iter().map(|&k| agents[k]))).collect();
     Ok(RegionEstimates { regions, estimates, agents })
-}
-
-/// One estimate per connected contact region of `reading` (> 0 is contact; regions through
-/// `model`'s neighbourhood, in order of their first cell): the mean of the region's `agents`
-/// (each agent's estimate, row-major, as `Inference::estimate` gives them). What `ncasense
-/// infer` prints as `"objects"` for a relative model.
-pub fn object_estimates(
-    model: &NcaModel,
-    reading: &[f32],
-    agents: &[[f32; 2]],
-    rows: usize,
-    cols: usize,
-) -> Vec<[f32; 2]> {
-    let mask: Vec<bool> = reading.iter().map(|&v| v > 0.0).collect();
-    let diagonal = model.config.neighbourhood == Neighbourhood::Chebyshev;
-    regions(&mask, rows, cols, diagonal)
-        .iter()
-        .map(|r| mean_of(r.iter().filter_map(|&k| agents.get(k).copied())))
-        .collect()
 }
 
 /// Run `model` on `scene` (its binary contact mask) for `steps` steps and score every object
@@ -313,6 +248,65 @@ pub fn several_point(
     })
 }
 
+/// One estimate per contact region of each scored sample of a data set, and how the set's one
+/// true centre per sample fares against them (`ncasense eval`'s `"objects"`). The data-set
+/// format carries one centre per sample, so what is scored is that centre against the nearest
+/// region's estimate: the per-object error, and found (within [`DatasetObjects::found_within`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DatasetObjects {
+    /// Per scored sample, one estimate per connected contact region (the model's unit).
+    pub objects: Vec<Vec<[f32; 2]>>,
+    /// Mean regions per sample.
+    pub mean_regions: f64,
+    /// Distance of each sample's centre from the nearest region's estimate, over the samples
+    /// with contact.
+    pub nearest_error: Summary,
+    /// Share of all scored samples with a region's estimate within `found_within`.
+    pub found_share: f64,
+    /// Found means within this distance: 0.5 tile (relative variant) or half the pitch, mm.
+    pub found_within: f64,
+}
+
+/// Whether `eval` scores `model` per contact region on a `rows x cols` board: the relative
+/// variant (as `infer` prints its `"objects"`), or any board bigger than the paper's 4x4.
+pub fn scores_regions(model: &NcaModel, rows: usize, cols: usize) -> bool {
+    model.config.variant == ncasense_agent::Variant::Relative || rows * cols > 16
+}
+
+/// [`DatasetObjects`] of the first `samples` samples of `set` (each run `steps` steps at the
+/// model's fire rate, masks from `seed`).
+pub fn dataset_objects(
+    model: &NcaModel,
+    set: &TrainingData,
+    samples: usize,
+    steps: usize,
+    seed: u64,
+) -> Result<DatasetObjects, InferenceError> {
+    let (rows, cols) = (set.rows, set.cols);
+    let cells = set.cells();
+    let inference = Inference::new(model, rows, cols)?;
+    let n = samples.min(set.len());
+    let readings: Vec<&[f32]> = (0..n).map(|i| &set.readings[i * cells..(i + 1) * cells]).collect();
+    let estimates = inference.run(&readings, &RunOptions { steps: Some(steps.max(1)), fire_rate: None, seed })?;
+    let objects: Vec<Vec<[f32; 2]>> =
+        estimates.iter().zip(&readings).map(|(e, r)| object_estimates(model, r, &e.agents, rows, cols)).collect();
+    let found_within =
+        if model.config.variant == ncasense_agent::Variant::Relative { 0.5 } else { model.config.pitch as f64 / 2.0 };
+    let nearest: Vec<f64> = objects
+        .iter()
+        .zip(&set.targets)
+        .filter_map(|(o, &t)| o.iter().map(|&p| dist(p, t)).min_by(f64::total_cmp))
+        .collect();
+    let found = nearest.iter().filter(|&&d| d <= found_within).count();
+    Ok(DatasetObjects {
+        mean_regions: objects.iter().map(Vec::len).sum::<usize>() as f64 / n.max(1) as f64,
+        nearest_error: Summary::of(&nearest),
+        found_share: found as f64 / n.max(1) as f64,
+        found_within,
+        objects,
+    })
+}
+
 /// The points as a Markdown table.
 pub fn markdown_table(points: &[SeveralPoint]) -> String {
     let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
@@ -342,16 +336,6 @@ mod tests {
     use ncasense_model::NcaConfig;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
-
-    #[test]
-    fn regions_follow_the_neighbourhood() {
-        // 3x3: (0,0) and (1,1) touch at a corner; (2,2) touches (1,1) at a corner too.
-        let mask = [true, false, false, false, true, false, false, false, true];
-        assert_eq!(regions(&mask, 3, 3, true), vec![vec![0, 4, 8]]);
-        assert_eq!(regions(&mask, 3, 3, false), vec![vec![0], vec![4], vec![8]]);
-        let bar = [true, true, false, false, false, false, false, true, true];
-        assert_eq!(regions(&bar, 3, 3, true), vec![vec![0, 1], vec![7, 8]]);
-    }
 
     #[test]
     fn placements_keep_their_spacing() {
@@ -409,5 +393,43 @@ mod tests {
         assert_eq!((p.scenes, p.merged_share, p.separate_error_tiles), (3, 1.0, None));
         let table = markdown_table(&[p]);
         assert!(table.lines().nth(2).unwrap().starts_with("| 20x20 | 2 | touching | 3 | - |"), "{table}");
+    }
+
+    /// `eval`'s per-region figures: each sample's regions, its centre against the nearest one.
+    #[test]
+    fn a_data_set_is_scored_per_contact_region() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut model = NcaModel::random(NcaConfig::paper_relative(), 0.2, &mut rng);
+        model.config.fire_rate = 1.0;
+        // 8x8, two samples: two separate contacts, then one contact; no contact in a third.
+        let mut readings = vec![0.0f32; 3 * 64];
+        for k in [0usize, 1, 9, 54, 63] {
+            readings[k] = 1.0;
+        }
+        readings[64 + 27] = 1.0;
+        let targets = vec![[-3.0, -3.0], [0.0, 0.0], [1.0, 1.0]];
+        let set = TrainingData::new(8, 8, readings, targets).unwrap();
+        let d = dataset_objects(&model, &set, 10, 5, 1).unwrap();
+        assert_eq!(d.objects.iter().map(Vec::len).collect::<Vec<_>>(), [2, 1, 0]);
+        assert_eq!((d.mean_regions, d.found_within, d.nearest_error.n), (1.0, 0.5, 2));
+        // The same as running the sample alone and taking the nearest region.
+        let inference = Inference::new(&model, 8, 8).unwrap();
+        let state = inference.run_masked(&set.readings[..64], 5, |_, _, _| true).unwrap();
+        let agents = inference.estimate(&state, 5).agents;
+        let alone = object_estimates(&model, &set.readings[..64], &agents, 8, 8);
+        assert_eq!(alone, d.objects[0]);
+        let nearest = alone.iter().map(|&p| dist(p, [-3.0, -3.0])).fold(f64::INFINITY, f64::min);
+        let one = dist(d.objects[1][0], [0.0, 0.0]);
+        assert!((d.nearest_error.mean - (nearest + one) / 2.0).abs() < 1e-9, "{d:?}");
+        let found = [nearest, one].iter().filter(|&&e| e <= 0.5).count() as f64 / 3.0;
+        assert_eq!(d.found_share, found);
+        assert!(
+            scores_regions(&model, 4, 4)
+                && !scores_regions(&NcaModel::random(NcaConfig::paper_absolute(), 0.1, &mut rng), 4, 4)
+        );
+        let ev = super::super::evaluate::evaluate(&model, &set, None, &Default::default()).unwrap();
+        let json = serde_json::to_value(&ev).unwrap();
+        assert_eq!(json["objects"].as_array().map(Vec::len), Some(3), "{json}");
+        assert!(ev.to_text().contains("per contact region: 1.00 regions per sample"), "{}", ev.to_text());
     }
 }
