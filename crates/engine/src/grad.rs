@@ -6,6 +6,12 @@
 //! perception), the adjoint `g_t = ∂L/∂s_t` is `g_{t+1}` plus the perception's transpose applied
 //! to `∂L/∂P_t`, plus the loss's direct term on frame `t`. Only the estimate and hidden channels'
 //! adjoints ever reach the weights; the others are carried but never read.
+//!
+//! Dropped neighbour messages (*silent* cells, per step): a silent cell's state is seen as zeros
+//! by its neighbours for that step, while its own update still sees its own state. The step
+//! perceives from a copy of the state with the silent cells zeroed and gives each silent firing
+//! cell back its centre tap; the backward mirrors it: the adjoint through the perception of the
+//! zeroed copy drops a silent cell's neighbour terms and keeps its centre tap.
 
 use rand::Rng;
 
@@ -31,6 +37,10 @@ pub(crate) struct Workspace<T: Copy + Default> {
     d: AlignedBuf<T>,
     dz: AlignedBuf<T>,
     dp: AlignedBuf<T>,
+    /// The state as the neighbours see it on a step with silent cells (those zeroed).
+    quiet: Vec<T>,
+    /// The adjoint through the perception on a step with silent cells, before it is added.
+    gq: Vec<T>,
     /// Per-cell target `[cells][2]` and weight (`1 / counted cells of its sample`, or 0).
     target: Vec<T>,
     weight: Vec<T>,
@@ -51,6 +61,8 @@ impl<T: Ops> Workspace<T> {
             d: AlignedBuf::zeros(0),
             dz: AlignedBuf::zeros(0),
             dp: AlignedBuf::zeros(0),
+            quiet: Vec::new(),
+            gq: Vec::new(),
             target: Vec::new(),
             weight: Vec::new(),
             grads: GradBuffers::zeros(&core.dims),
@@ -139,7 +151,8 @@ impl<T: Ops> Core<T> {
     /// (the mean of the per-sample losses) in `ws.grads`. Returns the per-sample losses.
     ///
     /// The readings written between frames are inputs: the sensor channels are never an
-    /// output of the rule, so no gradient flows through them.
+    /// output of the rule, so no gradient flows through them. `silent` (`steps * cells` flags,
+    /// step-major) marks the cells whose state their neighbours see as zeros on a step.
     ///
     /// Inputs are checked by the public wrapper.
     #[allow(clippy::too_many_arguments)]
@@ -151,6 +164,7 @@ impl<T: Ops> Core<T> {
         pass: PassFrames<'_, T>,
         fire: Fire<'_>,
         alive: Option<&[bool]>,
+        silent: Option<&[bool]>,
         loss: LossKind,
         rng: &mut R,
         ws: &mut Workspace<T>,
@@ -201,7 +215,15 @@ impl<T: Ops> Core<T> {
             let mut fired = std::mem::take(&mut rec.fired);
             self.fired_cells(&ws.cur, step_fire, alive, rng, &mut fired);
             rec.fired = fired;
-            self.step_recorded(&geo, &ws.cur, &mut ws.next, rec, &mut ws.d);
+            match silent_at(silent, t, n) {
+                Some(quiet_cells) => {
+                    ws.quiet.clear();
+                    ws.quiet.extend_from_slice(&ws.cur);
+                    zero_silent(&mut ws.quiet, quiet_cells, c);
+                    self.step_recorded_silent(&geo, &ws.cur, &ws.quiet, quiet_cells, &mut ws.next, rec, &mut ws.d);
+                }
+                None => self.step_recorded(&geo, &ws.cur, &mut ws.next, rec, &mut ws.d),
+            }
             std::mem::swap(&mut ws.cur, &mut ws.next);
             let est = &mut ws.est[t * n * 2..(t + 1) * n * 2];
             for (e, s) in est.chunks_exact_mut(2).zip(ws.cur.chunks_exact(c)) {
@@ -265,8 +287,10 @@ impl<T: Ops> Core<T> {
             self.backward_step(
                 &geo,
                 rec,
+                silent_at(silent, t, n),
                 &ws.g,
                 &mut ws.gprev,
+                &mut ws.gq,
                 &mut ws.slot,
                 &mut ws.d,
                 &mut ws.dz,
@@ -285,14 +309,17 @@ impl<T: Ops> Core<T> {
     }
 
     /// One step back: from `g` (adjoint of the step's output) to `gprev` (of its input),
-    /// accumulating the weight gradients.
+    /// accumulating the weight gradients. With `silent` cells the perception's adjoint goes
+    /// through `gq` first (see the module docs).
     #[allow(clippy::too_many_arguments)]
     fn backward_step(
         &self,
         geo: &super::portable::Geo,
         rec: &StepRecord<T>,
+        silent: Option<&[bool]>,
         g: &[T],
         gprev: &mut [T],
+        gq: &mut Vec<T>,
         slot: &mut Vec<u32>,
         d: &mut AlignedBuf<T>,
         dz: &mut AlignedBuf<T>,
@@ -335,7 +362,108 @@ impl<T: Ops> Core<T> {
         for (i, &cell) in rec.fired.iter().enumerate() {
             slot[cell as usize] = i as u32;
         }
-        T::gather_adjoint(be, geo, &self.taps, slot, dp, kp, gprev);
+        let Some(silent) = silent else {
+            T::gather_adjoint(be, geo, &self.taps, slot, dp, kp, gprev);
+            return;
+        };
+        gq.clear();
+        gq.resize(g.len(), T::ZERO);
+        T::gather_adjoint(be, geo, &self.taps, slot, dp, kp, gq);
+        let centre = self.centre_tap();
+        for (cell, (adj, &quiet)) in gq.chunks_exact_mut(c).zip(silent).enumerate() {
+            if !quiet {
+                continue;
+            }
+            // Only the cell's own centre tap saw its state.
+            adj.fill(T::ZERO);
+            let (Some(k), i) = (centre, slot[cell]) else { continue };
+            if i == u32::MAX {
+                continue;
+            }
+            let row = &dp[i as usize * kp..i as usize * kp + 3 * c];
+            for (f, &kf) in k.iter().enumerate() {
+                if kf != T::ZERO {
+                    for (o, &v) in adj.iter_mut().zip(&row[f * c..(f + 1) * c]) {
+                        *o += kf * v;
+                    }
+                }
+            }
+        }
+        for (o, &v) in gprev.iter_mut().zip(gq.iter()) {
+            *o += v;
+        }
+    }
+
+    /// The three filter weights of the centre tap (offset 0, 0), if it has any.
+    fn centre_tap(&self) -> Option<[T; 3]> {
+        self.taps.iter().find(|t| t.dy == 0 && t.dx == 0).map(|t| t.k)
+    }
+
+    /// [`Core::step_recorded`] on a step with silent cells: the firing cells perceive `quiet`
+    /// (the state with the silent cells zeroed), and a silent firing cell gets its own centre
+    /// tap back, so it alone still sees its state. `next` starts as `cur`.
+    #[allow(clippy::too_many_arguments)]
+    fn step_recorded_silent(
+        &self,
+        geo: &super::portable::Geo,
+        cur: &[T],
+        quiet: &[T],
+        silent: &[bool],
+        next: &mut [T],
+        rec: &mut StepRecord<T>,
+        d: &mut AlignedBuf<T>,
+    ) {
+        let dims = &self.dims;
+        let (c, kp, be) = (dims.c, dims.kp, self.backend);
+        let m = rec.fired.len();
+        next.copy_from_slice(cur);
+        rec.p.resize(m * kp);
+        rec.h.resize(m * dims.hu);
+        d.resize(m * dims.up);
+        T::perceive(be, geo, &self.taps, quiet, &rec.fired, &mut rec.p, kp);
+        if let Some(k) = self.centre_tap() {
+            for (i, &cell) in rec.fired.iter().enumerate() {
+                let cell = cell as usize;
+                if !silent[cell] {
+                    continue;
+                }
+                let own = &cur[cell * c..(cell + 1) * c];
+                let row = &mut rec.p[i * kp..i * kp + 3 * c];
+                for (f, &kf) in k.iter().enumerate() {
+                    if kf != T::ZERO {
+                        for (o, &v) in row[f * c..(f + 1) * c].iter_mut().zip(own) {
+                            *o += kf * v;
+                        }
+                    }
+                }
+            }
+        }
+        let w = &self.packed;
+        let (a1, w1t) = (Mat::new(&rec.p, m, dims.pw, kp), Mat::dense(&w.w1t, dims.pw, dims.hu));
+        T::gemm(be, a1, w1t, MatMut::dense(&mut rec.h, m, dims.hu), Epilogue::BiasRelu(&w.b1));
+        let (a2, w2t) = (Mat::dense(&rec.h, m, dims.hu), Mat::dense(&w.w2t, dims.hu, dims.up));
+        T::gemm(be, a2, w2t, MatMut::dense(d, m, dims.up), Epilogue::Bias(&w.b2));
+        for (i, &cell) in rec.fired.iter().enumerate() {
+            let s = &mut next[cell as usize * c..(cell as usize + 1) * c];
+            for (o, &t) in self.targets.iter().enumerate() {
+                s[t] += d[i * dims.up + o];
+            }
+        }
+    }
+}
+
+/// Step `t`'s silent flags (`n` cells), or `None` when no cell is silent on that step (the
+/// step then runs exactly as without a mask).
+fn silent_at(silent: Option<&[bool]>, t: usize, n: usize) -> Option<&[bool]> {
+    silent.map(|s| &s[t * n..(t + 1) * n]).filter(|s| s.iter().any(|&q| q))
+}
+
+/// Zero the silent cells of a state (what their neighbours see).
+fn zero_silent<T: Real>(v: &mut [T], silent: &[bool], c: usize) {
+    for (cell, &q) in v.chunks_exact_mut(c).zip(silent) {
+        if q {
+            cell.fill(T::ZERO);
+        }
     }
 }
 

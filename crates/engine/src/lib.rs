@@ -43,6 +43,8 @@ mod tests_readout;
 #[cfg(test)]
 mod tests_sequence;
 #[cfg(test)]
+mod tests_silent;
+#[cfg(test)]
 mod tests_speed;
 
 use ncasense_agent::RuleError;
@@ -214,6 +216,13 @@ pub struct PassOptions<'a> {
     pub fire: Fire<'a>,
     /// `batch * rows * cols` flags, `false` = dead agent; `None` = all alive.
     pub alive: Option<&'a [bool]>,
+    /// Dropped neighbour messages: `steps * batch * rows * cols` flags, step-major, `true` =
+    /// the cell's neighbours see its state as zeros on that step (its own update still sees
+    /// it); `None` = every message arrives. The decentralized runtime
+    /// (`ncasense-swarm`) keeps a neighbour's last received state when one delivery is lost
+    /// and reads zeros only once the neighbour has been silent longer than its timeout: the
+    /// zeros here are that lost neighbour, the harsher of the two.
+    pub silent: Option<&'a [bool]>,
     /// The loss.
     pub loss: LossKind,
 }
@@ -567,7 +576,7 @@ impl Engine {
         workspace: &mut TrainWorkspace,
         out: &mut LossAndGradients,
     ) -> Result<(), EngineError> {
-        let options = PassOptions { fire, alive: None, loss };
+        let options = PassOptions { fire, alive: None, silent: None, loss };
         self.training_pass_into(shape, states, Targets::Still { centres, steps }, &options, rng, workspace, out)
     }
 
@@ -577,7 +586,8 @@ impl Engine {
     /// [`Simulation::set_readings`] does live), take the loss of every step against the
     /// centres of its frame, and write into `out` the per-sample losses and the gradient of
     /// their mean with respect to `w1, b1, w2, b2`. Dead agents (`options.alive`) neither
-    /// update nor pass on a state, and do not count in the loss.
+    /// update nor pass on a state, and do not count in the loss; silent cells
+    /// (`options.silent`) pass on zeros for a step.
     #[allow(clippy::too_many_arguments)]
     pub fn training_pass_into<R: Rng + ?Sized>(
         &self,
@@ -624,6 +634,9 @@ impl Engine {
         };
         let steps = frames.steps();
         self.check_run(shape, states, steps, options.fire, options.alive)?;
+        if let Some(q) = options.silent {
+            check_len("silent mask (steps x cells)", steps * shape.cells(), q.len())?;
+        }
         check_finite("centres", frames.centres.as_flattened())?;
         let ws = &mut workspace.inner;
         let per = self.core.loss_and_grad(
@@ -633,6 +646,7 @@ impl Engine {
             frames,
             options.fire,
             options.alive,
+            options.silent,
             options.loss,
             rng,
             ws,

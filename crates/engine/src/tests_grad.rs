@@ -49,6 +49,7 @@ fn loss_f64(p: &Problem, loss: LossKind, weights: &[Vec<f64>; 4]) -> (f64, [Vec<
         super::grad::PassFrames::still(&centres, p.steps),
         Fire::Masks(&p.masks),
         p.alive.as_deref(),
+        None,
         loss,
         &mut ChaCha8Rng::seed_from_u64(0),
         &mut ws,

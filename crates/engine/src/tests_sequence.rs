@@ -68,6 +68,7 @@ fn loss_f64(p: &Sequence, weights: &[Vec<f64>; 4]) -> (f64, [Vec<f64>; 4]) {
         frames,
         Fire::Masks(&p.masks),
         p.alive.as_deref(),
+        None,
         LossKind::Mse,
         &mut ChaCha8Rng::seed_from_u64(0),
         &mut ws,
@@ -113,7 +114,12 @@ fn sequence_pass_runs_as_a_live_simulation() {
         for variant in [Variant::Absolute, Variant::Relative] {
             let p = sequence(variant, 8, true);
             let engine = Engine::with_backend(&p.model, backend).unwrap();
-            let options = PassOptions { fire: Fire::Masks(&p.masks), alive: p.alive.as_deref(), loss: LossKind::Mse };
+            let options = PassOptions {
+                fire: Fire::Masks(&p.masks),
+                alive: p.alive.as_deref(),
+                silent: None,
+                loss: LossKind::Mse,
+            };
             let seq = FrameSequence { steps_per_frame: p.steps_per_frame, readings: &p.readings, centres: &p.centres };
             let mut ws = engine.workspace();
             let mut out = LossAndGradients::default();
@@ -172,7 +178,7 @@ fn one_frame_sequence_is_the_still_pass() {
     let readings: Vec<f32> = p.states.chunks_exact(c).map(|s| s[v]).collect();
     let steps = p.frames * p.steps_per_frame;
     let centres = &p.centres[..p.shape.batch];
-    let options = PassOptions { fire: Fire::Masks(&p.masks), alive: None, loss: LossKind::Mse };
+    let options = PassOptions { fire: Fire::Masks(&p.masks), alive: None, silent: None, loss: LossKind::Mse };
     let mut ws = engine.workspace();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let (mut a, mut b) = (LossAndGradients::default(), LossAndGradients::default());
@@ -191,7 +197,7 @@ fn one_frame_sequence_is_the_still_pass() {
 fn bad_sequences_are_refused() {
     let p = sequence(Variant::Absolute, 4, false);
     let engine = Engine::with_backend(&p.model, Backend::Portable).unwrap();
-    let options = PassOptions { fire: Fire::Rate(1.0), alive: None, loss: LossKind::Mse };
+    let options = PassOptions { fire: Fire::Rate(1.0), alive: None, silent: None, loss: LossKind::Mse };
     let mut ws = engine.workspace();
     let mut out = LossAndGradients::default();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
