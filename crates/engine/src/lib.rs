@@ -6,8 +6,8 @@
 //! of the model's [`StateLayout`](ncasense_agent::StateLayout). Any board size runs with the same
 //! weights. Each step is exactly [`ncasense_agent::UpdateRule::step`] applied to every firing
 //! cell (tested against [`ncasense_agent::step_board`]), computed in tiles of cells by fused
-//! perception + MLP kernels: AVX-512 where the CPU has it ([`Backend::detect`]), portable scalar
-//! code otherwise. Only cells that fire run the MLP; the rest copy their state.
+//! perception + MLP kernels: AVX-512 where the CPU has it ([`Backend::detect`]), else AVX2 +
+//! FMA where it has those, portable scalar code otherwise. Only cells that fire run the MLP; the rest copy their state.
 //!
 //! - [`Engine::forward`]: run `k` steps on a batch, optionally keeping every frame and the
 //!   per-step mean estimates.
@@ -22,6 +22,8 @@
 #![deny(missing_docs)]
 #![deny(unsafe_op_in_unsafe_fn)]
 
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 #[cfg(target_arch = "x86_64")]
 mod avx512;
 mod driver;
@@ -66,6 +68,9 @@ pub enum Backend {
     Portable,
     /// Hand-written AVX-512F kernels (x86-64 CPUs that have AVX-512F; checked at run time).
     Avx512,
+    /// AVX2 + FMA kernels (x86-64 CPUs without AVX-512 that have both; checked at run time):
+    /// a hand-written GEMM micro-kernel for the MLP, the portable stencil compiled for AVX2.
+    Avx2,
 }
 
 impl Backend {
@@ -74,6 +79,10 @@ impl Backend {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx512f") {
             return Backend::Avx512;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if avx2::has_avx2_fma() {
+            return Backend::Avx2;
         }
         Backend::Portable
     }
@@ -84,8 +93,10 @@ impl Backend {
             Backend::Portable => true,
             #[cfg(target_arch = "x86_64")]
             Backend::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(target_arch = "x86_64")]
+            Backend::Avx2 => avx2::has_avx2_fma(),
             #[cfg(not(target_arch = "x86_64"))]
-            Backend::Avx512 => false,
+            Backend::Avx512 | Backend::Avx2 => false,
         }
     }
 
@@ -94,6 +105,7 @@ impl Backend {
         match self {
             Backend::Portable => "portable",
             Backend::Avx512 => "avx512",
+            Backend::Avx2 => "avx2",
         }
     }
 }
@@ -366,7 +378,8 @@ impl Engine {
 
     /// An engine on a given backend (falls back to [`Backend::Portable`] when the CPU lacks
     /// the one asked for, or the model's sizes do not suit it: AVX-512 needs at most 16
-    /// channels and 16 residual outputs and a hidden width that is a multiple of 16).
+    /// channels and 16 residual outputs and a hidden width that is a multiple of 16; AVX2
+    /// takes any sizes).
     pub fn with_backend(model: &NcaModel, backend: Backend) -> Result<Self, EngineError> {
         model.rule().map_err(EngineError::Rule)?;
         let layout = model.config.layout;
@@ -375,10 +388,11 @@ impl Engine {
         }
         let fits =
             layout.channels() <= 16 && layout.update_width() <= 16 && model.config.hidden_units.is_multiple_of(16);
-        let backend = if backend == Backend::Avx512 && backend.is_available() && fits {
-            Backend::Avx512
-        } else {
-            Backend::Portable
+        let backend = match backend {
+            Backend::Avx512 if backend.is_available() && fits => Backend::Avx512,
+            // Any sizes: a GEMM whose width is not a multiple of 8 runs the portable kernel.
+            Backend::Avx2 if backend.is_available() => Backend::Avx2,
+            _ => Backend::Portable,
         };
         Ok(Engine { core: Core::new(model, backend) })
     }
@@ -599,13 +613,13 @@ impl Engine {
         workspace: &mut TrainWorkspace,
         out: &mut LossAndGradients,
     ) -> Result<(), EngineError> {
+        self.check_shape(shape)?;
         let frames = match targets {
             Targets::Still { centres, steps } => {
                 check_len("centres", shape.batch, centres.len())?;
                 grad::PassFrames::still(centres, steps)
             }
             Targets::Sequence(seq) => {
-                self.check_shape(shape)?;
                 if seq.steps_per_frame == 0 {
                     return Err(EngineError::StepsPerFrame(0));
                 }

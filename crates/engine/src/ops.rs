@@ -1,5 +1,5 @@
 //! Kernel dispatch: the same driver code runs the portable kernels (any [`Real`]) or, for
-//! `f32` on CPUs that have it, the AVX-512 kernels. The matrix kernels take their operands as
+//! `f32` on CPUs that have them, the AVX-512 or AVX2 kernels. The matrix kernels take their operands as
 //! [`Mat`] / [`MatMut`] views, whose constructors check the bounds.
 
 use super::packed::Tap;
@@ -44,6 +44,8 @@ impl Ops for f32 {
         match be {
             #[cfg(target_arch = "x86_64")]
             Backend::Avx512 => super::avx512::gemm(a, b, c, epi),
+            #[cfg(target_arch = "x86_64")]
+            Backend::Avx2 => super::avx2::gemm(a, b, c, epi),
             _ => portable::gemm(a, b, c, epi),
         }
     }
@@ -51,6 +53,8 @@ impl Ops for f32 {
         match be {
             #[cfg(target_arch = "x86_64")]
             Backend::Avx512 => super::avx512::gemm_tn_acc(a, b, c),
+            #[cfg(target_arch = "x86_64")]
+            Backend::Avx2 => super::avx2::gemm_tn_acc(a, b, c),
             _ => portable::gemm_tn_acc(a, b, c),
         }
     }
@@ -58,6 +62,8 @@ impl Ops for f32 {
         match be {
             #[cfg(target_arch = "x86_64")]
             Backend::Avx512 => super::avx512::perceive(geo, taps, state, cells, p, kp),
+            #[cfg(target_arch = "x86_64")]
+            Backend::Avx2 => super::avx2::perceive(geo, taps, state, cells, p, kp),
             _ => portable::perceive(geo, taps, state, cells, p, kp),
         }
     }
@@ -65,6 +71,8 @@ impl Ops for f32 {
         match be {
             #[cfg(target_arch = "x86_64")]
             Backend::Avx512 => super::avx512::col_sum_acc(a, out),
+            #[cfg(target_arch = "x86_64")]
+            Backend::Avx2 => super::avx2::col_sum_acc(a, out),
             _ => portable::col_sum_acc(a, out),
         }
     }
@@ -72,6 +80,8 @@ impl Ops for f32 {
         match be {
             #[cfg(target_arch = "x86_64")]
             Backend::Avx512 => super::avx512::gather_adjoint(geo, taps, slot, dp, kp, g),
+            #[cfg(target_arch = "x86_64")]
+            Backend::Avx2 => super::avx2::gather_adjoint(geo, taps, slot, dp, kp, g),
             _ => portable::gather_adjoint(geo, taps, slot, dp, kp, g),
         }
     }

@@ -286,6 +286,7 @@ pub(crate) fn gemm_tn_acc<T: Real>(a: Mat<'_, T>, b: Mat<'_, T>, mut c: MatMut<'
 }
 
 /// `out[j] += Σ_i A[i][j]` for `i < m`, `j < n` (a bias gradient); `out` holds at least `n`.
+#[inline(always)] // so the AVX2 wrappers compile it for AVX2
 pub(crate) fn col_sum_acc<T: Real>(a: Mat<'_, T>, out: &mut [T]) {
     assert!(out.len() >= a.cols, "col_sum_acc: out has {} numbers, A has {} columns", out.len(), a.cols);
     for i in 0..a.rows {
@@ -298,6 +299,7 @@ pub(crate) fn col_sum_acc<T: Real>(a: Mat<'_, T>, out: &mut [T]) {
 /// Perception of the listed cells: row `i` of `p` (stride `kp`) gets, for each filter `f` and
 /// channel `ch`, `p[i][f * C + ch] = Σ_taps K_f · state[neighbour][ch]` (zeros off the board);
 /// the padding `3C..kp` is zeroed.
+#[inline(always)] // so the AVX2 wrappers compile it for AVX2
 pub(crate) fn perceive<T: Real>(geo: &Geo, taps: &[Tap<T>], state: &[T], cells: &[u32], p: &mut [T], kp: usize) {
     let c = geo.c;
     geo.assert_whole_boards("perceive: state", state.len());
@@ -324,6 +326,7 @@ pub(crate) fn perceive<T: Real>(geo: &Geo, taps: &[Tap<T>], state: &[T], cells: 
 /// cell `m - offset(t)` fired (`slot[source]` is its row in `dp`, `u32::MAX` if it did not),
 /// `g[m][ch] += Σ_f K_f(t) · dp[slot][f * C + ch]`. Each cell's adjoint is read and written
 /// once.
+#[inline(always)] // so the AVX2 wrappers compile it for AVX2
 pub(crate) fn gather_adjoint<T: Real>(geo: &Geo, taps: &[Tap<T>], slot: &[u32], dp: &[T], kp: usize, g: &mut [T]) {
     let c = geo.c;
     geo.assert_whole_boards("gather_adjoint: adjoint", g.len());

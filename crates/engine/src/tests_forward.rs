@@ -32,7 +32,7 @@ pub(crate) fn random_states(engine: &Engine, shape: BoardShape, rng: &mut ChaCha
 }
 
 pub(crate) fn backends() -> Vec<Backend> {
-    [Backend::Portable, Backend::Avx512].into_iter().filter(|b| b.is_available()).collect()
+    [Backend::Portable, Backend::Avx512, Backend::Avx2].into_iter().filter(|b| b.is_available()).collect()
 }
 
 fn close(a: f32, b: f32) -> bool {

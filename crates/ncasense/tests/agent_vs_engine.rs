@@ -26,7 +26,7 @@ fn check(variant: Variant, neighbourhood: Neighbourhood, seed: u64) {
     let c = config.layout.channels();
     let shape = BoardShape::new(3, 5, 6);
     let cells = shape.board_cells() * c;
-    for backend in [Backend::Portable, Backend::Avx512] {
+    for backend in [Backend::Portable, Backend::Avx512, Backend::Avx2] {
         let engine = Engine::with_backend(&model, backend).unwrap();
         if backend.is_available() {
             assert_eq!(engine.backend(), backend, "the paper's sizes suit every backend this CPU has");
