@@ -14,6 +14,7 @@
 mod adam;
 mod curve;
 mod data;
+pub mod faults;
 mod pool;
 pub mod protocol;
 pub mod scalability;
@@ -27,6 +28,7 @@ mod tests;
 pub use adam::{normalize_gradient, Adam, AdamConfig};
 pub use curve::{CurvePoint, LossCurve};
 pub use data::{DataError, TrainingData};
+pub use faults::{FaultRates, FaultRatesError};
 pub use pool::{
     check_sizes, PoolTrainer, StepReport, TrainConfig, TrainError, MAX_POOL, MAX_POOL_CELLS, MAX_RECORDED_CELL_STEPS,
     MAX_TRAIN_STEPS,

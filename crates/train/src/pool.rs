@@ -12,8 +12,11 @@ use serde::{Deserialize, Serialize};
 use super::adam::{normalize_gradient, Adam, AdamConfig};
 use super::curve::{CurvePoint, LossCurve};
 use super::data::{DataError, TrainingData};
+use super::faults::{FaultRates, FaultSampler};
 use super::schedule::{Ema, LrSchedule};
-use ncasense_engine::{BoardShape, Engine, EngineError, Fire, LossAndGradients, LossKind, TrainWorkspace};
+use ncasense_engine::{
+    BoardShape, Engine, EngineError, Fire, LossAndGradients, LossKind, PassOptions, Targets, TrainWorkspace,
+};
 use ncasense_model::{NcaConfig, NcaModel, StepRange};
 
 /// The most states a pool may keep (`pool_size`, 1,000,000).
@@ -62,6 +65,10 @@ pub struct TrainConfig {
     /// Decay of an exponential moving average of the weights, in `0..1`
     /// ([`PoolTrainer::averaged_model`]); `None` (the paper): no average.
     pub ema_decay: Option<f32>,
+    /// Faults drawn for every training sample ([`crate::faults`]); none (the paper) by default,
+    /// and then left out of the settings' JSON.
+    #[serde(skip_serializing_if = "FaultRates::is_none")]
+    pub faults: FaultRates,
 }
 
 impl Default for TrainConfig {
@@ -79,6 +86,7 @@ impl Default for TrainConfig {
             seed: 0,
             schedule: LrSchedule::Constant,
             ema_decay: None,
+            faults: FaultRates::none(),
         }
     }
 }
@@ -188,6 +196,7 @@ pub struct PoolTrainer<'d> {
     rng: ChaCha8Rng,
     adam: Adam,
     ema: Option<Ema>,
+    faults: Option<FaultSampler>,
     workspace: TrainWorkspace,
     pass: LossAndGradients,
     batch: Vec<f32>,
@@ -241,6 +250,14 @@ impl<'d> PoolTrainer<'d> {
                 return setting("ema_decay", d.to_string(), "0 <= decay < 1");
             }
         }
+        if let Err(e) = train.faults.check() {
+            return setting(
+                "faults",
+                format!("{} ({e})", train.faults),
+                "each rate in 0..=1, zeroed + stuck + drift <= 1",
+            );
+        }
+        let faults = (!train.faults.is_none()).then(|| FaultSampler::new(train.faults, train.seed, &data.readings));
         let engine = Engine::new(&model)?;
         let mut rng = ChaCha8Rng::seed_from_u64(train.seed);
         rng.set_stream(1);
@@ -265,6 +282,7 @@ impl<'d> PoolTrainer<'d> {
             config: train,
             adam: Adam::new(train.adam, &lengths),
             ema,
+            faults,
             shape: BoardShape::new(train.batch_size, data.rows, data.cols),
             model,
             engine,
@@ -319,6 +337,12 @@ impl<'d> PoolTrainer<'d> {
         self.step
     }
 
+    /// The pool's states (`pool_size` boards), for tests.
+    #[cfg(test)]
+    pub(crate) fn pool_states(&self) -> &[f32] {
+        &self.pool
+    }
+
     /// One training step.
     pub fn step(&mut self) -> Result<StepReport, TrainError> {
         if self.step == 0 {
@@ -347,13 +371,22 @@ impl<'d> PoolTrainer<'d> {
 
         let nca_steps = cfg.nca_steps.unwrap_or(self.model.config.steps).sample(&mut self.rng);
         let fire = Fire::Rate(cfg.fire_rate.unwrap_or(self.model.config.fire_rate));
-        self.engine.loss_and_gradients_into(
+        // This batch's faults (none drawn, and no mask, when the run has none).
+        if let Some(f) = &mut self.faults {
+            f.draw(&mut self.batch, c, v, nca_steps);
+        }
+        let masks = self.faults.as_ref().map(|f| &f.faults);
+        let options = PassOptions {
+            fire,
+            alive: masks.map(|m| &m.alive[..]).filter(|a| !a.is_empty()),
+            silent: masks.map(|m| &m.silent[..]).filter(|q| !q.is_empty()),
+            loss: cfg.loss,
+        };
+        self.engine.training_pass_into(
             self.shape,
             &mut self.batch,
-            &self.batch_targets,
-            nca_steps,
-            fire,
-            cfg.loss,
+            Targets::Still { centres: &self.batch_targets, steps: nca_steps },
+            &options,
             &mut self.rng,
             &mut self.workspace,
             &mut self.pass,
@@ -375,6 +408,25 @@ impl<'d> PoolTrainer<'d> {
         self.engine.set_weights(&self.model)?;
         if let Some(ema) = &mut self.ema {
             ema.update(&self.model.parameters());
+        }
+
+        // Agents dead in this draw restart from their initial state (see `crate::faults`).
+        if let Some(alive) = masks.map(|m| &m.alive).filter(|a| !a.is_empty()) {
+            let one = BoardShape::new(1, self.data.rows, self.data.cols);
+            for b in 0..batch {
+                let dead = &alive[b * cells..(b + 1) * cells];
+                if dead.iter().all(|&a| a) {
+                    continue;
+                }
+                let sample = &mut self.batch[b * per..(b + 1) * per];
+                let readings: Vec<f32> = sample.chunks_exact(c).map(|s| s[v]).collect();
+                let fresh = self.engine.initial_states(one, &readings)?;
+                for (cell, &a) in dead.iter().enumerate() {
+                    if !a {
+                        sample[cell * c..(cell + 1) * c].copy_from_slice(&fresh[cell * c..(cell + 1) * c]);
+                    }
+                }
+            }
         }
 
         // Reset the worst samples to fresh initial states, then write the batch back.

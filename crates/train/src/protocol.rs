@@ -95,13 +95,17 @@ pub struct Trained {
 
 impl Trained {
     /// The metadata to save beside the weights: `ncasense_training` (the trainer's settings
-    /// as JSON), `ncasense_protocol` and `ncasense_reading_divisor`.
+    /// as JSON), `ncasense_protocol`, `ncasense_reading_divisor` and, for fault-aware
+    /// training, `ncasense_faults` (JSON of [`FaultRates`](crate::FaultRates)).
     pub fn metadata(&self) -> BTreeMap<String, String> {
         let mut m = BTreeMap::new();
         let training = serde_json::to_string(&self.plan.config).unwrap_or_default();
         m.insert("ncasense_training".to_string(), training);
         m.insert("ncasense_protocol".to_string(), self.plan.protocol.name().to_string());
         m.insert("ncasense_reading_divisor".to_string(), self.reading_divisor.to_string());
+        if !self.plan.config.faults.is_none() {
+            m.insert(crate::faults::FAULTS_METADATA_KEY.to_string(), self.plan.config.faults.to_json());
+        }
         m
     }
 }
