@@ -15,6 +15,7 @@ mod adam;
 mod curve;
 mod data;
 pub mod faults;
+pub mod motion;
 mod pool;
 pub mod protocol;
 pub mod scalability;
