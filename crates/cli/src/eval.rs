@@ -55,7 +55,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let (kind, threshold, seed) = (args.readings.kind(), args.readings.threshold, args.seed.seed);
     let tracking = match &model {
         SavedModel::Nca(m) => track_dataset(m, &data, kind, threshold, seed)?,
-        SavedModel::Cnn(_) => None,
+        SavedModel::Cnn(_) | SavedModel::Fcn(_) => None,
     };
     let text = if args.json {
         let mut v = serde_json::to_value(&ev)?;

@@ -7,11 +7,11 @@ use crate::args::{ReadingsArgs, Seed};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use ncasense::baseline::CnnTrainSettings;
+use ncasense::baseline::{CnnTrainSettings, FcnTrainSettings};
 use ncasense::dataset::load::quick_twin_split;
 use ncasense::engine::LossKind;
 use ncasense::experiments::evaluate::EvaluateOptions;
-use ncasense::experiments::{evaluate_saved, finish_training, train_cnn_model, SavedModel, ScoredSet};
+use ncasense::experiments::{evaluate_saved, finish_training, train_cnn_model, train_fcn_model, SavedModel, ScoredSet};
 use ncasense::model::{NcaConfig, StepRange};
 use ncasense::train::scalability::{scalability_data, ScalabilityConfig};
 use ncasense::train::synthetic::{disc_press, DiscPressConfig};
@@ -34,6 +34,8 @@ pub enum ModelArg {
     Nca,
     /// The centralized CNN baseline (SPEC §4; absolute, MSE; `--steps`, `--batch`, `--lr`, `--seed`).
     Cnn,
+    /// The size-independent FCN baseline (a departure from the paper; MSE, trained as the CNN).
+    Fcn,
 }
 
 /// Arguments of `ncasense train`.
@@ -120,7 +122,7 @@ impl TrainArgs {
         match (self.steps, self.model) {
             (Some(n), _) => n,
             (None, ModelArg::Nca) => self.protocol.plan(0).config.steps,
-            (None, ModelArg::Cnn) => CnnTrainSettings::default().steps,
+            (None, ModelArg::Cnn | ModelArg::Fcn) => CnnTrainSettings::default().steps,
         }
     }
 }
@@ -219,6 +221,13 @@ pub fn run(args: TrainArgs) -> Result<()> {
             })?;
             trained.save(&args.out)?;
             (SavedModel::Cnn(trained.model), trained.curve)
+        }
+        ModelArg::Fcn => {
+            let pitch = if matches!(args.variant, Variant::Relative) { 1.0 } else { data.pitch_mm };
+            let s = FcnTrainSettings { steps: args.steps(), batch: args.batch, learning_rate: args.lr, seed };
+            let t = train_fcn_model(&data.set, pitch, s, |step, _| bar.set_position(step as u64))?;
+            t.save(&args.out)?;
+            (SavedModel::Fcn(t.model), t.curve)
         }
     };
     bar.finish();

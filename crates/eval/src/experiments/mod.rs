@@ -8,6 +8,7 @@ pub mod bench;
 pub mod engine_predictor;
 pub mod evaluate;
 pub mod faults;
+pub mod fcn;
 pub mod int8_cost;
 pub mod predictor;
 pub mod protocols;
@@ -22,6 +23,7 @@ pub mod training;
 
 pub use engine_predictor::EngineNca;
 pub use faults::{FaultKind, NoiseKind};
+pub use fcn::{train_fcn_model, FcnPredictor, FcnResults, TrainedFcn};
 pub use predictor::{ConstantGuess, NcaPredictor, Predictor};
 pub use protocols::{Accuracy, ConvergencePoint, Curve, CurvePoint, ExperimentError, SampleSet};
 pub use saved_model::{evaluate_saved, FaultOptions, SavedEvaluation, SavedModel, SavedModelError};

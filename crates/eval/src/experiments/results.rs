@@ -363,6 +363,10 @@ pub struct ReproduceResults {
     /// The saved models scored on the test data as `ncasense eval` scores them (user data).
     #[serde(default)]
     pub saved_models: Vec<SavedModelFigures>,
+    /// The size-independent centralized baseline (FCN, a departure from the paper): accuracy
+    /// beside the NCA and the CNN, and the scalability protocol (`None` in older results).
+    #[serde(default)]
+    pub fcn: Option<super::fcn::FcnResults>,
 }
 
 impl ReproduceResults {

@@ -1,6 +1,7 @@
-//! Either kind of saved model, told apart by its file: an NCA (safetensors with the NCA's
-//! metadata, `ncasense_model::io`) or the centralized CNN (safetensors whose `model` metadata
-//! is [`CNN_MODEL_KIND`], or the kit's CNN tensor names), and the accuracy protocol of
+//! Any kind of saved model, told apart by its file: an NCA (safetensors with the NCA's
+//! metadata, `ncasense_model::io`), the centralized CNN (safetensors whose `model` metadata
+//! is [`CNN_MODEL_KIND`], or the kit's CNN tensor names) or the size-independent FCN
+//! baseline (`model` metadata [`FCN_MODEL_KIND`]), and the accuracy protocol of
 //! [`super::evaluate`] for either, with the fault protocols on request.
 //!
 //! `ncasense eval --model M --data DS` and the "saved models" table of a `reproduce --data`
@@ -15,12 +16,14 @@ use thiserror::Error;
 
 use super::evaluate::{evaluate, first_samples, per_object_means, EvaluateError, EvaluateOptions, Evaluation};
 use super::faults::FaultKind;
+use super::fcn::FcnPredictor;
 use super::predictor::{ConstantGuess, Predictor};
 use super::protocols::{accuracy, all_fault_counts, fault_curve, Curve, SampleSet};
 use super::reproduce::reading_scale;
 use super::EngineNca;
+use ncasense_baseline::fcn::io::{fcn_from_bytes, is_fcn_file, FCN_MODEL_KIND};
 use ncasense_baseline::io::{load_cnn, CNN_MODEL_KIND};
-use ncasense_baseline::CnnModel;
+use ncasense_baseline::{CnnModel, FcnModel};
 use ncasense_model::NcaModel;
 
 /// A saved model of either architecture.
@@ -30,6 +33,8 @@ pub enum SavedModel {
     Nca(NcaModel),
     /// The centralized CNN baseline.
     Cnn(CnnModel),
+    /// The size-independent fully convolutional baseline (a departure from the paper).
+    Fcn(FcnModel),
 }
 
 /// Why a model file could not be read as either kind.
@@ -46,6 +51,14 @@ pub enum SavedModelError {
         path: String,
         /// What the CNN reader said.
         source: ncasense_baseline::CnnFileError,
+    },
+    /// The file says it is an FCN but does not load as one.
+    #[error("{path}: an FCN file (metadata model = {FCN_MODEL_KIND:?}) that does not load: {source}")]
+    Fcn {
+        /// The file.
+        path: String,
+        /// What the FCN reader said.
+        source: ncasense_baseline::FcnFileError,
     },
     /// Neither reader accepted the file.
     #[error(
@@ -71,6 +84,10 @@ impl SavedModel {
         let p = path.display().to_string();
         // Bounded as every model reader is: nothing past the limit is read.
         let bytes = ncasense_fsio::limits::MODEL_FILE.read(path).map_err(SavedModelError::Read)?;
+        if is_fcn_file(&bytes) {
+            let fcn = fcn_from_bytes(&bytes, &p);
+            return fcn.map(SavedModel::Fcn).map_err(|source| SavedModelError::Fcn { path: p, source });
+        }
         let is_cnn = match safetensors::SafeTensors::read_metadata(&bytes) {
             Ok((_, header)) => {
                 let meta = header.metadata().clone().unwrap_or_default();
@@ -86,11 +103,12 @@ impl SavedModel {
         NcaModel::load(path).map(SavedModel::Nca).map_err(|e| SavedModelError::Neither { path: p, nca: e.to_string() })
     }
 
-    /// "NCA" or "CNN".
+    /// "NCA", "CNN" or "FCN".
     pub fn architecture(&self) -> &'static str {
         match self {
             SavedModel::Nca(_) => "NCA",
             SavedModel::Cnn(_) => "CNN",
+            SavedModel::Fcn(_) => "FCN",
         }
     }
 }
@@ -130,6 +148,10 @@ pub fn evaluate_saved(
     let (accuracy_figures, predictor): (Evaluation, Box<dyn Predictor + '_>) = match model {
         SavedModel::Nca(m) => (evaluate(m, set, objects, options)?, Box::new(EngineNca::new(m, set.rows, set.cols)?)),
         SavedModel::Cnn(m) => (evaluate_cnn(m, set, objects, pitch_mm, options)?, Box::new(m.clone())),
+        SavedModel::Fcn(m) => {
+            let p = FcnPredictor::new(m, set.rows, set.cols);
+            (evaluate_cnn(&p, set, objects, pitch_mm, options)?, Box::new(p))
+        }
     };
     let curves = match faults {
         Some(f) => fault_curves(predictor.as_ref(), set, f.trials.max(1), options.seed)?,
@@ -138,10 +160,10 @@ pub fn evaluate_saved(
     Ok(SavedEvaluation { architecture: model.architecture().into(), accuracy: accuracy_figures, faults: curves })
 }
 
-/// The accuracy protocol of [`evaluate`] for the CNN: the same first samples, the same
-/// board-centre guess; the CNN takes no steps (`steps` is 0).
+/// The accuracy protocol of [`evaluate`] for a centralized model (the CNN, the FCN): the
+/// same first samples, the same board-centre guess; it takes no steps (`steps` is 0).
 fn evaluate_cnn(
-    model: &CnnModel,
+    model: &dyn Predictor,
     set: &SampleSet,
     objects: Option<&[&str]>,
     pitch_mm: f32,

@@ -9,12 +9,16 @@
 //! that to evaluate 1000 x 1000 boards in microseconds, [`ScaleMode::Dense`] steps every cell
 //! of the whole board; a test shows both give the same estimates.
 
+use std::time::Instant;
+
 use rand::{Rng, RngCore};
 use serde::{Deserialize, Serialize};
 
 use super::predictor::NcaPredictor;
 use super::protocols::spread;
 use super::stats::Summary;
+use ncasense_baseline::fcn::stream::{estimate, Window};
+use ncasense_baseline::FcnModel;
 use ncasense_model::NcaModel;
 
 /// One binary contact sample on an N x N board.
@@ -66,6 +70,10 @@ pub struct ScalePoint {
     pub agreed: usize,
     /// Samples run.
     pub samples: usize,
+    /// Mean wall-clock seconds of one sample's run as stepped (`mode`), for the agreement
+    /// search's `max_steps` steps.
+    #[serde(default)]
+    pub seconds_per_board: f64,
 }
 
 /// Settings of the scalability protocol.
@@ -198,11 +206,14 @@ pub fn scalability(
             let mut errors = Vec::with_capacity(settings.samples);
             let mut agent_errors = Vec::with_capacity(settings.samples);
             let mut agree = Vec::new();
+            let mut seconds = 0.0;
             for _ in 0..settings.samples {
                 let s = sample(size, rng);
                 let eval_step = model.config.steps.sample(rng);
+                let t0 = Instant::now();
                 let run =
                     run_contact_sample(model, &s, mode, eval_step, settings.max_steps, settings.agree_threshold, rng);
+                seconds += t0.elapsed().as_secs_f64();
                 // A sample without an estimate is left out of the error figures.
                 errors.extend(run.error);
                 agent_errors.extend(run.agent_error);
@@ -218,6 +229,98 @@ pub fn scalability(
                 agent_error_tiles: Summary::of(&agent_errors),
                 steps_to_agree: Summary::of(&agree),
                 agreed: agree.len(),
+                samples: settings.samples,
+                seconds_per_board: seconds / settings.samples.max(1) as f64,
+            }
+        })
+        .collect()
+}
+
+/// The FCN's result at one board size.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FcnScalePoint {
+    /// Board side N.
+    pub size: usize,
+    /// How the errors were measured: the whole board streamed row by row, or the exact
+    /// window around the contact ([`Window::around_contact`]).
+    pub mode: ScaleMode,
+    /// Errors in tiles.
+    pub error_tiles: Summary,
+    /// Mean wall-clock seconds of one estimate as measured (`mode`).
+    pub seconds_per_board: f64,
+    /// Mean wall-clock seconds of one estimate of the whole board (every cell, streamed),
+    /// over [`FCN_TIMED_BOARDS`] boards at most.
+    pub whole_board_seconds: f64,
+    /// Largest distance, in tiles, between the window's and the whole board's estimate on
+    /// the timed boards (0 when the errors were measured on the whole board).
+    pub window_vs_whole_tiles: f64,
+    /// Samples run.
+    pub samples: usize,
+}
+
+/// Boards per size whose whole-board estimate is timed when the errors use the window.
+pub const FCN_TIMED_BOARDS: usize = 3;
+
+/// The FCN's estimate of `sample` (in the board frame of its N x N board, in the model's
+/// unit) on the whole board or on the window around its contact.
+pub fn fcn_estimate(model: &FcnModel, sample: &ContactSample, mode: ScaleMode) -> Option<[f32; 2]> {
+    let n = sample.size;
+    let window = match mode {
+        ScaleMode::Dense => Window::whole(n, n),
+        ScaleMode::Window => Window::around_contact(model, n, n, &sample.cells),
+    };
+    let mut reading = vec![0.0f32; window.cells()];
+    for &(r, c) in &sample.cells {
+        reading[(r - window.row0) * window.cols + (c - window.col0)] = 1.0;
+    }
+    estimate(model, &reading, &window)
+}
+
+/// The scalability protocol for the FCN: for each size, `samples` contact samples drawn by
+/// `sample`; the error in tiles (whole board up to `dense_up_to`, the exact window beyond)
+/// and the time of a whole-board estimate (every sample up to `dense_up_to`, the first
+/// [`FCN_TIMED_BOARDS`] beyond). `model.config.pitch` is the tile.
+pub fn fcn_scalability(
+    model: &FcnModel,
+    settings: &ScaleSettings,
+    mut sample: impl FnMut(usize, &mut dyn RngCore) -> ContactSample,
+    rng: &mut dyn RngCore,
+    mut progress: impl FnMut(usize),
+) -> Vec<FcnScalePoint> {
+    let pitch = model.config.pitch as f64;
+    let distance = |a: [f32; 2], b: [f32; 2]| ((a[0] - b[0]) as f64).hypot((a[1] - b[1]) as f64) / pitch;
+    settings
+        .sizes
+        .iter()
+        .map(|&size| {
+            let mode = if size <= settings.dense_up_to { ScaleMode::Dense } else { ScaleMode::Window };
+            let (mut errors, mut seconds, mut whole_seconds, mut timed, mut gap) = (Vec::new(), 0.0, 0.0, 0, 0.0f64);
+            for i in 0..settings.samples {
+                let s = sample(size, rng);
+                let t0 = Instant::now();
+                let e = fcn_estimate(model, &s, mode);
+                seconds += t0.elapsed().as_secs_f64();
+                if mode == ScaleMode::Window && i < FCN_TIMED_BOARDS {
+                    let t0 = Instant::now();
+                    let whole = fcn_estimate(model, &s, ScaleMode::Dense);
+                    whole_seconds += t0.elapsed().as_secs_f64();
+                    timed += 1;
+                    if let (Some(a), Some(b)) = (e, whole) {
+                        gap = gap.max(distance(a, b));
+                    }
+                }
+                let truth = [s.centre[0] * model.config.pitch, s.centre[1] * model.config.pitch];
+                errors.extend(e.map(|e| distance(e, truth)));
+            }
+            progress(size);
+            let per_board = seconds / settings.samples.max(1) as f64;
+            FcnScalePoint {
+                size,
+                mode,
+                error_tiles: Summary::of(&errors),
+                seconds_per_board: per_board,
+                whole_board_seconds: if timed > 0 { whole_seconds / timed as f64 } else { per_board },
+                window_vs_whole_tiles: gap,
                 samples: settings.samples,
             }
         })
@@ -340,6 +443,30 @@ mod tests {
         assert_eq!(run.agreed_from, None);
         let run = run_contact_sample(&model, &s, ScaleMode::Window, 20, 30, 5.0, &mut rng);
         assert_eq!(run.agreed_from, Some(0));
+    }
+
+    /// The FCN's scalability protocol: dense and window modes agree, errors are distances
+    /// to the centre in tiles, and a model whose offsets are 0 and logits equal (all head
+    /// weights 0) estimates the contact cells' mean, the tetromino's centre: error 0.
+    #[test]
+    fn fcn_scalability_measures_tiles_and_the_window_is_exact() {
+        use ncasense_baseline::FcnConfig;
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let mut m = FcnModel::new(FcnConfig { channels: 4, conv_layers: 2, pitch: 1.0, input_scale: 1.0 }, &mut rng);
+        let settings =
+            ScaleSettings { sizes: vec![5, 40], samples: 4, agree_threshold: 0.2, max_steps: 30, dense_up_to: 10 };
+        let points = fcn_scalability(&m, &settings, random_tetromino, &mut rng, |_| {});
+        assert_eq!(
+            points.iter().map(|p| (p.size, p.mode)).collect::<Vec<_>>(),
+            [(5, ScaleMode::Dense), (40, ScaleMode::Window)]
+        );
+        assert!(points[1].window_vs_whole_tiles < 1e-4 && points[1].whole_board_seconds > 0.0, "{:?}", points[1]);
+        assert!(points.iter().all(|p| p.error_tiles.n == 4 && p.error_tiles.mean > 0.0));
+        let head = 2 * m.config.conv_layers;
+        m.tensors[head].fill(0.0);
+        m.tensors[head + 1].fill(0.0);
+        let points = fcn_scalability(&m, &settings, random_tetromino, &mut rng, |_| {});
+        assert!(points.iter().all(|p| p.error_tiles.max < 1e-5), "{points:?}");
     }
 
     /// A sample without contact cells has no estimate (relative variant): its errors are

@@ -128,7 +128,7 @@ pub fn write_figures(r: &ReproduceResults, dir: &Path) -> Result<Vec<(String, St
     if !r.scalability.is_empty() {
         let names: Vec<String> = r.scalability.iter().map(|p| p.size.to_string()).collect();
         let idx = |i: usize| i as f64;
-        let p = CurvePlot {
+        let mut p = CurvePlot {
             title: "Scalability: trained on 8x8, tested on N x N".into(),
             x_label: "board side N".into(),
             y_label: "error (tiles), mean ± sd".into(),
@@ -159,6 +159,7 @@ pub fn write_figures(r: &ReproduceResults, dir: &Path) -> Result<Vec<(String, St
             x_names: Some(names.clone()),
             y_max: None,
         };
+        p.series.extend(super::fcn::scalability_series(r));
         save(&p, &dir.join("scalability"), FIG)?;
         put("Scalability: error in tiles against board size", "scalability");
         let p = CurvePlot {

@@ -381,6 +381,8 @@ fn write_accuracy(s: &mut String, r: &ReproduceResults, figures: &FigureLinks<'_
             paper_accuracy(a.model)
         );
     }
+    super::fcn::write_accuracy_rows(s, r);
+    super::fcn::write_accuracy_note(s, r);
     if let Some(sig) = &r.significance {
         let _ = writeln!(
         s,
@@ -536,6 +538,7 @@ fn write_scalability(s: &mut String, r: &ReproduceResults, figures: &FigureLinks
                 p.samples
             );
         }
+        super::fcn::write_scalability(s, r);
         figures.embed(s, "scalability");
         figures.embed(s, "scalability_steps");
     }

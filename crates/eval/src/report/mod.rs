@@ -13,6 +13,7 @@ use std::sync::Once;
 use thiserror::Error;
 
 pub mod animation;
+mod fcn;
 pub mod figure_set;
 pub mod figures;
 pub mod markdown;

@@ -14,6 +14,7 @@ use super::scalability::ScaleSettings;
 use ncasense_baseline::CnnModel;
 use ncasense_model::NcaModel;
 
+mod fcn_stage;
 mod pipeline;
 mod stages;
 mod user_data;
@@ -91,6 +92,9 @@ pub enum ReproduceError {
     /// A model could not be written.
     #[error("saving a model: {0}")]
     Save(String),
+    /// The FCN baseline (a departure from the paper) could not be trained.
+    #[error("FCN baseline: {0}")]
+    Fcn(#[from] super::fcn::FcnError),
     /// A saved model could not be scored.
     #[error("scoring a saved model: {0}")]
     Evaluate(#[from] super::evaluate::EvaluateError),
@@ -205,6 +209,9 @@ pub struct Reproduction {
     pub models: Vec<ModelId>,
     /// The user's test data the saved models were scored on (`None` for the twin).
     pub test_data: Option<ncasense_data::Dataset>,
+    /// The FCN baselines (a departure from the paper), with their files relative to the
+    /// report directory.
+    pub fcns: Vec<(String, ncasense_baseline::FcnModel)>,
 }
 
 impl Reproduction {
@@ -220,6 +227,10 @@ impl Reproduction {
         }
         for (m, cnn) in cnns.iter().zip(&self.cnns) {
             ncasense_baseline::io::save_cnn(cnn, &dir.join(model_file(m)))
+                .map_err(|e| ReproduceError::Save(e.to_string()))?;
+        }
+        for (file, fcn) in &self.fcns {
+            ncasense_baseline::fcn::io::save_fcn(fcn, None, &dir.join(file))
                 .map_err(|e| ReproduceError::Save(e.to_string()))?;
         }
         self.scale_model
@@ -251,6 +262,7 @@ pub fn reproduce_on(
     let faults = pipeline::measure_faults(settings, &data, &predictors, &mut stage)?;
     let noise = pipeline::measure_noise(settings, &data, &predictors, &mut stage)?;
     let scalability = pipeline::measure_scalability(settings, &trained.scale_model, &mut stage);
+    let (fcn, fcns) = fcn_stage::measure_fcn(settings, &data, &mut stage)?;
     let (convergence, animation) = pipeline::measure_convergence(settings, &data, &trained.ncas, &mut stage)?;
     let cnn_train_step_ms = pipeline::time_cnn_step(settings, &mut stage);
     let targets = pipeline::check_targets(&data, &accuracy, &faults, &scalability);
@@ -284,6 +296,7 @@ pub fn reproduce_on(
         cnn_train_step_ms,
         skipped: data.skipped.clone(),
         saved_models,
+        fcn: Some(fcn),
     };
     Ok(Reproduction {
         results,
@@ -293,6 +306,7 @@ pub fn reproduce_on(
         scale_model: trained.scale_model,
         models,
         test_data: data.test_dataset,
+        fcns,
     })
 }
 
