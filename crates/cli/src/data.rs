@@ -1,5 +1,5 @@
 //! `ncasense data ...`: data sets from the command line: generate from the twin, import the
-//! reference kit, split by placement, threshold, merge, statistics and coverage map.
+//! reference kit (or a moving object's recording), split, threshold, merge, statistics, coverage.
 
 use crate::args::{Seed, TwinBuild};
 use anyhow::{bail, Result};
@@ -96,8 +96,10 @@ pub struct GenerateArgs {
 #[derive(Args, Debug)]
 pub struct ImportArgs {
     /// The kit folder (e.g. Dataset/Threshold0g).
-    #[arg(long)]
-    kit: PathBuf,
+    #[arg(long, required_unless_present = "recording")]
+    kit: Option<PathBuf>,
+    #[command(flatten)]
+    recording: ncasense::device::import::RecordingImport,
     /// Output folder.
     #[arg(long)]
     out: PathBuf,
@@ -210,8 +212,11 @@ fn generate_cmd(a: GenerateArgs) -> Result<()> {
 }
 
 fn import_cmd(a: ImportArgs) -> Result<()> {
+    let Some(kit) = &a.kit else {
+        return crate::args::write_output(None, &(a.recording.import_to(&a.out, a.force)? + "\n"));
+    };
     let policy = if a.skip_bad { ImportPolicy::Skip } else { ImportPolicy::Refuse };
-    let s = import_folder(&a.kit, &a.out, KitImportOptions { policy, flip_rows: a.flip_rows }, a.force)?;
+    let s = import_folder(kit, &a.out, KitImportOptions { policy, flip_rows: a.flip_rows }, a.force)?;
     s.report.skipped.iter().for_each(|p| eprintln!("skipped {p}"));
     println!("{s}");
     Ok(())

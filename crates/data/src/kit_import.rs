@@ -142,7 +142,9 @@ fn read_table(path: &Path) -> Result<CsvTable, ImportProblem> {
     parse_csv(&text).map_err(|e| problem(path, Some(e.line()), e.to_string()))
 }
 
-fn read_centre(path: &Path) -> Result<[f32; 2], ImportProblem> {
+/// The centre (x, y mm) in a `center_of_mass_estimate.csv` (the kit's, or what `vision label`
+/// writes): the `CAMERA` column's first two rows.
+pub fn read_centre(path: &Path) -> Result<[f32; 2], ImportProblem> {
     let t = read_table(path)?;
     let c = t.column("CAMERA").ok_or_else(|| problem(path, Some(1), "no column \"CAMERA\" in the header"))?;
     if t.rows.len() < 2 {

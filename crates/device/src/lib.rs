@@ -15,7 +15,8 @@
 //! - [`session`]: the live session: one frame-stream reader (link, decoder, readings with
 //!   baseline, calibration and faults) and the agents run continuously on it;
 //! - [`record`]: frames written to disk as they arrive; [`append`]: a labelled recording's
-//!   placement added to an existing data set, atomically;
+//!   placement added to an existing data set, atomically; [`import`]: a recording of a moving
+//!   object made into a motion data set (the truth from its script or camera key frames);
 //! - [`playback`]: a simulated board played out to a capture file or, paced, to a terminal;
 //!   [`simulate`]: `device simulate` as settings checked up front and run;
 //!   [`capture`]: a captured byte stream decoded back into frames and counts;
@@ -30,6 +31,7 @@ pub mod cobs;
 pub mod crc;
 pub mod decoder;
 pub mod estimates;
+pub mod import;
 pub mod link;
 pub mod motion;
 pub mod playback;

@@ -149,6 +149,43 @@ impl Recorder {
     }
 }
 
+/// One row of `frames.csv` (`seq,timestamp_us,host_ms,raw_0..,reading_0..,mean_x,mean_y,flags`) of
+/// `channels` coils: the host time (ms) and the frame; a refused row gives the 0-based field
+/// and why (`ncasense replay`, the recording import).
+pub fn parse_frame_row(line: &str, channels: usize) -> Result<(u64, Frame), (usize, String)> {
+    let fields: Vec<&str> = line.split(',').collect();
+    let expected = 3 + 2 * channels + 3;
+    if fields.len() != expected {
+        return Err((fields.len().min(expected), format!("{} fields; expected {expected}", fields.len())));
+    }
+    let num = |k: usize| -> Result<u64, (usize, String)> {
+        fields[k].trim().parse::<u64>().map_err(|e| (k, format!("{:?}: {e}", fields[k])))
+    };
+    let sequence = u32::try_from(num(0)?).map_err(|_| (0, "past 2^32".to_string()))?;
+    let timestamp_us = u32::try_from(num(1)?).map_err(|_| (1, "past 2^32".to_string()))?;
+    let host_ms = num(2)?;
+    let mut readings = Vec::with_capacity(channels);
+    for k in 0..channels {
+        let code = num(3 + k)?;
+        if code > u64::from(ldc1614::MAX_CODE) {
+            return Err((3 + k, format!("code {code}: accepted range is 0..={}", ldc1614::MAX_CODE)));
+        }
+        readings.push(ldc1614::ChannelReading { code: code as u32, flags: ldc1614::ErrorFlags::NONE });
+    }
+    let flags_field = expected - 1;
+    for pair in fields[flags_field].split(';').filter(|p| !p.is_empty()) {
+        let bad = || (flags_field, format!("{pair:?}: expected COIL:HEX with COIL < {channels} and HEX <= f"));
+        let (coil, hex) = pair.split_once(':').ok_or_else(bad)?;
+        let coil: usize = coil.parse().map_err(|_| bad())?;
+        let bits = u8::from_str_radix(hex, 16).map_err(|_| bad())?;
+        if coil >= channels || bits > 0xf {
+            return Err(bad());
+        }
+        readings[coil].flags = ldc1614::ErrorFlags::from_bits(bits);
+    }
+    Ok((host_ms, Frame { sequence, timestamp_us, channels: readings }))
+}
+
 /// What lies on the board during a labelled recording: one placement of the data set.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlacementLabel {

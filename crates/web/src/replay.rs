@@ -12,10 +12,9 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use ldc1614::{ChannelReading, ErrorFlags, MAX_CODE};
 use ncasense_device::link::LinkEvent;
 use ncasense_device::protocol::{encode_frame, Frame};
-use ncasense_device::record::{RecordingInfo, FRAMES_FILE, INFO_FILE};
+use ncasense_device::record::{parse_frame_row as parse_row, RecordingInfo, FRAMES_FILE, INFO_FILE};
 
 use crate::message::ReplayState;
 
@@ -116,41 +115,6 @@ impl Recording {
 /// The data set's side-car name (`ncasense-data`'s format; read here as plain JSON).
 fn ncasense_data_info_file() -> &'static str {
     "dataset.json"
-}
-
-/// One row of `frames.csv`: `seq,timestamp_us,host_ms,raw_0..,reading_0..,mean_x,mean_y,flags`.
-fn parse_row(line: &str, channels: usize) -> Result<(u64, Frame), (usize, String)> {
-    let fields: Vec<&str> = line.split(',').collect();
-    let expected = 3 + 2 * channels + 3;
-    if fields.len() != expected {
-        return Err((fields.len().min(expected), format!("{} fields; expected {expected}", fields.len())));
-    }
-    let num = |k: usize| -> Result<u64, (usize, String)> {
-        fields[k].trim().parse::<u64>().map_err(|e| (k, format!("{:?}: {e}", fields[k])))
-    };
-    let sequence = u32::try_from(num(0)?).map_err(|_| (0, "past 2^32".to_string()))?;
-    let timestamp_us = u32::try_from(num(1)?).map_err(|_| (1, "past 2^32".to_string()))?;
-    let host_ms = num(2)?;
-    let mut readings = Vec::with_capacity(channels);
-    for k in 0..channels {
-        let code = num(3 + k)?;
-        if code > u64::from(MAX_CODE) {
-            return Err((3 + k, format!("code {code}: accepted range is 0..={MAX_CODE}")));
-        }
-        readings.push(ChannelReading { code: code as u32, flags: ErrorFlags::NONE });
-    }
-    let flags_field = expected - 1;
-    for pair in fields[flags_field].split(';').filter(|p| !p.is_empty()) {
-        let bad = || (flags_field, format!("{pair:?}: expected COIL:HEX with COIL < {channels} and HEX <= f"));
-        let (coil, hex) = pair.split_once(':').ok_or_else(bad)?;
-        let coil: usize = coil.parse().map_err(|_| bad())?;
-        let bits = u8::from_str_radix(hex, 16).map_err(|_| bad())?;
-        if coil >= channels || bits > 0xf {
-            return Err(bad());
-        }
-        readings[coil].flags = ErrorFlags::from_bits(bits);
-    }
-    Ok((host_ms, Frame { sequence, timestamp_us, channels: readings }))
 }
 
 /// The pause and speed of a replay, shared by the player and the page's buttons.
@@ -307,6 +271,7 @@ pub fn spawn_player(recording: Recording, control: ReplayControl, events: SyncSe
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ldc1614::ErrorFlags;
 
     #[test]
     fn rows_parse_with_their_flags_and_refuse_bad_fields() {
