@@ -23,6 +23,9 @@ pub struct HeardEstimates {
     pub mean: Option<[f32; 2]>,
     /// Root-mean-square distance of the counted estimates from the mean, mm.
     pub spread: Option<f32>,
+    /// The 90 % radius around the mean, mm, from the spread by the model's calibration (`None`:
+    /// uncalibrated, or none counted).
+    pub radius90: Option<f32>,
     /// Agents heard within the timeout (counted or not).
     pub heard: usize,
     /// The true centre, mm, when the source knows it.

@@ -438,6 +438,8 @@ mod tests {
             readings: Some(vec![0.0; 4]),
             estimates: vec![[seq as f32, 0.0]; 4],
             mean: [seq as f32, 0.0],
+            spread: 0.0,
+            radius90: None,
             fps: 20.0,
             dropped: 0,
             stats: Default::default(),

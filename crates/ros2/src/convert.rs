@@ -248,6 +248,8 @@ mod tests {
             readings: (phase == Phase::Live).then(|| vec![0.0, 12.5, 1.0, 0.0]),
             estimates: vec![[10.0, -20.0], [30.0, 40.0], [-5.0, 5.0], [0.0, 0.0]],
             mean: [8.75, 6.25],
+            spread: 0.0,
+            radius90: None,
             fps: 20.0,
             dropped: 0,
             stats: DecoderStats::default(),
@@ -313,6 +315,7 @@ mod tests {
             agents: vec![Some([10.0, 20.0]), None, Some([30.0, 40.0])],
             mean: Some([20.0, 30.0]),
             spread: Some(14.1),
+            radius90: None,
             heard: 3,
             truth: None,
         };

@@ -135,6 +135,7 @@ impl BoardSpec {
             layout: config.layout,
             variant: config.variant,
             estimate_order: config.estimate_order,
+            uncertainty: config.uncertainty.map(|u| u.calibration()),
         }
     }
 }

@@ -33,6 +33,11 @@ pub struct BoardSpec {
     /// How the model orders its two estimate channels (the reference kit's relative model
     /// outputs `(Δrow, Δcol)`; everything trained here `(x, y)`).
     pub estimate_order: ncasense_model::EstimateOrder,
+    /// The model's calibration of the stated 90 % radius (`None`: uncalibrated, no radius is
+    /// stated). No agent states a radius (each knows only its neighbours): the onlooker that
+    /// assembles an observation makes it from the spread of the agents' reported estimates
+    /// ([`crate::observe::board_estimate`]).
+    pub uncertainty: Option<ncasense_agent::UncertaintyCalibration>,
 }
 
 impl BoardSpec {

@@ -23,6 +23,9 @@ pub struct BoardEstimate {
     pub spread: f32,
     /// Agents counted.
     pub agents: usize,
+    /// The radius around `mean` that holds the true centre for 90 % of estimates: the board's
+    /// calibration ([`BoardSpec::uncertainty`]) of `spread`; `None` when uncalibrated.
+    pub radius90: Option<f32>,
 }
 
 /// One agent's own estimate of the centre in the board frame
@@ -34,18 +37,17 @@ pub fn agent_estimate(board: &BoardSpec, cell: CellId, state: &[f32]) -> Option<
 }
 
 /// The estimate of the agents in `states` (each its cell and state); `None` when none counts.
+/// Mean and spread are the agent crate's ([`EstimateMean`]), over the agents' reported states;
+/// the radius is the board's calibration of that spread.
 pub fn board_estimate<'a>(
     board: &BoardSpec,
     states: impl IntoIterator<Item = (CellId, &'a [f32])>,
 ) -> Option<BoardEstimate> {
-    let points: Vec<[f32; 2]> = states.into_iter().filter_map(|(c, s)| agent_estimate(board, c, s)).collect();
     let mut mean = EstimateMean::new();
-    points.iter().for_each(|p| mean.add(*p));
-    let [mx, my] = mean.mean()?;
-    let (mx, my) = (f64::from(mx), f64::from(my));
-    let n = points.len() as f64;
-    let var = points.iter().map(|p| (p[0] as f64 - mx).powi(2) + (p[1] as f64 - my).powi(2)).sum::<f64>() / n;
-    Some(BoardEstimate { mean: [mx as f32, my as f32], spread: var.sqrt() as f32, agents: points.len() })
+    states.into_iter().filter_map(|(c, s)| agent_estimate(board, c, s)).for_each(|p| mean.add(p));
+    let e = mean.with_spread()?;
+    let radius90 = board.uncertainty.map(|u| u.radius(e.spread));
+    Some(BoardEstimate { mean: e.mean, spread: e.spread, agents: e.agents, radius90 })
 }
 
 /// Euclidean distance between two points.
@@ -154,6 +156,7 @@ impl Observation {
             agents,
             mean: self.estimate.map(|e| mm(e.mean)),
             spread: self.estimate.map(|e| e.spread * k),
+            radius90: self.estimate.and_then(|e| e.radius90).map(|r| r * k),
             heard: self.publishing,
             truth: self.truth.map(mm),
         }
@@ -168,8 +171,9 @@ impl Observation {
     /// Whether every number of the observation is finite; otherwise the error names the time
     /// and, when known, the agent and tick at which a state left the finite range.
     pub fn check_finite(&self) -> Result<(), NonFiniteEstimate> {
-        let estimate_finite =
-            self.estimate.is_none_or(|e| e.mean.iter().all(|v| v.is_finite()) && e.spread.is_finite());
+        let estimate_finite = self.estimate.is_none_or(|e| {
+            e.mean.iter().all(|v| v.is_finite()) && e.spread.is_finite() && e.radius90.is_none_or(f32::is_finite)
+        });
         if estimate_finite && self.error.is_none_or(f32::is_finite) {
             Ok(())
         } else {
@@ -182,16 +186,17 @@ impl Observation {
     pub fn to_json_line(&self) -> Result<String, NonFiniteEstimate> {
         self.check_finite()?;
         let num = |v: Option<f32>| v.map_or("null".to_string(), |v| format!("{v:.4}"));
-        let (mx, my, sp, n) = match self.estimate {
-            Some(e) => (Some(e.mean[0]), Some(e.mean[1]), Some(e.spread), e.agents),
-            None => (None, None, None, 0),
+        let (mx, my, sp, r, n) = match self.estimate {
+            Some(e) => (Some(e.mean[0]), Some(e.mean[1]), Some(e.spread), e.radius90, e.agents),
+            None => (None, None, None, None, 0),
         };
         Ok(format!(
-            "{{\"t\":{:.3},\"mean_x\":{},\"mean_y\":{},\"spread\":{},\"agents\":{},\"publishing\":{},\"error\":{}}}",
+            "{{\"t\":{:.3},\"mean_x\":{},\"mean_y\":{},\"spread\":{},\"radius90\":{},\"agents\":{},\"publishing\":{},\"error\":{}}}",
             self.at.as_secs_f64(),
             num(mx),
             num(my),
             num(sp),
+            num(r),
             n,
             self.publishing,
             num(self.error)
@@ -213,6 +218,7 @@ mod tests {
             layout: StateLayout::PAPER_ABSOLUTE,
             variant: Variant::Absolute,
             estimate_order: Default::default(),
+            uncertainty: None,
         };
         let mut s1 = [0.0f32; 15];
         let mut s2 = [0.0f32; 15];
@@ -221,7 +227,13 @@ mod tests {
         let e = board_estimate(&abs, [(CellId::new(0, 0), &s1[..]), (CellId::new(1, 1), &s2[..])]).unwrap();
         assert_eq!(e.mean, [2.0, 2.0]);
         assert!((e.spread - 1.0).abs() < 1e-6);
-        assert_eq!(e.agents, 2);
+        assert_eq!((e.agents, e.radius90), (2, None), "uncalibrated: no radius");
+        let calibrated =
+            BoardSpec { uncertainty: Some(ncasense_agent::UncertaintyCalibration { scale: 2.0, floor: 0.5 }), ..abs };
+        let c = board_estimate(&calibrated, [(CellId::new(0, 0), &s1[..]), (CellId::new(1, 1), &s2[..])]).unwrap();
+        assert_eq!(c.radius90, Some(0.5 + 2.0 * c.spread), "the spread of the reported estimates, calibrated");
+        let line = Observation::new(Duration::ZERO, Some(c), None, 2).to_json_line().unwrap();
+        assert!(line.contains("\"radius90\":2.5000"), "{line}");
         let rel = BoardSpec { variant: Variant::Relative, layout: StateLayout::PAPER_RELATIVE, pitch: 1.0, ..abs };
         let mut touching = [0.0f32; 13];
         touching[..3].copy_from_slice(&[0.25, -0.5, 1.0]);
@@ -260,14 +272,16 @@ mod tests {
             layout: StateLayout::PAPER_RELATIVE,
             variant: Variant::Relative,
             estimate_order: Default::default(),
+            uncertainty: None,
         };
-        let e = BoardEstimate { mean: [0.5, -1.0], spread: 0.25, agents: 1 };
+        let e = BoardEstimate { mean: [0.5, -1.0], spread: 0.25, agents: 1, radius90: Some(1.0) };
         let o = Observation::new(Duration::from_secs(2), Some(e), Some([1.0, 0.0]), 2)
             .with_agents(vec![None, Some([0.5, -1.0])]);
         let h = o.heard_estimates(&rel);
         assert_eq!((h.rows, h.cols, h.heard), (1, 2, 2));
         assert_eq!(h.agents, vec![None, Some([18.75, -37.5])], "tiles of 37.5 mm");
         assert_eq!((h.mean, h.spread, h.truth), (Some([18.75, -37.5]), Some(9.375), Some([37.5, 0.0])));
+        assert_eq!(h.radius90, Some(37.5), "the radius in mm too");
         let abs = BoardSpec { pitch: 37.5, layout: StateLayout::PAPER_ABSOLUTE, variant: Variant::Absolute, ..rel };
         let h = Observation::new(Duration::ZERO, Some(e), None, 0).heard_estimates(&abs);
         assert_eq!((h.mean, h.agents.len()), (Some([0.5, -1.0]), 2), "already mm; unlooked agents are None");

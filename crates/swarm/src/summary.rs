@@ -33,6 +33,9 @@ pub struct ObservationLine {
     pub mean_y: Option<f64>,
     /// Spread of the agents' estimates around the mean.
     pub spread: Option<f64>,
+    /// The 90 % radius around the mean from the spread (`null`: the model is uncalibrated).
+    #[serde(default)]
+    pub radius90: Option<f64>,
     /// Agents whose estimate counts (0 when none).
     pub agents: usize,
     /// Agents publishing (alive, not frozen).
@@ -52,6 +55,7 @@ impl ObservationLine {
             mean_x: o.estimate.map(|e| r4(e.mean[0])),
             mean_y: o.estimate.map(|e| r4(e.mean[1])),
             spread: o.estimate.map(|e| r4(e.spread)),
+            radius90: o.estimate.and_then(|e| e.radius90).map(r4),
             agents: o.estimate.map_or(0, |e| e.agents),
             publishing: o.publishing,
             error: o.error.map(r4),
@@ -59,15 +63,16 @@ impl ObservationLine {
     }
 }
 
-/// The text form of `o` on a board of `total` agents: time, mean, spread, agents heard and,
-/// when the truth is known, the error.
+/// The text form of `o` on a board of `total` agents: time, mean, spread, the 90 % radius when
+/// the model is calibrated, agents heard and, when the truth is known, the error.
 pub fn observation_text(o: &Observation, total: usize) -> String {
     let t = o.at.as_secs_f64();
     match o.estimate {
         Some(e) => {
             let err = o.error.map_or(String::new(), |v| format!("  error {v:8.3}"));
+            let radius = e.radius90.map_or(String::new(), |r| format!("  radius90 {r:8.3}"));
             format!(
-                "t {t:7.2} s  mean ({:9.3}, {:9.3})  spread {:8.3}  agents {:>4}/{total}{err}",
+                "t {t:7.2} s  mean ({:9.3}, {:9.3})  spread {:8.3}{radius}  agents {:>4}/{total}{err}",
                 e.mean[0], e.mean[1], e.spread, e.agents
             )
         }
@@ -313,7 +318,7 @@ mod tests {
     use crate::observe::BoardEstimate;
 
     fn observation(error: Option<[f32; 2]>) -> Observation {
-        let e = BoardEstimate { mean: [1.234_56, -2.0], spread: 0.5, agents: 15 };
+        let e = BoardEstimate { mean: [1.234_56, -2.0], spread: 0.5, agents: 15, radius90: None };
         Observation::new(Duration::from_millis(1500), Some(e), error, 16)
     }
 
@@ -323,7 +328,7 @@ mod tests {
         let line = serde_json::to_string(&ObservationLine::new(&o).unwrap()).unwrap();
         assert_eq!(
             line,
-            r#"{"t":1.5,"mean_x":1.2346,"mean_y":-2.0,"spread":0.5,"agents":15,"publishing":16,"error":3.0}"#
+            r#"{"t":1.5,"mean_x":1.2346,"mean_y":-2.0,"spread":0.5,"radius90":null,"agents":15,"publishing":16,"error":3.0}"#
         );
         assert_eq!(
             observation_text(&o, 16),
@@ -338,12 +343,12 @@ mod tests {
     #[test]
     fn a_non_finite_observation_has_no_json_line() {
         for mean in [[f32::NAN, 0.0], [0.0, f32::INFINITY]] {
-            let e = BoardEstimate { mean, spread: 0.0, agents: 2 };
+            let e = BoardEstimate { mean, spread: 0.0, agents: 2, radius90: None };
             let o = Observation::new(Duration::from_millis(250), Some(e), None, 2);
             let err = ObservationLine::new(&o).unwrap_err();
             assert!(err.to_string().contains("t = 0.250 s is not a finite number"), "{err}");
         }
-        let e = BoardEstimate { mean: [3.0e38, 0.0], spread: 0.0, agents: 2 };
+        let e = BoardEstimate { mean: [3.0e38, 0.0], spread: 0.0, agents: 2, radius90: None };
         let far = Observation::new(Duration::from_secs(1), Some(e), Some([-3.0e38, 0.0]), 2);
         assert!(far.error.is_some_and(f32::is_infinite));
         assert!(ObservationLine::new(&far).is_err(), "an infinite error is refused too");

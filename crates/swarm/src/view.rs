@@ -101,6 +101,7 @@ mod tests {
             layout: StateLayout::PAPER_ABSOLUTE,
             variant: Variant::Absolute,
             estimate_order: Default::default(),
+            uncertainty: None,
         };
         let v = BoardView::new(board);
         let mut s = [0.0f32; 15];

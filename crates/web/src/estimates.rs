@@ -102,6 +102,8 @@ impl EstimatesDashboard {
             readings: None,
             estimates: counted,
             mean,
+            spread: e.spread.unwrap_or(0.0),
+            radius90: e.radius90,
             fps,
             dropped: 0,
             stats: Default::default(),

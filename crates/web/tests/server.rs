@@ -49,6 +49,8 @@ fn snapshot(frames: u64, coils: usize) -> Snapshot {
         readings: Some(vec![1.5; coils]),
         estimates: vec![[1.0, -2.0]; coils],
         mean: [1.0, -2.0],
+        spread: 0.0,
+        radius90: None,
         fps: 20.0,
         dropped: 0,
         stats: Default::default(),

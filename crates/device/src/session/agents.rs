@@ -126,6 +126,16 @@ impl BatchedAgents {
         Ok(means.first().copied().flatten().unwrap_or([0.0, 0.0]))
     }
 
+    /// The board estimate with the agents' spread around it
+    /// ([`ncasense_engine::Engine::spread_estimates`], the agent crate's definition) and the
+    /// 90 % radius by the model's calibration (`None`: uncalibrated).
+    pub fn estimate_with_spread(&self) -> Result<([f32; 2], f32, Option<f32>), AgentsError> {
+        let e = self.engine.spread_estimates(self.shape, &self.state, None)?;
+        // Every agent of the session's absolute model counts (see `mean_estimate`).
+        let (mean, spread) = e.first().copied().flatten().map_or(([0.0, 0.0], 0.0), |e| (e.mean, e.spread));
+        Ok((mean, spread, self.model.config.uncertainty.map(|u| u.radius90(spread))))
+    }
+
     /// The agents' full state, `[rows][cols][channels]`.
     pub fn state(&self) -> &[f32] {
         &self.state

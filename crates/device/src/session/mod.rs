@@ -133,6 +133,11 @@ pub struct FrameUpdate {
     pub estimates: Vec<[f32; 2]>,
     /// The mean of the agents' estimates, mm.
     pub mean: [f32; 2],
+    /// RMS distance of the agents' estimates from `mean`, mm.
+    pub spread: f32,
+    /// The radius around `mean` (mm) that holds the true centre for 90 % of estimates, from
+    /// `spread` by the model's calibration; `None` (JSON `null`) for an uncalibrated model.
+    pub radius90: Option<f32>,
     /// Frames per second over the last two seconds.
     pub fps: f64,
     /// Frames lost according to the sequence numbers.
@@ -299,7 +304,7 @@ impl LiveSession {
                 (Phase::Live, Some((agents, r.uncalibrated, r.calibrated)))
             }
         };
-        let mean = self.agents.mean_estimate()?;
+        let (mean, spread, radius90) = self.agents.estimate_with_spread()?;
         if let Some(rec) = &mut self.recorder {
             let host_ms = now.duration_since(self.started).as_millis() as u64;
             let (agents, unc, cal) = match &readings {
@@ -318,6 +323,8 @@ impl LiveSession {
             readings: readings.map(|(a, _, _)| a),
             estimates: self.agents.estimates()?,
             mean,
+            spread,
+            radius90,
             fps,
             dropped: stats.frames_missed,
             stats,

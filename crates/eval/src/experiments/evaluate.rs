@@ -91,6 +91,9 @@ pub enum EvaluateError {
     /// The protocol refused the set (empty, another board, non-finite numbers).
     #[error(transparent)]
     Experiment(#[from] ExperimentError),
+    /// The stated radius could not be scored ([`super::uncertainty`]).
+    #[error("scoring the stated uncertainty: {0}")]
+    Uncertainty(#[from] ncasense_train::uncertainty::CalibrationError),
     /// The object names do not match the samples.
     #[error("{names} object names for {samples} samples; expected one per sample")]
     ObjectCount {

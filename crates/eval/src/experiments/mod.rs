@@ -20,6 +20,7 @@ pub mod several;
 pub mod stats;
 pub mod tracking;
 pub mod training;
+pub mod uncertainty;
 
 pub use engine_predictor::EngineNca;
 pub use faults::{FaultKind, NoiseKind};

@@ -20,6 +20,8 @@ use super::fcn::FcnPredictor;
 use super::predictor::{ConstantGuess, Predictor};
 use super::protocols::{accuracy, all_fault_counts, fault_curve, Curve, SampleSet};
 use super::reproduce::reading_scale;
+use super::uncertainty::evaluate_uncertainty;
+pub use super::uncertainty::UncertaintyEvaluation;
 use super::EngineNca;
 use ncasense_baseline::fcn::io::{fcn_from_bytes, is_fcn_file, FCN_MODEL_KIND};
 use ncasense_baseline::io::{load_cnn, CNN_MODEL_KIND};
@@ -125,6 +127,10 @@ pub struct SavedEvaluation {
     pub accuracy: Evaluation,
     /// Fault curves (empty unless asked): zeroed, stuck, drift, dead agent.
     pub faults: Vec<Curve>,
+    /// An NCA's stated 90 % radius against the truth ([`super::uncertainty`]; absent for the
+    /// centralized models, which have no agents to disagree).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<UncertaintyEvaluation>,
 }
 
 /// How [`evaluate_saved`] runs the fault protocols.
@@ -157,7 +163,15 @@ pub fn evaluate_saved(
         Some(f) => fault_curves(predictor.as_ref(), set, f.trials.max(1), options.seed)?,
         None => Vec::new(),
     };
-    Ok(SavedEvaluation { architecture: model.architecture().into(), accuracy: accuracy_figures, faults: curves })
+    let uncertainty = match model {
+        SavedModel::Nca(m) => {
+            let (_, indices) = first_samples(set, objects, options)?;
+            Some(evaluate_uncertainty(m, set, &indices, options.seed ^ 0xca1b, faults.is_some())?)
+        }
+        _ => None,
+    };
+    let architecture = model.architecture().into();
+    Ok(SavedEvaluation { architecture, accuracy: accuracy_figures, faults: curves, uncertainty })
 }
 
 /// The accuracy protocol of [`evaluate`] for a centralized model (the CNN, the FCN): the
@@ -219,6 +233,9 @@ impl SavedEvaluation {
                 s.push_str(&format!(" k={}: {:.2}", p.level, p.summary.mean));
             }
             s.push('\n');
+        }
+        if let Some(u) = &self.uncertainty {
+            s.push_str(&u.to_text(&self.accuracy.unit));
         }
         s
     }

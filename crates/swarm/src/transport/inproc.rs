@@ -92,6 +92,7 @@ mod tests {
             layout: StateLayout::PAPER_ABSOLUTE,
             variant: Variant::Absolute,
             estimate_order: Default::default(),
+            uncertainty: None,
         };
         let groups = vec![vec![CellId::new(0, 0)], vec![CellId::new(0, 1)], vec![CellId::new(0, 2), CellId::new(0, 3)]];
         let mut eps = inproc_network(&board, &groups).unwrap();

@@ -1,0 +1,254 @@
+//! How well a saved NCA's stated 90 % radius holds on a sample set: the observed coverage at
+//! nominal 50, 80, 90 and 95 % and the calibration curve (nominal against observed coverage),
+//! the mean radius, and with faults the coverage when some readings are zeroed. What `ncasense
+//! eval` reports beside the accuracy and the report's "Uncertainty" section shows.
+//!
+//! The run is the calibration's ([`ncasense_train::uncertainty::spread_and_errors`]: the step
+//! range's mean step count at the model's fire rate) on the evaluation's samples (the first
+//! ones, [`super::evaluate::EvaluateOptions::max_samples`]); radii at coverages other than the
+//! fitted 90 % follow [`ncasense_train::uncertainty::radius_at`]. A model without a calibration
+//! (no `ncasense_uncertainty` metadata) states no radius: only the agents' mean spread is
+//! reported, never a made-up radius.
+//!
+//! [`calibrate_file`] calibrates an existing model file on a data set (its training split) and
+//! writes the calibrated copy, keeping the file's other metadata.
+
+use std::path::Path;
+
+use rand::seq::index::sample;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::protocols::SampleSet;
+use ncasense_model::{CalibratedUncertainty, NcaModel};
+use ncasense_train::uncertainty::{
+    calibrate, coverage_curve, coverage_of, spread_and_errors, CalibrationError, CalibrationOptions, CoveragePoint,
+    SpreadError,
+};
+
+/// The nominal coverages `eval` prints.
+pub const REPORTED_LEVELS: [f64; 4] = [0.5, 0.8, 0.9, 0.95];
+/// The nominal coverages of the calibration curve.
+pub const CURVE_LEVELS: [f64; 12] = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.99];
+/// Numbers of zeroed readings scored with faults.
+pub const ZEROED_COUNTS: [usize; 4] = [1, 2, 3, 4];
+
+/// The 90 % radius's coverage when some readings are zeroed.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ZeroedCoverage {
+    /// Readings set to 0 in each sample (drawn per sample).
+    pub zeroed: usize,
+    /// Share of samples whose error was within the stated 90 % radius.
+    pub coverage90: f64,
+    /// Mean stated 90 % radius.
+    pub mean_radius90: f64,
+    /// Mean error.
+    pub mean_error: f64,
+}
+
+/// A model's stated uncertainty against the truth on one sample set.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct UncertaintyEvaluation {
+    /// The model's calibration (`None`: uncalibrated; the figures below that need a radius are
+    /// then `null` or empty).
+    pub calibration: Option<CalibratedUncertainty>,
+    /// Samples scored.
+    pub samples: usize,
+    /// Mean spread of the agents' estimates around the board estimate.
+    pub mean_spread: f64,
+    /// Share of samples within the stated 90 % radius.
+    pub coverage90: Option<f64>,
+    /// Mean stated 90 % radius.
+    pub mean_radius90: Option<f64>,
+    /// Nominal against observed coverage at [`CURVE_LEVELS`].
+    pub curve: Vec<CoveragePoint>,
+    /// With faults: coverage with [`ZEROED_COUNTS`] readings zeroed.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub zeroed: Vec<ZeroedCoverage>,
+}
+
+/// Score `model`'s stated radius on the samples `indices` of `set` (fire masks from `seed`);
+/// with `faults`, also with [`ZEROED_COUNTS`] readings zeroed.
+pub fn evaluate_uncertainty(
+    model: &NcaModel,
+    set: &SampleSet,
+    indices: &[usize],
+    seed: u64,
+    faults: bool,
+) -> Result<UncertaintyEvaluation, CalibrationError> {
+    let pairs = spread_and_errors(model, set, indices, seed)?;
+    let u = model.config.uncertainty;
+    let mean = |f: &dyn Fn(&SpreadError) -> f64| pairs.iter().map(f).sum::<f64>() / pairs.len().max(1) as f64;
+    let mut zeroed = Vec::new();
+    if let (Some(u), true) = (u, faults) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x2e40);
+        for k in ZEROED_COUNTS.into_iter().filter(|&k| k < set.cells()) {
+            let broken = zero_readings(set, indices, k, &mut rng);
+            let idx: Vec<usize> = (0..indices.len()).collect();
+            let p = spread_and_errors(model, &broken, &idx, seed ^ k as u64)?;
+            let n = p.len().max(1) as f64;
+            zeroed.push(ZeroedCoverage {
+                zeroed: k,
+                coverage90: coverage_of(&p, |s| u.radius90(s)),
+                mean_radius90: p.iter().map(|x| f64::from(u.radius90(x.spread))).sum::<f64>() / n,
+                mean_error: p.iter().map(|x| f64::from(x.error)).sum::<f64>() / n,
+            });
+        }
+    }
+    Ok(UncertaintyEvaluation {
+        calibration: u,
+        samples: pairs.len(),
+        mean_spread: mean(&|p| f64::from(p.spread)),
+        coverage90: u.map(|u| coverage_of(&pairs, |s| u.radius90(s))),
+        mean_radius90: u.map(|u| mean(&|p| f64::from(u.radius90(p.spread)))),
+        curve: u.map_or(Vec::new(), |u| coverage_curve(&u, &pairs, &CURVE_LEVELS)),
+        zeroed,
+    })
+}
+
+/// The samples `indices` of `set` with `k` readings of each, drawn at random, set to 0.
+fn zero_readings(set: &SampleSet, indices: &[usize], k: usize, rng: &mut ChaCha8Rng) -> SampleSet {
+    let cells = set.cells();
+    let mut readings = Vec::with_capacity(indices.len() * cells);
+    for &i in indices {
+        let start = readings.len();
+        readings.extend_from_slice(&set.readings[i * cells..(i + 1) * cells]);
+        for c in sample(rng, cells, k) {
+            readings[start + c] = 0.0;
+        }
+    }
+    let targets = indices.iter().map(|&i| set.targets[i]).collect();
+    SampleSet { rows: set.rows, cols: set.cols, readings, targets }
+}
+
+impl UncertaintyEvaluation {
+    /// The figures as text lines (`unit`: the errors' unit).
+    pub fn to_text(&self, unit: &str) -> String {
+        let Some(u) = &self.calibration else {
+            return format!(
+                "  uncertainty: uncalibrated (the model file has no ncasense_uncertainty; no radius is stated); \
+                 mean spread of the agents {:.3} {unit}\n",
+                self.mean_spread
+            );
+        };
+        let at = |level: f64| {
+            self.curve
+                .iter()
+                .find(|p| (p.nominal - level).abs() < 1e-9)
+                .map_or("-".to_string(), |p| format!("{:.1} %", 100.0 * p.observed))
+        };
+        let levels: Vec<String> = REPORTED_LEVELS.iter().map(|&l| format!("{:.0} %: {}", 100.0 * l, at(l))).collect();
+        let mut s = format!(
+            "  uncertainty ({}: radius90 = {:.3} {unit} + {:.3} x spread, {:.1} % on its {} calibration samples): \
+             observed coverage at nominal {}; mean radius90 {:.3} {unit}, mean spread {:.3} {unit}\n",
+            u.method.name(),
+            u.floor,
+            u.scale,
+            100.0 * u.training_coverage,
+            u.samples,
+            levels.join(", "),
+            self.mean_radius90.unwrap_or(0.0),
+            self.mean_spread
+        );
+        for z in &self.zeroed {
+            s.push_str(&format!(
+                "  uncertainty with {} readings zeroed: coverage90 {:.1} %, mean radius90 {:.3} {unit}, mean error {:.3} {unit}\n",
+                z.zeroed,
+                100.0 * z.coverage90,
+                z.mean_radius90,
+                z.mean_error
+            ));
+        }
+        s
+    }
+}
+
+/// Why a model file could not be calibrated.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrateFileError {
+    /// The model file could not be read.
+    #[error("reading the model: {0}")]
+    Load(ncasense_model::io::ModelFileError),
+    /// The calibration failed.
+    #[error(transparent)]
+    Calibration(#[from] CalibrationError),
+    /// The calibrated model could not be written.
+    #[error("writing the calibrated model: {0}")]
+    Save(ncasense_model::io::ModelFileError),
+}
+
+/// Calibrate the model file `model` on `data` (its training split, [`calibrate`]) and write it
+/// with its calibration to `out`, keeping the file's other metadata (training provenance).
+pub fn calibrate_file(
+    model: &Path,
+    data: &SampleSet,
+    out: &Path,
+    options: &CalibrationOptions,
+) -> Result<NcaModel, CalibrateFileError> {
+    let loaded = ncasense_model::io::load(model, &Default::default()).map_err(CalibrateFileError::Load)?;
+    let mut m = loaded.model;
+    m.config.uncertainty = Some(calibrate(&m, data, options)?);
+    // The file's own keys come back from the configuration; the rest are kept as they were.
+    let own = ncasense_model::io::to_bytes(&m, &Default::default()).map_err(CalibrateFileError::Save)?;
+    let own_keys = ncasense_model::io::from_bytes(&own, out, &Default::default()).map_err(CalibrateFileError::Save)?;
+    let extra = loaded.info.metadata.into_iter().filter(|(k, _)| !own_keys.info.metadata.contains_key(k)).collect();
+    ncasense_model::io::save_with_metadata(&m, out, &extra).map_err(CalibrateFileError::Save)?;
+    Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ncasense_model::NcaConfig;
+    use ncasense_train::TrainingData;
+
+    fn set(n: usize) -> SampleSet {
+        let readings: Vec<f32> = (0..n * 16).map(|i| ((i * 13) % 9) as f32 * 10.0).collect();
+        let targets: Vec<[f32; 2]> = (0..n).map(|i| [i as f32 * 5.0 - 20.0, 30.0 - i as f32 * 4.0]).collect();
+        TrainingData::new(4, 4, readings, targets).unwrap()
+    }
+
+    #[test]
+    fn uncalibrated_models_state_no_radius_and_calibrated_ones_their_coverage() {
+        let mut model = NcaModel::random(NcaConfig::paper_absolute(), 0.05, &mut ChaCha8Rng::seed_from_u64(3));
+        let data = set(40);
+        let idx: Vec<usize> = (0..40).collect();
+        let plain = evaluate_uncertainty(&model, &data, &idx, 1, true).unwrap();
+        assert_eq!((plain.calibration, plain.coverage90, plain.curve.len()), (None, None, 0));
+        assert!(plain.zeroed.is_empty() && plain.mean_spread > 0.0);
+        assert!(plain.to_text("mm").contains("uncalibrated"), "{}", plain.to_text("mm"));
+        let json = serde_json::to_value(&plain).unwrap();
+        assert!(json["coverage90"].is_null() && json["calibration"].is_null(), "{json}");
+
+        let options = CalibrationOptions { max_samples: 40, seed: 1, coverage: 0.9 };
+        model.config.uncertainty = Some(calibrate(&model, &data, &options).unwrap());
+        let e = evaluate_uncertainty(&model, &data, &idx, 1, true).unwrap();
+        // Same samples, same seed as the calibration: the training coverage comes back.
+        let training = f64::from(model.config.uncertainty.unwrap().training_coverage);
+        assert!((e.coverage90.unwrap() - training).abs() < 1e-6, "{:?} vs {training}", e.coverage90);
+        assert_eq!(e.curve.len(), CURVE_LEVELS.len());
+        assert!(e.curve.windows(2).all(|w| w[0].observed <= w[1].observed), "coverage grows with the level");
+        assert_eq!(e.zeroed.iter().map(|z| z.zeroed).collect::<Vec<_>>(), ZEROED_COUNTS);
+        let text = e.to_text("mm");
+        assert!(text.contains("nominal 50 %") && text.contains("95 %") && text.contains("4 readings zeroed"), "{text}");
+    }
+
+    #[test]
+    fn a_model_file_is_calibrated_and_keeps_its_other_metadata() {
+        let dir = std::env::temp_dir().join(format!("ncasense-calibrate-file-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.05, &mut ChaCha8Rng::seed_from_u64(4));
+        let extra = [("ncasense_protocol".to_string(), "paper".to_string())].into();
+        ncasense_model::io::save_with_metadata(&model, dir.join("m.safetensors"), &extra).unwrap();
+        let options = CalibrationOptions { max_samples: 30, seed: 2, coverage: 0.9 };
+        let m = calibrate_file(&dir.join("m.safetensors"), &set(30), &dir.join("c.safetensors"), &options).unwrap();
+        let back = ncasense_model::io::load(dir.join("c.safetensors"), &Default::default()).unwrap();
+        assert_eq!(back.model, m);
+        assert!(back.model.config.uncertainty.is_some());
+        assert_eq!(back.info.metadata["ncasense_protocol"], "paper");
+        let e = calibrate_file(&dir.join("none.safetensors"), &set(3), &dir.join("x.safetensors"), &options);
+        assert!(matches!(e, Err(CalibrateFileError::Load(_))));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
