@@ -40,11 +40,15 @@ pub struct EvalArgs {
     /// Trials per fault count (with `--faults`).
     #[arg(long, default_value_t = 100)]
     pub trials: usize,
+    #[command(flatten)]
+    pub calibrate: ncasense::train::uncertainty::CalibrateArgs,
 }
 
 /// Run `ncasense eval`.
 pub fn run(args: EvalArgs) -> Result<()> {
-    let model = SavedModel::load(&args.model)?;
+    let (kind, threshold, seed) = (args.readings.kind(), args.readings.threshold, args.seed.seed);
+    let calibrated = args.calibrate.apply(&args.model, kind, threshold, seed)?.map(SavedModel::Nca);
+    let model = calibrated.map_or_else(|| SavedModel::load(&args.model), Ok)?;
     let data = Dataset::load(&args.data).with_context(|| format!("loading data set {}", args.data.display()))?;
     let options = EvaluateOptions { max_samples: args.samples, seed: args.seed.seed };
     let set = TrainingData::from(data.training_arrays(args.readings.kind(), args.readings.threshold));
@@ -52,7 +56,6 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let pitch = data.info.geometry.pitch as f32;
     let ev = evaluate_saved(&model, &set, Some(&data.sample_objects()), pitch, &options, faults)
         .with_context(|| format!("evaluating {} on {}", args.model.display(), args.data.display()))?;
-    let (kind, threshold, seed) = (args.readings.kind(), args.readings.threshold, args.seed.seed);
     let tracking = match &model {
         SavedModel::Nca(m) => track_dataset(m, &data, kind, threshold, seed)?,
         SavedModel::Cnn(_) | SavedModel::Fcn(_) => None,

@@ -259,7 +259,7 @@ fn train_nca(
         fire_rate: args.fire_rate,
         ..plan.config
     };
-    let trained = train_with_plan(config, &plan, &data.set, |r| {
+    let mut trained = train_with_plan(config, &plan, &data.set, |r| {
         bar.set_position(r.step as u64);
         if r.step % 10 == 0 || r.step == r.total {
             let rate = r.step as f64 / r.elapsed_s.max(1e-9);
@@ -270,6 +270,7 @@ fn train_nca(
         TrainError::Setting { name, .. } => anyhow::anyhow!("{}: {e}", flag_of(name)),
         _ => e.into(),
     })?;
+    trained.calibrate(&data.set, args.seed.seed)?; // the stated 90 % radius, on the training split
     ncasense::model::io::save_with_metadata(&trained.model, &args.out, &trained.metadata())
         .with_context(|| format!("writing {}", args.out.display()))?;
     Ok((SavedModel::Nca(trained.model), trained.curve))

@@ -345,6 +345,10 @@ pub struct ReproduceResults {
     pub accuracy: Vec<ModelAccuracy>,
     /// Calibrated vs uncalibrated NCA (`None` when the data hold one reading kind).
     pub significance: Option<Significance>,
+    /// The NCAs' stated 90 % radius, calibrated on the training split and scored on the test
+    /// split (a departure from the paper; empty in older results).
+    #[serde(default)]
+    pub uncertainty: Vec<super::uncertainty::ReportedUncertainty>,
     /// Fault curves (every model, every fault kind).
     pub faults: Vec<ModelCurve>,
     /// Noise curves (every model, both noise kinds).

@@ -9,11 +9,6 @@
 //! fitted 90 % follow [`ncasense_train::uncertainty::radius_at`]. A model without a calibration
 //! (no `ncasense_uncertainty` metadata) states no radius: only the agents' mean spread is
 //! reported, never a made-up radius.
-//!
-//! [`calibrate_file`] calibrates an existing model file on a data set (its training split) and
-//! writes the calibrated copy, keeping the file's other metadata.
-
-use std::path::Path;
 
 use rand::seq::index::sample;
 use rand::SeedableRng;
@@ -23,8 +18,7 @@ use serde::{Deserialize, Serialize};
 use super::protocols::SampleSet;
 use ncasense_model::{CalibratedUncertainty, NcaModel};
 use ncasense_train::uncertainty::{
-    calibrate, coverage_curve, coverage_of, spread_and_errors, CalibrationError, CalibrationOptions, CoveragePoint,
-    SpreadError,
+    coverage_curve, coverage_of, spread_and_errors, CalibrationError, CoveragePoint, SpreadError,
 };
 
 /// The nominal coverages `eval` prints.
@@ -66,6 +60,28 @@ pub struct UncertaintyEvaluation {
     /// With faults: coverage with [`ZEROED_COUNTS`] readings zeroed.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub zeroed: Vec<ZeroedCoverage>,
+}
+
+/// One radius form fitted on a training split.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FittedForm {
+    /// The fit.
+    pub calibration: CalibratedUncertainty,
+    /// Its mean radius on the calibration samples.
+    pub mean_radius: f64,
+}
+
+/// One NCA of a reproduction: its calibration on the training split and its radius on the test
+/// split (the report's "Uncertainty" section).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReportedUncertainty {
+    /// Which readings the model was trained and tested on.
+    pub data: super::results::DataKind,
+    /// Every radius form fitted on the training split, smallest mean radius first (the first is
+    /// the one kept).
+    pub methods: Vec<FittedForm>,
+    /// The kept calibration's radius on the test split.
+    pub test: UncertaintyEvaluation,
 }
 
 /// Score `model`'s stated radius on the samples `indices` of `set` (fire masks from `seed`);
@@ -164,43 +180,11 @@ impl UncertaintyEvaluation {
     }
 }
 
-/// Why a model file could not be calibrated.
-#[derive(Debug, thiserror::Error)]
-pub enum CalibrateFileError {
-    /// The model file could not be read.
-    #[error("reading the model: {0}")]
-    Load(ncasense_model::io::ModelFileError),
-    /// The calibration failed.
-    #[error(transparent)]
-    Calibration(#[from] CalibrationError),
-    /// The calibrated model could not be written.
-    #[error("writing the calibrated model: {0}")]
-    Save(ncasense_model::io::ModelFileError),
-}
-
-/// Calibrate the model file `model` on `data` (its training split, [`calibrate`]) and write it
-/// with its calibration to `out`, keeping the file's other metadata (training provenance).
-pub fn calibrate_file(
-    model: &Path,
-    data: &SampleSet,
-    out: &Path,
-    options: &CalibrationOptions,
-) -> Result<NcaModel, CalibrateFileError> {
-    let loaded = ncasense_model::io::load(model, &Default::default()).map_err(CalibrateFileError::Load)?;
-    let mut m = loaded.model;
-    m.config.uncertainty = Some(calibrate(&m, data, options)?);
-    // The file's own keys come back from the configuration; the rest are kept as they were.
-    let own = ncasense_model::io::to_bytes(&m, &Default::default()).map_err(CalibrateFileError::Save)?;
-    let own_keys = ncasense_model::io::from_bytes(&own, out, &Default::default()).map_err(CalibrateFileError::Save)?;
-    let extra = loaded.info.metadata.into_iter().filter(|(k, _)| !own_keys.info.metadata.contains_key(k)).collect();
-    ncasense_model::io::save_with_metadata(&m, out, &extra).map_err(CalibrateFileError::Save)?;
-    Ok(m)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use ncasense_model::NcaConfig;
+    use ncasense_train::uncertainty::{calibrate, CalibrationOptions};
     use ncasense_train::TrainingData;
 
     fn set(n: usize) -> SampleSet {
@@ -232,23 +216,5 @@ mod tests {
         assert_eq!(e.zeroed.iter().map(|z| z.zeroed).collect::<Vec<_>>(), ZEROED_COUNTS);
         let text = e.to_text("mm");
         assert!(text.contains("nominal 50 %") && text.contains("95 %") && text.contains("4 readings zeroed"), "{text}");
-    }
-
-    #[test]
-    fn a_model_file_is_calibrated_and_keeps_its_other_metadata() {
-        let dir = std::env::temp_dir().join(format!("ncasense-calibrate-file-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let model = NcaModel::random(NcaConfig::paper_absolute(), 0.05, &mut ChaCha8Rng::seed_from_u64(4));
-        let extra = [("ncasense_protocol".to_string(), "paper".to_string())].into();
-        ncasense_model::io::save_with_metadata(&model, dir.join("m.safetensors"), &extra).unwrap();
-        let options = CalibrationOptions { max_samples: 30, seed: 2, coverage: 0.9 };
-        let m = calibrate_file(&dir.join("m.safetensors"), &set(30), &dir.join("c.safetensors"), &options).unwrap();
-        let back = ncasense_model::io::load(dir.join("c.safetensors"), &Default::default()).unwrap();
-        assert_eq!(back.model, m);
-        assert!(back.model.config.uncertainty.is_some());
-        assert_eq!(back.info.metadata["ncasense_protocol"], "paper");
-        let e = calibrate_file(&dir.join("none.safetensors"), &set(3), &dir.join("x.safetensors"), &options);
-        assert!(matches!(e, Err(CalibrateFileError::Load(_))));
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -208,5 +208,6 @@ pub fn write_figures(r: &ReproduceResults, dir: &Path) -> Result<Vec<(String, St
         save(&p, &dir.join("convergence"), FIG)?;
         put("Convergence: error of the mean estimate and the agents' spread per step", "convergence");
     }
+    out.extend(super::uncertainty::write_figures(r, dir)?);
     Ok(out)
 }

@@ -71,6 +71,7 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
     write_noise(&mut s, r, &figures);
     write_scalability(&mut s, r, &figures);
     write_convergence(&mut s, r, &figures);
+    super::uncertainty::write_section(&mut s, r, figures.0);
     write_animation(&mut s, gif);
     write_saved_models(&mut s, r);
     write_footer(&mut s);

@@ -17,6 +17,7 @@ mod fcn;
 pub mod figure_set;
 pub mod figures;
 pub mod markdown;
+mod uncertainty;
 
 pub use crate::experiments::results::{ModelId, ReproduceResults, ReproduceSettings};
 pub use animation::SampleAnimation;
@@ -131,6 +132,11 @@ mod tests {
         assert_eq!(r.scalability.len(), settings.scale_sizes.len());
         assert_eq!(r.scalability[2].mode, crate::experiments::ScaleMode::Window);
         assert_eq!(r.convergence.len(), 2);
+        assert_eq!(r.uncertainty.len(), 2, "both NCAs calibrated");
+        let calibrated = |u: &crate::experiments::uncertainty::ReportedUncertainty| {
+            u.test.curve.len() == 12 && u.methods[0].calibration.training_coverage >= 0.9
+        };
+        assert!(r.uncertainty.iter().all(calibrated));
         assert_eq!(r.convergence[0].points.len(), settings.max_steps + 1);
         let sig = r.significance.expect("both reading kinds on the twin");
         assert!(sig.mann_whitney.p_value >= 0.0 && sig.mann_whitney.p_value <= 1.0);
@@ -142,6 +148,7 @@ mod tests {
         for needle in ["## Targets", "7.19", "12.7", "accuracy_histogram.png", "sample_run.gif", "Mann–Whitney"] {
             assert!(md.contains(needle), "report.md lacks {needle}");
         }
+        assert!(md.contains("## Uncertainty") && md.contains("uncertainty_calibration.png"), "the uncertainty section");
         for f in ["results.json", "models_boxplot.svg", "faults_zeroed.png", "scalability.png", "convergence.png"] {
             assert!(dir.join(f).exists(), "{f} written");
         }

@@ -17,6 +17,7 @@ use ncasense_model::NcaModel;
 mod fcn_stage;
 mod pipeline;
 mod stages;
+mod uncertainty_stage;
 mod user_data;
 
 /// Where a run's data come from.
@@ -268,6 +269,7 @@ pub fn reproduce_on(
     let targets = pipeline::check_targets(&data, &accuracy, &faults, &scalability);
     drop(predictors);
     let models = data.models();
+    let uncertainty = uncertainty_stage::measure_uncertainty(settings, &data, &trained.ncas, &mut stage)?;
     let mut saved_models = Vec::new();
     if let Some(test) = &data.test_dataset {
         let options = EvaluateOptions { max_samples: settings.accuracy_samples, seed: settings.seed };
@@ -288,6 +290,7 @@ pub fn reproduce_on(
         training: trained.training,
         accuracy,
         significance,
+        uncertainty,
         faults,
         noise,
         scalability,

@@ -18,6 +18,13 @@
 //! coverage `p` by the ratio of a two-dimensional isotropic Gaussian's (Rayleigh) quantiles,
 //! `sqrt(ln(1 - p) / ln(1 - 0.9))`. That is an assumption about the errors' shape, which the
 //! calibration curve ([`coverage_curve`]) measures on held-out data.
+//!
+//! [`file`] calibrates an existing model file ([`CalibrateArgs`], `ncasense eval
+//! --calibrate-on`).
+
+pub mod file;
+
+pub use file::{calibrate_file, CalibrateArgs, CalibrateFileError};
 
 use ncasense_agent::SpreadEstimate;
 use ncasense_engine::{BoardShape, Engine, EngineError, ForwardOptions};
@@ -151,11 +158,12 @@ pub fn calibrate(
 }
 
 impl crate::Trained {
-    /// Calibrate the trained model's radius on `data` (its training split, [`calibrate`]) and
-    /// keep it in the model's configuration, which its file then stores
-    /// (`ncasense_uncertainty`).
-    pub fn calibrate(&mut self, data: &TrainingData, options: &CalibrationOptions) -> Result<(), CalibrationError> {
-        self.model.config.uncertainty = Some(calibrate(&self.model, data, options)?);
+    /// Calibrate the trained model's radius on `data` (its training split, [`calibrate`] with
+    /// the default options and fire masks from `seed`) and keep it in the model's
+    /// configuration, which its file then stores (`ncasense_uncertainty`).
+    pub fn calibrate(&mut self, data: &TrainingData, seed: u64) -> Result<(), CalibrationError> {
+        let options = CalibrationOptions { seed, ..Default::default() };
+        self.model.config.uncertainty = Some(calibrate(&self.model, data, &options)?);
         Ok(())
     }
 }
