@@ -10,6 +10,7 @@ pub mod evaluate;
 pub mod faults;
 pub mod fcn;
 pub mod int8_cost;
+pub mod moving_objects;
 pub mod predictor;
 pub mod protocols;
 pub mod reproduce;

@@ -371,6 +371,13 @@ pub struct ReproduceResults {
     /// beside the NCA and the CNN, and the scalability protocol (`None` in older results).
     #[serde(default)]
     pub fcn: Option<super::fcn::FcnResults>,
+    /// Moving objects on the twin: error and lag against speed per run (`None` on a user's
+    /// data set and in older results).
+    #[serde(default)]
+    pub moving_objects: Option<super::moving_objects::MovingObjects>,
+    /// Several objects on 20x20 boards with the scalability NCA (`None` in older results).
+    #[serde(default)]
+    pub several_objects: Option<super::several::SeveralObjects>,
 }
 
 impl ReproduceResults {

@@ -15,7 +15,7 @@
 //! [`dataset_objects`] does the same for a data set (`ncasense eval`'s `"objects"`): one
 //! estimate per region of each sample, the set's one centre per sample against the nearest.
 
-use rand::{Rng, RngCore};
+use rand::{Rng, RngCore, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use super::scalability::{random_tetromino, ContactSample};
@@ -26,7 +26,7 @@ use ncasense_model::NcaModel;
 use ncasense_train::TrainingData;
 
 /// How far apart objects are placed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Spacing {
     /// At least `gap` empty cells between any two objects (in every direction, diagonals too).
@@ -185,7 +185,7 @@ pub fn run_scene(
 }
 
 /// The figures of one (board, count, spacing) cell of the table.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SeveralPoint {
     /// Board side.
     pub size: usize,
@@ -305,6 +305,68 @@ pub fn dataset_objects(
         found_within,
         objects,
     })
+}
+
+/// One board of the report's figure: its objects, regions and estimates (tiles).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SceneFigure {
+    /// Board side.
+    pub size: usize,
+    /// Each object's cells (row, col).
+    pub objects: Vec<Vec<(usize, usize)>>,
+    /// Each object's true centre.
+    pub centres: Vec<[f32; 2]>,
+    /// Each contact region's cells (row-major indices).
+    pub regions: Vec<Vec<usize>>,
+    /// Each region's estimate.
+    pub estimates: Vec<[f32; 2]>,
+}
+
+/// The reproduction's "Several objects" section: [`several_point`] for 2 to 5 objects, three
+/// cells apart, one cell apart and touching, on 20x20 boards, and one board for the figure.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SeveralObjects {
+    /// NCA steps per scene.
+    pub steps: usize,
+    /// The points, by spacing then count.
+    pub points: Vec<SeveralPoint>,
+    /// One board of four objects one cell apart.
+    pub figure: Option<SceneFigure>,
+    /// Seconds the section took.
+    pub seconds: f64,
+}
+
+/// The section for `model` (relative variant): `scenes` scenes per point, the model's mean
+/// step count, masks and placements from `seed`.
+pub fn several_section(model: &NcaModel, scenes: usize, seed: u64) -> Result<SeveralObjects, InferenceError> {
+    let started = std::time::Instant::now();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let steps = (model.config.steps.min + model.config.steps.max) / 2;
+    let mut points = Vec::new();
+    for spacing in [Spacing::Apart { gap: 3 }, Spacing::Apart { gap: 1 }, Spacing::Touching] {
+        for count in 2..=5 {
+            points.push(several_point(model, 20, count, spacing, scenes, steps, &mut rng)?);
+        }
+    }
+    let figure = match place_objects(20, 4, Spacing::Apart { gap: 1 }, &mut rng) {
+        Some(scene) => {
+            let n = scene.size;
+            let mut reading = vec![0.0f32; n * n];
+            scene.objects.iter().flat_map(|o| &o.cells).for_each(|&(r, c)| reading[r * n + c] = 1.0);
+            let inference = Inference::new(model, n, n)?;
+            let fire = model.config.fire_rate.clamp(0.0, 1.0);
+            let e = region_estimates(model, &inference, &reading, steps, fire, &mut rng)?;
+            Some(SceneFigure {
+                size: n,
+                objects: scene.objects.iter().map(|o| o.cells.clone()).collect(),
+                centres: scene.objects.iter().map(|o| o.centre).collect(),
+                regions: e.regions,
+                estimates: e.estimates,
+            })
+        }
+        None => None,
+    };
+    Ok(SeveralObjects { steps, points, figure, seconds: started.elapsed().as_secs_f64() })
 }
 
 /// The points as a Markdown table.

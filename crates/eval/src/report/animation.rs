@@ -1,6 +1,7 @@
 //! One sample's NCA run as pictures (the paper's Fig. "twin_image" b): the readings as a
 //! heatmap over the coils, every agent's estimate, their mean and the true centre, one GIF
-//! frame per step.
+//! frame per step; [`write_scenes_gif`] draws scenes that change from frame to frame (a moving
+//! object) the same way, one GIF frame per scene.
 
 use std::path::Path;
 
@@ -36,6 +37,8 @@ pub fn heat_colour(t: f64) -> RGBColor {
 struct FramePlot<'a> {
     anim: &'a SampleAnimation,
     index: usize,
+    /// Title "<title>: step i of n" (a run's steps) or the title alone (one scene of many).
+    steps_in_title: bool,
 }
 
 impl Plot for FramePlot<'_> {
@@ -46,7 +49,10 @@ impl Plot for FramePlot<'_> {
         let hw = a.cols as f64 * a.pitch as f64 / 2.0;
         let hh = a.rows as f64 * a.pitch as f64 / 2.0;
         let m = a.pitch as f64 * 0.3;
-        let title = format!("{}: step {} of {}", a.title, self.index, a.frames.len().saturating_sub(1));
+        let title = match self.steps_in_title {
+            true => format!("{}: step {} of {}", a.title, self.index, a.frames.len().saturating_sub(1)),
+            false => a.title.clone(),
+        };
         let area = area.titled(&title, ("sans-serif", 18)).map_err(e)?;
         let (w, _) = area.dim_in_pixel();
         let (board, side) = area.split_horizontally((w as f64 * 0.76) as u32);
@@ -125,6 +131,28 @@ impl Plot for FramePlot<'_> {
 /// Write the run as an endlessly looping GIF, `size` pixels square, `delay_cs` hundredths of
 /// a second per frame (the last frame is held four times as long).
 pub fn write_gif(anim: &SampleAnimation, path: &Path, size: u32, delay_cs: u16) -> Result<(), ReportError> {
+    encode_gif(path, size, delay_cs, anim.frames.len(), |index| FramePlot { anim, index, steps_in_title: true })
+}
+
+/// Write scenes that change from frame to frame (a moving object: each scene its own
+/// readings, agents' estimates, mean and truth) as one looping GIF: one GIF frame per scene,
+/// showing the scene's last step under its own title.
+pub fn write_scenes_gif(scenes: &[SampleAnimation], path: &Path, size: u32, delay_cs: u16) -> Result<(), ReportError> {
+    encode_gif(path, size, delay_cs, scenes.len(), |k| FramePlot {
+        anim: &scenes[k],
+        index: scenes[k].frames.len().saturating_sub(1),
+        steps_in_title: false,
+    })
+}
+
+/// Encode `n` frames drawn by `plot` as a looping GIF (the last frame held four times as long).
+fn encode_gif<'a>(
+    path: &Path,
+    size: u32,
+    delay_cs: u16,
+    n: usize,
+    plot: impl Fn(usize) -> FramePlot<'a>,
+) -> Result<(), ReportError> {
     let io = |source| ReportError::Io { path: path.display().to_string(), source };
     let enc_err =
         |e: gif::EncodingError| ReportError::Encode { path: path.display().to_string(), message: e.to_string() };
@@ -133,9 +161,8 @@ pub fn write_gif(anim: &SampleAnimation, path: &Path, size: u32, delay_cs: u16) 
     let side = u16::try_from(size).unwrap_or(u16::MAX);
     let mut enc = gif::Encoder::new(std::io::BufWriter::new(file), side, side, &[]).map_err(enc_err)?;
     enc.set_repeat(gif::Repeat::Infinite).map_err(enc_err)?;
-    let n = anim.frames.len();
     for index in 0..n {
-        let rgb = render_rgb(&FramePlot { anim, index }, (side as u32, side as u32)).map_err(draw_err)?;
+        let rgb = render_rgb(&plot(index), (side as u32, side as u32)).map_err(draw_err)?;
         let mut frame = gif::Frame::from_rgb_speed(side, side, &rgb, 10);
         frame.delay = if index + 1 == n { delay_cs.saturating_mul(4) } else { delay_cs };
         enc.write_frame(&frame).map_err(enc_err)?;
@@ -146,7 +173,7 @@ pub fn write_gif(anim: &SampleAnimation, path: &Path, size: u32, delay_cs: u16) 
 /// Write one frame as a PNG (e.g. the last one, as the paper's still figure).
 pub fn write_frame_png(anim: &SampleAnimation, index: usize, path: &Path, size: u32) -> Result<(), ReportError> {
     let index = index.min(anim.frames.len().saturating_sub(1));
-    let rgb = render_rgb(&FramePlot { anim, index }, (size, size))
+    let rgb = render_rgb(&FramePlot { anim, index, steps_in_title: true }, (size, size))
         .map_err(|e| ReportError::Draw { path: path.display().to_string(), message: e.0 })?;
     write_png(path, size, size, &rgb)
 }

@@ -72,6 +72,7 @@ pub fn render_markdown(r: &ReproduceResults, figures: &[(String, String)], gif: 
     write_scalability(&mut s, r, &figures);
     write_convergence(&mut s, r, &figures);
     super::uncertainty::write_section(&mut s, r, figures.0);
+    super::objects::write_sections(&mut s, r, figures.0);
     write_animation(&mut s, gif);
     write_saved_models(&mut s, r);
     write_footer(&mut s);
@@ -597,7 +598,8 @@ pub fn write_report(r: &ReproduceResults, dir: &Path, animation: Option<&SampleA
     let json = serde_json::to_string_pretty(r)
         .map_err(|e| ReportError::Encode { path: json_path.display().to_string(), message: e.to_string() })?;
     std::fs::write(&json_path, json).map_err(io_err(&json_path))?;
-    let figures = write_figures(r, dir)?;
+    let mut figures = write_figures(r, dir)?;
+    figures.extend(super::objects::write_files(r, dir)?);
     let gif = match animation {
         Some(a) => {
             write_gif(a, &dir.join("sample_run.gif"), 420, 12)?;

@@ -17,6 +17,7 @@ mod fcn;
 pub mod figure_set;
 pub mod figures;
 pub mod markdown;
+pub mod objects;
 mod uncertainty;
 
 pub use crate::experiments::results::{ModelId, ReproduceResults, ReproduceSettings};
@@ -149,9 +150,12 @@ mod tests {
             assert!(md.contains(needle), "report.md lacks {needle}");
         }
         assert!(md.contains("## Uncertainty") && md.contains("uncertainty_calibration.png"), "the uncertainty section");
+        assert!(md.contains("## Moving objects") && md.contains("## Several objects"), "issue 18's sections");
+        assert_eq!(r.moving_objects.as_ref().map(|m| m.runs.len()), Some(2), "carried and reset");
         for f in ["results.json", "models_boxplot.svg", "faults_zeroed.png", "scalability.png", "convergence.png"] {
             assert!(dir.join(f).exists(), "{f} written");
         }
+        assert!(dir.join("moving_object.gif").exists() && dir.join("several_objects.png").exists());
         // results.json is plain JSON (a value that is not a number, e.g. the sd of one value, is null).
         let back: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();

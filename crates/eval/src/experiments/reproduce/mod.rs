@@ -15,6 +15,7 @@ use ncasense_baseline::CnnModel;
 use ncasense_model::NcaModel;
 
 mod fcn_stage;
+mod objects_stage;
 mod pipeline;
 mod stages;
 mod uncertainty_stage;
@@ -265,6 +266,8 @@ pub fn reproduce_on(
     let scalability = pipeline::measure_scalability(settings, &trained.scale_model, &mut stage);
     let (fcn, fcns) = fcn_stage::measure_fcn(settings, &data, &mut stage)?;
     let (convergence, animation) = pipeline::measure_convergence(settings, &data, &trained.ncas, &mut stage)?;
+    let moving_objects = objects_stage::measure_moving(settings, &data, &trained.ncas, &[], &mut stage)?;
+    let several_objects = Some(objects_stage::measure_several(settings, &trained.scale_model, &mut stage)?);
     let cnn_train_step_ms = pipeline::time_cnn_step(settings, &mut stage);
     let targets = pipeline::check_targets(&data, &accuracy, &faults, &scalability);
     drop(predictors);
@@ -300,6 +303,8 @@ pub fn reproduce_on(
         skipped: data.skipped.clone(),
         saved_models,
         fcn: Some(fcn),
+        moving_objects,
+        several_objects,
     };
     Ok(Reproduction {
         results,

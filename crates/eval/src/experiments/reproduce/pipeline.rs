@@ -74,19 +74,24 @@ pub(super) fn prepare_data(
     }
 }
 
+/// The twin a run generates its data set from (its objects, seed and board).
+pub(super) fn twin_options(settings: &ReproduceSettings) -> GenerateOptions {
+    GenerateOptions {
+        placements_scale: settings.placements_scale,
+        samples_per_placement: settings.samples_per_placement,
+        ..if settings.quick {
+            GenerateOptions::quick(stage_seed(settings.seed, 10))
+        } else {
+            GenerateOptions::paper(stage_seed(settings.seed, 10))
+        }
+    }
+}
+
 /// Stage 1 on the twin.
 fn prepare_twin_data(settings: &ReproduceSettings, stage: &mut Stage<'_>) -> Result<PreparedData, ReproduceError> {
     let seed = settings.seed;
     stage.start("data set (board twin)", 2);
-    let opts = GenerateOptions {
-        placements_scale: settings.placements_scale,
-        samples_per_placement: settings.samples_per_placement,
-        ..if settings.quick {
-            GenerateOptions::quick(stage_seed(seed, 10))
-        } else {
-            GenerateOptions::paper(stage_seed(seed, 10))
-        }
-    };
+    let opts = twin_options(settings);
     let generated = generate(&opts)?;
     stage.progress.advance(1, "split by placement");
     let (train, test) = generated.dataset.split_by_placement(0.5, stage_seed(seed, 11))?;
