@@ -40,6 +40,39 @@ fn eval_scores_a_trained_model_on_a_data_set() {
     let (ok, text, err) = ncasense(&["eval", "--model", &path(&model), "--data", &path(&test), "--seed", "1"]);
     assert!(ok && text.contains(&format!("mean {mean:.3} mm")) && text.contains("object A"), "{text}{err}");
 
+    // train calibrated the model's 90 % radius on the training split; eval scores it.
+    let u = &v["uncertainty"];
+    assert!(
+        u["calibration"]["method"].is_string() && u["calibration"]["training_coverage"].as_f64() >= Some(0.899),
+        "{u}"
+    );
+    let coverage = u["coverage90"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&coverage) && u["mean_radius90"].as_f64() > Some(0.0), "{u}");
+    let curve = u["curve"].as_array().unwrap();
+    assert_eq!(curve.len(), 12, "nominal 10 % to 99 %: {u}");
+    assert!(curve.iter().all(|p| p["nominal"].is_f64() && p["observed"].is_f64()), "{u}");
+    assert!(text.contains("observed coverage at nominal 50 %: ") && text.contains("95 %: "), "{text}");
+    // infer states the radius of a calibrated model.
+    let reading = "0 0 1.5 0 0 10 80 20 0 30 170 40 0 5 30 5\n";
+    let readings = dir.join("r.csv");
+    std::fs::write(&readings, reading).unwrap();
+    let (ok, out, err) = ncasense(&["infer", "--model", &path(&model), "--readings", &path(&readings)]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out}{err}"));
+    assert!(ok && v["radius90"].as_f64() > Some(0.0) && v["spread"].is_f64(), "{v}");
+    // An existing file is calibrated by eval --calibrate-on into a new file; the original stays.
+    let again = dir.join("again.safetensors");
+    let calibrate = ["--calibrate-on", &path(&train), "--calibrated-out", &path(&again)];
+    let (ok, out, err) =
+        ncasense(&[&["eval", "--model", &path(&model), "--data", &path(&test), "--json"][..], &calibrate].concat());
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out}"));
+    assert!(v["uncertainty"]["coverage90"].is_f64(), "{v}");
+    let loaded = ncasense::model::io::load(&again, &Default::default()).unwrap();
+    assert!(loaded.model.config.uncertainty.is_some() && loaded.info.metadata.contains_key("ncasense_training"));
+    let (ok, _, err) =
+        ncasense(&["eval", "--model", &path(&model), "--data", &path(&test), "--calibrate-on", &path(&train)]);
+    assert!(!ok && err.contains("--calibrated-out"), "{err}");
+
     let (ok, _, err) =
         ncasense(&["eval", "--model", &path(&model), "--data", &path(&test), "--readings", "uncalibrated"]);
     assert!(ok, "{err}");

@@ -88,6 +88,8 @@ fn one_reading_gives_an_object_several_an_array() {
     let r2 = line(&[50.0; 16]);
     let v = ok_json(&infer(&["--model", m, "--steps", "3"], &r1));
     assert!(v.is_object() && v["agents"].as_array().unwrap().len() == 16);
+    // The kit's model has no calibration: the agents' spread, but no stated radius.
+    assert!(v["radius90"].is_null() && v["spread"].as_f64().is_some_and(|s| s > 0.0), "{v}");
     let text = format!("# two readings\n{r1}\n\n{r2}  # second\n");
     let v = ok_json(&infer(&["--model", m, "--steps", "3"], &text));
     assert_eq!(v.as_array().unwrap().len(), 2);

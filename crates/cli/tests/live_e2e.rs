@@ -303,7 +303,16 @@ fn a_saved_model_runs_live_exactly_as_the_agent_rule_does() {
 
     let dir = temp_dir("model");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
-    let model = NcaModel::random(NcaConfig::paper_absolute(), 0.05, &mut rng);
+    let mut model = NcaModel::random(NcaConfig::paper_absolute(), 0.05, &mut rng);
+    // A calibrated model states its 90 % radius on every line: floor + scale * spread.
+    model.config.uncertainty = Some(ncasense::model::CalibratedUncertainty {
+        method: ncasense::model::CalibrationMethod::Affine,
+        scale: 2.0,
+        floor: 1.5,
+        nominal_coverage: 0.9,
+        training_coverage: 0.9,
+        samples: 100,
+    });
     let path = dir.join("model.safetensors");
     ncasense::model::io::save(&model, &path).unwrap();
     let capture = dir.join("capture.bin");
@@ -333,6 +342,8 @@ fn a_saved_model_runs_live_exactly_as_the_agent_rule_does() {
         let printed: Vec<f32> = l["estimates"].as_array().unwrap().iter().flat_map(f32s).collect();
         let expected: Vec<f32> = agents.estimates().unwrap().into_iter().flatten().collect();
         assert_eq!(printed, expected, "seq {}", l["seq"]);
+        let (spread, radius) = (l["spread"].as_f64().unwrap(), l["radius90"].as_f64().unwrap());
+        assert!(spread >= 0.0 && (radius - (1.5 + 2.0 * spread)).abs() < 1e-3, "seq {}: {spread} {radius}", l["seq"]);
         compared += 1;
     }
     assert_eq!(compared, 25);

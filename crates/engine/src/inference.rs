@@ -176,10 +176,6 @@ pub struct BoardEstimate {
     /// The global estimate (mean over agents; for the relative variant over contact cells, `None`
     /// without contact).
     pub mean: Option<[f32; 2]>,
-    /// Steps run.
-    #[serde(skip)]
-    pub steps: usize,
-}
     /// RMS distance of the counted agents' estimates from `mean`
     /// ([`Readout::board_estimate_with_spread`](ncasense_agent::Readout::board_estimate_with_spread));
     /// `None` with `mean`.
@@ -188,6 +184,10 @@ pub struct BoardEstimate {
     /// spread by the model's calibration ([`ncasense_model::CalibratedUncertainty`]); `None`
     /// (JSON `null`) for an uncalibrated model or without `mean`.
     pub radius90: Option<f32>,
+    /// Steps run.
+    #[serde(skip)]
+    pub steps: usize,
+}
 
 /// A model bound to a board size, checked to fit it.
 #[derive(Clone, Debug)]
