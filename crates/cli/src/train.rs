@@ -13,6 +13,7 @@ use ncasense::engine::LossKind;
 use ncasense::experiments::evaluate::EvaluateOptions;
 use ncasense::experiments::{evaluate_saved, finish_training, train_cnn_model, train_fcn_model, SavedModel, ScoredSet};
 use ncasense::model::{NcaConfig, StepRange};
+use ncasense::train::motion::train_motion;
 use ncasense::train::scalability::{scalability_data, ScalabilityConfig};
 use ncasense::train::synthetic::{disc_press, DiscPressConfig};
 use ncasense::train::{train_with_plan, LossCurve, TrainConfig, TrainError, TrainProtocol};
@@ -114,6 +115,12 @@ pub struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub motion: ncasense::train::motion::MotionArgs,
+    /// Fault-aware NCA training (a departure from the paper): rates per training sample and cell,
+    /// e.g. `dead=0.1,zeroed=0.1,stuck=0.05,drift=0.05,drop=0.05` or that as JSON (README "Fault-aware training").
+    #[arg(long)]
+    pub faults: Option<ncasense::train::FaultRates>,
 }
 
 impl TrainArgs {
@@ -156,6 +163,7 @@ fn flag_of(setting: &str) -> &'static str {
         "steps" => "--steps",
         "nca_steps" => "--min-steps/--max-steps",
         "fire_rate" => "--fire-rate",
+        "faults" => "--faults",
         "adam" => "--lr",
         "reading_scale_target" | "schedule" | "ema_decay" => "--protocol",
         _ => "a setting",
@@ -173,6 +181,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let nca_only = matches!(args.variant, Variant::Relative) || args.loss != LossKind::Mse;
     if matches!(args.model, ModelArg::Cnn) && nca_only {
         bail!("--model cnn trains the paper's centralized CNN: the absolute variant with the MSE loss only");
+    }
+    if args.faults.is_some() && !matches!(args.model, ModelArg::Nca) {
+        bail!("--faults is fault-aware training of the NCA (--model nca)");
     }
     let mut config = match args.variant {
         Variant::Absolute => NcaConfig::paper_absolute(),
@@ -257,8 +268,16 @@ fn train_nca(
         loss: args.loss,
         adam: ncasense::train::AdamConfig { learning_rate: args.lr, ..Default::default() },
         fire_rate: args.fire_rate,
+        faults: args.faults.unwrap_or_default(),
         ..plan.config
     };
+    if args.motion.motion_data.is_some() {
+        let readings = (args.readings.kind(), args.readings.threshold);
+        let t =
+            train_motion(&args.motion, config, &plan.config, &data.set, readings, |r| bar.set_position(r.step as u64))?;
+        t.save(&args.out)?;
+        return Ok((SavedModel::Nca(t.model), t.curve));
+    }
     let mut trained = train_with_plan(config, &plan, &data.set, |r| {
         bar.set_position(r.step as u64);
         if r.step % 10 == 0 || r.step == r.total {

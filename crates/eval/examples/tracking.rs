@@ -3,8 +3,8 @@
 //! to frame (as `ncasense live`) or reset every frame.
 //!
 //!     cargo run --release -p ncasense-eval --example tracking [-- --model FILE] [--save FILE]
-//!         [--seed N] [--train-steps N] [--path line|circle|walk] [--sequences N] [--frames N]
-//!         [--json]
+//!         [--motion-model FILE] [--seed N] [--train-steps N] [--path line|circle|walk]
+//!         [--sequences N] [--frames N] [--json]
 //!
 //! Without `--model` it first trains the paper's NCA (5000 steps) on the train half of the
 //! paper-sized twin data set (calibrated readings); `--save FILE` keeps it for a later `--model`.
@@ -12,13 +12,15 @@
 //! the nine objects moving `--sequences` times (default 2) for `--frames` frames (default 100,
 //! 5 s at 20 Hz). The error is the mean distance between the board estimate and the true
 //! centre over the frames after the first second; the lag is the delay that best aligns the
-//! estimate with the truth. Prints a Markdown table (or one JSON object per point).
+//! estimate with the truth. `--motion-model FILE` (a model from `ncasense train --motion`)
+//! adds its rows, its state carried ("motion-trained"). Prints a Markdown table (or one JSON
+//! object per point).
 
 use std::time::Instant;
 
 use ncasense_data::motion::MotionKind;
 use ncasense_data::{generate, GenerateOptions, ReadingKind};
-use ncasense_eval::experiments::tracking::{markdown_table, tracking_table, TrackingSettings};
+use ncasense_eval::experiments::tracking::{markdown_table, tracking_table, Running, TrackingSettings};
 use ncasense_model::{NcaConfig, NcaModel};
 use ncasense_train::{PoolTrainer, TrainConfig, TrainingData};
 
@@ -53,6 +55,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let mut settings = TrackingSettings { seed, ..TrackingSettings::default() };
     settings.steps_per_frame.push(20);
+    if let Some(path) = value("--motion-model") {
+        settings.motion_model = Some(NcaModel::load(&path)?);
+        settings.runnings.push(Running::MotionTrained);
+    }
     if let Some(p) = value("--path") {
         settings.motion.kind = Some(p.parse::<MotionKind>()?);
     }

@@ -4,13 +4,15 @@
 //! wires this in and saves the result.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::{MotionConfig, MotionData, MotionError, MotionMetadata, MotionTrainer, MAX_STEPS_PER_FRAME, MAX_WINDOW};
+use crate::uncertainty::{calibrate, CalibrationOptions};
 use crate::{LossCurve, StepReport, TrainConfig, TrainingData};
+use ncasense_agent::Variant;
 use ncasense_data::{Dataset, ReadingKind};
 use ncasense_model::{NcaConfig, NcaModel};
 
@@ -53,6 +55,7 @@ impl Default for MotionArgs {
     }
 }
 
+#[cfg_attr(not(any(feature = "clap", test)), allow(dead_code))]
 fn bounded(s: &str, max: usize) -> Result<usize, String> {
     let v: usize = s.trim().parse().map_err(|_| format!("{s:?} is not a whole number"))?;
     if (1..=max).contains(&v) {
@@ -63,17 +66,20 @@ fn bounded(s: &str, max: usize) -> Result<usize, String> {
 }
 
 /// `--steps-per-frame`: `1..=MAX_STEPS_PER_FRAME`.
-pub fn steps_per_frame_flag(s: &str) -> Result<usize, String> {
+#[cfg_attr(not(any(feature = "clap", test)), allow(dead_code))]
+pub(crate) fn steps_per_frame_flag(s: &str) -> Result<usize, String> {
     bounded(s, MAX_STEPS_PER_FRAME)
 }
 
 /// `--window`: `1..=MAX_WINDOW`.
-pub fn window_flag(s: &str) -> Result<usize, String> {
+#[cfg_attr(not(any(feature = "clap", test)), allow(dead_code))]
+pub(crate) fn window_flag(s: &str) -> Result<usize, String> {
     bounded(s, MAX_WINDOW)
 }
 
 /// `--still-share`: a number in `0..=1`.
-pub fn still_share_flag(s: &str) -> Result<f32, String> {
+#[cfg_attr(not(any(feature = "clap", test)), allow(dead_code))]
+pub(crate) fn still_share_flag(s: &str) -> Result<f32, String> {
     match s.trim().parse::<f32>() {
         Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
         Ok(v) => Err(format!("{v}: accepted range is 0..=1")),
@@ -97,21 +103,32 @@ impl MotionTrained {
     pub fn metadata(&self) -> BTreeMap<String, String> {
         self.motion.to_metadata()
     }
+
+    /// Write the model with its metadata: a normal model file that every command runs.
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), MotionError> {
+        let path = path.as_ref();
+        ncasense_model::io::save_with_metadata(&self.model, path, &self.metadata()).map_err(|e| MotionError::Read {
+            what: "writing the model",
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
+    }
 }
 
-/// What `train --motion` does: the sequences of `args.motion_data` (readings of `kind`, below
-/// `threshold` set to 0), the static samples `still`, the pool trainer's settings `train`
+/// What `train --motion` does: the sequences of `args.motion_data` (`readings`: the kind, and
+/// the threshold below which a reading is set to 0), the static samples `still`, the pool trainer's settings `train`
 /// (pool, batch, steps, Adam, seed, weight average), a fresh model of `model_config` or the
-/// weights of `args.init_model`; `progress` after each step.
+/// weights of `args.init_model`; `progress` after each step. The model's uncertainty radius
+/// is calibrated on `still` afterwards.
 pub fn train_motion(
     args: &MotionArgs,
     model_config: NcaConfig,
     train: &TrainConfig,
     still: &TrainingData,
-    kind: ReadingKind,
-    threshold: Option<f32>,
+    readings: (ReadingKind, Option<f32>),
     progress: impl FnMut(&StepReport),
 ) -> Result<MotionTrained, MotionError> {
+    let (kind, threshold) = readings;
     let dir = args.motion_data.clone().ok_or(MotionError::NoSequences)?;
     let read_error = |what, path: &PathBuf, e: &dyn std::fmt::Display| MotionError::Read {
         what,
@@ -125,8 +142,17 @@ pub fn train_motion(
         Some(path) => NcaModel::load(path).map_err(|e| read_error("--init-model", path, &e))?,
         None => NcaModel::new(model_config, &mut ChaCha8Rng::seed_from_u64(config.seed)),
     };
+    if model.config.variant != Variant::Absolute {
+        // The sequences' centres are millimetres; the relative variant is trained in tiles.
+        return Err(MotionError::Variant);
+    }
     let mut trainer = MotionTrainer::with_model(model, config, &data, Some(still))?;
     trainer.run(progress)?;
     let motion = trainer.metadata(args.init_model.as_ref().map(|p| p.display().to_string()));
-    Ok(MotionTrained { model: trainer.averaged_model(), curve: trainer.curve().clone(), motion })
+    let mut model = trainer.averaged_model();
+    // The stated 90 % radius, fitted again on the static samples (as `train` does for a
+    // static model; a fine-tuned model's inherited one no longer holds).
+    let options = CalibrationOptions { seed: config.seed, ..Default::default() };
+    model.config.uncertainty = Some(calibrate(&model, still, &options)?);
+    Ok(MotionTrained { model, curve: trainer.curve().clone(), motion })
 }

@@ -254,6 +254,12 @@ pub enum MotionError {
         /// Why.
         message: String,
     },
+    /// The uncertainty radius could not be calibrated.
+    #[error(transparent)]
+    Calibration(#[from] crate::uncertainty::CalibrationError),
+    /// Motion training from a data set is for the absolute variant.
+    #[error("--motion trains the absolute variant (the sequences' centres are in mm); use --variant absolute")]
+    Variant,
     /// The `ncasense_motion` metadata is not valid JSON of [`MotionMetadata`].
     #[error("metadata key ncasense_motion: {0}")]
     BadMetadata(String),

@@ -37,6 +37,9 @@ pub enum Running {
     Carried,
     /// Fresh initial state from each frame's readings, then `N` steps.
     Reset,
+    /// A model trained for motion ([`TrackingSettings::motion_model`], `ncasense train
+    /// --motion`), its state carried as [`Running::Carried`].
+    MotionTrained,
 }
 
 impl Running {
@@ -45,6 +48,7 @@ impl Running {
         match self {
             Running::Carried => "carried",
             Running::Reset => "reset",
+            Running::MotionTrained => "motion-trained",
         }
     }
 }
@@ -165,7 +169,7 @@ pub fn run_tracks(
         let readings = frame_readings(k);
         match running {
             Running::Reset => state = engine.initial_states(shape, &readings)?,
-            Running::Carried => {
+            Running::Carried | Running::MotionTrained => {
                 for (g, r) in readings.iter().enumerate() {
                     state[g * c + v] = *r;
                 }
@@ -244,6 +248,8 @@ pub struct TrackingSettings {
     /// Steps per frame of the reference run (reset every frame) that [`agents_lag`] compares
     /// with; `None`: no agents' lag.
     pub reference_steps: Option<usize>,
+    /// The model that [`Running::MotionTrained`] runs (the static model runs the others).
+    pub motion_model: Option<NcaModel>,
 }
 
 impl Default for TrackingSettings {
@@ -265,6 +271,7 @@ impl Default for TrackingSettings {
             search: LagSearch::default(),
             seed: 1,
             reference_steps: Some(20),
+            motion_model: None,
         }
     }
 }
@@ -295,9 +302,16 @@ pub fn tracking_table(
             None => None,
         };
         for &running in &settings.runnings {
+            let runner = match (running, &settings.motion_model) {
+                (Running::MotionTrained, Some(m)) => m,
+                (Running::MotionTrained, None) => {
+                    return Err(TrackingError::Setting("the motion-trained run needs a motion model".into()))
+                }
+                _ => model,
+            };
             for &n in &settings.steps_per_frame {
                 let mut t = tracks.clone();
-                run_tracks(model, rows, cols, &mut t, running, n, settings.seed)?;
+                run_tracks(runner, rows, cols, &mut t, running, n, settings.seed)?;
                 let mut p = score_tracks(&t, running, n, speed, settings.search)?;
                 p.agents_lag = reference.as_ref().and_then(|r| agents_lag(&t, r, settings.search));
                 out.push(p);

@@ -151,3 +151,30 @@ fn the_table_has_one_cell_per_point() {
     assert_eq!(lines[2], "| 0 | carried | 2.0 mm / - | 2.0 mm / - |");
     assert_eq!(lines[3], "| 50 | reset | 2.0 mm / 120 ms (60 ms) | |");
 }
+
+#[test]
+fn the_motion_trained_run_runs_the_motion_model_carried() {
+    use ncasense_board::objects::catalogue_object;
+    let twin = GenerateOptions { objects: vec![catalogue_object("A").unwrap()], ..GenerateOptions::quick(2) };
+    let model = NcaModel::new(NcaConfig::paper_absolute(), &mut ChaCha8Rng::seed_from_u64(3));
+    let other = NcaModel::new(NcaConfig::paper_absolute(), &mut ChaCha8Rng::seed_from_u64(4));
+    let mut settings = TrackingSettings {
+        speeds_mm_s: vec![50.0],
+        steps_per_frame: vec![2],
+        runnings: vec![Running::Carried, Running::MotionTrained],
+        reference_steps: None,
+        ..TrackingSettings::default()
+    };
+    settings.motion.frames = 30;
+    let e = tracking_table(&model, &twin, &settings).unwrap_err();
+    assert!(e.to_string().contains("needs a motion model"), "{e}");
+    settings.motion_model = Some(model.clone());
+    let same = tracking_table(&model, &twin, &settings).unwrap();
+    assert_eq!(same[1].running, Running::MotionTrained);
+    assert_eq!(same[0].mean_error_mm, same[1].mean_error_mm, "the same model carried: the same run");
+    settings.motion_model = Some(other);
+    let differs = tracking_table(&model, &twin, &settings).unwrap();
+    assert_eq!(differs[0], same[0]);
+    assert_ne!(differs[1].mean_error_mm, same[1].mean_error_mm, "the motion model runs the third way");
+    assert!(markdown_table(&differs).contains("| 50 | motion-trained |"));
+}
