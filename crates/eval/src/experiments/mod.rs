@@ -7,6 +7,7 @@
 pub mod bench;
 pub mod engine_predictor;
 pub mod evaluate;
+pub mod fault_training;
 pub mod faults;
 pub mod fcn;
 pub mod int8_cost;

@@ -371,6 +371,10 @@ pub struct ReproduceResults {
     /// beside the NCA and the CNN, and the scalability protocol (`None` in older results).
     #[serde(default)]
     pub fcn: Option<super::fcn::FcnResults>,
+    /// The calibrated NCA trained with faults (a departure from the paper) beside the one
+    /// trained without (`None` in older results).
+    #[serde(default)]
+    pub fault_training: Option<super::fault_training::FaultTrainingResults>,
     /// Moving objects on the twin: error and lag against speed per run (`None` on a user's
     /// data set and in older results).
     #[serde(default)]

@@ -51,12 +51,13 @@ pub fn write_figures(r: &ReproduceResults, dir: &Path) -> Result<Vec<(String, St
 
     // Fault curves: the paper's zeroed readings for every model, with the paper's points.
     let cells = (r.data.rows * r.data.cols) as f64;
-    let zeroed: Vec<CurveSeries> = r
+    let mut zeroed: Vec<CurveSeries> = r
         .faults
         .iter()
         .filter(|c| c.curve.kind == "zeroed")
         .map(|c| curve_series(c.model.label(), &c.curve, 1.0))
         .collect();
+    zeroed.extend(super::fault_training::zeroed_series(r));
     if !zeroed.is_empty() {
         let p = CurvePlot {
             title: format!("Fault tolerance: k of {cells} readings set to 0"),
@@ -94,6 +95,10 @@ pub fn write_figures(r: &ReproduceResults, dir: &Path) -> Result<Vec<(String, St
             save(&p, &dir.join(&stem), FIG)?;
             put(&format!("{}: zeroed, stuck, drifting coils and dead agents", nca(data).label()), &stem);
         }
+    }
+
+    if let Some(caption) = super::fault_training::write_figure(r, dir, FIG)? {
+        put(&caption, super::fault_training::FIGURE);
     }
 
     // Noise curves.

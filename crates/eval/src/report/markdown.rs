@@ -473,6 +473,8 @@ fn write_faults(s: &mut String, r: &ReproduceResults, figures: &FigureLinks<'_>)
         }
         figures.embed(s, &format!("faults_kinds_{}", nca.slug()));
     }
+    super::fault_training::write_section(s, r);
+    figures.embed(s, super::fault_training::FIGURE);
 }
 
 /// The noise curves, multiplicative and additive.

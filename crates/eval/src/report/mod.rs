@@ -13,6 +13,7 @@ use std::sync::Once;
 use thiserror::Error;
 
 pub mod animation;
+mod fault_training;
 mod fcn;
 pub mod figure_set;
 pub mod figures;
@@ -133,6 +134,9 @@ mod tests {
         assert_eq!(r.scalability.len(), settings.scale_sizes.len());
         assert_eq!(r.scalability[2].mode, crate::experiments::ScaleMode::Window);
         assert_eq!(r.convergence.len(), 2);
+        let ft = r.fault_training.as_ref().expect("the fault-aware NCA");
+        assert_eq!((ft.curves.len(), ft.training.len()), (4, 2), "every fault kind; the other NCAs' runs");
+        assert!(ft.curves.iter().all(|c| c.points.len() == 17));
         assert_eq!(r.uncertainty.len(), 2, "both NCAs calibrated");
         let calibrated = |u: &crate::experiments::uncertainty::ReportedUncertainty| {
             u.test.curve.len() == 12 && u.methods[0].calibration.training_coverage >= 0.9
@@ -156,6 +160,7 @@ mod tests {
             assert!(dir.join(f).exists(), "{f} written");
         }
         assert!(dir.join("moving_object.gif").exists() && dir.join("several_objects.png").exists());
+        assert!(md.contains("Fault-aware training") && dir.join("faults_training.png").exists(), "fault-aware NCA");
         // results.json is plain JSON (a value that is not a number, e.g. the sd of one value, is null).
         let back: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();

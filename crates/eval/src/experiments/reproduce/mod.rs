@@ -14,6 +14,7 @@ use super::scalability::ScaleSettings;
 use ncasense_baseline::CnnModel;
 use ncasense_model::NcaModel;
 
+mod fault_stage;
 mod fcn_stage;
 mod objects_stage;
 mod pipeline;
@@ -265,6 +266,7 @@ pub fn reproduce_on(
     let noise = pipeline::measure_noise(settings, &data, &predictors, &mut stage)?;
     let scalability = pipeline::measure_scalability(settings, &trained.scale_model, &mut stage);
     let (fcn, fcns) = fcn_stage::measure_fcn(settings, &data, &mut stage)?;
+    let fault_training = fault_stage::measure_fault_training(settings, &data, &mut stage)?;
     let (convergence, animation) = pipeline::measure_convergence(settings, &data, &trained.ncas, &mut stage)?;
     let moving_objects = objects_stage::measure_moving(settings, &data, &trained.ncas, &[], &mut stage)?;
     let several_objects = Some(objects_stage::measure_several(settings, &trained.scale_model, &mut stage)?);
@@ -303,6 +305,7 @@ pub fn reproduce_on(
         skipped: data.skipped.clone(),
         saved_models,
         fcn: Some(fcn),
+        fault_training: Some(fault_training),
         moving_objects,
         several_objects,
     };

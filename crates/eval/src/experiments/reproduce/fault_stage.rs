@@ -1,0 +1,112 @@
+//! The stage of [`super::reproduce`] that trains the fault-aware NCA (a departure from the
+//! paper, [`crate::experiments::fault_training`]): the calibrated NCA's training (the paper's
+//! protocol, its steps, restarts and validation) with [`REPORT_FAULT_RATES`] drawn per
+//! training sample, then the accuracy stage's test samples and the fault stage's kinds and
+//! counts, so the report sets its curves beside those of the NCA trained without faults.
+
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::pipeline::PreparedData;
+use super::stages::{best_of_restarts, mean_of, run_name, stage_seed, Stage};
+use super::ReproduceError;
+use crate::experiments::engine_predictor::EngineNca;
+use crate::experiments::fault_training::{FaultTrainingResults, REPORT_FAULT_RATES};
+use crate::experiments::faults::FaultKind;
+use crate::experiments::protocols::{self, all_fault_counts, pick_samples};
+use crate::experiments::results::{DataKind, ReproduceSettings, TrainingSummary};
+use ncasense_model::{NcaConfig, NcaModel};
+use ncasense_train::{PoolTrainer, TrainConfig, TrainProtocol, TrainingData};
+
+/// Train the fault-aware calibrated NCA and measure it (see the module docs).
+pub(super) fn measure_fault_training(
+    settings: &ReproduceSettings,
+    data: &PreparedData,
+    stage: &mut Stage<'_>,
+) -> Result<FaultTrainingResults, ReproduceError> {
+    let seed = settings.seed;
+    // The calibrated data (the first kind when the data hold only the other).
+    let i = data.kinds.iter().position(|k| k.0 == DataKind::Calibrated).unwrap_or(0);
+    let set = &data.train_sets[i];
+    let td = TrainingData::new(set.rows, set.cols, set.readings.clone(), set.targets.clone())
+        .map_err(ncasense_train::TrainError::from)?;
+    let mut config = NcaConfig::paper_absolute();
+    config.pitch = data.pitch;
+    let label = format!("NCA {} fault-aware (departure)", data.kinds[i].0.name());
+    let mut val_rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 19));
+    let val_indices =
+        data.val_sets.first().map(|v| pick_samples(v.len(), 500.min(v.len()), &mut val_rng)).unwrap_or_default();
+    let mut training = Vec::new();
+    let model = best_of_restarts(data.restarts, &mut training, |r| {
+        let name = run_name(&label, data.restarts, r);
+        // The calibrated NCA's seeds: the same runs, with faults.
+        let run_seed = stage_seed(seed, 20 + i as u64 + 100 * r as u64);
+        let (m, mut s) = train(&name, config, &td, settings.nca_train_steps, run_seed, stage)?;
+        if let Some(v) = data.val_sets.get(i) {
+            let p = EngineNca::new(&m, set.rows, set.cols)?;
+            s.validation_error = Some(protocols::accuracy(&p, v, &val_indices, data.pitch, &mut val_rng)?.summary.mean);
+        }
+        Ok((m, s))
+    })?;
+    let p = EngineNca::new(&model, set.rows, set.cols)?;
+    let test = &data.test_sets[i];
+    // The accuracy stage's test samples: its generator's first draw.
+    let indices = pick_samples(
+        data.test_sets[0].len(),
+        settings.accuracy_samples,
+        &mut ChaCha8Rng::seed_from_u64(stage_seed(seed, 50)),
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 65));
+    let accuracy = protocols::accuracy(&p, test, &indices, data.pitch, &mut rng)?;
+    let ks = all_fault_counts(set.rows * set.cols);
+    let scale = data.scales[i];
+    let kinds = [
+        FaultKind::Zeroed,
+        FaultKind::Stuck { value: (settings.stuck_fraction as f64 * scale) as f32 },
+        FaultKind::Drift { offset: (settings.drift_fraction as f64 * scale) as f32 },
+        FaultKind::DeadAgent,
+    ];
+    stage.start("fault tolerance of the fault-aware NCA", kinds.len() as u64);
+    let mut curves = Vec::new();
+    for kind in kinds {
+        curves.push(protocols::fault_curve(&p, test, kind, &ks, settings.trials, &mut rng)?);
+        stage.progress.advance(1, kind.name());
+    }
+    let at3 = curves[0].points.iter().find(|q| q.level == 3.0).map_or(f64::NAN, |q| q.summary.mean);
+    stage.done(&format!("{label}: {:.2} mm, {at3:.2} mm at 3 zeroed", accuracy.summary.mean));
+    Ok(FaultTrainingResults { rates: REPORT_FAULT_RATES, training, accuracy, curves })
+}
+
+/// One run of the paper's protocol with [`REPORT_FAULT_RATES`].
+fn train(
+    name: &str,
+    config: NcaConfig,
+    data: &TrainingData,
+    steps: usize,
+    seed: u64,
+    stage: &mut Stage<'_>,
+) -> Result<(NcaModel, TrainingSummary), ReproduceError> {
+    stage.start(&format!("train {name}"), steps as u64);
+    let t0 = Instant::now();
+    let cfg = TrainConfig { steps, faults: REPORT_FAULT_RATES, ..TrainProtocol::Paper.plan(seed).config };
+    let mut trainer = PoolTrainer::new(config, cfg, data)?;
+    let mut losses = Vec::with_capacity(steps);
+    let progress = &mut *stage.progress;
+    trainer.run(|r| {
+        losses.push(r.loss);
+        progress.advance(1, "");
+    })?;
+    let summary = TrainingSummary {
+        model: name.to_string(),
+        steps,
+        seconds: t0.elapsed().as_secs_f64(),
+        first_loss: mean_of(&losses[..losses.len().min(100)]),
+        final_loss: mean_of(&losses[losses.len().saturating_sub(100)..]),
+        validation_error: None,
+        selected: false,
+    };
+    stage.done(&format!("{name}: final loss {:.3} in {:.1} s", summary.final_loss, summary.seconds));
+    Ok((trainer.into_model(), summary))
+}
