@@ -17,6 +17,14 @@ fn f2(v: f64) -> String {
     }
 }
 
+fn f3(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.3}")
+    } else {
+        "–".into()
+    }
+}
+
 /// Seconds in the unit that reads best (µs, ms or s).
 fn duration(seconds: f64) -> String {
     if !seconds.is_finite() {
@@ -76,7 +84,11 @@ pub(super) fn write_scalability(s: &mut String, r: &ReproduceResults) {
          distribution. Up to {} its errors are those of the whole board, streamed row by row (memory linear in the \
          board's width); beyond, of the window around the contact with the model's margin, which is exact (a test \
          checks it; the largest gap to the whole board on the timed boards is shown). Whole-board time: one estimate \
-         of every cell, single thread; the NCA's time is one sample's run as stepped above, {} steps.\n",
+         of every cell, single thread; the NCA's time is one sample's run as stepped above, {} steps. Read the errors \
+         with care: a grid-placed tetromino's centre is the mean of its contact cells, so equal weights and zero \
+         offsets are already exact here (as the NCA's global estimate of agents that learned nothing would be); the \
+         table shows that the FCN keeps what it learned on 8x8 on every board and what a centralized estimate costs \
+         as the board grows, not that it senses better.\n",
         r.settings.scale_sizes.iter().copied().filter(|&n| f.scalability.iter().any(|p| p.size == n && p.mode == ScaleMode::Dense)).max().unwrap_or(0),
         r.settings.max_steps
     );
@@ -91,9 +103,9 @@ pub(super) fn write_scalability(s: &mut String, r: &ReproduceResults) {
             s,
             "| {} | {} ± {} | {} | {} | {} | {} | {} | {} |",
             p.size,
-            f2(p.error_tiles.mean),
-            f2(p.error_tiles.sd),
-            nca.map_or("–".into(), |q| format!("{} ± {}", f2(q.error_tiles.mean), f2(q.error_tiles.sd))),
+            f3(p.error_tiles.mean),
+            f3(p.error_tiles.sd),
+            nca.map_or("–".into(), |q| format!("{} ± {}", f3(q.error_tiles.mean), f3(q.error_tiles.sd))),
             match p.mode {
                 ScaleMode::Dense => "whole board",
                 ScaleMode::Window => "contact window",
