@@ -154,15 +154,7 @@ impl Readout {
     /// If `states` is shorter than `geometry.cells() * channels` or `alive` shorter than
     /// `geometry.cells()`.
     pub fn board_estimate(&self, geometry: &BoardGeometry, states: &[f32], alive: Option<&[bool]>) -> Option<[f32; 2]> {
-        let c = self.layout.channels();
-        let mut mean = EstimateMean::new();
-        for cell in 0..geometry.cells() {
-            let state = &states[cell * c..(cell + 1) * c];
-            if alive.is_none_or(|a| a[cell]) && self.counts(state) {
-                mean.add(self.agent_estimate(geometry.position(cell), state));
-            }
-        }
-        mean.mean()
+        self.counted(geometry, states, alive).mean()
     }
 
     /// [`Readout::board_estimate`] with the spread of the counted agents' estimates around it
@@ -176,6 +168,11 @@ impl Readout {
         states: &[f32],
         alive: Option<&[bool]>,
     ) -> Option<SpreadEstimate> {
+        self.counted(geometry, states, alive).with_spread()
+    }
+
+    /// The running mean of the estimates of the agents that count (alive and active).
+    fn counted(&self, geometry: &BoardGeometry, states: &[f32], alive: Option<&[bool]>) -> EstimateMean {
         let c = self.layout.channels();
         let mut mean = EstimateMean::new();
         for cell in 0..geometry.cells() {
@@ -184,7 +181,7 @@ impl Readout {
                 mean.add(self.agent_estimate(geometry.position(cell), state));
             }
         }
-        mean.with_spread()
+        mean
     }
 }
 

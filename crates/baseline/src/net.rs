@@ -62,7 +62,7 @@ impl<T: Float> Workspace<T> {
 
 /// Dot product with eight independent accumulators (so it vectorises without fast-math).
 #[inline]
-fn dot<T: Float>(a: &[T], b: &[T]) -> T {
+pub(crate) fn dot<T: Float>(a: &[T], b: &[T]) -> T {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
     let mut acc = [T::zero(); 8];
@@ -82,7 +82,7 @@ fn dot<T: Float>(a: &[T], b: &[T]) -> T {
 
 /// `y += alpha * x`.
 #[inline]
-fn axpy<T: Float>(alpha: T, x: &[T], y: &mut [T]) {
+pub(crate) fn axpy<T: Float>(alpha: T, x: &[T], y: &mut [T]) {
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi = *yi + alpha * *xi;
     }

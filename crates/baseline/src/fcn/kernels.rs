@@ -11,33 +11,7 @@ use num_traits::Float;
 
 use super::{cell_centre, FcnConfig, HEAD_OUTPUTS};
 
-/// `y += alpha * x` (element-wise over the shorter of the two).
-#[inline]
-pub(crate) fn axpy<T: Float>(alpha: T, x: &[T], y: &mut [T]) {
-    for (yi, xi) in y.iter_mut().zip(x) {
-        *yi = *yi + alpha * *xi;
-    }
-}
-
-/// Dot product with eight independent accumulators (so it vectorises without fast-math).
-#[inline]
-fn dot<T: Float>(a: &[T], b: &[T]) -> T {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [T::zero(); 8];
-    let mut ca = a.chunks_exact(8);
-    let mut cb = b.chunks_exact(8);
-    for (x, y) in (&mut ca).zip(&mut cb) {
-        for i in 0..8 {
-            acc[i] = acc[i] + x[i] * y[i];
-        }
-    }
-    let mut tail = T::zero();
-    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
-        tail = tail + *x * *y;
-    }
-    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) + tail
-}
+use crate::net::{axpy, dot};
 
 /// One output row of a 3x3 convolution: `out[o][c] += Σ_i Σ_ky Σ_kx w[o][i][ky][kx] *
 /// in_ky[i][c + kx - 1]`, where `inputs[ky]` is input row `r + ky - 1` (`[cin][cols]`, `None`

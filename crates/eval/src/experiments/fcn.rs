@@ -170,11 +170,7 @@ mod tests {
     use ncasense_baseline::fcn::io::load_fcn;
     use ncasense_board::testdir::TestDir;
 
-    fn set(n: usize) -> TrainingData {
-        let readings: Vec<f32> = (0..n * 16).map(|i| ((i * 5) % 13) as f32).collect();
-        let targets: Vec<[f32; 2]> = (0..n).map(|i| [i as f32 * 3.0 - 9.0, 8.0 - i as f32 * 2.0]).collect();
-        TrainingData::new(4, 4, readings, targets).unwrap()
-    }
+    use crate::experiments::test_sets::ramp_set as set;
 
     #[test]
     fn a_trained_fcn_is_saved_with_its_settings_and_scores_as_a_predictor() {

@@ -185,13 +185,8 @@ mod tests {
     use super::*;
     use ncasense_model::NcaConfig;
     use ncasense_train::uncertainty::{calibrate, CalibrationOptions};
-    use ncasense_train::TrainingData;
 
-    fn set(n: usize) -> SampleSet {
-        let readings: Vec<f32> = (0..n * 16).map(|i| ((i * 13) % 9) as f32 * 10.0).collect();
-        let targets: Vec<[f32; 2]> = (0..n).map(|i| [i as f32 * 5.0 - 20.0, 30.0 - i as f32 * 4.0]).collect();
-        TrainingData::new(4, 4, readings, targets).unwrap()
-    }
+    use crate::experiments::test_sets::spread_set as set;
 
     #[test]
     fn uncalibrated_models_state_no_radius_and_calibrated_ones_their_coverage() {

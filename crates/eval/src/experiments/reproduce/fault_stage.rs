@@ -4,21 +4,19 @@
 //! training sample, then the accuracy stage's test samples and the fault stage's kinds and
 //! counts, so the report sets its curves beside those of the NCA trained without faults.
 
-use std::time::Instant;
-
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::pipeline::PreparedData;
-use super::stages::{best_of_restarts, mean_of, run_name, stage_seed, Stage};
+use super::stages::{best_of_restarts, run_name, stage_seed, train_nca_with_faults, Stage};
 use super::ReproduceError;
 use crate::experiments::engine_predictor::EngineNca;
 use crate::experiments::fault_training::{FaultTrainingResults, REPORT_FAULT_RATES};
 use crate::experiments::faults::FaultKind;
 use crate::experiments::protocols::{self, all_fault_counts, pick_samples};
-use crate::experiments::results::{DataKind, ReproduceSettings, TrainingSummary};
-use ncasense_model::{NcaConfig, NcaModel};
-use ncasense_train::{PoolTrainer, TrainConfig, TrainProtocol, TrainingData};
+use crate::experiments::results::{DataKind, ReproduceSettings};
+use ncasense_model::NcaConfig;
+use ncasense_train::TrainingData;
 
 /// Train the fault-aware calibrated NCA and measure it (see the module docs).
 pub(super) fn measure_fault_training(
@@ -43,7 +41,8 @@ pub(super) fn measure_fault_training(
         let name = run_name(&label, data.restarts, r);
         // The calibrated NCA's seeds: the same runs, with faults.
         let run_seed = stage_seed(seed, 20 + i as u64 + 100 * r as u64);
-        let (m, mut s) = train(&name, config, &td, settings.nca_train_steps, run_seed, stage)?;
+        let (m, mut s) =
+            train_nca_with_faults(&name, config, &td, settings.nca_train_steps, run_seed, REPORT_FAULT_RATES, stage)?;
         if let Some(v) = data.val_sets.get(i) {
             let p = EngineNca::new(&m, set.rows, set.cols)?;
             s.validation_error = Some(protocols::accuracy(&p, v, &val_indices, data.pitch, &mut val_rng)?.summary.mean);
@@ -77,36 +76,4 @@ pub(super) fn measure_fault_training(
     let at3 = curves[0].points.iter().find(|q| q.level == 3.0).map_or(f64::NAN, |q| q.summary.mean);
     stage.done(&format!("{label}: {:.2} mm, {at3:.2} mm at 3 zeroed", accuracy.summary.mean));
     Ok(FaultTrainingResults { rates: REPORT_FAULT_RATES, training, accuracy, curves })
-}
-
-/// One run of the paper's protocol with [`REPORT_FAULT_RATES`].
-fn train(
-    name: &str,
-    config: NcaConfig,
-    data: &TrainingData,
-    steps: usize,
-    seed: u64,
-    stage: &mut Stage<'_>,
-) -> Result<(NcaModel, TrainingSummary), ReproduceError> {
-    stage.start(&format!("train {name}"), steps as u64);
-    let t0 = Instant::now();
-    let cfg = TrainConfig { steps, faults: REPORT_FAULT_RATES, ..TrainProtocol::Paper.plan(seed).config };
-    let mut trainer = PoolTrainer::new(config, cfg, data)?;
-    let mut losses = Vec::with_capacity(steps);
-    let progress = &mut *stage.progress;
-    trainer.run(|r| {
-        losses.push(r.loss);
-        progress.advance(1, "");
-    })?;
-    let summary = TrainingSummary {
-        model: name.to_string(),
-        steps,
-        seconds: t0.elapsed().as_secs_f64(),
-        first_loss: mean_of(&losses[..losses.len().min(100)]),
-        final_loss: mean_of(&losses[losses.len().saturating_sub(100)..]),
-        validation_error: None,
-        selected: false,
-    };
-    stage.done(&format!("{name}: final loss {:.3} in {:.1} s", summary.final_loss, summary.seconds));
-    Ok((trainer.into_model(), summary))
 }

@@ -14,7 +14,7 @@ use super::ReproduceError;
 use crate::experiments::fcn::{train_for_report, FcnAccuracy, FcnPredictor, FcnResults};
 use crate::experiments::protocols::{self, pick_samples};
 use crate::experiments::results::{ReproduceSettings, TrainingSummary};
-use crate::experiments::scalability::{fcn_scalability, ScaleSettings};
+use crate::experiments::scalability::fcn_scalability;
 use ncasense_baseline::FcnModel;
 use ncasense_train::scalability::{scalability_data, ScalabilityConfig};
 use ncasense_train::TrainingData;
@@ -62,13 +62,7 @@ pub(super) fn measure_fcn(
         stage,
     )?;
     training.push(summary);
-    let scale_settings = ScaleSettings {
-        sizes: settings.scale_sizes.clone(),
-        samples: settings.scale_samples,
-        agree_threshold: settings.agree_threshold,
-        max_steps: settings.max_steps,
-        dense_up_to: 100,
-    };
+    let scale_settings = super::pipeline::scale_settings(settings);
     stage.start("FCN scalability", scale_settings.sizes.len() as u64);
     let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 81));
     let progress = &mut *stage.progress;

@@ -470,19 +470,24 @@ pub(super) fn measure_noise(
     Ok(noise)
 }
 
+/// The scalability protocol's settings of a run (the NCA's and the FCN's).
+pub(super) fn scale_settings(settings: &ReproduceSettings) -> ScaleSettings {
+    ScaleSettings {
+        sizes: settings.scale_sizes.clone(),
+        samples: settings.scale_samples,
+        agree_threshold: settings.agree_threshold,
+        max_steps: settings.max_steps,
+        dense_up_to: 100,
+    }
+}
+
 /// Stage 6: the scalability model on every board size.
 pub(super) fn measure_scalability(
     settings: &ReproduceSettings,
     scale_model: &NcaModel,
     stage: &mut Stage<'_>,
 ) -> Vec<ScalePoint> {
-    let scale_settings = ScaleSettings {
-        sizes: settings.scale_sizes.clone(),
-        samples: settings.scale_samples,
-        agree_threshold: settings.agree_threshold,
-        max_steps: settings.max_steps,
-        dense_up_to: 100,
-    };
+    let scale_settings = scale_settings(settings);
     stage.start("scalability", scale_settings.sizes.len() as u64);
     let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(settings.seed, 80));
     let progress = &mut *stage.progress;

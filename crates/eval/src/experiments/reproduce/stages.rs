@@ -15,7 +15,7 @@ use ncasense_baseline::{train_cnn, CnnConfig, CnnModel, CnnTrainSettings};
 use ncasense_data::{Dataset, ReadingKind};
 use ncasense_model::{NcaConfig, NcaModel};
 use ncasense_train::scalability::{place, rasterize, TETROMINOES};
-use ncasense_train::{PoolTrainer, TrainConfig, TrainProtocol, TrainingData};
+use ncasense_train::{FaultRates, PoolTrainer, TrainConfig, TrainProtocol, TrainingData};
 
 /// Receives the progress of a run: one stage at a time, each with a known amount of work.
 pub trait Progress {
@@ -88,6 +88,8 @@ impl<'p> Stage<'p> {
     }
 }
 
+/// One run of the paper's protocol (`reproduce` reproduces the paper: never the improved
+/// one), fault-free.
 pub(super) fn train_nca(
     name: &str,
     config: NcaConfig,
@@ -96,10 +98,22 @@ pub(super) fn train_nca(
     seed: u64,
     stage: &mut Stage<'_>,
 ) -> Result<(NcaModel, TrainingSummary), ReproduceError> {
+    train_nca_with_faults(name, config, data, steps, seed, FaultRates::none(), stage)
+}
+
+/// [`train_nca`] with fault-aware training at `faults` (a departure from the paper).
+pub(super) fn train_nca_with_faults(
+    name: &str,
+    config: NcaConfig,
+    data: &TrainingData,
+    steps: usize,
+    seed: u64,
+    faults: FaultRates,
+    stage: &mut Stage<'_>,
+) -> Result<(NcaModel, TrainingSummary), ReproduceError> {
     stage.start(&format!("train {name}"), steps as u64);
     let t0 = Instant::now();
-    // `reproduce` reproduces the paper: its protocol, never the improved one.
-    let cfg = TrainConfig { steps, ..TrainProtocol::Paper.plan(seed).config };
+    let cfg = TrainConfig { steps, faults, ..TrainProtocol::Paper.plan(seed).config };
     let mut trainer = PoolTrainer::new(config, cfg, data)?;
     let mut losses = Vec::with_capacity(steps);
     let progress = &mut *stage.progress;
