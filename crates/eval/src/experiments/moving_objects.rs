@@ -102,9 +102,42 @@ pub struct MovingObjects {
     pub runs: Vec<NamedRun>,
     /// Seconds the section took.
     pub seconds: f64,
+    /// How the section's model trained for motion was trained (`None` when it has none, as
+    /// in results written before it had one).
+    #[serde(default)]
+    pub motion_training: Option<MotionTraining>,
     /// The sequence of the GIF (not written to `results.json`).
     #[serde(skip)]
     pub animation: Option<MovingTrack>,
+}
+
+/// How the section's model trained for motion was trained: what the report says about it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MotionTraining {
+    /// The row's name.
+    pub name: String,
+    /// The model it was fine-tuned from.
+    pub fine_tuned_from: String,
+    /// Optimiser steps.
+    pub steps: usize,
+    /// NCA steps per frame.
+    pub steps_per_frame: usize,
+    /// Frames per window (the span of the backpropagation).
+    pub window: usize,
+    /// Share of fresh pool entries that are objects lying still.
+    pub still_share: f32,
+    /// The path of the training sequences (e.g. "walk"; the section scores straight lines).
+    pub path: String,
+    /// Frames per training sequence.
+    pub frames: usize,
+    /// Sequences per object and speed.
+    pub sequences: usize,
+    /// The speeds of the training sequences, mm/s.
+    pub speeds_mm_s: Vec<f64>,
+    /// Mean loss of the last 100 steps.
+    pub final_loss: f64,
+    /// Wall-clock seconds of the training.
+    pub seconds: f64,
 }
 
 /// How the section runs.
@@ -221,6 +254,7 @@ pub fn moving_objects(
         speeds_mm_s: settings.speeds_mm_s.clone(),
         runs: named,
         seconds: started.elapsed().as_secs_f64(),
+        motion_training: None,
         animation,
     })
 }

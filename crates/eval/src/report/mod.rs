@@ -155,7 +155,14 @@ mod tests {
         }
         assert!(md.contains("## Uncertainty") && md.contains("uncertainty_calibration.png"), "the uncertainty section");
         assert!(md.contains("## Moving objects") && md.contains("## Several objects"), "issue 18's sections");
-        assert_eq!(r.moving_objects.as_ref().map(|m| m.runs.len()), Some(2), "carried and reset");
+        let moving = r.moving_objects.as_ref().expect("the moving-objects section on the twin");
+        let names: Vec<&str> = moving.runs.iter().map(|m| m.running.as_str()).collect();
+        assert_eq!(names, ["carried", "reset", "motion-trained"], "the three ways of running");
+        assert!(moving.runs.iter().all(|m| m.points.len() == moving.speeds_mm_s.len()), "every speed of every run");
+        let t = moving.motion_training.as_ref().expect("how the model trained for motion was trained");
+        assert_eq!((t.steps_per_frame, t.path.as_str()), (2, "walk"));
+        assert!(md.contains("| NCA trained for motion, carried | 2 |"), "its row in the report's table");
+        assert!(md.contains("model trained for motion"), "the report says how it was trained");
         for f in ["results.json", "models_boxplot.svg", "faults_zeroed.png", "scalability.png", "convergence.png"] {
             assert!(dir.join(f).exists(), "{f} written");
         }

@@ -11,7 +11,7 @@ use plotters::prelude::*;
 use super::animation::{write_scenes_gif, SampleAnimation};
 use super::figures::{save, DrawError, Plot};
 use super::ReportError;
-use crate::experiments::moving_objects::{markdown_table as moving_table, MovingTrack};
+use crate::experiments::moving_objects::{markdown_table as moving_table, MotionTraining, MovingTrack};
 use crate::experiments::results::ReproduceResults;
 use crate::experiments::several::{markdown_table as several_table, SceneFigure};
 
@@ -66,11 +66,17 @@ pub fn write_sections(s: &mut String, r: &ReproduceResults, files: &[(String, St
             s,
             "## Moving objects\n\nEach of the twin's objects moving on straight lines (reflected at the edges) at each \
              speed, {} sequence(s) of {} frames at {} Hz per speed, the calibrated NCA run frame by frame: its state \
-             **carried** from frame to frame (as `ncasense live`) or **reset** every frame, 2 NCA steps per frame. Each \
-             cell: mean error after the first {} frames / lag (the delay that best aligns estimate and truth), and in \
-             parentheses the agents' own lag against a reset run of 20 steps per frame (`experiments::tracking`; the \
-             whole grid of steps per frame: `cargo run --release -p ncasense-eval --example tracking`). {:.1} s.\n",
-            m.sequences, m.frames, m.frame_rate_hz, m.warmup_frames, m.seconds
+             **carried** from frame to frame (as `ncasense live`) or **reset** every frame, 2 NCA steps per frame{}. \
+             Each cell: mean error after the first {} frames / lag (the delay that best aligns estimate and truth), and \
+             in parentheses the agents' own lag against a reset run of the same model at 20 steps per frame \
+             (`experiments::tracking`; the whole grid of steps per frame: `cargo run --release -p ncasense-eval \
+             --example tracking`). {:.1} s.\n",
+            m.sequences,
+            m.frames,
+            m.frame_rate_hz,
+            m.motion_training.as_ref().map_or(String::new(), motion_training_text),
+            m.warmup_frames,
+            m.seconds
         );
         s.push_str(&moving_table(m));
         if has(MOVING_GIF) {
@@ -105,6 +111,30 @@ pub fn write_sections(s: &mut String, r: &ReproduceResults, files: &[(String, St
         }
         s.push('\n');
     }
+}
+
+/// The sentence on the model trained for motion (a clause of the section's first paragraph).
+fn motion_training_text(t: &MotionTraining) -> String {
+    let speeds: Vec<String> = t.speeds_mm_s.iter().map(|v| format!("{v:.0}")).collect();
+    format!(
+        "; and the third way, a **model trained for motion** (\"{}\": {} fine-tuned {} steps by truncated \
+         backpropagation through time, `ncasense_train::motion`, on the same twin's random walks, {} per object and \
+         speed at {} mm/s, {} frames each; windows of {} frames with {} NCA steps per frame, the state carried from \
+         window to window, {:.0} % of the fresh pool entries objects lying still; final loss {:.3}, {:.1} s), run \
+         carried at {} steps per frame as `ncasense live` runs it",
+        t.name,
+        t.fine_tuned_from,
+        t.steps,
+        t.sequences,
+        speeds.join(", "),
+        t.frames,
+        t.window,
+        t.steps_per_frame,
+        100.0 * t.still_share,
+        t.final_loss,
+        t.seconds,
+        t.steps_per_frame
+    )
 }
 
 /// A region's colour.

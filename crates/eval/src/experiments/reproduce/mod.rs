@@ -95,6 +95,9 @@ pub enum ReproduceError {
     /// A model could not be written.
     #[error("saving a model: {0}")]
     Save(String),
+    /// The model trained for motion (the "Moving objects" section) could not be trained.
+    #[error("motion training: {0}")]
+    Motion(#[from] ncasense_train::motion::MotionError),
     /// The FCN baseline (a departure from the paper) could not be trained.
     #[error("FCN baseline: {0}")]
     Fcn(#[from] super::fcn::FcnError),

@@ -246,7 +246,8 @@ pub struct TrackingSettings {
     /// Seed of the fire masks.
     pub seed: u64,
     /// Steps per frame of the reference run (reset every frame) that [`agents_lag`] compares
-    /// with; `None`: no agents' lag.
+    /// with, each run with its own model (the motion-trained run with the motion model's);
+    /// `None`: no agents' lag.
     pub reference_steps: Option<usize>,
     /// The model that [`Running::MotionTrained`] runs (the static model runs the others).
     pub motion_model: Option<NcaModel>,
@@ -293,27 +294,38 @@ pub fn tracking_table(
             return Err(TrackingError::NoSequences);
         }
         let (rows, cols) = (data.info.geometry.rows, data.info.geometry.cols);
-        let reference = match settings.reference_steps {
-            Some(n) => {
-                let mut r = tracks.clone();
-                run_tracks(model, rows, cols, &mut r, Running::Reset, n, settings.seed ^ 0x5EED)?;
-                Some(r)
+        // The agents' lag compares a run with its own model reset every frame: the static
+        // model's reference for its runs, the motion model's for the motion-trained one.
+        let reference_of = |m: &NcaModel| -> Result<Option<Vec<SequenceTrack>>, TrackingError> {
+            match settings.reference_steps {
+                Some(n) => {
+                    let mut r = tracks.clone();
+                    run_tracks(m, rows, cols, &mut r, Running::Reset, n, settings.seed ^ 0x5EED)?;
+                    Ok(Some(r))
+                }
+                None => Ok(None),
             }
-            None => None,
         };
+        let reference = reference_of(model)?;
+        let mut motion_reference = None;
         for &running in &settings.runnings {
-            let runner = match (running, &settings.motion_model) {
-                (Running::MotionTrained, Some(m)) => m,
+            let (runner, reference) = match (running, &settings.motion_model) {
+                (Running::MotionTrained, Some(m)) => {
+                    if motion_reference.is_none() {
+                        motion_reference = Some(reference_of(m)?);
+                    }
+                    (m, motion_reference.as_ref().and_then(Option::as_ref))
+                }
                 (Running::MotionTrained, None) => {
                     return Err(TrackingError::Setting("the motion-trained run needs a motion model".into()))
                 }
-                _ => model,
+                _ => (model, reference.as_ref()),
             };
             for &n in &settings.steps_per_frame {
                 let mut t = tracks.clone();
                 run_tracks(runner, rows, cols, &mut t, running, n, settings.seed)?;
                 let mut p = score_tracks(&t, running, n, speed, settings.search)?;
-                p.agents_lag = reference.as_ref().and_then(|r| agents_lag(&t, r, settings.search));
+                p.agents_lag = reference.and_then(|r| agents_lag(&t, r, settings.search));
                 out.push(p);
             }
         }

@@ -178,3 +178,28 @@ fn the_motion_trained_run_runs_the_motion_model_carried() {
     assert_ne!(differs[1].mean_error_mm, same[1].mean_error_mm, "the motion model runs the third way");
     assert!(markdown_table(&differs).contains("| 50 | motion-trained |"));
 }
+
+#[test]
+fn the_motion_trained_agents_lag_is_against_the_motion_models_own_reset_run() {
+    use ncasense_board::objects::catalogue_object;
+    let twin = GenerateOptions { objects: vec![catalogue_object("A").unwrap()], ..GenerateOptions::quick(2) };
+    let model = NcaModel::new(NcaConfig::paper_absolute(), &mut ChaCha8Rng::seed_from_u64(3));
+    let other = NcaModel::new(NcaConfig::paper_absolute(), &mut ChaCha8Rng::seed_from_u64(4));
+    let mut settings = TrackingSettings {
+        speeds_mm_s: vec![100.0],
+        steps_per_frame: vec![2],
+        runnings: vec![Running::Carried, Running::MotionTrained],
+        motion_model: Some(other.clone()),
+        ..TrackingSettings::default()
+    };
+    settings.motion.frames = 40;
+    let both = tracking_table(&model, &twin, &settings).unwrap();
+    // The other model as the static one, carried: the same run, against its own reference.
+    settings.runnings = vec![Running::Carried];
+    let alone = tracking_table(&other, &twin, &settings).unwrap();
+    assert_eq!(both[1].mean_error_mm, alone[0].mean_error_mm, "the same run");
+    assert!(alone[0].agents_lag.is_some(), "a moving object has an agents' lag");
+    assert_eq!(both[1].agents_lag, alone[0].agents_lag, "measured against the motion model's reset run");
+    let static_only = tracking_table(&model, &twin, &settings).unwrap();
+    assert_eq!(both[0], static_only[0], "the static model's runs keep their own reference");
+}
