@@ -120,6 +120,9 @@ pub struct MotionTraining {
     pub fine_tuned_from: String,
     /// Optimiser steps.
     pub steps: usize,
+    /// Decay of the moving average of the weights kept (`None`: the last weights).
+    #[serde(default)]
+    pub ema_decay: Option<f32>,
     /// NCA steps per frame.
     pub steps_per_frame: usize,
     /// Frames per window (the span of the backpropagation).

@@ -117,7 +117,7 @@ pub fn write_sections(s: &mut String, r: &ReproduceResults, files: &[(String, St
 fn motion_training_text(t: &MotionTraining) -> String {
     let speeds: Vec<String> = t.speeds_mm_s.iter().map(|v| format!("{v:.0}")).collect();
     format!(
-        "; and the third way, a **model trained for motion** (\"{}\": {} fine-tuned {} steps by truncated \
+        "; and the third way, a **model trained for motion** (\"{}\": {} fine-tuned {} steps{} by truncated \
          backpropagation through time, `ncasense_train::motion`, on the same twin's random walks, {} per object and \
          speed at {} mm/s, {} frames each; windows of {} frames with {} NCA steps per frame, the state carried from \
          window to window, {:.0} % of the fresh pool entries objects lying still; final loss {:.3}, {:.1} s), run \
@@ -125,6 +125,7 @@ fn motion_training_text(t: &MotionTraining) -> String {
         t.name,
         t.fine_tuned_from,
         t.steps,
+        t.ema_decay.map_or(String::new(), |d| format!(" (weights averaged, decay {d})")),
         t.sequences,
         speeds.join(", "),
         t.frames,

@@ -77,9 +77,9 @@ pub(super) fn measure_moving(
 }
 
 /// Fine-tune `model` for motion (see the module docs): windows of 8 frames (4 in a smoke run)
-/// with [`STEPS_PER_FRAME`] steps per frame, the paper's protocol's settings otherwise, half
-/// the fresh pool entries objects lying still (samples of `still`, the calibrated training
-/// split). The twin's walks share the board of the scored straight lines but not their paths.
+/// with [`STEPS_PER_FRAME`] steps per frame, the paper's protocol's settings otherwise with a
+/// moving average of the weights (decay 0.999, the improved protocol's), half the fresh pool
+/// entries objects lying still (samples of `still`, the calibrated training split). The twin's walks share the board of the scored straight lines but not their paths.
 fn train_for_motion(
     settings: &ReproduceSettings,
     model: &NcaModel,
@@ -104,7 +104,10 @@ fn train_for_motion(
     }
     let data = data.ok_or(ReproduceError::Setting("no motion training speeds".into()))?;
     let seed = stage_seed(settings.seed, 93);
-    let train = ncasense_train::TrainConfig { steps, ..TrainProtocol::Paper.plan(seed).config };
+    // The paper's settings with a weight average: without it the last weights of a short
+    // fine-tuning are noisier (measured in the README, "Model trained for motion").
+    let ema_decay = Some(ncasense_train::protocol::IMPROVED_EMA_DECAY);
+    let train = ncasense_train::TrainConfig { steps, ema_decay, ..TrainProtocol::Paper.plan(seed).config };
     let still_share = 0.5;
     let config = MotionConfig::with_training(&train, STEPS_PER_FRAME, window, still_share);
     stage.start("train the NCA for motion", steps as u64);
@@ -123,6 +126,7 @@ fn train_for_motion(
         name: MOTION_RUN.into(),
         fine_tuned_from: "the calibrated NCA".into(),
         steps,
+        ema_decay,
         steps_per_frame: STEPS_PER_FRAME,
         window,
         still_share,
