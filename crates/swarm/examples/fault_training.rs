@@ -1,6 +1,7 @@
 //! Fault-aware training measured (README "Fault-aware training"): models trained on the board
-//! twin's paper-sized data set (split 50/50 by placement) with the default (improved) protocol,
-//! without and with `--faults` rates, each scored on the unseen test placements:
+//! twin's paper-sized data set (split 50/50 by placement) with the default (improved) protocol
+//! or `--protocol paper` (the one `reproduce` trains with), without and with `--faults` rates,
+//! each scored on the unseen test placements:
 //!
 //! - clean: mean error of the batched engine over every test sample (the accuracy protocol);
 //! - zeroed 3/16: mean error with 3 of 16 readings set to 0 (a new random choice per trial);
@@ -11,11 +12,14 @@
 //!   choices of which four; the ratio of each choice's mean error to the clean one, and the
 //!   median and range of the ratios over the choices.
 //!
-//!     cargo run --release -p ncasense-swarm --example fault_training -- \
-//!         [--seeds 1,2] [--faults "none;dead=0.15,zeroed=0.1"] [--choices 30] [--samples 24] \
-//!         [--steps-scale 1] [--save-dir DIR]
+//! ```text
+//! cargo run --release -p ncasense-swarm --example fault_training -- \
+//!     [--seeds 1,2] [--faults "none;dead=0.15,zeroed=0.1"] [--choices 30] [--samples 24] \
+//!     [--steps-scale 1] [--protocol improved|paper] [--save-dir DIR]
+//! ```
 //!
-//! `--faults` is a `;`-separated list of rate sets (`none` = the fault-free training).
+//! `--faults` is a `;`-separated list of rate sets (`none` = the fault-free training);
+//! `--steps-scale` multiplies the protocol's 5000 training steps for every row (`none` too).
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -43,6 +47,7 @@ struct Settings {
     choices: usize,
     samples: usize,
     steps_scale: f64,
+    protocol: TrainProtocol,
     trials: usize,
     save_dir: Option<PathBuf>,
 }
@@ -54,6 +59,7 @@ fn parse() -> Result<Settings, String> {
         choices: 30,
         samples: 24,
         steps_scale: 1.0,
+        protocol: TrainProtocol::Improved,
         trials: 2000,
         save_dir: None,
     };
@@ -75,10 +81,17 @@ fn parse() -> Result<Settings, String> {
             "--samples" => s.samples = v.parse().map_err(|_| bad("a count"))?,
             "--trials" => s.trials = v.parse().map_err(|_| bad("a count"))?,
             "--steps-scale" => s.steps_scale = v.parse().map_err(|_| bad("a number"))?,
+            "--protocol" => {
+                s.protocol = match v.as_str() {
+                    "improved" => TrainProtocol::Improved,
+                    "paper" => TrainProtocol::Paper,
+                    _ => return Err(bad("improved or paper")),
+                }
+            }
             "--save-dir" => s.save_dir = Some(PathBuf::from(v)),
             _ => {
                 return Err(format!(
-                    "unknown flag {flag}; accepted: --seeds, --faults, --choices, --samples, --trials, --steps-scale, --save-dir"
+                    "unknown flag {flag}; accepted: --seeds, --faults, --choices, --samples, --trials, --steps-scale, --protocol, --save-dir"
                 ))
             }
         }
@@ -146,11 +159,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let test_set: SampleSet = TrainingData::from(test.training_arrays(ReadingKind::Calibrated, None));
     let held = held_out(&test, s.samples);
     eprintln!(
-        "data: {} training, {} test samples, {} decentralized samples ({:.1} s)",
+        "data: {} training, {} test samples, {} decentralized samples ({:.1} s); protocol {}, {} steps",
         train_set.len(),
         test_set.len(),
         held.len(),
-        t0.elapsed().as_secs_f64()
+        t0.elapsed().as_secs_f64(),
+        s.protocol.name(),
+        ((s.protocol.plan(0).config.steps as f64 * s.steps_scale).round() as usize).max(1)
     );
     // The same choices of which four die for every model.
     let mut rng = ChaCha8Rng::seed_from_u64(77);
@@ -168,7 +183,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("|---|---|---|---|---|---|---|---|");
     for rates in &s.faults {
         for &seed in &s.seeds {
-            let mut plan = TrainProtocol::Improved.plan(seed);
+            let mut plan = s.protocol.plan(seed);
             plan.config.faults = *rates;
             plan.config.steps = ((plan.config.steps as f64 * s.steps_scale).round() as usize).max(1);
             let t = Instant::now();

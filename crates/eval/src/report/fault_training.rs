@@ -59,12 +59,14 @@ pub(super) fn write_section(s: &mut String, r: &ReproduceResults) {
     let _ = writeln!(
         s,
         "\n### Fault-aware training (a departure from the paper)\n\nThe {} trained again with faults drawn for every \
-         training sample (`ncasense train --faults {}`: each agent dead with that probability, redrawn every time the \
-         pool hands a state out), everything else as above ({steps} steps, the same seeds, restarts and validation), \
+         training sample (`ncasense train --faults {}`: per sample and cell, an agent dead or a coil's reading \
+         faulty with those probabilities, redrawn every time the pool hands a state out) for {steps} steps against \
+         {} (the README's study chose both), everything else as above (the same seeds, restarts and validation), \
          scored on the same test samples and fault protocols. Without faults its error is {} mm against {} mm for \
          the one trained without (a change of {} %).\n",
         base.label(),
         f.rates,
+        r.settings.nca_train_steps,
         f2(f.accuracy.summary.mean),
         f2(clean),
         f2(100.0 * (f.accuracy.summary.mean / clean - 1.0)),

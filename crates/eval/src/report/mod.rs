@@ -137,6 +137,9 @@ mod tests {
         let ft = r.fault_training.as_ref().expect("the fault-aware NCA");
         assert_eq!((ft.curves.len(), ft.training.len()), (4, 2), "every fault kind; the other NCAs' runs");
         assert!(ft.curves.iter().all(|c| c.points.len() == 17));
+        let fault_steps = settings.nca_train_steps * crate::experiments::fault_training::REPORT_FAULT_STEPS_FACTOR;
+        assert!(ft.training.iter().all(|t| t.steps == fault_steps), "the fault-aware NCA trains longer");
+        assert_eq!(ft.rates, crate::experiments::fault_training::REPORT_FAULT_RATES);
         assert_eq!(r.uncertainty.len(), 2, "both NCAs calibrated");
         let calibrated = |u: &crate::experiments::uncertainty::ReportedUncertainty| {
             u.test.curve.len() == 12 && u.methods[0].calibration.training_coverage >= 0.9
@@ -168,6 +171,8 @@ mod tests {
         }
         assert!(dir.join("moving_object.gif").exists() && dir.join("several_objects.png").exists());
         assert!(md.contains("Fault-aware training") && dir.join("faults_training.png").exists(), "fault-aware NCA");
+        let said = format!("for {fault_steps} steps against {}", settings.nca_train_steps);
+        assert!(md.contains(&said), "report.md lacks {said:?}");
         // results.json is plain JSON (a value that is not a number, e.g. the sd of one value, is null).
         let back: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();

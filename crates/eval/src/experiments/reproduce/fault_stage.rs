@@ -1,8 +1,9 @@
 //! The stage of [`super::reproduce`] that trains the fault-aware NCA (a departure from the
 //! paper, [`crate::experiments::fault_training`]): the calibrated NCA's training (the paper's
-//! protocol, its steps, restarts and validation) with [`REPORT_FAULT_RATES`] drawn per
-//! training sample, then the accuracy stage's test samples and the fault stage's kinds and
-//! counts, so the report sets its curves beside those of the NCA trained without faults.
+//! protocol, its restarts and validation, [`REPORT_FAULT_STEPS_FACTOR`] times its steps) with
+//! [`REPORT_FAULT_RATES`] drawn per training sample, then the accuracy stage's test samples
+//! and the fault stage's kinds and counts, so the report sets its curves beside those of the
+//! NCA trained without faults.
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -11,7 +12,7 @@ use super::pipeline::PreparedData;
 use super::stages::{best_of_restarts, run_name, stage_seed, train_nca_with_faults, Stage};
 use super::ReproduceError;
 use crate::experiments::engine_predictor::EngineNca;
-use crate::experiments::fault_training::{FaultTrainingResults, REPORT_FAULT_RATES};
+use crate::experiments::fault_training::{FaultTrainingResults, REPORT_FAULT_RATES, REPORT_FAULT_STEPS_FACTOR};
 use crate::experiments::faults::FaultKind;
 use crate::experiments::protocols::{self, all_fault_counts, pick_samples};
 use crate::experiments::results::{DataKind, ReproduceSettings};
@@ -41,8 +42,8 @@ pub(super) fn measure_fault_training(
         let name = run_name(&label, data.restarts, r);
         // The calibrated NCA's seeds: the same runs, with faults.
         let run_seed = stage_seed(seed, 20 + i as u64 + 100 * r as u64);
-        let (m, mut s) =
-            train_nca_with_faults(&name, config, &td, settings.nca_train_steps, run_seed, REPORT_FAULT_RATES, stage)?;
+        let steps = settings.nca_train_steps * REPORT_FAULT_STEPS_FACTOR;
+        let (m, mut s) = train_nca_with_faults(&name, config, &td, steps, run_seed, REPORT_FAULT_RATES, stage)?;
         if let Some(v) = data.val_sets.get(i) {
             let p = EngineNca::new(&m, set.rows, set.cols)?;
             s.validation_error = Some(protocols::accuracy(&p, v, &val_indices, data.pitch, &mut val_rng)?.summary.mean);
