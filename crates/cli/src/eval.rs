@@ -2,7 +2,8 @@
 //! CNN, told apart by the file's metadata) on a data-set folder
 //! (`ncasense::experiments::evaluate_saved`): mean, median, sd, quartiles, per-object means,
 //! the board-centre guess for scale, with `--faults` every fault curve, and for a data set of
-//! moving objects the tracking error and lag (`experiments::tracking::track_dataset`).
+//! moving objects the tracking error and lag (`experiments::tracking::track_dataset`); for an
+//! NCA how its file says it was trained (`experiments::provenance`: protocol, faults, motion).
 
 use std::path::PathBuf;
 
@@ -11,6 +12,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use ncasense::dataset::Dataset;
 use ncasense::experiments::evaluate::EvaluateOptions;
+use ncasense::experiments::provenance::Provenance;
 use ncasense::experiments::tracking::{markdown_table, track_dataset};
 use ncasense::experiments::{evaluate_saved, FaultOptions, SavedModel};
 use ncasense::train::TrainingData;
@@ -56,12 +58,23 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let pitch = data.info.geometry.pitch as f32;
     let ev = evaluate_saved(&model, &set, Some(&data.sample_objects()), pitch, &options, faults)
         .with_context(|| format!("evaluating {} on {}", args.model.display(), args.data.display()))?;
+    // How an NCA was trained (its file's metadata); the centralized models say nothing.
+    let provenance = match &model {
+        SavedModel::Nca(_) => {
+            let info = ncasense::model::io::load(&args.model, &Default::default())?.info;
+            Some(Provenance::of_metadata(&info.metadata).with_context(|| args.model.display().to_string())?)
+        }
+        SavedModel::Cnn(_) | SavedModel::Fcn(_) => None,
+    };
     let tracking = match &model {
         SavedModel::Nca(m) => track_dataset(m, &data, kind, threshold, seed)?,
         SavedModel::Cnn(_) | SavedModel::Fcn(_) => None,
     };
     let text = if args.json {
         let mut v = serde_json::to_value(&ev)?;
+        if let Some(p) = &provenance {
+            v["trained"] = serde_json::to_value(p)?;
+        }
         if let Some(points) = &tracking {
             v["tracking"] = serde_json::to_value(points)?;
         }
@@ -69,7 +82,8 @@ pub fn run(args: EvalArgs) -> Result<()> {
     } else {
         let track = tracking
             .map_or(String::new(), |p| format!("tracking its sequences (error / lag):\n{}", markdown_table(&p)));
-        format!("{} on {}: {}{track}", args.model.display(), args.data.display(), ev.to_text())
+        let trained = provenance.map_or(String::new(), |p| p.to_text());
+        format!("{} on {}: {trained}{}{track}", args.model.display(), args.data.display(), ev.to_text())
     };
     write_output(None, &text)
 }

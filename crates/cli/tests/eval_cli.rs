@@ -39,6 +39,10 @@ fn eval_scores_a_trained_model_on_a_data_set() {
     assert!(train_err.contains(&format!("mean {mean:.3} mm")), "eval's mean {mean}; train said {train_err}");
     let (ok, text, err) = ncasense(&["eval", "--model", &path(&model), "--data", &path(&test), "--seed", "1"]);
     assert!(ok && text.contains(&format!("mean {mean:.3} mm")) && text.contains("object A"), "{text}{err}");
+    // eval says how the file was trained: the default protocol, no faults, not for motion.
+    assert!(text.contains("trained: protocol improved; without faults\n"), "{text}");
+    assert_eq!(v["trained"]["protocol"], "improved");
+    assert!(v["trained"]["faults"].is_null() && v["trained"]["motion"].is_null(), "{}", v["trained"]);
 
     // train calibrated the model's 90 % radius on the training split; eval scores it.
     let u = &v["uncertainty"];
@@ -80,4 +84,31 @@ fn eval_scores_a_trained_model_on_a_data_set() {
     assert!(!ok && err.contains("missing"), "{err}");
     let (ok, _, err) = ncasense(&["eval", "--model", &path(&model), "--data", &path(&test), "--samples", "0"]);
     assert!(!ok && err.contains("at least 1 sample"), "{err}");
+}
+
+#[test]
+fn fault_aware_training_is_recorded_in_the_file_and_eval_says_so() {
+    let dir = temp_dir("eval-faults");
+    let (data, model) = (dir.join("data"), dir.join("faults.safetensors"));
+    let path = |p: &std::path::Path| p.to_str().unwrap().to_string();
+    let (ok, _, err) = ncasense(&["data", "generate", "--quick", "--seed", "2", "--out", &path(&data)]);
+    assert!(ok, "{err}");
+    let train = |faults: &str, extra: &[&str]| {
+        let args = ["train", "--data", &path(&data), "--steps", "60", "--pool", "50", "--quiet", "--faults", faults];
+        ncasense(&[&args[..], &["--out", &path(&model)], extra].concat())
+    };
+    let (ok, _, err) = train("dead=0.25,drop=0.1", &[]);
+    assert!(ok, "{err}");
+    let (ok, out, err) = ncasense(&["eval", "--model", &path(&model), "--data", &path(&data), "--samples", "50", "--json"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out}"));
+    let f = &v["trained"]["faults"];
+    assert!(f["dead"].as_f64() == Some(0.25) && (f["drop"].as_f64().unwrap() - 0.1).abs() < 1e-6, "{f}");
+    let (ok, text, _) = ncasense(&["eval", "--model", &path(&model), "--data", &path(&data), "--samples", "50"]);
+    assert!(ok && text.contains("fault-aware (dead=0.25,zeroed=0,stuck=0,drift=0,drop=0.1)"), "{text}");
+    // A rate out of range is refused naming the key and the range; the CNN has no agents.
+    let (ok, _, err) = train("dead=2", &[]);
+    assert!(!ok && err.contains("dead") && err.contains("0..=1"), "{err}");
+    let (ok, _, err) = train("dead=0.1", &["--model", "cnn"]);
+    assert!(!ok && err.contains("--faults is fault-aware training of the NCA"), "{err}");
 }

@@ -26,7 +26,7 @@ use ncasense_board::objects::{catalogue_object, paper_objects};
 use ncasense_board::TwinParameters;
 use ncasense_data::generate::{generate, GenerateOptions};
 use ncasense_data::{Dataset, DatasetError, ReadingKind};
-use ncasense_engine::EngineError;
+use ncasense_engine::{EngineError, LossKind};
 use ncasense_model::NcaConfig;
 use ncasense_train::{train_with_plan, LrSchedule, TrainError, TrainPlan, TrainProtocol, TrainingData};
 
@@ -63,7 +63,7 @@ pub enum StudyError {
         /// Its value.
         value: String,
         /// What is accepted.
-        range: &'static str,
+        range: String,
     },
 }
 
@@ -78,14 +78,19 @@ pub struct Candidate {
     pub plan: TrainPlan,
 }
 
-/// The paper's protocol, each candidate departure alone, a combination of three, and the
-/// improved protocol (names: `paper`, `scale`, `cosine`, `ema`, `ema9995`, `batch20`,
-/// `steps12k`, `combined`, `improved`; `improved` is `ema` under its protocol's name).
+/// The paper's protocol, each candidate departure alone, the compositions that led to the
+/// improved protocol (`ema-distance`, `ema-distance-lr2`), a combination of three, changes
+/// tried on top of the improved protocol (`improved-*`), and the improved protocol itself.
 pub fn candidates() -> Vec<Candidate> {
     let paper = TrainProtocol::Paper.plan(0);
     let improved = TrainProtocol::Improved.plan(0);
     let with = |name: &str, change: &str, f: &dyn Fn(&mut TrainPlan)| {
         let mut plan = paper;
+        f(&mut plan);
+        Candidate { name: name.into(), change: change.into(), plan }
+    };
+    let on_improved = |name: &str, change: &str, f: &dyn Fn(&mut TrainPlan)| {
+        let mut plan = improved;
         f(&mut plan);
         Candidate { name: name.into(), change: change.into(), plan }
     };
@@ -103,11 +108,24 @@ pub fn candidates() -> Vec<Candidate> {
         }),
         with("batch20", "batch 20 instead of 10", &|p| p.config.batch_size = 20),
         with("steps12k", "12000 steps instead of 5000", &|p| p.config.steps = 12_000),
+        with("ema-distance", "ema + loss: mean distance to the centre instead of mean squared error", &|p| {
+            p.config.ema_decay = Some(0.999);
+            p.config.loss = LossKind::MeanDistance;
+        }),
+        with("ema-distance-lr2", "ema-distance + learning rate 2e-3 instead of 1e-3", &|p| {
+            p.config.ema_decay = Some(0.999);
+            p.config.loss = LossKind::MeanDistance;
+            p.config.adam.learning_rate = 2e-3;
+        }),
         with("combined", "cosine + ema + steps12k together", &|p| {
             p.config.schedule = LrSchedule::WarmupCosine { warmup_steps: 500, final_fraction: 0.05 };
             p.config.ema_decay = Some(0.999);
             p.config.steps = 12_000;
         }),
+        on_improved("improved-steps7k", "improved with 7000 steps", &|p| p.config.steps = 7000),
+        on_improved("improved-batch20", "improved with batch 20", &|p| p.config.batch_size = 20),
+        on_improved("improved-reset50", "improved with 50 % resets", &|p| p.config.reset_fraction = 0.5),
+        on_improved("improved-lr3", "improved with learning rate 3e-3", &|p| p.config.adam.learning_rate = 3e-3),
         Candidate {
             name: "improved".into(),
             change: "the improved protocol (`TrainProtocol::Improved`)".into(),
@@ -244,21 +262,22 @@ fn mean_error(model: &ncasense_model::NcaModel, set: &SampleSet, seed: u64) -> R
 /// `progress` hears of the data and of each finished run.
 pub fn run_study(settings: &StudySettings, progress: &(dyn Fn(&str) + Sync)) -> Result<StudyResults, StudyError> {
     if settings.seeds.is_empty() {
-        return Err(StudyError::Setting { name: "seeds", value: "[]".into(), range: "at least one seed" });
+        return Err(StudyError::Setting { name: "seeds", value: "[]".into(), range: "at least one seed".into() });
     }
     if !(settings.steps_scale > 0.0 && settings.steps_scale <= 10.0) {
         return Err(StudyError::Setting {
             name: "steps_scale",
             value: settings.steps_scale.to_string(),
-            range: "0 < steps_scale <= 10",
+            range: "0 < steps_scale <= 10".into(),
         });
     }
     let all = candidates();
     if let Some(bad) = settings.only.iter().find(|n| !all.iter().any(|c| &c.name == *n)) {
+        let names = all.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ");
         return Err(StudyError::Setting {
             name: "only",
             value: bad.clone(),
-            range: "paper, scale, cosine, ema, ema9995, batch20, steps12k, combined, improved",
+            range: names,
         });
     }
     let chosen: Vec<Candidate> =

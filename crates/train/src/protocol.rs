@@ -1,6 +1,6 @@
 //! Training protocols: the paper's ([`TrainProtocol::Paper`], exactly what the pool trainer
 //! always did) and an improved one ([`TrainProtocol::Improved`]: the paper's with a moving
-//! average of the weights), chosen from candidate departures each measured against the
+//! average of the weights, the mean-distance loss, a higher learning rate and more resets), chosen from candidate departures each measured against the
 //! paper's (`cargo run --release -p ncasense-eval --example training_protocols`;
 //! the table is in the README).
 //!
@@ -22,7 +22,9 @@ use serde::{Deserialize, Serialize};
 
 use super::curve::LossCurve;
 use super::data::TrainingData;
+use super::adam::AdamConfig;
 use super::pool::{PoolTrainer, StepReport, TrainConfig, TrainError};
+use ncasense_engine::LossKind;
 use ncasense_agent::FILTERS_PER_CHANNEL;
 use ncasense_model::{NcaConfig, NcaModel};
 
@@ -34,10 +36,13 @@ pub enum TrainProtocol {
     /// The paper's: readings as recorded, 5000 steps, batch 10, constant learning rate
     /// 1e-3, the last weights kept.
     Paper,
-    /// The paper's protocol, except that the weights kept are an exponential moving average
-    /// of the trained ones ([`Ema`](crate::schedule::Ema), cap 0.999, which within 5000 steps
-    /// its warm-up never reaches): the one departure that helped in the README's
-    /// ablation; same steps, batch, pool, learning rate and readings, so the same cost.
+    /// The paper's protocol with four departures, each measured in the README's study: the
+    /// weights kept are an exponential moving average of the trained ones
+    /// ([`Ema`](crate::schedule::Ema), cap 0.999, which within 5000 steps its warm-up never
+    /// reaches), the loss is the mean distance of the agents' estimates from the centre
+    /// ([`LossKind::MeanDistance`]) instead of the mean squared error, the learning rate is
+    /// 2e-3, and the 30 % of each batch with the highest loss go back to the pool reset (the
+    /// paper: 15 %). Same steps, batch, pool and readings, so the same cost.
     #[default]
     Improved,
 }
@@ -58,7 +63,13 @@ impl TrainProtocol {
             TrainProtocol::Paper => TrainPlan { protocol: self, config: paper, reading_scale_target: None },
             TrainProtocol::Improved => TrainPlan {
                 protocol: self,
-                config: TrainConfig { ema_decay: Some(IMPROVED_EMA_DECAY), ..paper },
+                config: TrainConfig {
+                    ema_decay: Some(IMPROVED_EMA_DECAY),
+                    loss: LossKind::MeanDistance,
+                    adam: AdamConfig { learning_rate: IMPROVED_LEARNING_RATE, ..paper.adam },
+                    reset_fraction: IMPROVED_RESET_FRACTION,
+                    ..paper
+                },
                 reading_scale_target: None,
             },
         }
@@ -67,6 +78,12 @@ impl TrainProtocol {
 
 /// The weight-averaging decay of [`TrainProtocol::Improved`].
 pub const IMPROVED_EMA_DECAY: f32 = 0.999;
+
+/// The learning rate of [`TrainProtocol::Improved`] (the paper's: 1e-3).
+pub const IMPROVED_LEARNING_RATE: f32 = 2e-3;
+
+/// The share of each batch [`TrainProtocol::Improved`] resets by highest loss (the paper's: 0.15).
+pub const IMPROVED_RESET_FRACTION: f32 = 0.3;
 
 /// Everything a protocol decides: the trainer's settings and the reading scaling.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -252,7 +269,14 @@ mod tests {
         assert!(scale > 1.0, "{scale}");
         let improved = TrainProtocol::Improved.plan(2);
         let paper = TrainConfig { seed: 2, ..TrainConfig::default() };
-        assert_eq!(improved.config, TrainConfig { ema_decay: Some(IMPROVED_EMA_DECAY), ..paper });
+        let departures = TrainConfig {
+            ema_decay: Some(IMPROVED_EMA_DECAY),
+            loss: LossKind::MeanDistance,
+            adam: AdamConfig { learning_rate: IMPROVED_LEARNING_RATE, ..paper.adam },
+            reset_fraction: IMPROVED_RESET_FRACTION,
+            ..paper
+        };
+        assert_eq!(improved.config, departures);
         assert_eq!(improved.reading_scale_target, None);
         let schedule = LrSchedule::WarmupCosine { warmup_steps: 3, final_fraction: 0.1 };
         let mut plan = TrainPlan { reading_scale_target: Some(1.0), ..small(improved) };

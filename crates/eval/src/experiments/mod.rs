@@ -13,6 +13,7 @@ pub mod fcn;
 pub mod int8_cost;
 pub mod moving_objects;
 pub mod predictor;
+pub mod provenance;
 pub mod protocols;
 pub mod reproduce;
 pub mod results;
