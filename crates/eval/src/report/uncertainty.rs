@@ -1,5 +1,6 @@
 //! The report's "Uncertainty" section (issue 17, a departure from the paper): how each NCA's
-//! stated 90 % radius was calibrated on the training split (the three radius forms compared),
+//! stated 90 % radius was calibrated (on the validation placements held out of the training
+//! split when the run has them, else on the training samples; the three radius forms compared),
 //! the calibration curve on the test split (nominal against observed coverage) as a table and a
 //! figure, and the coverage with zeroed readings. Nothing is written for results without it.
 
@@ -59,14 +60,21 @@ pub(super) fn write_section(s: &mut String, r: &ReproduceResults, figures: &[(St
         "## Uncertainty (a departure from the paper)\n\nEach board estimate comes with a radius that should hold the \
          true centre for 90 % of estimates, made from the agents themselves: the spread of the counted agents' \
          estimates around the board estimate (RMS distance), turned into a radius `floor + scale x spread` calibrated \
-         on the training split (the step range's mean step count at the model's fire rate). Three forms were fitted \
-         at 90 % training coverage; the one with the smallest mean radius is kept. Other coverages scale the 90 % \
+         on {} (the step range's mean step count at the model's fire rate). Three forms were fitted at 90 % \
+         coverage of the calibration samples; the one with the smallest mean radius is kept. Other coverages scale the 90 % \
          radius by the Rayleigh quantile ratio `sqrt(ln(1 - p) / ln 0.1)`. A model file stores its calibration as \
-         `ncasense_uncertainty`; `ncasense train` calibrates every NCA it trains.\n"
+         `ncasense_uncertainty`; `ncasense train` calibrates every NCA it trains on a quarter of its training \
+         placements, held out of its training.\n",
+        if r.data.validation_samples > 0 {
+            "the validation placements held out of the training split (never trained on)"
+        } else {
+            "the training samples themselves (no placements were held out: a radius fitted on samples the model \
+             trained on tends to be too small for new placements)"
+        }
     );
     let _ = writeln!(
         s,
-        "| model | form | floor (mm) | scale | training coverage | mean radius on the training split (mm) |"
+        "| model | form | floor (mm) | scale | calibration coverage | mean radius on the calibration samples (mm) |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|");
     for u in &r.uncertainty {

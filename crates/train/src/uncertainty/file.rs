@@ -43,8 +43,9 @@ pub enum CalibrateFileError {
 #[derive(Clone, Debug, Default, PartialEq)]
 #[cfg_attr(feature = "clap", derive(clap::Args))]
 pub struct CalibrateArgs {
-    /// Calibrate the NCA's stated 90 % radius on this data set (its training split: a data-set
-    /// folder or training JSON) first, and use the calibrated model.
+    /// Calibrate the NCA's stated 90 % radius on this data set (a data-set folder or training
+    /// JSON from the training split; best placements the model did not train on, else the
+    /// radius comes out too small for new placements) first, and use the calibrated model.
     #[cfg_attr(feature = "clap", arg(long))]
     pub calibrate_on: Option<PathBuf>,
     /// Where `--calibrate-on` writes the calibrated model (safetensors; the original is kept).

@@ -19,12 +19,20 @@
 //! `sqrt(ln(1 - p) / ln(1 - 0.9))`. That is an assumption about the errors' shape, which the
 //! calibration curve ([`coverage_curve`]) measures on held-out data.
 //!
+//! Which samples: a radius is only as honest as its calibration samples are new to the model.
+//! [`holdout`] holds a share of a training set's placements (distinct true centres) out of
+//! the NCA's training, and `ncasense train` calibrates on them (split conformal calibration);
+//! calibrated on its own training samples, a model states too small a radius for new
+//! placements (see [`holdout`]'s docs for the measurement).
+//!
 //! [`file`] calibrates an existing model file ([`CalibrateArgs`], `ncasense eval
 //! --calibrate-on`).
 
 pub mod file;
+pub mod holdout;
 
 pub use file::{calibrate_file, CalibrateArgs, CalibrateFileError};
+pub use holdout::{hold_out, CalibrationSplit, HoldoutError, CALIBRATION_SHARE};
 
 use ncasense_agent::SpreadEstimate;
 use ncasense_engine::{BoardShape, Engine, EngineError, ForwardOptions};

@@ -1,7 +1,9 @@
 //! The "Uncertainty" stage of [`super::reproduce`] (issue 17, a departure from the paper): each
-//! of the run's NCAs calibrated on its training split ([`ncasense_train::uncertainty`]: the
-//! three radius forms compared, the smallest mean radius kept) and its stated 90 % radius scored
-//! on the test split ([`crate::experiments::uncertainty`]), the calibration curve included.
+//! of the run's NCAs calibrated on the validation placements held out of its training split
+//! when the run has restarts (placements it never trained on, as `ncasense train` calibrates),
+//! else on its training samples ([`ncasense_train::uncertainty`]: the three radius forms
+//! compared, the smallest mean radius kept), and its stated 90 % radius scored on the test split
+//! ([`crate::experiments::uncertainty`]), the calibration curve included.
 
 use super::pipeline::PreparedData;
 use super::stages::{stage_seed, Stage};
@@ -11,8 +13,9 @@ use crate::experiments::uncertainty::{evaluate_uncertainty, FittedForm, Reported
 use ncasense_model::NcaModel;
 use ncasense_train::uncertainty::{compare_methods, even_indices, spread_and_errors, CalibrationOptions};
 
-/// Calibrate every NCA of `ncas` (in the order of `data.kinds`) on its training split and score
-/// it on the test split's first `settings.accuracy_samples` samples.
+/// Calibrate every NCA of `ncas` (in the order of `data.kinds`) on its validation placements
+/// (its training samples without restarts) and score it on the test split's first
+/// `settings.accuracy_samples` samples.
 pub(super) fn measure_uncertainty(
     settings: &crate::experiments::results::ReproduceSettings,
     data: &PreparedData,
@@ -24,7 +27,7 @@ pub(super) fn measure_uncertainty(
     let mut out = Vec::new();
     for ((kind, _), model) in data.kinds.iter().zip(ncas) {
         let i = data.index_of(*kind);
-        let train = &data.train_sets[i];
+        let train = data.val_sets.get(i).unwrap_or(&data.train_sets[i]);
         let pairs =
             spread_and_errors(model, train, &even_indices(train.targets.len(), options.max_samples), options.seed)
                 .map_err(EvaluateError::from)?;
