@@ -59,13 +59,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let ev = evaluate_saved(&model, &set, Some(&data.sample_objects()), pitch, &options, faults)
         .with_context(|| format!("evaluating {} on {}", args.model.display(), args.data.display()))?;
     // How an NCA was trained (its file's metadata); the centralized models say nothing.
-    let provenance = match &model {
-        SavedModel::Nca(_) => {
-            let info = ncasense::model::io::load(&args.model, &Default::default())?.info;
-            Some(Provenance::of_metadata(&info.metadata).with_context(|| args.model.display().to_string())?)
-        }
-        SavedModel::Cnn(_) | SavedModel::Fcn(_) => None,
-    };
+    let provenance = matches!(model, SavedModel::Nca(_)).then(|| Provenance::of_file(&args.model)).transpose()?;
     let tracking = match &model {
         SavedModel::Nca(m) => track_dataset(m, &data, kind, threshold, seed)?,
         SavedModel::Cnn(_) | SavedModel::Fcn(_) => None,

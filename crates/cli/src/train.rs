@@ -71,9 +71,9 @@ pub struct TrainArgs {
     pub steps: Option<usize>,
     #[command(flatten)]
     pub seed: Seed,
-    /// NCA training protocol: `improved` (the paper's, keeping a moving average of the weights;
-    /// README "Training protocols") or `paper` (the paper's exactly, as `reproduce` trains);
-    /// the other flags apply to both.
+    /// NCA training protocol: `improved` (the paper's with a moving average of the weights, the
+    /// mean-distance loss, learning rate 2e-3 and 30 % resets; README "Training protocols") or
+    /// `paper` (the paper's exactly, as `reproduce` trains); the other flags apply to both.
     #[arg(long, value_enum, default_value = "improved")]
     pub protocol: TrainProtocol,
     /// Where to write the model: safetensors with the PyTorch names and self-describing
@@ -90,12 +90,14 @@ pub struct TrainArgs {
     /// Batch size (1..=--pool; batch * cells * steps is bounded by MAX_RECORDED_CELL_STEPS).
     #[arg(long, default_value_t = 10, value_parser = pool_states)]
     pub batch: usize,
-    /// Adam learning rate (a finite number > 0).
-    #[arg(long, default_value_t = 1e-3, value_parser = crate::args::positive_f32)]
-    pub lr: f32,
-    /// The loss.
-    #[arg(long, value_enum, default_value = "mse")]
-    pub loss: LossKind,
+    /// Adam learning rate (a finite number > 0; default: the NCA protocol's, 2e-3 improved and
+    /// 1e-3 paper; 1e-3 for the CNN and FCN).
+    #[arg(long, value_parser = crate::args::positive_f32)]
+    pub lr: Option<f32>,
+    /// The NCA's loss (default: the protocol's, mean-distance improved and mse paper; the CNN
+    /// and FCN train with mse only).
+    #[arg(long, value_enum)]
+    pub loss: Option<LossKind>,
     /// The neighbourhood.
     #[arg(long, value_enum, default_value = "chebyshev")]
     pub neighbourhood: Neighbourhood,
@@ -178,7 +180,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
             args.out.display()
         );
     }
-    let nca_only = matches!(args.variant, Variant::Relative) || args.loss != LossKind::Mse;
+    let nca_only = matches!(args.variant, Variant::Relative) || args.loss.is_some_and(|l| l != LossKind::Mse);
     if matches!(args.model, ModelArg::Cnn) && nca_only {
         bail!("--model cnn trains the paper's centralized CNN: the absolute variant with the MSE loss only");
     }
@@ -223,7 +225,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let (model, curve) = match args.model {
         ModelArg::Nca => train_nca(&args, config, &data, &bar)?,
         ModelArg::Cnn => {
-            let settings = CnnTrainSettings { steps: args.steps(), batch: args.batch, learning_rate: args.lr, seed };
+            let lr = args.lr.unwrap_or(CnnTrainSettings::default().learning_rate);
+            let settings = CnnTrainSettings { steps: args.steps(), batch: args.batch, learning_rate: lr, seed };
             let trained = train_cnn_model(&data.set, settings, |step, loss| {
                 bar.set_position(step as u64);
                 if step % 10 == 0 {
@@ -235,7 +238,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
         }
         ModelArg::Fcn => {
             let pitch = if matches!(args.variant, Variant::Relative) { 1.0 } else { data.pitch_mm };
-            let s = FcnTrainSettings { steps: args.steps(), batch: args.batch, learning_rate: args.lr, seed };
+            let lr = args.lr.unwrap_or(FcnTrainSettings::default().learning_rate);
+            let s = FcnTrainSettings { steps: args.steps(), batch: args.batch, learning_rate: lr, seed };
             let t = train_fcn_model(&data.set, pitch, s, |step, _| bar.set_position(step as u64))?;
             t.save(&args.out)?;
             (SavedModel::Fcn(t.model), t.curve)
@@ -261,12 +265,13 @@ fn train_nca(
     bar: &ProgressBar,
 ) -> Result<(SavedModel, LossCurve)> {
     let mut plan = args.protocol.plan(args.seed.seed);
+    let lr = args.lr.unwrap_or(plan.config.adam.learning_rate);
     plan.config = TrainConfig {
         pool_size: args.pool,
         batch_size: args.batch,
         steps: args.steps(),
-        loss: args.loss,
-        adam: ncasense::train::AdamConfig { learning_rate: args.lr, ..Default::default() },
+        loss: args.loss.unwrap_or(plan.config.loss),
+        adam: ncasense::train::AdamConfig { learning_rate: lr, ..plan.config.adam },
         fire_rate: args.fire_rate,
         faults: args.faults.unwrap_or_default(),
         ..plan.config

@@ -99,7 +99,8 @@ fn fault_aware_training_is_recorded_in_the_file_and_eval_says_so() {
     };
     let (ok, _, err) = train("dead=0.25,drop=0.1", &[]);
     assert!(ok, "{err}");
-    let (ok, out, err) = ncasense(&["eval", "--model", &path(&model), "--data", &path(&data), "--samples", "50", "--json"]);
+    let (ok, out, err) =
+        ncasense(&["eval", "--model", &path(&model), "--data", &path(&data), "--samples", "50", "--json"]);
     assert!(ok, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out}"));
     let f = &v["trained"]["faults"];

@@ -45,7 +45,17 @@ fn train_fcn_saves_its_kind_and_settings_and_scores_as_eval_does() {
     // On the built-in tetrominoes (relative variant) the estimates are in tiles.
     let tiles = dir.join("tiles.safetensors");
     let (ok, _, err) = ncasense(&[
-        "train", "--model", "fcn", "--variant", "relative", "--samples", "100", "--steps", "20", "--quiet", "--out",
+        "train",
+        "--model",
+        "fcn",
+        "--variant",
+        "relative",
+        "--samples",
+        "100",
+        "--steps",
+        "20",
+        "--quiet",
+        "--out",
         &path(&tiles),
     ]);
     assert!(ok, "{err}");

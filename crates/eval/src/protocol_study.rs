@@ -274,11 +274,7 @@ pub fn run_study(settings: &StudySettings, progress: &(dyn Fn(&str) + Sync)) -> 
     let all = candidates();
     if let Some(bad) = settings.only.iter().find(|n| !all.iter().any(|c| &c.name == *n)) {
         let names = all.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ");
-        return Err(StudyError::Setting {
-            name: "only",
-            value: bad.clone(),
-            range: names,
-        });
+        return Err(StudyError::Setting { name: "only", value: bad.clone(), range: names });
     }
     let chosen: Vec<Candidate> =
         all.into_iter().filter(|c| settings.only.is_empty() || settings.only.contains(&c.name)).collect();

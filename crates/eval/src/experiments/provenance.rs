@@ -24,6 +24,9 @@ pub enum ProvenanceError {
     /// `ncasense_motion` is not valid motion metadata.
     #[error(transparent)]
     Motion(#[from] MotionError),
+    /// The model file could not be read.
+    #[error(transparent)]
+    File(#[from] ncasense_model::io::ModelFileError),
 }
 
 /// How a model was trained, as far as its file says.
@@ -49,6 +52,12 @@ impl Provenance {
             faults,
             motion: MotionMetadata::from_metadata(metadata)?,
         })
+    }
+
+    /// Read it from an NCA model file.
+    pub fn of_file(path: &std::path::Path) -> Result<Self, ProvenanceError> {
+        let loaded = ncasense_model::io::load(path, &Default::default())?;
+        Self::of_metadata(&loaded.info.metadata)
     }
 
     /// One line for the text report: `trained: protocol improved; faults dead=0.25,...; for
