@@ -20,12 +20,12 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use super::adam::AdamConfig;
 use super::curve::LossCurve;
 use super::data::TrainingData;
-use super::adam::AdamConfig;
 use super::pool::{PoolTrainer, StepReport, TrainConfig, TrainError};
-use ncasense_engine::LossKind;
 use ncasense_agent::FILTERS_PER_CHANNEL;
+use ncasense_engine::LossKind;
 use ncasense_model::{NcaConfig, NcaModel};
 
 /// Which training protocol to follow.
