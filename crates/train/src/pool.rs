@@ -223,33 +223,7 @@ impl<'d> PoolTrainer<'d> {
         }
         check_sizes(&train, model.config.steps, data.rows, data.cols)?;
         let setting = |name, value: String, range| Err(TrainError::Setting { name, value, range });
-        if !(0.0..=1.0).contains(&train.reset_fraction) {
-            return setting("reset_fraction", train.reset_fraction.to_string(), "0..=1");
-        }
-        if let Some(r) = train.fire_rate {
-            // 0 would never update a cell (and `infer` refuses it).
-            if !(r > 0.0 && r <= 1.0) {
-                return setting("fire_rate", r.to_string(), "0 < rate <= 1");
-            }
-        }
-        let a = train.adam;
-        let adam_ok = a.learning_rate.is_finite()
-            && a.learning_rate > 0.0
-            && (0.0..1.0).contains(&a.beta1)
-            && (0.0..1.0).contains(&a.beta2)
-            && a.eps.is_finite()
-            && a.eps > 0.0;
-        if !adam_ok {
-            return setting("adam", format!("{a:?}"), "finite learning_rate > 0, betas in 0..1, finite eps > 0");
-        }
-        if !train.schedule.is_valid() {
-            return setting("schedule", format!("{:?}", train.schedule), "final_fraction in 0..=1");
-        }
-        if let Some(d) = train.ema_decay {
-            if !(0.0..1.0).contains(&d) {
-                return setting("ema_decay", d.to_string(), "0 <= decay < 1");
-            }
-        }
+        check_optimizer(train.reset_fraction, train.fire_rate, train.adam, train.schedule, train.ema_decay)?;
         if let Err(e) = train.faults.check() {
             return setting(
                 "faults",
@@ -469,4 +443,43 @@ impl<'d> PoolTrainer<'d> {
         }
         Ok(())
     }
+}
+/// Check the settings the pool and motion trainers share: the reset share (`0..=1`), the fire
+/// rate (`0 < rate <= 1`: 0 would never update a cell, and `infer` refuses it), Adam's
+/// parameters, the learning-rate schedule and the weight average's decay (`0 <= decay < 1`).
+pub(crate) fn check_optimizer(
+    reset_fraction: f32,
+    fire_rate: Option<f32>,
+    adam: AdamConfig,
+    schedule: LrSchedule,
+    ema_decay: Option<f32>,
+) -> Result<(), TrainError> {
+    let setting = |name, value: String, range| Err(TrainError::Setting { name, value, range });
+    if !(0.0..=1.0).contains(&reset_fraction) {
+        return setting("reset_fraction", reset_fraction.to_string(), "0..=1");
+    }
+    if let Some(r) = fire_rate {
+        if !(r > 0.0 && r <= 1.0) {
+            return setting("fire_rate", r.to_string(), "0 < rate <= 1");
+        }
+    }
+    let a = adam;
+    let adam_ok = a.learning_rate.is_finite()
+        && a.learning_rate > 0.0
+        && (0.0..1.0).contains(&a.beta1)
+        && (0.0..1.0).contains(&a.beta2)
+        && a.eps.is_finite()
+        && a.eps > 0.0;
+    if !adam_ok {
+        return setting("adam", format!("{a:?}"), "finite learning_rate > 0, betas in 0..1, finite eps > 0");
+    }
+    if !schedule.is_valid() {
+        return setting("schedule", format!("{schedule:?}"), "final_fraction in 0..=1");
+    }
+    if let Some(d) = ema_decay {
+        if !(0.0..1.0).contains(&d) {
+            return setting("ema_decay", d.to_string(), "0 <= decay < 1");
+        }
+    }
+    Ok(())
 }

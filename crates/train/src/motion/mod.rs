@@ -34,7 +34,7 @@ use serde::{Deserialize, Serialize};
 use super::adam::{normalize_gradient, Adam, AdamConfig};
 use super::curve::{CurvePoint, LossCurve};
 use super::data::{DataError, TrainingData};
-use super::pool::{check_sizes, StepReport, TrainConfig, TrainError, MAX_RECORDED_CELL_STEPS};
+use super::pool::{check_optimizer, check_sizes, StepReport, TrainConfig, TrainError, MAX_RECORDED_CELL_STEPS};
 use super::schedule::{Ema, LrSchedule};
 use ncasense_engine::{
     BoardShape, Engine, Fire, FrameSequence, LossAndGradients, LossKind, PassOptions, Targets, TrainWorkspace,
@@ -164,32 +164,7 @@ impl MotionConfig {
             ..TrainConfig::default()
         };
         check_sizes(&as_pool, StepRange { min: steps, max: steps + 1 }, rows, cols)?;
-        if !(0.0..=1.0).contains(&self.reset_fraction) {
-            return setting("reset_fraction", self.reset_fraction.to_string(), "0..=1");
-        }
-        if let Some(r) = self.fire_rate {
-            if !(r > 0.0 && r <= 1.0) {
-                return setting("fire_rate", r.to_string(), "0 < rate <= 1");
-            }
-        }
-        let a = self.adam;
-        let adam_ok = a.learning_rate.is_finite()
-            && a.learning_rate > 0.0
-            && (0.0..1.0).contains(&a.beta1)
-            && (0.0..1.0).contains(&a.beta2)
-            && a.eps.is_finite()
-            && a.eps > 0.0;
-        if !adam_ok {
-            return setting("adam", format!("{a:?}"), "finite learning_rate > 0, betas in 0..1, finite eps > 0");
-        }
-        if !self.schedule.is_valid() {
-            return setting("schedule", format!("{:?}", self.schedule), "final_fraction in 0..=1");
-        }
-        if let Some(d) = self.ema_decay {
-            if !(0.0..1.0).contains(&d) {
-                return setting("ema_decay", d.to_string(), "0 <= decay < 1");
-            }
-        }
+        check_optimizer(self.reset_fraction, self.fire_rate, self.adam, self.schedule, self.ema_decay)?;
         Ok(())
     }
 }
