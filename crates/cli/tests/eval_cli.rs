@@ -2,18 +2,12 @@
 
 mod common;
 
-use common::{ncasense, temp_dir};
+use common::{ncasense, path, quick_twin_split, temp_dir};
 
 #[test]
 fn eval_scores_a_trained_model_on_a_data_set() {
     let dir = temp_dir("eval");
-    let (all, train, test) = (dir.join("all"), dir.join("train"), dir.join("test"));
-    let path = |p: &std::path::Path| p.to_str().unwrap().to_string();
-    let (ok, _, err) = ncasense(&["data", "generate", "--quick", "--seed", "0", "--out", &path(&all)]);
-    assert!(ok, "{err}");
-    let (ok, _, err) =
-        ncasense(&["data", "split", "--data", &path(&all), "--train-out", &path(&train), "--test-out", &path(&test)]);
-    assert!(ok, "{err}");
+    let (_, train, test) = quick_twin_split(&dir);
     let model = dir.join("model.safetensors");
     let args = ["--steps", "300", "--pool", "200", "--seed", "1", "--quiet", "--out", &path(&model)];
     let (ok, _, err) = ncasense(&[&["train", "--data", &path(&train), "--test", &path(&test)][..], &args].concat());
@@ -90,7 +84,6 @@ fn eval_scores_a_trained_model_on_a_data_set() {
 fn fault_aware_training_is_recorded_in_the_file_and_eval_says_so() {
     let dir = temp_dir("eval-faults");
     let (data, model) = (dir.join("data"), dir.join("faults.safetensors"));
-    let path = |p: &std::path::Path| p.to_str().unwrap().to_string();
     let (ok, _, err) = ncasense(&["data", "generate", "--quick", "--seed", "2", "--out", &path(&data)]);
     assert!(ok, "{err}");
     let train = |faults: &str, extra: &[&str]| {

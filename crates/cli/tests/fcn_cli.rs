@@ -5,23 +5,12 @@
 
 mod common;
 
-use std::path::Path;
-
-use common::{ncasense, temp_dir};
-
-fn path(p: &Path) -> String {
-    p.to_str().expect("test paths are UTF-8").to_string()
-}
+use common::{ncasense, path, quick_twin_split, temp_dir};
 
 #[test]
 fn train_fcn_saves_its_kind_and_settings_and_scores_as_eval_does() {
     let dir = temp_dir("fcn");
-    let (all, train, test) = (dir.join("all"), dir.join("train"), dir.join("test"));
-    let (ok, _, err) = ncasense(&["data", "generate", "--quick", "--seed", "0", "--out", &path(&all)]);
-    assert!(ok, "{err}");
-    let (ok, _, err) =
-        ncasense(&["data", "split", "--data", &path(&all), "--train-out", &path(&train), "--test-out", &path(&test)]);
-    assert!(ok, "{err}");
+    let (_, train, test) = quick_twin_split(&dir);
     let model = dir.join("fcn.safetensors");
     let args = ["--steps", "60", "--seed", "3", "--quiet", "--out", &path(&model)];
     let (ok, _, err) =

@@ -7,12 +7,8 @@ mod common;
 
 use std::path::Path;
 
-use common::{ncasense, temp_dir};
+use common::{ncasense, path, quick_twin_split, temp_dir};
 use serde_json::Value;
-
-fn path(p: &Path) -> String {
-    p.to_str().expect("test paths are UTF-8").to_string()
-}
 
 /// `data stats --json` of a data set.
 fn stats(dir: &Path) -> Value {
@@ -29,12 +25,7 @@ fn files_of(dir: &Path) -> (Vec<u8>, Vec<u8>) {
 #[test]
 fn train_cnn_on_a_data_set_saves_its_settings_and_scores_as_eval_does() {
     let dir = temp_dir("cnn");
-    let (all, train, test) = (dir.join("all"), dir.join("train"), dir.join("test"));
-    let (ok, _, err) = ncasense(&["data", "generate", "--quick", "--seed", "0", "--out", &path(&all)]);
-    assert!(ok, "{err}");
-    let (ok, _, err) =
-        ncasense(&["data", "split", "--data", &path(&all), "--train-out", &path(&train), "--test-out", &path(&test)]);
-    assert!(ok, "{err}");
+    let (_, train, test) = quick_twin_split(&dir);
     let model = dir.join("cnn.safetensors");
     let (ok, _, err) = ncasense(&[
         "train",

@@ -60,6 +60,23 @@ pub fn kit_arg(name: &str) -> String {
     kit(name).display().to_string()
 }
 
+/// `p` as a command-line argument (test paths are UTF-8).
+pub fn path(p: &Path) -> String {
+    p.to_str().expect("test paths are UTF-8").to_string()
+}
+
+/// The board twin's quick data set (seed 0) written into `dir` and split by placement with
+/// `data split`: `(all, train, test)` folders.
+pub fn quick_twin_split(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    let (all, train, test) = (dir.join("all"), dir.join("train"), dir.join("test"));
+    let (ok, _, err) = ncasense(&["data", "generate", "--quick", "--seed", "0", "--out", &path(&all)]);
+    assert!(ok, "{err}");
+    let (ok, _, err) =
+        ncasense(&["data", "split", "--data", &path(&all), "--train-out", &path(&train), "--test-out", &path(&test)]);
+    assert!(ok, "{err}");
+    (all, train, test)
+}
+
 /// A model trained briefly (500 steps, pool 200) on the board twin's quick data set (seed 0),
 /// and that twin's calibration, written into `dir`: `(model.safetensors, calibration.json)`.
 /// `device simulate --twin-seed 0` then streams the board the model and the calibration fit.
