@@ -283,9 +283,8 @@ fn train_nca(
         t.save(&args.out)?;
         return Ok((SavedModel::Nca(t.model), t.curve));
     }
-    let split = ncasense::train::uncertainty::holdout::for_calibration(&data.set, args.seed.seed)?;
-    let (fit, cal) = split.as_ref().map_or((&data.set, &data.set), |s| (&s.fit, &s.calibration));
-    let mut trained = train_with_plan(config, &plan, fit, |r| {
+    let split = ncasense::train::uncertainty::holdout::for_calibration(&data.set, args.seed.seed)?; // for the radius
+    let mut trained = train_with_plan(config, &plan, split.as_ref().map_or(&data.set, |s| &s.fit), |r| {
         bar.set_position(r.step as u64);
         if r.step % 10 == 0 || r.step == r.total {
             let rate = r.step as f64 / r.elapsed_s.max(1e-9);
@@ -296,7 +295,7 @@ fn train_nca(
         TrainError::Setting { name, .. } => anyhow::anyhow!("{}: {e}", flag_of(name)),
         _ => e.into(),
     })?;
-    trained.calibrate(cal, args.seed.seed)?; // the stated 90 % radius, on placements held out of training
+    trained.calibrate(split.as_ref().map_or(&data.set, |s| &s.calibration), args.seed.seed)?; // held out of training
     ncasense::model::io::save_with_metadata(&trained.model, &args.out, &trained.metadata())
         .with_context(|| format!("writing {}", args.out.display()))?;
     Ok((SavedModel::Nca(trained.model), trained.curve))
