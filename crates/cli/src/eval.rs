@@ -60,10 +60,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         .with_context(|| format!("evaluating {} on {}", args.model.display(), args.data.display()))?;
     // How an NCA was trained (its file's metadata); the centralized models say nothing.
     let provenance = matches!(model, SavedModel::Nca(_)).then(|| Provenance::of_file(&args.model)).transpose()?;
-    let tracking = match &model {
-        SavedModel::Nca(m) => track_dataset(m, &data, kind, threshold, seed)?,
-        SavedModel::Cnn(_) | SavedModel::Fcn(_) => None,
-    };
+    let tracking = if let SavedModel::Nca(m) = &model { track_dataset(m, &data, kind, threshold, seed)? } else { None };
     let text = if args.json {
         let mut v = serde_json::to_value(&ev)?;
         if let Some(p) = &provenance {
