@@ -28,7 +28,7 @@ pub struct EvalArgs {
     pub data: PathBuf,
     #[command(flatten)]
     pub readings: ReadingsArgs,
-    /// Most samples scored (the data set's first ones).
+    /// Most samples scored (spread evenly over the data set, so every object is scored).
     #[arg(long, default_value_t = 1000)]
     pub samples: usize,
     #[command(flatten)]

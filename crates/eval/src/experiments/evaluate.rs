@@ -3,7 +3,8 @@
 //! mean per object, and the same for the constant guess "board centre" for scale.
 //!
 //! The run is the one `ncasense train` reports after training and `ncasense eval` reports for
-//! any data set: at most [`EvaluateOptions::max_samples`] samples (the first ones), each run for
+//! any data set: at most [`EvaluateOptions::max_samples`] samples (spread evenly over the set, so
+//! a set stored object by object is scored on every object), each run for
 //! the model's mean step count at its fire rate, all in one engine batch, with fire masks drawn
 //! from `seed ^ 0x5eed`.
 
@@ -27,7 +28,7 @@ use ncasense_train::TrainingData;
 /// How [`evaluate`] runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct EvaluateOptions {
-    /// Most samples scored (the first ones of the set); at least 1.
+    /// Most samples scored (spread evenly over the set: every `len / max_samples`-th); at least 1.
     pub max_samples: usize,
     /// Seed of the fire masks.
     pub seed: u64,
@@ -104,9 +105,10 @@ pub enum EvaluateError {
     },
 }
 
-/// The samples an evaluation scores: the first `options.max_samples` of `set` (their count and
-/// indices), after checking that some are asked for and that `objects` names every sample.
-pub(crate) fn first_samples(
+/// The samples an evaluation scores: `options.max_samples` of `set` spread evenly over it
+/// (sample `k * len / n` for `k < n`; every sample when the set is no larger), their count and
+/// indices, after checking that some are asked for and that `objects` names every sample.
+pub(crate) fn scored_samples(
     set: &SampleSet,
     objects: Option<&[&str]>,
     options: &EvaluateOptions,
@@ -119,8 +121,8 @@ pub(crate) fn first_samples(
             return Err(EvaluateError::ObjectCount { names: names.len(), samples: set.len() });
         }
     }
-    let n = set.len().min(options.max_samples);
-    Ok((n, (0..n).collect()))
+    let (len, n) = (set.len(), set.len().min(options.max_samples));
+    Ok((n, (0..n).map(|k| k * len / n).collect()))
 }
 
 /// Score `model` on `set`; `objects` (one name per sample of `set`, optional) gives the
@@ -131,7 +133,7 @@ pub fn evaluate(
     objects: Option<&[&str]>,
     options: &EvaluateOptions,
 ) -> Result<Evaluation, EvaluateError> {
-    let (n, indices) = first_samples(set, objects, options)?;
+    let (n, indices) = scored_samples(set, objects, options)?;
     let mut nca = EngineNca::new(model, set.rows, set.cols)?;
     let steps = (model.config.steps.min + model.config.steps.max) / 2;
     nca.steps = Some(steps);
@@ -263,6 +265,9 @@ mod tests {
         let (model, data) = (model(), set(5));
         let ev = evaluate(&model, &data, None, &EvaluateOptions { max_samples: 2, seed: 0 }).unwrap();
         assert_eq!((ev.samples, ev.error.n, ev.per_object.len()), (2, 2, 0));
+        // Spread over the set, not its first samples (a set stored object by object).
+        let spread = |n| scored_samples(&data, None, &EvaluateOptions { max_samples: n, seed: 0 }).unwrap();
+        assert_eq!((spread(2), spread(3), spread(9)), ((2, vec![0, 2]), (3, vec![0, 1, 3]), (5, vec![0, 1, 2, 3, 4])));
         let e = evaluate(&model, &data, Some(&["A"]), &EvaluateOptions::default()).unwrap_err();
         assert!(matches!(e, EvaluateError::ObjectCount { names: 1, samples: 5 }), "{e}");
         let e = evaluate(&model, &data, None, &EvaluateOptions { max_samples: 0, seed: 0 }).unwrap_err();

@@ -14,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::evaluate::{evaluate, first_samples, per_object_means, EvaluateError, EvaluateOptions, Evaluation};
+use super::evaluate::{evaluate, per_object_means, scored_samples, EvaluateError, EvaluateOptions, Evaluation};
 use super::faults::FaultKind;
 use super::fcn::FcnPredictor;
 use super::predictor::{ConstantGuess, Predictor};
@@ -165,7 +165,7 @@ pub fn evaluate_saved(
     };
     let uncertainty = match model {
         SavedModel::Nca(m) => {
-            let (_, indices) = first_samples(set, objects, options)?;
+            let (_, indices) = scored_samples(set, objects, options)?;
             Some(evaluate_uncertainty(m, set, &indices, options.seed ^ 0xca1b, faults.is_some())?)
         }
         _ => None,
@@ -183,7 +183,7 @@ fn evaluate_cnn(
     pitch_mm: f32,
     options: &EvaluateOptions,
 ) -> Result<Evaluation, EvaluateError> {
-    let (n, indices) = first_samples(set, objects, options)?;
+    let (n, indices) = scored_samples(set, objects, options)?;
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0x5eed);
     let a = accuracy(model, set, &indices, pitch_mm, &mut rng)?;
     let centre = accuracy(&ConstantGuess::board_centre(set.rows, set.cols), set, &indices, pitch_mm, &mut rng)?;
