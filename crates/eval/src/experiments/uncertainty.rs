@@ -4,8 +4,8 @@
 //! eval` reports beside the accuracy and the report's "Uncertainty" section shows.
 //!
 //! The run is the calibration's ([`ncasense_train::uncertainty::spread_and_errors`]: the step
-//! range's mean step count at the model's fire rate) on the evaluation's samples (the first
-//! ones, [`super::evaluate::EvaluateOptions::max_samples`]); radii at coverages other than the
+//! range's mean step count at the model's fire rate) on the evaluation's samples (spread over
+//! the set, [`super::evaluate::EvaluateOptions::max_samples`]); radii at coverages other than the
 //! fitted 90 % follow [`ncasense_train::uncertainty::radius_at`]. A model without a calibration
 //! (no `ncasense_uncertainty` metadata) states no radius: only the agents' mean spread is
 //! reported, never a made-up radius.

@@ -93,7 +93,7 @@ pub(super) fn write_section(s: &mut String, r: &ReproduceResults, figures: &[(St
             );
         }
     }
-    let _ = writeln!(s, "\nOn the test split (first samples, as the accuracy table):\n");
+    let _ = writeln!(s, "\nOn the test split (the accuracy table's samples):\n");
     let mut head = String::from("| model | samples | mean spread (mm) | mean radius90 (mm) |");
     let mut rule = String::from("|---|---|---|---|");
     let levels: Vec<f64> = r.uncertainty[0].test.curve.iter().map(|p| p.nominal).collect();

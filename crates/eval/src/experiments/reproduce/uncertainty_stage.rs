@@ -5,17 +5,21 @@
 //! compared, the smallest mean radius kept), and its stated 90 % radius scored on the test split
 //! ([`crate::experiments::uncertainty`]), the calibration curve included.
 
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
 use super::pipeline::PreparedData;
 use super::stages::{stage_seed, Stage};
 use super::ReproduceError;
 use crate::experiments::evaluate::EvaluateError;
+use crate::experiments::protocols::pick_samples;
 use crate::experiments::uncertainty::{evaluate_uncertainty, FittedForm, ReportedUncertainty};
 use ncasense_model::NcaModel;
 use ncasense_train::uncertainty::{compare_methods, even_indices, spread_and_errors, CalibrationOptions};
 
 /// Calibrate every NCA of `ncas` (in the order of `data.kinds`) on its validation placements
-/// (its training samples without restarts) and score it on the test split's first
-/// `settings.accuracy_samples` samples.
+/// (its training samples without restarts) and score it on the accuracy stage's
+/// `settings.accuracy_samples` test samples.
 pub(super) fn measure_uncertainty(
     settings: &crate::experiments::results::ReproduceSettings,
     data: &PreparedData,
@@ -39,8 +43,13 @@ pub(super) fn measure_uncertainty(
         let mut calibrated = model.clone();
         calibrated.config.uncertainty = Some(calibration);
         let test = &data.test_sets[i];
-        let n = test.targets.len().min(settings.accuracy_samples);
-        let indices: Vec<usize> = (0..n).collect();
+        // The accuracy stage's test samples (its generator's first draw; drawn from the whole
+        // split: the first ones would be one object's).
+        let indices = pick_samples(
+            data.test_sets[0].len(),
+            settings.accuracy_samples,
+            &mut ChaCha8Rng::seed_from_u64(stage_seed(settings.seed, 50)),
+        );
         let on_test = evaluate_uncertainty(&calibrated, test, &indices, stage_seed(settings.seed, 94), true)
             .map_err(EvaluateError::from)?;
         stage.progress.advance(1, "");
