@@ -10,23 +10,21 @@ use super::protocols::{Accuracy, Curve};
 use super::results::TrainingSummary;
 use ncasense_train::FaultRates;
 
-/// The fault rates the report trains with (`--faults dead=0.4,zeroed=0.2`): the setting the
+/// The fault rates the report trains with (`--faults dead=0.3,zeroed=0.2`): the setting the
 /// README's fault-aware training study chose (`cargo run --release -p ncasense-swarm --example
 /// fault_training`), the one of those measured that came closest to the three targets
-/// on the twin at twice the steps ([`REPORT_FAULT_STEPS_FACTOR`]) with the improved protocol:
-/// all three met on seeds 1 and 2, both fault targets missed narrowly on seed 3 (4 killed
-/// 1.68x, 3 zeroed 10.15 mm). Lower dead rates (0.25, 0.3) left the decentralized runtime's
-/// 4-killed median above 1.6x the clean error, 0.45 and 0.5 did no better and cost clean
-/// error, and the zeroed readings brought 3 of 16 zeroed to about 10 mm. The report trains
-/// with the paper's protocol, with which the same rates met the 4-killed target (1.43x, 1.55x
-/// at 10,000 steps) but not the zeroed one (10.24, 10.95 mm).
-pub const REPORT_FAULT_RATES: FaultRates = FaultRates { dead: 0.4, zeroed: 0.2, stuck: 0.0, drift: 0.0, drop: 0.0 };
+/// on the twin at twice the steps ([`REPORT_FAULT_STEPS_FACTOR`]) with the improved protocol
+/// (commit 2391fb6's): all three met on seeds 1 and 2, seed 3's 4-killed median 1.65x (the
+/// target 1.6x). Dead 0.35 did as well on average (seed 2 missed), 0.4 cost more than 5 %
+/// of clean error on seed 2, 0.25 left the 4-killed median at 1.59x to 1.68x. The report
+/// trains with the paper's protocol, with which these rates met the 4-killed target (1.58x,
+/// 1.47x at 10,000 steps) but not the zeroed one (11.06, 10.61 mm).
+pub const REPORT_FAULT_RATES: FaultRates = FaultRates { dead: 0.3, zeroed: 0.2, stuck: 0.0, drift: 0.0, drop: 0.0 };
 
 /// How many times the steps of the NCA trained without faults the fault-aware NCA trains for
-/// (2: 10,000 steps at the paper's 5000). At 5000 steps none of the rate sets the study
-/// measured met all three targets (at these rates 4 killed gave 1.62x to 1.73x the clean
-/// error, 3 zeroed 10.3 to 10.8 mm); at twice the steps they did on two of three seeds, at 17
-/// to 33 s a model on the README's shared 2-vCPU machine.
+/// (2: 10,000 steps at the paper's 5000). At 5000 steps these rates left the 4-killed median
+/// at 1.60x to 1.68x over three seeds; at twice the steps it came under 1.6x on two of them,
+/// at 17 to 19 s a fault-aware model on the README's shared 2-vCPU machine.
 pub const REPORT_FAULT_STEPS_FACTOR: usize = 2;
 
 /// The fault-aware NCA's figures beside the NCA trained without faults.
