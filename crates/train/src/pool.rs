@@ -367,22 +367,9 @@ impl<'d> PoolTrainer<'d> {
         )?;
         self.step += 1;
         let loss = self.pass.loss;
-        if !loss.is_finite() {
-            return Err(TrainError::Diverged { step: self.step, loss });
-        }
-
-        // Update the weights.
-        if cfg.normalize_gradients {
-            for g in self.pass.gradients.tensors_mut() {
-                normalize_gradient(g);
-            }
-        }
-        let factor = cfg.schedule.factor(self.step - 1, cfg.steps);
-        self.adam.update_scaled(&mut self.model.parameters_mut(), &self.pass.gradients.tensors(), factor);
-        self.engine.set_weights(&self.model)?;
-        if let Some(ema) = &mut self.ema {
-            ema.update(&self.model.parameters());
-        }
+        let optimizer = Optimizer { adam: &mut self.adam, ema: self.ema.as_mut() };
+        let (norm, schedule) = (cfg.normalize_gradients, cfg.schedule);
+        optimizer.update((self.step, cfg.steps), norm, schedule, &mut self.pass, &mut self.model, &mut self.engine)?;
 
         // Agents dead in this draw restart from their initial state (see `crate::faults`).
         if let Some(alive) = masks.map(|m| &m.alive).filter(|a| !a.is_empty()) {
@@ -482,4 +469,44 @@ pub(crate) fn check_optimizer(
         }
     }
     Ok(())
+}
+
+/// The optimizer state the pool and motion trainers share: Adam and the weight average.
+pub(crate) struct Optimizer<'a> {
+    /// Adam's moments.
+    pub(crate) adam: &'a mut Adam,
+    /// The moving average of the weights, when kept.
+    pub(crate) ema: Option<&'a mut Ema>,
+}
+
+impl Optimizer<'_> {
+    /// Update `model` from the pass of training step `step` (from 1) of `steps`: the loss
+    /// checked (a non-finite one is [`TrainError::Diverged`]), the gradients normalised per
+    /// tensor when `normalize`, Adam's step scaled by `schedule`, the engine given the new
+    /// weights and the average moved towards them.
+    pub(crate) fn update(
+        self,
+        (step, steps): (usize, usize),
+        normalize: bool,
+        schedule: LrSchedule,
+        pass: &mut LossAndGradients,
+        model: &mut NcaModel,
+        engine: &mut Engine,
+    ) -> Result<(), TrainError> {
+        if !pass.loss.is_finite() {
+            return Err(TrainError::Diverged { step, loss: pass.loss });
+        }
+        if normalize {
+            for g in pass.gradients.tensors_mut() {
+                normalize_gradient(g);
+            }
+        }
+        let factor = schedule.factor(step - 1, steps);
+        self.adam.update_scaled(&mut model.parameters_mut(), &pass.gradients.tensors(), factor);
+        engine.set_weights(model)?;
+        if let Some(ema) = self.ema {
+            ema.update(&model.parameters());
+        }
+        Ok(())
+    }
 }

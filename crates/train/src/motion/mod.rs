@@ -31,10 +31,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::adam::{normalize_gradient, Adam, AdamConfig};
+use super::adam::{Adam, AdamConfig};
 use super::curve::{CurvePoint, LossCurve};
 use super::data::{DataError, TrainingData};
-use super::pool::{check_optimizer, check_sizes, StepReport, TrainConfig, TrainError, MAX_RECORDED_CELL_STEPS};
+use super::pool::{
+    check_optimizer, check_sizes, Optimizer, StepReport, TrainConfig, TrainError, MAX_RECORDED_CELL_STEPS,
+};
 use super::schedule::{Ema, LrSchedule};
 use ncasense_engine::{
     BoardShape, Engine, Fire, FrameSequence, LossAndGradients, LossKind, PassOptions, Targets, TrainWorkspace,
@@ -494,20 +496,9 @@ impl<'d> MotionTrainer<'d> {
         )?;
         self.step += 1;
         let loss = self.pass.loss;
-        if !loss.is_finite() {
-            return Err(TrainError::Diverged { step: self.step, loss });
-        }
-        if cfg.normalize_gradients {
-            for g in self.pass.gradients.tensors_mut() {
-                normalize_gradient(g);
-            }
-        }
-        let factor = cfg.schedule.factor(self.step - 1, cfg.steps);
-        self.adam.update_scaled(&mut self.model.parameters_mut(), &self.pass.gradients.tensors(), factor);
-        self.engine.set_weights(&self.model)?;
-        if let Some(ema) = &mut self.ema {
-            ema.update(&self.model.parameters());
-        }
+        let optimizer = Optimizer { adam: &mut self.adam, ema: self.ema.as_mut() };
+        let (norm, schedule) = (cfg.normalize_gradients, cfg.schedule);
+        optimizer.update((self.step, cfg.steps), norm, schedule, &mut self.pass, &mut self.model, &mut self.engine)?;
 
         // The worst entries restart; the others move on by one window (a finished run
         // restarts too); then the states go back to the pool.
