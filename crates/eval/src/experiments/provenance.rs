@@ -63,6 +63,10 @@ impl Provenance {
     /// One line for the text report: `trained: protocol improved; faults dead=0.25,...; for
     /// motion, 2 steps per frame, windows of 8 frames`.
     pub fn to_text(&self) -> String {
+        if *self == Provenance::default() {
+            // A file ncasense did not train (the reference kit's): nothing is known.
+            return "trained: not recorded in the file\n".into();
+        }
         let mut parts = vec![format!("protocol {}", self.protocol.as_deref().unwrap_or("not recorded"))];
         match &self.faults {
             Some(f) => parts.push(format!("fault-aware ({f})")),
@@ -83,7 +87,7 @@ mod tests {
     fn the_metadata_says_protocol_faults_and_motion_and_bad_entries_are_named() {
         let plain = Provenance::of_metadata(&BTreeMap::new()).unwrap();
         assert_eq!(plain, Provenance::default());
-        assert_eq!(plain.to_text(), "trained: protocol not recorded; without faults\n");
+        assert_eq!(plain.to_text(), "trained: not recorded in the file\n");
         let rates: FaultRates = "dead=0.25".parse().unwrap();
         let meta: BTreeMap<String, String> = [
             (PROTOCOL_METADATA_KEY.to_string(), "improved".to_string()),
