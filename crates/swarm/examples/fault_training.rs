@@ -28,6 +28,7 @@ use ncasense::dataset::generate::{generate, GenerateOptions};
 use ncasense::dataset::{Dataset, ReadingKind};
 use ncasense::experiments::faults::FaultKind;
 use ncasense::experiments::protocols::{accuracy, fault_curve};
+use ncasense::experiments::stats::{mean, median};
 use ncasense::experiments::{EngineNca, SampleSet};
 use ncasense::model::{NcaConfig, NcaModel};
 use ncasense::train::{train_with_plan, FaultRates, TrainProtocol, TrainingData};
@@ -136,20 +137,6 @@ fn decentralized(model: &NcaModel, h: &Held, killed: &[CellId], seed: u64) -> f3
     simulate(model, &feed, &sim).expect("a simulated run").last().error.unwrap_or(f32::NAN)
 }
 
-fn mean(v: &[f32]) -> f64 {
-    v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
-}
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let s = parse()?;
     let t0 = Instant::now();
@@ -205,18 +192,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             };
             let zeroed = at(FaultKind::Zeroed, 3, &mut r)?;
             let dead = at(FaultKind::DeadAgent, KILLED, &mut r)?;
-            let clean_dec: Vec<f32> =
-                held.iter().enumerate().map(|(k, h)| decentralized(model, h, &[], 50 + k as u64)).collect();
+            let clean_dec: Vec<f64> =
+                held.iter().enumerate().map(|(k, h)| decentralized(model, h, &[], 50 + k as u64) as f64).collect();
             let base = mean(&clean_dec);
             let mut ratios: Vec<f64> = choices
                 .iter()
                 .map(|cells| {
-                    let e: Vec<f32> =
-                        held.iter().enumerate().map(|(k, h)| decentralized(model, h, cells, 50 + k as u64)).collect();
+                    let e: Vec<f64> = held
+                        .iter()
+                        .enumerate()
+                        .map(|(k, h)| decentralized(model, h, cells, 50 + k as u64) as f64)
+                        .collect();
                     mean(&e) / base
                 })
                 .collect();
-            let m = median(&mut ratios);
+            ratios.sort_by(f64::total_cmp);
+            let m = median(&ratios);
             let label = if rates.is_none() { "none".to_string() } else { rates.to_string() };
             println!(
                 "| {label} | {seed} | {clean:.2} | {zeroed:.2} | {dead:.2} | {base:.2} | {m:.2}x ({:.2}–{:.2}) | {train_s:.0} |",

@@ -6,7 +6,9 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use super::figure_set::curve_series;
 use super::figures::{save, CurvePlot, CurveSeries};
+use super::markdown::f2;
 use super::ReportError;
 use crate::experiments::protocols::Curve;
 use crate::experiments::results::{Architecture, DataKind, ModelId, ReproduceResults};
@@ -16,14 +18,6 @@ pub(super) const FIGURE: &str = "faults_training";
 
 /// The fault counts the table shows.
 const TABLE_KS: [usize; 4] = [1, 3, 4, 8];
-
-fn f2(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v:.2}")
-    } else {
-        "–".into()
-    }
-}
 
 /// The NCA trained without faults on the data the fault-aware one was trained on.
 fn without(r: &ReproduceResults) -> ModelId {
@@ -35,10 +29,6 @@ fn without(r: &ReproduceResults) -> ModelId {
     ModelId { architecture: Architecture::Nca, data }
 }
 
-fn series(name: String, c: &Curve) -> CurveSeries {
-    CurveSeries { name, points: c.points.iter().map(|p| (p.level, p.summary.mean, p.summary.sd)).collect() }
-}
-
 fn at(c: Option<&Curve>, k: usize) -> String {
     c.and_then(|c| c.points.iter().find(|p| p.level == k as f64))
         .map_or("–".into(), |p| format!("{} ± {}", f2(p.summary.mean), f2(p.summary.sd)))
@@ -47,7 +37,7 @@ fn at(c: Option<&Curve>, k: usize) -> String {
 /// The fault-aware NCA's zeroed-readings curve, for the paper's fault figure.
 pub(super) fn zeroed_series(r: &ReproduceResults) -> Option<CurveSeries> {
     let f = r.fault_training.as_ref()?;
-    Some(series(format!("{} fault-aware (departure)", without(r).label()), f.curve("zeroed")?))
+    Some(curve_series(format!("{} fault-aware (departure)", without(r).label()), f.curve("zeroed")?, 1.0))
 }
 
 /// The comparison table under the fault curves.
@@ -88,9 +78,9 @@ pub(super) fn write_figure(r: &ReproduceResults, dir: &Path, size: (u32, u32)) -
     let mut all = Vec::new();
     for c in &f.curves {
         if let Some(old) = r.faults.iter().find(|m| m.model == base && m.curve.kind == c.kind) {
-            all.push(series(format!("{}, trained without faults", c.kind), &old.curve));
+            all.push(curve_series(format!("{}, trained without faults", c.kind), &old.curve, 1.0));
         }
-        all.push(series(format!("{}, fault-aware", c.kind), c));
+        all.push(curve_series(format!("{}, fault-aware", c.kind), c, 1.0));
     }
     let p = CurvePlot {
         title: format!("{}: trained without faults and fault-aware ({})", base.label(), f.rates),

@@ -6,24 +6,9 @@
 use std::fmt::Write as _;
 
 use super::figures::CurveSeries;
+use super::markdown::{f2, f3};
 use crate::experiments::results::ReproduceResults;
 use crate::experiments::ScaleMode;
-
-fn f2(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v:.2}")
-    } else {
-        "–".into()
-    }
-}
-
-fn f3(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v:.3}")
-    } else {
-        "–".into()
-    }
-}
 
 /// Seconds in the unit that reads best (µs, ms or s).
 fn duration(seconds: f64) -> String {

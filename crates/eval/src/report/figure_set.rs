@@ -14,7 +14,8 @@ pub(super) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError 
     move |source| ReportError::Io { path: path.display().to_string(), source }
 }
 
-fn curve_series(name: String, c: &Curve, scale: f64) -> CurveSeries {
+/// A curve as a plotted series, its levels multiplied by `scale`.
+pub(super) fn curve_series(name: String, c: &Curve, scale: f64) -> CurveSeries {
     CurveSeries { name, points: c.points.iter().map(|p| (p.level * scale, p.summary.mean, p.summary.sd)).collect() }
 }
 

@@ -10,9 +10,19 @@ pub use super::figure_set::write_figures;
 use super::ReportError;
 use crate::experiments::results::{paper, targets, Architecture, DataKind, ModelId, ReproduceResults};
 
-fn f2(v: f64) -> String {
+/// `v` with 2 decimals, "–" when not finite.
+pub(super) fn f2(v: f64) -> String {
     if v.is_finite() {
         format!("{v:.2}")
+    } else {
+        "–".into()
+    }
+}
+
+/// `v` with 3 decimals, "–" when not finite.
+pub(super) fn f3(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.3}")
     } else {
         "–".into()
     }

@@ -10,7 +10,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::{MotionConfig, MotionData, MotionError, MotionMetadata, MotionTrainer, MAX_STEPS_PER_FRAME, MAX_WINDOW};
-use crate::uncertainty::{calibrate, CalibrationOptions};
+use crate::uncertainty::{calibrate, holdout, CalibrationOptions};
 use crate::{LossCurve, StepReport, TrainConfig, TrainingData};
 use ncasense_agent::Variant;
 use ncasense_data::{Dataset, ReadingKind};
@@ -118,8 +118,9 @@ impl MotionTrained {
 /// What `train --motion` does: the sequences of `args.motion_data` (`readings`: the kind, and
 /// the threshold below which a reading is set to 0), the static samples `still`, the pool trainer's settings `train`
 /// (pool, batch, steps, Adam, seed, weight average), a fresh model of `model_config` or the
-/// weights of `args.init_model`; `progress` after each step. The model's uncertainty radius
-/// is calibrated on `still` afterwards.
+/// weights of `args.init_model`; `progress` after each step. As `ncasense train` does for a
+/// static model, a quarter of `still`'s placements are held out of the training
+/// ([`holdout::for_calibration`]) and the stated 90 % radius is calibrated on them afterwards.
 pub fn train_motion(
     args: &MotionArgs,
     model_config: NcaConfig,
@@ -146,13 +147,14 @@ pub fn train_motion(
         // The sequences' centres are millimetres; the relative variant is trained in tiles.
         return Err(MotionError::Variant);
     }
-    let mut trainer = MotionTrainer::with_model(model, config, &data, Some(still))?;
+    let split = holdout::for_calibration(still, train.seed)?;
+    let (fit, held) = split.as_ref().map_or((still, still), |s| (&s.fit, &s.calibration));
+    let mut trainer = MotionTrainer::with_model(model, config, &data, Some(fit))?;
     trainer.run(progress)?;
     let motion = trainer.metadata(args.init_model.as_ref().map(|p| p.display().to_string()));
     let mut model = trainer.averaged_model();
-    // The stated 90 % radius, fitted again on the static samples (as `train` does for a
-    // static model; a fine-tuned model's inherited one no longer holds).
+    // The stated 90 % radius, fitted again (a fine-tuned model's inherited one no longer holds).
     let options = CalibrationOptions { seed: config.seed, ..Default::default() };
-    model.config.uncertainty = Some(calibrate(&model, still, &options)?);
+    model.config.uncertainty = Some(calibrate(&model, held, &options)?);
     Ok(MotionTrained { model, curve: trainer.curve().clone(), motion })
 }

@@ -234,6 +234,9 @@ pub enum MotionError {
     /// The uncertainty radius could not be calibrated.
     #[error(transparent)]
     Calibration(#[from] crate::uncertainty::CalibrationError),
+    /// The static samples could not be divided for the radius's calibration.
+    #[error(transparent)]
+    Holdout(#[from] crate::uncertainty::holdout::HoldoutError),
     /// Motion training from a data set is for the absolute variant.
     #[error("--motion trains the absolute variant (the sequences' centres are in mm); use --variant absolute")]
     Variant,

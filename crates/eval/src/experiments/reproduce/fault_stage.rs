@@ -17,7 +17,6 @@ use crate::experiments::faults::FaultKind;
 use crate::experiments::protocols::{self, all_fault_counts, pick_samples};
 use crate::experiments::results::{DataKind, ReproduceSettings};
 use ncasense_model::NcaConfig;
-use ncasense_train::TrainingData;
 
 /// Train the fault-aware calibrated NCA and measure it (see the module docs).
 pub(super) fn measure_fault_training(
@@ -29,8 +28,6 @@ pub(super) fn measure_fault_training(
     // The calibrated data (the first kind when the data hold only the other).
     let i = data.kinds.iter().position(|k| k.0 == DataKind::Calibrated).unwrap_or(0);
     let set = &data.train_sets[i];
-    let td = TrainingData::new(set.rows, set.cols, set.readings.clone(), set.targets.clone())
-        .map_err(ncasense_train::TrainError::from)?;
     let mut config = NcaConfig::paper_absolute();
     config.pitch = data.pitch;
     let label = format!("NCA {} fault-aware (departure)", data.kinds[i].0.name());
@@ -43,7 +40,7 @@ pub(super) fn measure_fault_training(
         // The calibrated NCA's seeds: the same runs, with faults.
         let run_seed = stage_seed(seed, 20 + i as u64 + 100 * r as u64);
         let steps = settings.nca_train_steps * REPORT_FAULT_STEPS_FACTOR;
-        let (m, mut s) = train_nca_with_faults(&name, config, &td, steps, run_seed, REPORT_FAULT_RATES, stage)?;
+        let (m, mut s) = train_nca_with_faults(&name, config, set, steps, run_seed, REPORT_FAULT_RATES, stage)?;
         if let Some(v) = data.val_sets.get(i) {
             let p = EngineNca::new(&m, set.rows, set.cols)?;
             s.validation_error = Some(protocols::accuracy(&p, v, &val_indices, data.pitch, &mut val_rng)?.summary.mean);
@@ -53,11 +50,7 @@ pub(super) fn measure_fault_training(
     let p = EngineNca::new(&model, set.rows, set.cols)?;
     let test = &data.test_sets[i];
     // The accuracy stage's test samples: its generator's first draw.
-    let indices = pick_samples(
-        data.test_sets[0].len(),
-        settings.accuracy_samples,
-        &mut ChaCha8Rng::seed_from_u64(stage_seed(seed, 50)),
-    );
+    let indices = super::pipeline::accuracy_draw(settings, data).0;
     let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 65));
     let accuracy = protocols::accuracy(&p, test, &indices, data.pitch, &mut rng)?;
     let ks = all_fault_counts(set.rows * set.cols);

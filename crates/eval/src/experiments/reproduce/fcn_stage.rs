@@ -12,7 +12,7 @@ use super::pipeline::PreparedData;
 use super::stages::{stage_seed, tetromino_on_board, Stage};
 use super::ReproduceError;
 use crate::experiments::fcn::{train_for_report, FcnAccuracy, FcnPredictor, FcnResults};
-use crate::experiments::protocols::{self, pick_samples};
+use crate::experiments::protocols;
 use crate::experiments::results::{ReproduceSettings, TrainingSummary};
 use crate::experiments::scalability::fcn_scalability;
 use ncasense_baseline::FcnModel;
@@ -34,11 +34,7 @@ pub(super) fn measure_fcn(
     let mut accuracy = Vec::new();
     let mut files = Vec::new();
     // The accuracy stage's test samples: its generator's first draw.
-    let indices = pick_samples(
-        data.test_sets[0].len(),
-        settings.accuracy_samples,
-        &mut ChaCha8Rng::seed_from_u64(stage_seed(seed, 50)),
-    );
+    let indices = super::pipeline::accuracy_draw(settings, data).0;
     let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 51));
     for (i, (kind, set)) in data.kinds.iter().zip(&data.train_sets).enumerate() {
         let name = format!("FCN {} (departure)", kind.0.name());

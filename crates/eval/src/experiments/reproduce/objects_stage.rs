@@ -14,8 +14,7 @@
 //! frames at 50 mm/s.
 
 use super::pipeline::{twin_options, PreparedData};
-use super::stages::mean_of;
-use super::stages::{stage_seed, Stage};
+use super::stages::{mean_of, stage_seed, Stage};
 use super::ReproduceError;
 use crate::experiments::moving_objects::{moving_objects, MotionTraining, MovingObjects, MovingSettings, RunSpec};
 use crate::experiments::results::{DataKind, ReproduceSettings};
@@ -55,9 +54,7 @@ pub(super) fn measure_moving(
     else {
         return Ok(None);
     };
-    let still = TrainingData::new(still.rows, still.cols, still.readings.clone(), still.targets.clone())
-        .map_err(ncasense_train::TrainError::from)?;
-    let (motion_model, training) = train_for_motion(settings, model, &still, stage)?;
+    let (motion_model, training) = train_for_motion(settings, model, still, stage)?;
     let moving = MovingSettings::for_run(settings.quick, smoke(settings), stage_seed(settings.seed, 91));
     stage.start("moving objects", 1);
     let spf = STEPS_PER_FRAME;

@@ -28,7 +28,6 @@ use ncasense_board::BoardGeometry;
 use ncasense_data::{generate, Dataset, GenerateOptions, ReadingKind};
 use ncasense_model::{NcaConfig, NcaModel};
 use ncasense_train::scalability::{scalability_data, ScalabilityConfig};
-use ncasense_train::TrainingData;
 
 /// The two data kinds, as the report names them and as the data set stores them.
 const KINDS: [(DataKind, ReadingKind); 2] =
@@ -263,15 +262,13 @@ pub(super) fn train_models(
     let mut ncas = Vec::new();
     let restarts = data.restarts;
     for (i, (k, set)) in data.kinds.iter().zip(&data.train_sets).enumerate() {
-        let td = TrainingData::new(set.rows, set.cols, set.readings.clone(), set.targets.clone())
-            .map_err(ncasense_train::TrainError::from)?;
         let id = ModelId { architecture: Architecture::Nca, data: k.0 };
         let mut config = NcaConfig::paper_absolute();
         config.pitch = pitch;
         let m = best_of_restarts(restarts, &mut training, |r| {
             let name = run_name(&id.label(), restarts, r);
             let run_seed = stage_seed(seed, 20 + i as u64 + 100 * r as u64);
-            let (m, mut s) = train_nca(&name, config, &td, settings.nca_train_steps, run_seed, stage)?;
+            let (m, mut s) = train_nca(&name, config, set, settings.nca_train_steps, run_seed, stage)?;
             if let Some(v) = val_sets.get(i) {
                 let p = EngineNca::new(&m, geometry.rows, geometry.cols)?;
                 s.validation_error = Some(protocols::accuracy(&p, v, &val_indices, pitch, &mut val_rng)?.summary.mean);
@@ -364,8 +361,7 @@ pub(super) fn measure_accuracy(
 ) -> Result<(Vec<ModelAccuracy>, Option<Significance>), ReproduceError> {
     let models = data.models();
     stage.start("accuracy", models.len() as u64);
-    let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(settings.seed, 50));
-    let indices = pick_samples(data.test_sets[0].len(), settings.accuracy_samples, &mut rng);
+    let (indices, mut rng) = accuracy_draw(settings, data);
     let mut accuracy = Vec::new();
     for m in &models {
         let (p, i) = predictors.get(m);
@@ -468,6 +464,15 @@ pub(super) fn measure_noise(
     }
     stage.done("");
     Ok(noise)
+}
+
+/// The accuracy stage's test samples (`settings.accuracy_samples` drawn from the whole test
+/// split) and its generator after the draw: the samples every later stage that sets its
+/// figures beside the accuracy table scores (FCN, fault-aware NCA, uncertainty).
+pub(super) fn accuracy_draw(settings: &ReproduceSettings, data: &PreparedData) -> (Vec<usize>, ChaCha8Rng) {
+    let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(settings.seed, 50));
+    let indices = pick_samples(data.test_sets[0].len(), settings.accuracy_samples, &mut rng);
+    (indices, rng)
 }
 
 /// The scalability protocol's settings of a run (the NCA's and the FCN's).

@@ -5,14 +5,10 @@
 //! compared, the smallest mean radius kept), and its stated 90 % radius scored on the test split
 //! ([`crate::experiments::uncertainty`]), the calibration curve included.
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-
 use super::pipeline::PreparedData;
 use super::stages::{stage_seed, Stage};
 use super::ReproduceError;
 use crate::experiments::evaluate::EvaluateError;
-use crate::experiments::protocols::pick_samples;
 use crate::experiments::uncertainty::{evaluate_uncertainty, FittedForm, ReportedUncertainty};
 use ncasense_model::NcaModel;
 use ncasense_train::uncertainty::{compare_methods, even_indices, spread_and_errors, CalibrationOptions};
@@ -45,11 +41,7 @@ pub(super) fn measure_uncertainty(
         let test = &data.test_sets[i];
         // The accuracy stage's test samples (its generator's first draw; drawn from the whole
         // split: the first ones would be one object's).
-        let indices = pick_samples(
-            data.test_sets[0].len(),
-            settings.accuracy_samples,
-            &mut ChaCha8Rng::seed_from_u64(stage_seed(settings.seed, 50)),
-        );
+        let indices = super::pipeline::accuracy_draw(settings, data).0;
         let on_test = evaluate_uncertainty(&calibrated, test, &indices, stage_seed(settings.seed, 94), true)
             .map_err(EvaluateError::from)?;
         stage.progress.advance(1, "");
