@@ -187,6 +187,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
     if args.faults.is_some() && !matches!(args.model, ModelArg::Nca) {
         bail!("--faults is fault-aware training of the NCA (--model nca)");
     }
+    if args.faults.is_some() && args.motion.motion_data.is_some() {
+        bail!("--faults is for training on objects lying still; the motion trainer (--motion) draws no faults");
+    }
     let mut config = match args.variant {
         Variant::Absolute => NcaConfig::paper_absolute(),
         Variant::Relative => NcaConfig::paper_relative(),
@@ -273,7 +276,7 @@ fn train_nca(
         loss: args.loss.unwrap_or(plan.config.loss),
         adam: ncasense::train::AdamConfig { learning_rate: lr, ..plan.config.adam },
         fire_rate: args.fire_rate,
-        faults: args.faults.unwrap_or_default(),
+        faults: args.faults.unwrap_or(plan.config.faults),
         ..plan.config
     };
     if args.motion.motion_data.is_some() {

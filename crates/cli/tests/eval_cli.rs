@@ -33,10 +33,15 @@ fn eval_scores_a_trained_model_on_a_data_set() {
     assert!(train_err.contains(&format!("mean {mean:.3} mm")), "eval's mean {mean}; train said {train_err}");
     let (ok, text, err) = ncasense(&["eval", "--model", &path(&model), "--data", &path(&test), "--seed", "1"]);
     assert!(ok && text.contains(&format!("mean {mean:.3} mm")) && text.contains("object A"), "{text}{err}");
-    // eval says how the file was trained: the default protocol, no faults, not for motion.
-    assert!(text.contains("trained: protocol improved; without faults\n"), "{text}");
+    // eval says how the file was trained: the default protocol with its dead agents, not for
+    // motion.
+    assert!(
+        text.contains("trained: protocol improved; fault-aware (dead=0.1,zeroed=0,stuck=0,drift=0,drop=0)\n"),
+        "{text}"
+    );
     assert_eq!(v["trained"]["protocol"], "improved");
-    assert!(v["trained"]["faults"].is_null() && v["trained"]["motion"].is_null(), "{}", v["trained"]);
+    assert_eq!(v["trained"]["faults"]["dead"].as_f64().map(|d| (d * 1e6).round()), Some(1e5), "{}", v["trained"]);
+    assert!(v["trained"]["motion"].is_null(), "{}", v["trained"]);
 
     // train calibrated the model's 90 % radius on the training split; eval scores it.
     let u = &v["uncertainty"];
@@ -105,4 +110,7 @@ fn fault_aware_training_is_recorded_in_the_file_and_eval_says_so() {
     assert!(!ok && err.contains("dead") && err.contains("0..=1"), "{err}");
     let (ok, _, err) = train("dead=0.1", &["--model", "cnn"]);
     assert!(!ok && err.contains("--faults is fault-aware training of the NCA"), "{err}");
+    // The motion trainer draws no faults: asking it for some is refused, not ignored.
+    let (ok, _, err) = train("dead=0.1", &["--motion", &path(&data)]);
+    assert!(!ok && err.contains("the motion trainer (--motion) draws no faults"), "{err}");
 }

@@ -28,7 +28,9 @@ use ncasense_data::generate::{generate, GenerateOptions};
 use ncasense_data::{Dataset, DatasetError, ReadingKind};
 use ncasense_engine::{EngineError, LossKind};
 use ncasense_model::NcaConfig;
-use ncasense_train::{train_with_plan, LrSchedule, TrainError, TrainPlan, TrainProtocol, TrainingData};
+use ncasense_train::{
+    train_with_plan, FaultRates, LrSchedule, TrainConfig, TrainError, TrainPlan, TrainProtocol, TrainingData,
+};
 
 /// Objects of the second data set that the training set does not have.
 pub const SECOND_SET_EXTRA_OBJECTS: [&str; 4] = ["O", "I", "pentagon", "ring"];
@@ -79,18 +81,21 @@ pub struct Candidate {
 }
 
 /// The paper's protocol, each candidate departure alone, the compositions that led to the
-/// improved protocol (`ema-distance`, `ema-distance-lr2`), a combination of three, changes
-/// tried on top of the improved protocol (`improved-*`), and the improved protocol itself.
+/// improved protocol (`ema-distance`, `ema-distance-lr2`, `reset30`), a combination of three,
+/// changes tried on top of `reset30` (`reset30-*`: the improved protocol is `reset30-dead10`),
+/// and the improved protocol itself.
 pub fn candidates() -> Vec<Candidate> {
     let paper = TrainProtocol::Paper.plan(0);
     let improved = TrainProtocol::Improved.plan(0);
+    // The improved protocol without its dead agents (the improved protocol before them).
+    let reset30 = TrainPlan { config: TrainConfig { faults: FaultRates::none(), ..improved.config }, ..improved };
     let with = |name: &str, change: &str, f: &dyn Fn(&mut TrainPlan)| {
         let mut plan = paper;
         f(&mut plan);
         Candidate { name: name.into(), change: change.into(), plan }
     };
-    let on_improved = |name: &str, change: &str, f: &dyn Fn(&mut TrainPlan)| {
-        let mut plan = improved;
+    let on_reset30 = |name: &str, change: &str, f: &dyn Fn(&mut TrainPlan)| {
+        let mut plan = reset30;
         f(&mut plan);
         Candidate { name: name.into(), change: change.into(), plan }
     };
@@ -122,10 +127,34 @@ pub fn candidates() -> Vec<Candidate> {
             p.config.ema_decay = Some(0.999);
             p.config.steps = 12_000;
         }),
-        on_improved("improved-steps7k", "improved with 7000 steps", &|p| p.config.steps = 7000),
-        on_improved("improved-batch20", "improved with batch 20", &|p| p.config.batch_size = 20),
-        on_improved("improved-reset50", "improved with 50 % resets", &|p| p.config.reset_fraction = 0.5),
-        on_improved("improved-lr3", "improved with learning rate 3e-3", &|p| p.config.adam.learning_rate = 3e-3),
+        on_reset30("reset30", "ema-distance-lr2 + 30 % of each batch reset instead of 15 %", &|_| {}),
+        on_reset30("reset30-steps7k", "reset30 with 7000 steps", &|p| p.config.steps = 7000),
+        on_reset30("reset30-batch20", "reset30 with batch 20", &|p| p.config.batch_size = 20),
+        on_reset30("reset30-reset50", "reset30 with 50 % resets", &|p| p.config.reset_fraction = 0.5),
+        on_reset30("reset30-lr3", "reset30 with learning rate 3e-3", &|p| p.config.adam.learning_rate = 3e-3),
+        on_reset30("reset30-cosine", "reset30 with 250 warm-up steps and cosine decay to 10 %", &|p| {
+            p.config.schedule = LrSchedule::WarmupCosine { warmup_steps: 250, final_fraction: 0.1 }
+        }),
+        on_reset30("reset30-ema9995", "reset30 with weight-average decay 0.9995", &|p| {
+            p.config.ema_decay = Some(0.9995)
+        }),
+        on_reset30("reset30-drop5", "reset30 with 5 % of neighbour messages dropped in training", &|p| {
+            p.config.faults.drop = 0.05
+        }),
+        on_reset30("reset30-zeroed10", "reset30 with 10 % of readings zeroed in training", &|p| {
+            p.config.faults.zeroed = 0.1
+        }),
+        on_reset30("reset30-dead5", "reset30 with 5 % of agents dead in training", &|p| p.config.faults.dead = 0.05),
+        on_reset30("reset30-dead10", "reset30 with 10 % of agents dead in training", &|p| p.config.faults.dead = 0.1),
+        on_reset30("reset30-dead20", "reset30 with 20 % of agents dead in training", &|p| p.config.faults.dead = 0.2),
+        on_reset30("reset30-dead10-drop5", "reset30 with 10 % dead agents and 5 % dropped messages", &|p| {
+            p.config.faults.dead = 0.1;
+            p.config.faults.drop = 0.05
+        }),
+        on_reset30("reset30-dead20-drop5", "reset30 with 20 % dead agents and 5 % dropped messages", &|p| {
+            p.config.faults.dead = 0.2;
+            p.config.faults.drop = 0.05
+        }),
         Candidate {
             name: "improved".into(),
             change: "the improved protocol (`TrainProtocol::Improved`)".into(),
@@ -353,5 +382,27 @@ impl StudyResults {
             ));
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every candidate has its own name, `paper` and `improved` are the protocols themselves,
+    /// and the improved protocol is `reset30` with its dead agents (`reset30-dead10`).
+    #[test]
+    fn the_candidates_are_named_once_and_the_improved_protocol_is_reset30_with_dead_agents() {
+        let all = candidates();
+        let plan = |n: &str| all.iter().find(|c| c.name == n).unwrap_or_else(|| panic!("{n}")).plan;
+        for (i, c) in all.iter().enumerate() {
+            assert!(all[..i].iter().all(|d| d.name != c.name), "{} twice", c.name);
+        }
+        assert_eq!(plan("paper"), TrainProtocol::Paper.plan(0));
+        assert_eq!(plan("improved"), TrainProtocol::Improved.plan(0));
+        assert_eq!(plan("reset30-dead10").config, plan("improved").config);
+        assert!(plan("reset30").config.faults.is_none() && !plan("improved").config.faults.is_none());
+        let e = run_study(&StudySettings { only: vec!["improved-dead10".into()], ..Default::default() }, &|_| {});
+        assert!(e.unwrap_err().to_string().contains("reset30-dead10"), "the accepted names are listed");
     }
 }

@@ -18,7 +18,8 @@
 //!     [--steps-scale 1] [--protocol improved|paper] [--save-dir DIR]
 //! ```
 //!
-//! `--faults` is a `;`-separated list of rate sets (`none` = the fault-free training);
+//! `--faults` is a `;`-separated list of rate sets, each replacing the protocol's own (`none` =
+//! the fault-free training: for the improved protocol, without its dead agents);
 //! `--steps-scale` multiplies the protocol's 5000 training steps for every row (`none` too).
 
 use std::path::PathBuf;

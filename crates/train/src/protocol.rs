@@ -1,7 +1,8 @@
 //! Training protocols: the paper's ([`TrainProtocol::Paper`], exactly what the pool trainer
 //! always did) and an improved one ([`TrainProtocol::Improved`]: the paper's with a moving
-//! average of the weights, the mean-distance loss, a higher learning rate and more resets), chosen from candidate departures each measured against the
-//! paper's (`cargo run --release -p ncasense-eval --example training_protocols`;
+//! average of the weights, the mean-distance loss, a higher learning rate, more resets and a
+//! tenth of the agents dead in each training sample), chosen from candidate departures each
+//! measured against the paper's (`cargo run --release -p ncasense-eval --example training_protocols`;
 //! the table is in the README).
 //!
 //! A plan may also scale the readings ([`TrainPlan::reading_scale_target`]): divide every
@@ -23,6 +24,7 @@ use serde::{Deserialize, Serialize};
 use super::adam::AdamConfig;
 use super::curve::LossCurve;
 use super::data::TrainingData;
+use super::faults::FaultRates;
 use super::pool::{PoolTrainer, StepReport, TrainConfig, TrainError};
 use ncasense_agent::FILTERS_PER_CHANNEL;
 use ncasense_engine::LossKind;
@@ -36,13 +38,16 @@ pub enum TrainProtocol {
     /// The paper's: readings as recorded, 5000 steps, batch 10, constant learning rate
     /// 1e-3, the last weights kept.
     Paper,
-    /// The paper's protocol with four departures, each measured in the README's study: the
+    /// The paper's protocol with five departures, each measured in the README's study: the
     /// weights kept are an exponential moving average of the trained ones
     /// ([`Ema`](crate::schedule::Ema), cap 0.999, which within 5000 steps its warm-up never
     /// reaches), the loss is the mean distance of the agents' estimates from the centre
     /// ([`LossKind::MeanDistance`]) instead of the mean squared error, the learning rate is
-    /// 2e-3, and the 30 % of each batch with the highest loss go back to the pool reset (the
-    /// paper: 15 %). Same steps, batch, pool and readings, so the same cost.
+    /// 2e-3, the 30 % of each batch with the highest loss go back to the pool reset (the
+    /// paper: 15 %), and each agent of each training sample is dead with probability
+    /// [`IMPROVED_DEAD_RATE`] (fault-aware training's dead agents, [`crate::faults`]: a dropout
+    /// of whole agents, which made the rule more accurate on the twin and on another build).
+    /// Same steps, batch, pool and readings, so about the same cost.
     #[default]
     Improved,
 }
@@ -68,6 +73,7 @@ impl TrainProtocol {
                     loss: LossKind::MeanDistance,
                     adam: AdamConfig { learning_rate: IMPROVED_LEARNING_RATE, ..paper.adam },
                     reset_fraction: IMPROVED_RESET_FRACTION,
+                    faults: FaultRates { dead: IMPROVED_DEAD_RATE, ..FaultRates::none() },
                     ..paper
                 },
                 reading_scale_target: None,
@@ -84,6 +90,10 @@ pub const IMPROVED_LEARNING_RATE: f32 = 2e-3;
 
 /// The share of each batch [`TrainProtocol::Improved`] resets by highest loss (the paper's: 0.15).
 pub const IMPROVED_RESET_FRACTION: f32 = 0.3;
+
+/// The probability that an agent is dead in a training sample under [`TrainProtocol::Improved`]
+/// (the paper's: 0, no faults). `ncasense train --faults` replaces the protocol's rates.
+pub const IMPROVED_DEAD_RATE: f32 = 0.1;
 
 /// Everything a protocol decides: the trainer's settings and the reading scaling.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -274,6 +284,7 @@ mod tests {
             loss: LossKind::MeanDistance,
             adam: AdamConfig { learning_rate: IMPROVED_LEARNING_RATE, ..paper.adam },
             reset_fraction: IMPROVED_RESET_FRACTION,
+            faults: FaultRates { dead: IMPROVED_DEAD_RATE, ..FaultRates::none() },
             ..paper
         };
         assert_eq!(improved.config, departures);

@@ -51,6 +51,9 @@ pub struct UncertaintyEvaluation {
     pub samples: usize,
     /// Mean spread of the agents' estimates around the board estimate.
     pub mean_spread: f64,
+    /// Mean error of the board estimate (at the calibration's step count and fire rate).
+    #[serde(default)]
+    pub mean_error: f64,
     /// Share of samples within the stated 90 % radius.
     pub coverage90: Option<f64>,
     /// Mean stated 90 % radius.
@@ -71,12 +74,33 @@ pub struct FittedForm {
     pub mean_radius: f64,
 }
 
+/// What a reproduction's radius was calibrated on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CalibrationSource {
+    /// An NCA trained for the section as `ncasense train` trains one: on the training split less
+    /// a share of its placements, calibrated on those held-out placements.
+    HeldOutPlacements {
+        /// Placements (distinct centres) held out.
+        held_out: usize,
+        /// Placements of the training split.
+        of: usize,
+    },
+    /// The accuracy table's NCA on its training samples (too few placements to hold some out;
+    /// a radius fitted on samples the model trained on tends to be too small).
+    TrainingSamples,
+}
+
 /// One NCA of a reproduction: its calibration on the training split and its radius on the test
 /// split (the report's "Uncertainty" section).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ReportedUncertainty {
     /// Which readings the model was trained and tested on.
     pub data: super::results::DataKind,
+    /// What the radius was calibrated on (and so which NCA the section scores).
+    pub source: CalibrationSource,
+    /// Samples the radius was calibrated on.
+    pub calibration_samples: usize,
     /// Every radius form fitted on the training split, smallest mean radius first (the first is
     /// the one kept).
     pub methods: Vec<FittedForm>,
@@ -116,6 +140,7 @@ pub fn evaluate_uncertainty(
         calibration: u,
         samples: pairs.len(),
         mean_spread: mean(&|p| f64::from(p.spread)),
+        mean_error: mean(&|p| f64::from(p.error)),
         coverage90: u.map(|u| coverage_of(&pairs, |s| u.radius90(s))),
         mean_radius90: u.map(|u| mean(&|p| f64::from(u.radius90(p.spread)))),
         curve: u.map_or(Vec::new(), |u| coverage_curve(&u, &pairs, &CURVE_LEVELS)),

@@ -145,6 +145,13 @@ mod tests {
             u.test.curve.len() == 12 && u.methods[0].calibration.training_coverage >= 0.9
         };
         assert!(r.uncertainty.iter().all(calibrated));
+        let held_out = |u: &crate::experiments::uncertainty::ReportedUncertainty| match u.source {
+            crate::experiments::uncertainty::CalibrationSource::HeldOutPlacements { held_out, of } => {
+                held_out > 0 && held_out < of && u.calibration_samples > 0 && u.test.mean_error.is_finite()
+            }
+            crate::experiments::uncertainty::CalibrationSource::TrainingSamples => false,
+        };
+        assert!(r.uncertainty.iter().all(held_out), "each radius calibrated on placements its NCA never trained on");
         assert_eq!(r.convergence[0].points.len(), settings.max_steps + 1);
         let sig = r.significance.expect("both reading kinds on the twin");
         assert!(sig.mann_whitney.p_value >= 0.0 && sig.mann_whitney.p_value <= 1.0);
@@ -157,6 +164,7 @@ mod tests {
             assert!(md.contains(needle), "report.md lacks {needle}");
         }
         assert!(md.contains("## Uncertainty") && md.contains("uncertainty_calibration.png"), "the uncertainty section");
+        assert!(md.contains("placements, held out of its training; mean error"), "what each radius was calibrated on");
         assert!(md.contains("## Moving objects") && md.contains("## Several objects"), "issue 18's sections");
         let moving = r.moving_objects.as_ref().expect("the moving-objects section on the twin");
         let names: Vec<&str> = moving.runs.iter().map(|m| m.running.as_str()).collect();

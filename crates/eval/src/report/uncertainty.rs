@@ -10,7 +10,7 @@ use std::path::Path;
 use super::figures::{save, CurvePlot, CurveSeries};
 use super::ReportError;
 use crate::experiments::results::ReproduceResults;
-use crate::experiments::uncertainty::ReportedUncertainty;
+use crate::experiments::uncertainty::{CalibrationSource, ReportedUncertainty};
 
 const FIG: (u32, u32) = (760, 460);
 /// The figure's file stem.
@@ -60,18 +60,36 @@ pub(super) fn write_section(s: &mut String, r: &ReproduceResults, figures: &[(St
         "## Uncertainty (a departure from the paper)\n\nEach board estimate comes with a radius that should hold the \
          true centre for 90 % of estimates, made from the agents themselves: the spread of the counted agents' \
          estimates around the board estimate (RMS distance), turned into a radius `floor + scale x spread` calibrated \
-         on {} (the step range's mean step count at the model's fire rate). Three forms were fitted at 90 % \
-         coverage of the calibration samples; the one with the smallest mean radius is kept. Other coverages scale the 90 % \
-         radius by the Rayleigh quantile ratio `sqrt(ln(1 - p) / ln 0.1)`. A model file stores its calibration as \
-         `ncasense_uncertainty`; `ncasense train` calibrates every NCA it trains on a quarter of its training \
-         placements, held out of its training.\n",
-        if r.data.validation_samples > 0 {
-            "the validation placements held out of the training split (never trained on)"
-        } else {
-            "the training samples themselves (no placements were held out: a radius fitted on samples the model \
-             trained on tends to be too small for new placements)"
-        }
+         on placements the model never trained on (the step range's mean step count at the model's fire rate). \
+         Three forms were fitted at 90 % coverage of the calibration samples; the one with the smallest mean radius is \
+         kept. Other coverages scale the 90 % radius by the Rayleigh quantile ratio `sqrt(ln(1 - p) / ln 0.1)`. A model \
+         file stores its calibration as `ncasense_uncertainty`; `ncasense train` calibrates every NCA it trains on a \
+         quarter of its training placements, held out of its training, and so does this section: the accuracy \
+         table's NCA was kept for its error on the validation placements, which makes them too kind a calibration set, \
+         so each NCA here is trained for the section (the paper's protocol, one run) on the training split less a \
+         quarter of its placements and calibrated on that quarter.\n"
     );
+    for u in &r.uncertainty {
+        let _ = match u.source {
+            CalibrationSource::HeldOutPlacements { held_out, of } => writeln!(
+                s,
+                "- {}: calibrated on {} samples of {held_out} of the training split's {of} placements, held out of its \
+                 training; mean error {:.2} mm on the test samples below.",
+                label(u),
+                u.calibration_samples,
+                u.test.mean_error
+            ),
+            CalibrationSource::TrainingSamples => writeln!(
+                s,
+                "- {}: the accuracy table's NCA, calibrated on {} of its own training samples (the training split has \
+                 too few placements to hold some out: a radius fitted on samples the model trained on tends to be too \
+                 small for new placements).",
+                label(u),
+                u.calibration_samples
+            ),
+        };
+    }
+    let _ = writeln!(s);
     let _ = writeln!(
         s,
         "| model | form | floor (mm) | scale | calibration coverage | mean radius on the calibration samples (mm) |"

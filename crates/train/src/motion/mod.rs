@@ -105,7 +105,8 @@ impl Default for MotionConfig {
 
 impl MotionConfig {
     /// The pool trainer's settings (pool, batch, steps, resets, loss, Adam, fire rate, seed,
-    /// schedule, weight average) with the motion settings.
+    /// schedule, weight average) with the motion settings; not its fault rates (the improved
+    /// protocol's dead agents included): the motion trainer draws no faults.
     pub fn with_training(train: &TrainConfig, steps_per_frame: usize, window: usize, still_share: f32) -> Self {
         MotionConfig {
             steps_per_frame,

@@ -104,6 +104,9 @@ pub enum ReproduceError {
     /// A saved model could not be scored.
     #[error("scoring a saved model: {0}")]
     Evaluate(#[from] super::evaluate::EvaluateError),
+    /// Placements could not be held out to calibrate the radius on (the "Uncertainty" section).
+    #[error("holding placements out for the radius: {0}")]
+    Holdout(#[from] ncasense_train::uncertainty::holdout::HoldoutError),
 }
 
 impl ReproduceSettings {
