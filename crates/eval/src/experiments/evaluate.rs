@@ -143,7 +143,7 @@ pub fn evaluate(
     let nca_accuracy = accuracy(&nca, set, &indices, pitch, &mut rng)?;
     let centre = accuracy(&ConstantGuess::board_centre(set.rows, set.cols), set, &indices, pitch, &mut rng)?;
     let regions = scores_regions(model, set.rows, set.cols)
-        .then(|| dataset_objects(model, set, n, steps, options.seed ^ 0x0b1e))
+        .then(|| dataset_objects(model, set, &indices, steps, options.seed ^ 0x0b1e))
         .transpose()?;
     Ok(Evaluation {
         samples: n,
@@ -152,9 +152,17 @@ pub fn evaluate(
         error: nca_accuracy.summary,
         mean_fraction_of_pitch: nca_accuracy.mean_fraction_of_pitch,
         board_centre: centre.summary,
-        per_object: per_object_means(objects.map(|o| nca_accuracy.estimated(&o[..n])).as_deref(), &nca_accuracy.errors),
+        per_object: per_object_means(
+            names_at(objects, &indices).map(|o| nca_accuracy.estimated(&o)).as_deref(),
+            &nca_accuracy.errors,
+        ),
         objects: regions,
     })
+}
+
+/// The object names of the scored samples `indices` (`objects` names every sample of the set).
+pub(crate) fn names_at<'a>(objects: Option<&[&'a str]>, indices: &[usize]) -> Option<Vec<&'a str>> {
+    objects.map(|o| indices.iter().filter_map(|&i| o.get(i).copied()).collect())
 }
 
 /// The mean error per object, in order of first appearance: `objects[i]` names the object of
@@ -270,6 +278,11 @@ mod tests {
         assert_eq!((spread(2), spread(3), spread(9)), ((2, vec![0, 2]), (3, vec![0, 1, 3]), (5, vec![0, 1, 2, 3, 4])));
         let e = evaluate(&model, &data, Some(&["A"]), &EvaluateOptions::default()).unwrap_err();
         assert!(matches!(e, EvaluateError::ObjectCount { names: 1, samples: 5 }), "{e}");
+        // The per-object means name the samples scored, not the set's first ones.
+        let names = ["A", "A", "A", "B", "B", "B"];
+        let ev = evaluate(&model, &set(6), Some(&names), &EvaluateOptions { max_samples: 2, seed: 0 }).unwrap();
+        let objects: Vec<(&str, usize)> = ev.per_object.iter().map(|o| (o.object.as_str(), o.samples)).collect();
+        assert_eq!(objects, [("A", 1), ("B", 1)]);
         let e = evaluate(&model, &data, None, &EvaluateOptions { max_samples: 0, seed: 0 }).unwrap_err();
         assert!(matches!(e, EvaluateError::NoSamplesAsked), "{e}");
         let broken = TrainingData { readings: vec![f32::NAN; 16], targets: vec![[0.0, 0.0]], ..set(1) };

@@ -14,7 +14,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::evaluate::{evaluate, per_object_means, scored_samples, EvaluateError, EvaluateOptions, Evaluation};
+use super::evaluate::{
+    evaluate, names_at, per_object_means, scored_samples, EvaluateError, EvaluateOptions, Evaluation,
+};
 use super::faults::FaultKind;
 use super::fcn::FcnPredictor;
 use super::predictor::{ConstantGuess, Predictor};
@@ -194,7 +196,7 @@ fn evaluate_cnn(
         error: a.summary,
         mean_fraction_of_pitch: a.mean_fraction_of_pitch,
         board_centre: centre.summary,
-        per_object: per_object_means(objects, &a.errors),
+        per_object: per_object_means(names_at(objects, &indices).as_deref(), &a.errors),
         objects: None,
     })
 }

@@ -273,20 +273,22 @@ pub fn scores_regions(model: &NcaModel, rows: usize, cols: usize) -> bool {
     model.config.variant == ncasense_agent::Variant::Relative || rows * cols > 16
 }
 
-/// [`DatasetObjects`] of the first `samples` samples of `set` (each run `steps` steps at the
-/// model's fire rate, masks from `seed`).
+/// [`DatasetObjects`] of the samples `indices` of `set` (indices past its end are left out;
+/// each run `steps` steps at the model's fire rate, masks from `seed`).
 pub fn dataset_objects(
     model: &NcaModel,
     set: &TrainingData,
-    samples: usize,
+    indices: &[usize],
     steps: usize,
     seed: u64,
 ) -> Result<DatasetObjects, InferenceError> {
     let (rows, cols) = (set.rows, set.cols);
     let cells = set.cells();
     let inference = Inference::new(model, rows, cols)?;
-    let n = samples.min(set.len());
-    let readings: Vec<&[f32]> = (0..n).map(|i| &set.readings[i * cells..(i + 1) * cells]).collect();
+    let indices: Vec<usize> = indices.iter().copied().filter(|&i| i < set.len()).collect();
+    let n = indices.len();
+    let readings: Vec<&[f32]> = indices.iter().map(|&i| &set.readings[i * cells..(i + 1) * cells]).collect();
+    let targets: Vec<[f32; 2]> = indices.iter().map(|&i| set.targets[i]).collect();
     let estimates = inference.run(&readings, &RunOptions { steps: Some(steps.max(1)), fire_rate: None, seed })?;
     let objects: Vec<Vec<[f32; 2]>> =
         estimates.iter().zip(&readings).map(|(e, r)| object_estimates(model, r, &e.agents, rows, cols)).collect();
@@ -294,7 +296,7 @@ pub fn dataset_objects(
         if model.config.variant == ncasense_agent::Variant::Relative { 0.5 } else { model.config.pitch as f64 / 2.0 };
     let nearest: Vec<f64> = objects
         .iter()
-        .zip(&set.targets)
+        .zip(&targets)
         .filter_map(|(o, &t)| o.iter().map(|&p| dist(p, t)).min_by(f64::total_cmp))
         .collect();
     let found = nearest.iter().filter(|&&d| d <= found_within).count();
@@ -471,7 +473,7 @@ mod tests {
         readings[64 + 27] = 1.0;
         let targets = vec![[-3.0, -3.0], [0.0, 0.0], [1.0, 1.0]];
         let set = TrainingData::new(8, 8, readings, targets).unwrap();
-        let d = dataset_objects(&model, &set, 10, 5, 1).unwrap();
+        let d = dataset_objects(&model, &set, &(0..10).collect::<Vec<_>>(), 5, 1).unwrap();
         assert_eq!(d.objects.iter().map(Vec::len).collect::<Vec<_>>(), [2, 1, 0]);
         assert_eq!((d.mean_regions, d.found_within, d.nearest_error.n), (1.0, 0.5, 2));
         // The same as running the sample alone and taking the nearest region.
