@@ -71,9 +71,9 @@ pub struct TrainArgs {
     pub steps: Option<usize>,
     #[command(flatten)]
     pub seed: Seed,
-    /// NCA training protocol: `improved` (the paper's with a moving average of the weights, the
-    /// mean-distance loss, learning rate 2e-3 and 30 % resets; README "Training protocols") or
-    /// `paper` (the paper's exactly, as `reproduce` trains); the other flags apply to both.
+    /// NCA training protocol: `improved` (the paper's with a weight average, the mean-distance loss,
+    /// lr 2e-3, 30 % resets and 10 % of agents dead; README "Training protocols") or `paper` (the
+    /// paper's exactly, as `reproduce` trains); the other flags apply to both.
     #[arg(long, value_enum, default_value = "improved")]
     pub protocol: TrainProtocol,
     /// Where to write the model: safetensors with the PyTorch names and self-describing
@@ -119,8 +119,8 @@ pub struct TrainArgs {
     pub quiet: bool,
     #[command(flatten)]
     pub motion: ncasense::train::motion::MotionArgs,
-    /// Fault-aware NCA training (a departure from the paper): rates per training sample and cell,
-    /// e.g. `dead=0.1,zeroed=0.1,stuck=0.05,drift=0.05,drop=0.05` or that as JSON (README "Fault-aware training").
+    /// Fault-aware NCA training (a departure): rates per training sample and cell, e.g. `dead=0.3,zeroed=0.2,drop=0.05`
+    /// or as JSON, in place of the protocol's (improved: dead=0.1; README "Fault-aware training").
     #[arg(long)]
     pub faults: Option<ncasense::train::FaultRates>,
 }
@@ -187,9 +187,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
     if args.faults.is_some() && !matches!(args.model, ModelArg::Nca) {
         bail!("--faults is fault-aware training of the NCA (--model nca)");
     }
-    if args.faults.is_some() && args.motion.motion_data.is_some() {
-        bail!("--faults is for training on objects lying still; the motion trainer (--motion) draws no faults");
-    }
+    let still_only = "--faults is for training on objects lying still; the motion trainer (--motion) draws no faults";
+    anyhow::ensure!(args.faults.is_none() || args.motion.motion_data.is_none(), still_only);
     let mut config = match args.variant {
         Variant::Absolute => NcaConfig::paper_absolute(),
         Variant::Relative => NcaConfig::paper_relative(),

@@ -10,16 +10,15 @@ use super::protocols::{Accuracy, Curve};
 use super::results::TrainingSummary;
 use ncasense_train::FaultRates;
 
-/// The fault rates the report trains with (`--faults dead=0.3,zeroed=0.2`): the setting the
-/// README's fault-aware training study chose (`cargo run --release -p ncasense-swarm --example
-/// fault_training`), the one of those measured that came closest to the three targets
-/// on the twin at twice the steps ([`REPORT_FAULT_STEPS_FACTOR`]) with the improved protocol
-/// (commit 2391fb6's): all three met on seeds 1 and 2, seed 3's 4-killed median 1.65x (the
-/// target 1.6x). Dead 0.35 did as well on average (seed 2 missed), 0.4 cost more than 5 %
-/// of clean error on seed 2, 0.25 left the 4-killed median at 1.59x to 1.68x. The report
-/// trains with the paper's protocol, with which these rates met the 4-killed target (1.58x,
-/// 1.47x at 10,000 steps) but not the zeroed one (11.06, 10.61 mm).
-pub const REPORT_FAULT_RATES: FaultRates = FaultRates { dead: 0.3, zeroed: 0.2, stuck: 0.0, drift: 0.0, drop: 0.0 };
+/// The fault rates the report trains with (`--faults dead=0.3,zeroed=0.2,drop=0.05`): the
+/// setting the README's fault-aware training study chose (`cargo run --release -p
+/// ncasense-swarm --example fault_training`), the one measured that met the three
+/// targets on the twin on every seed (1–3) at twice the steps ([`REPORT_FAULT_STEPS_FACTOR`])
+/// with the improved protocol: 4 killed 1.57x / 1.40x / 1.48x, 3 zeroed 9.45–9.73 mm, clean
+/// error 1.0–3.3 % worse. Without the dropped messages (`dead=0.3,zeroed=0.2`, the choice
+/// before) seed 3's 4-killed median was 1.65x; dead 0.35 and 0.4 missed on one seed each, and
+/// 0.4 cost more than 5 % of clean error on seed 2.
+pub const REPORT_FAULT_RATES: FaultRates = FaultRates { dead: 0.3, zeroed: 0.2, stuck: 0.0, drift: 0.0, drop: 0.05 };
 
 /// How many times the steps of the NCA trained without faults the fault-aware NCA trains for
 /// (2: 10,000 steps at the paper's 5000). At 5000 steps these rates left the 4-killed median
