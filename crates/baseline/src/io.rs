@@ -8,10 +8,11 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use safetensors::tensor::{Dtype, TensorView};
 use thiserror::Error;
 
 use super::{CnnConfig, CnnModel, CnnTrainSettings, TENSOR_COUNT, TENSOR_NAMES};
+use crate::weight_file::{self, WeightFileError, IN_MEMORY};
 
 /// The `model` metadata value of a file written by ncasense.
 pub const CNN_MODEL_KIND: &str = "ncasense-centralized-cnn";
@@ -19,26 +20,10 @@ pub const CNN_MODEL_KIND: &str = "ncasense-centralized-cnn";
 /// Why a CNN weight file could not be read or written.
 #[derive(Debug, Error)]
 pub enum CnnFileError {
-    /// The file could not be read or written.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: String,
-        /// The underlying error.
-        source: std::io::Error,
-    },
-    /// The file is larger than [`ncasense_fsio::limits::CNN_FILE`] (nothing past the limit
-    /// was read).
+    /// The file could not be read or written, is larger than
+    /// [`ncasense_fsio::limits::CNN_FILE`], or is not safetensors.
     #[error(transparent)]
-    TooLarge(ncasense_fsio::ReadError),
-    /// The bytes are not a safetensors file.
-    #[error("{path}: not a safetensors file: {message}")]
-    Format {
-        /// The file.
-        path: String,
-        /// What the parser said.
-        message: String,
-    },
+    File(#[from] WeightFileError),
     /// A tensor the network needs is absent.
     #[error("{path}: tensor {name} is missing (a centralized CNN needs {})", TENSOR_NAMES.join(", "))]
     MissingTensor {
@@ -106,7 +91,7 @@ pub fn cnn_to_bytes_with_training(
     let mut views = Vec::with_capacity(TENSOR_COUNT);
     for i in 0..TENSOR_COUNT {
         let view = TensorView::new(Dtype::F32, shapes[i].clone(), &bytes[i])
-            .map_err(|e| CnnFileError::Format { path: "(in memory)".into(), message: e.to_string() })?;
+            .map_err(|e| WeightFileError::format(IN_MEMORY, e))?;
         views.push((TENSOR_NAMES[i], view));
     }
     let mut metadata = HashMap::from([
@@ -115,63 +100,46 @@ pub fn cnn_to_bytes_with_training(
         ("cols".to_string(), model.config.cols.to_string()),
     ]);
     if let Some(t) = training {
-        let json = serde_json::to_string(t)
-            .map_err(|e| CnnFileError::Format { path: "(in memory)".into(), message: e.to_string() })?;
+        let json = serde_json::to_string(t).map_err(|e| WeightFileError::format(IN_MEMORY, e))?;
         metadata.insert(CNN_TRAINING_KEY.to_string(), json);
     }
-    safetensors::serialize(views, Some(metadata))
-        .map_err(|e| CnnFileError::Format { path: "(in memory)".into(), message: e.to_string() })
+    Ok(safetensors::serialize(views, Some(metadata)).map_err(|e| WeightFileError::format(IN_MEMORY, e))?)
 }
 
 /// Write the model to `path`.
 pub fn save_cnn(model: &CnnModel, path: &Path) -> Result<(), CnnFileError> {
-    write_bytes(&cnn_to_bytes(model)?, path)
+    Ok(weight_file::write(path, &cnn_to_bytes(model)?)?)
 }
 
 /// Write the model to `path` with the settings it was trained with in the metadata
 /// ([`cnn_training_settings`] reads them back).
 pub fn save_cnn_trained(model: &CnnModel, training: &CnnTrainSettings, path: &Path) -> Result<(), CnnFileError> {
-    write_bytes(&cnn_to_bytes_with_training(model, Some(training))?, path)
+    Ok(weight_file::write(path, &cnn_to_bytes_with_training(model, Some(training))?)?)
 }
 
 /// The training settings a file's metadata records, if any (files of PyTorch or of
 /// [`save_cnn`] have none); `Err` when the bytes are not safetensors or the entry is not
 /// [`CnnTrainSettings`] JSON.
 pub fn cnn_training_settings(bytes: &[u8]) -> Result<Option<CnnTrainSettings>, CnnFileError> {
-    let format = |message: String| CnnFileError::Format { path: "(in memory)".into(), message };
-    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| format(e.to_string()))?;
-    match header.metadata().as_ref().and_then(|m| m.get(CNN_TRAINING_KEY)) {
+    match weight_file::metadata_entry(bytes, IN_MEMORY, CNN_TRAINING_KEY)? {
         None => Ok(None),
-        Some(json) => serde_json::from_str(json).map(Some).map_err(|e| format(format!("{CNN_TRAINING_KEY}: {e}"))),
+        Some(json) => serde_json::from_str(&json)
+            .map(Some)
+            .map_err(|e| WeightFileError::format(IN_MEMORY, format!("{CNN_TRAINING_KEY}: {e}")).into()),
     }
-}
-
-fn write_bytes(bytes: &[u8], path: &Path) -> Result<(), CnnFileError> {
-    // A temporary sibling renamed over the old file: an interrupted save never truncates it.
-    ncasense_fsio::replace_file_atomically(path, bytes).map_err(|e| {
-        let (path, source) = e.into_path_and_io();
-        CnnFileError::Io { path: path.display().to_string(), source }
-    })
 }
 
 /// Read a model from `path` (see [`cnn_from_bytes`]).
 pub fn load_cnn(path: &Path) -> Result<CnnModel, CnnFileError> {
-    let p = path.display().to_string();
-    let bytes = ncasense_fsio::limits::CNN_FILE.read(path).map_err(|e| match e {
-        ncasense_fsio::ReadError::Io { source, .. } => CnnFileError::Io { path: p.clone(), source },
-        other => CnnFileError::TooLarge(other),
-    })?;
-    cnn_from_bytes(&bytes, &p)
+    let bytes = weight_file::read(&ncasense_fsio::limits::CNN_FILE, path)?;
+    cnn_from_bytes(&bytes, &path.display().to_string())
 }
 
 /// Parse a model from safetensors bytes; `source` names the file in errors. Every tensor's
 /// dtype and shape is checked against the network the file implies.
 pub fn cnn_from_bytes(bytes: &[u8], source: &str) -> Result<CnnModel, CnnFileError> {
     let path = source.to_string();
-    let st = SafeTensors::deserialize(bytes)
-        .map_err(|e| CnnFileError::Format { path: path.clone(), message: e.to_string() })?;
-    let (_, header) = SafeTensors::read_metadata(bytes)
-        .map_err(|e| CnnFileError::Format { path: path.clone(), message: e.to_string() })?;
+    let (st, meta) = weight_file::parse(bytes, &path)?;
     let mut unexpected: Vec<String> =
         st.names().into_iter().filter(|n| !TENSOR_NAMES.contains(n)).map(str::to_string).collect();
     if !unexpected.is_empty() {
@@ -204,7 +172,6 @@ pub fn cnn_from_bytes(bytes: &[u8], source: &str) -> Result<CnnModel, CnnFileErr
     }
     let hidden = u0[0];
     let cells = u0[1] / k;
-    let meta = header.metadata().clone().unwrap_or_default();
     let read_dim = |key: &str| -> Result<Option<usize>, CnnFileError> {
         match meta.get(key) {
             None => Ok(None),
@@ -377,6 +344,9 @@ mod tests {
         );
         assert!(load_cnn(Path::new("/nonexistent/x.safetensors")).unwrap_err().to_string().contains("/nonexistent"));
         let e = load_cnn(Path::new("/dev/zero")).unwrap_err();
-        assert!(matches!(e, CnnFileError::TooLarge(_)) && e.to_string().contains("256 MiB"), "{e}");
+        assert!(
+            matches!(e, CnnFileError::File(WeightFileError::TooLarge(_))) && e.to_string().contains("256 MiB"),
+            "{e}"
+        );
     }
 }

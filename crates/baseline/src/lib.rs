@@ -24,12 +24,14 @@ pub mod fcn;
 pub mod io;
 pub mod net;
 pub mod train;
+pub mod weight_file;
 
 pub use fcn::io::FcnFileError;
 pub use fcn::train::{train_fcn, FcnTrainError, FcnTrainReport, FcnTrainSettings};
 pub use fcn::{FcnConfig, FcnModel};
 pub use io::CnnFileError;
 pub use train::{cnn_train_step_ms, train_cnn, CnnStepTiming, CnnTrainError, CnnTrainReport, CnnTrainSettings};
+pub use weight_file::WeightFileError;
 
 /// Number of trainable tensors of the network.
 pub const TENSOR_COUNT: usize = 10;

@@ -13,6 +13,7 @@ use thiserror::Error;
 
 use super::train::FcnTrainSettings;
 use super::{FcnConfig, FcnModel};
+use crate::weight_file::{self, WeightFileError, IN_MEMORY};
 
 /// The `model` metadata value of an FCN file.
 pub const FCN_MODEL_KIND: &str = "ncasense-fcn";
@@ -23,26 +24,10 @@ pub const FCN_TRAINING_KEY: &str = "ncasense_training";
 /// Why an FCN file could not be read or written.
 #[derive(Debug, Error)]
 pub enum FcnFileError {
-    /// The file could not be read or written.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: String,
-        /// The underlying error.
-        source: std::io::Error,
-    },
-    /// The file is larger than [`ncasense_fsio::limits::MODEL_FILE`] (nothing past the limit
-    /// was read).
+    /// The file could not be read or written, is larger than
+    /// [`ncasense_fsio::limits::MODEL_FILE`], or is not safetensors.
     #[error(transparent)]
-    TooLarge(ncasense_fsio::ReadError),
-    /// The bytes are not a safetensors file.
-    #[error("{path}: not a safetensors file: {message}")]
-    Format {
-        /// The file.
-        path: String,
-        /// What the parser said.
-        message: String,
-    },
+    File(#[from] WeightFileError),
     /// A metadata entry is missing or wrong.
     #[error("{path}: metadata {key}: {message}")]
     Metadata {
@@ -78,7 +63,7 @@ pub enum FcnFileError {
 /// The model as safetensors bytes with its metadata, and the training settings when given.
 pub fn fcn_to_bytes(model: &FcnModel, training: Option<&FcnTrainSettings>) -> Result<Vec<u8>, FcnFileError> {
     let c = &model.config;
-    let format = |e: String| FcnFileError::Format { path: "(in memory)".into(), message: e };
+    let format = |e: String| WeightFileError::format(IN_MEMORY, e);
     let bytes: Vec<Vec<u8>> = model.tensors.iter().map(|t| t.iter().flat_map(|v| v.to_le_bytes()).collect()).collect();
     let names: Vec<String> = (0..c.tensor_count()).map(|i| c.tensor_name(i)).collect();
     let mut views = Vec::with_capacity(names.len());
@@ -96,26 +81,19 @@ pub fn fcn_to_bytes(model: &FcnModel, training: Option<&FcnTrainSettings>) -> Re
     if let Some(t) = training {
         metadata.insert(FCN_TRAINING_KEY.to_string(), serde_json::to_string(t).map_err(|e| format(e.to_string()))?);
     }
-    safetensors::serialize(views, Some(metadata)).map_err(|e| format(e.to_string()))
+    Ok(safetensors::serialize(views, Some(metadata)).map_err(|e| format(e.to_string()))?)
 }
 
 /// Write the model (and, when given, its training settings) to `path`, atomically: a reader
 /// of the old file reads it whole.
 pub fn save_fcn(model: &FcnModel, training: Option<&FcnTrainSettings>, path: &Path) -> Result<(), FcnFileError> {
-    ncasense_fsio::replace_file_atomically(path, &fcn_to_bytes(model, training)?).map_err(|e| {
-        let (path, source) = e.into_path_and_io();
-        FcnFileError::Io { path: path.display().to_string(), source }
-    })
+    Ok(weight_file::write(path, &fcn_to_bytes(model, training)?)?)
 }
 
 /// Read a model from `path` (see [`fcn_from_bytes`]).
 pub fn load_fcn(path: &Path) -> Result<FcnModel, FcnFileError> {
-    let p = path.display().to_string();
-    let bytes = ncasense_fsio::limits::MODEL_FILE.read(path).map_err(|e| match e {
-        ncasense_fsio::ReadError::Io { source, .. } => FcnFileError::Io { path: p.clone(), source },
-        other => FcnFileError::TooLarge(other),
-    })?;
-    fcn_from_bytes(&bytes, &p)
+    let bytes = weight_file::read(&ncasense_fsio::limits::MODEL_FILE, path)?;
+    fcn_from_bytes(&bytes, &path.display().to_string())
 }
 
 /// Whether safetensors bytes say they are an FCN (`model` metadata = [`FCN_MODEL_KIND`]).
@@ -128,11 +106,9 @@ pub fn is_fcn_file(bytes: &[u8]) -> bool {
 
 /// The training settings a file records, if any.
 pub fn fcn_training_settings(bytes: &[u8], source: &str) -> Result<Option<FcnTrainSettings>, FcnFileError> {
-    let (_, header) = SafeTensors::read_metadata(bytes)
-        .map_err(|e| FcnFileError::Format { path: source.into(), message: e.to_string() })?;
-    match header.metadata().as_ref().and_then(|m| m.get(FCN_TRAINING_KEY)) {
+    match weight_file::metadata_entry(bytes, source, FCN_TRAINING_KEY)? {
         None => Ok(None),
-        Some(json) => serde_json::from_str(json).map(Some).map_err(|e| FcnFileError::Metadata {
+        Some(json) => serde_json::from_str(&json).map(Some).map_err(|e| FcnFileError::Metadata {
             path: source.into(),
             key: FCN_TRAINING_KEY,
             message: e.to_string(),
@@ -145,11 +121,7 @@ pub fn fcn_training_settings(bytes: &[u8], source: &str) -> Result<Option<FcnTra
 /// is checked against it.
 pub fn fcn_from_bytes(bytes: &[u8], source: &str) -> Result<FcnModel, FcnFileError> {
     let path = source.to_string();
-    let st = SafeTensors::deserialize(bytes)
-        .map_err(|e| FcnFileError::Format { path: path.clone(), message: e.to_string() })?;
-    let (_, header) = SafeTensors::read_metadata(bytes)
-        .map_err(|e| FcnFileError::Format { path: path.clone(), message: e.to_string() })?;
-    let meta = header.metadata().clone().unwrap_or_default();
+    let (st, meta) = weight_file::parse(bytes, &path)?;
     let get = |key: &'static str| {
         meta.get(key).map(|s| s.trim().to_string()).ok_or_else(|| FcnFileError::Metadata {
             path: path.clone(),
@@ -258,7 +230,7 @@ mod tests {
         let e = fcn_from_bytes(&bytes, "f").unwrap_err();
         assert!(e.to_string().contains("tensor conv.0.weight: shape [4, 1, 3, 3], expected [5, 1, 3, 3]"), "{e}");
         let e = fcn_from_bytes(b"junk", "j").unwrap_err();
-        assert!(matches!(e, FcnFileError::Format { .. }), "{e}");
+        assert!(matches!(e, FcnFileError::File(WeightFileError::Format { .. })), "{e}");
         assert!(load_fcn(Path::new("/nonexistent/f.safetensors")).unwrap_err().to_string().contains("/nonexistent"));
     }
 }
