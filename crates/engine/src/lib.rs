@@ -41,6 +41,8 @@ mod tests_forward;
 #[cfg(test)]
 mod tests_grad;
 #[cfg(test)]
+mod tests_problem;
+#[cfg(test)]
 mod tests_readout;
 #[cfg(test)]
 mod tests_sequence;

@@ -6,96 +6,44 @@ use ncasense_agent::{Neighbourhood, Variant};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::driver::Core;
-use super::grad::{PassFrames, Workspace};
-use super::packed::Packed;
-use super::tests_forward::{backends, config, random_states};
-use super::{
-    Backend, BoardShape, Engine, EngineError, Fire, FrameSequence, LossAndGradients, LossKind, PassOptions, Targets,
-};
-use ncasense_model::NcaModel;
+use super::tests_forward::backends;
+use super::tests_problem::{problem, PassInputs, Problem};
+use super::{Backend, Engine, EngineError, Fire, FrameSequence, LossAndGradients, LossKind, PassOptions, Targets};
 
+/// A problem of 3 frames of 2 steps each (a centre per frame and board) and its
+/// `frames x cells` readings.
 struct Sequence {
-    model: NcaModel,
-    shape: BoardShape,
-    states: Vec<f32>,
+    base: Problem,
     readings: Vec<f32>,
-    centres: Vec<[f32; 2]>,
-    masks: Vec<bool>,
-    alive: Option<Vec<bool>>,
     frames: usize,
     steps_per_frame: usize,
 }
 
+impl std::ops::Deref for Sequence {
+    type Target = Problem;
+    fn deref(&self) -> &Problem {
+        &self.base
+    }
+}
+
 fn sequence(variant: Variant, seed: u64, with_dead: bool) -> Sequence {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let model = NcaModel::random(config(variant, Neighbourhood::Chebyshev), 0.25, &mut rng);
-    let engine = Engine::with_backend(&model, Backend::Portable).unwrap();
-    let shape = BoardShape::new(2, 3, 4);
-    let states = random_states(&engine, shape, &mut rng);
     let (frames, steps_per_frame) = (3, 2);
+    let (base, mut rng) = problem(variant, Neighbourhood::Chebyshev, seed, frames * steps_per_frame, frames, with_dead);
     // Readings that change from frame to frame; for the relative variant a changing contact
     // map, so the counted cells differ between frames.
-    let readings = (0..frames * shape.cells())
+    let readings = (0..frames * base.shape.cells())
         .map(|_| match variant {
             Variant::Absolute => rng.gen_range(-1.0..1.0),
             Variant::Relative => f32::from(u8::from(rng.gen_bool(0.5))),
         })
         .collect();
-    let centres = (0..frames * shape.batch).map(|_| [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)]).collect();
-    let masks = (0..frames * steps_per_frame * shape.cells()).map(|_| rng.gen_bool(0.75)).collect();
-    let alive = with_dead.then(|| (0..shape.cells()).map(|_| rng.gen_bool(0.8)).collect());
-    Sequence { model, shape, states, readings, centres, masks, alive, frames, steps_per_frame }
-}
-
-fn loss_f64(p: &Sequence, weights: &[Vec<f64>; 4]) -> (f64, [Vec<f64>; 4]) {
-    let mut core: Core<f64> = Core::new(&p.model, Backend::Portable);
-    core.packed = Packed::from_torch(&core.dims, &weights[0], &weights[1], &weights[2], &weights[3]);
-    let mut ws = Workspace::new(&core);
-    let mut states: Vec<f64> = p.states.iter().map(|&v| v as f64).collect();
-    let centres: Vec<[f64; 2]> = p.centres.iter().map(|c| [c[0] as f64, c[1] as f64]).collect();
-    let readings: Vec<f64> = p.readings.iter().map(|&v| v as f64).collect();
-    let frames = PassFrames {
-        frames: p.frames,
-        steps_per_frame: p.steps_per_frame,
-        centres: &centres,
-        readings: Some(&readings),
-    };
-    let per = core.loss_and_grad(
-        p.shape.rows,
-        p.shape.cols,
-        &mut states,
-        frames,
-        Fire::Masks(&p.masks),
-        p.alive.as_deref(),
-        None,
-        LossKind::Mse,
-        &mut ChaCha8Rng::seed_from_u64(0),
-        &mut ws,
-    );
-    (per.iter().sum::<f64>() / per.len() as f64, ws.grads.to_model_order(&core.dims))
+    Sequence { base, readings, frames, steps_per_frame }
 }
 
 fn check_finite_differences(variant: Variant, with_dead: bool) {
     let p = sequence(variant, 31, with_dead);
-    let weights: [Vec<f64>; 4] =
-        [&p.model.w1, &p.model.b1, &p.model.w2, &p.model.b2].map(|t| t.iter().map(|&v| v as f64).collect());
-    let (_, analytic) = loss_f64(&p, &weights);
-    let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let h = 1e-6;
-    for (tensor, name) in ["w1", "b1", "w2", "b2"].iter().enumerate() {
-        for _ in 0..10 {
-            let i = rng.gen_range(0..weights[tensor].len());
-            let (mut plus, mut minus) = (weights.clone(), weights.clone());
-            plus[tensor][i] += h;
-            minus[tensor][i] -= h;
-            let fd = (loss_f64(&p, &plus).0 - loss_f64(&p, &minus).0) / (2.0 * h);
-            let an = analytic[tensor][i];
-            let rel = (fd - an).abs() / (fd.abs().max(an.abs())).max(1e-7);
-            assert!(rel < 1e-3, "{variant:?}: d loss / d {name}[{i}]: analytic {an:e}, finite differences {fd:e}");
-        }
-    }
-    assert!(analytic.iter().any(|t| t.iter().any(|&v| v.abs() > 1e-6)));
+    let inputs = PassInputs { frames: Some((&p.readings, p.steps_per_frame)), ..PassInputs::still(LossKind::Mse) };
+    p.check_finite_differences(&format!("{variant:?} dead {with_dead}"), inputs, 10, 5);
 }
 
 #[test]

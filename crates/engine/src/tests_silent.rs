@@ -7,82 +7,33 @@ use ncasense_agent::{gather_block, Neighbourhood, Variant, BLOCK_CELLS, MAX_CHAN
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::driver::Core;
-use super::grad::{PassFrames, Workspace};
-use super::packed::Packed;
-use super::tests_forward::{backends, config, random_states};
-use super::{Backend, BoardShape, Engine, EngineError, Fire, LossAndGradients, LossKind, PassOptions, Targets};
-use ncasense_model::NcaModel;
+use super::tests_forward::backends;
+use super::tests_problem::{problem, PassInputs, Problem};
+use super::{Backend, Engine, EngineError, Fire, LossAndGradients, LossKind, PassOptions, Targets};
 
-struct Problem {
-    model: NcaModel,
-    shape: BoardShape,
-    states: Vec<f32>,
-    centres: Vec<[f32; 2]>,
-    masks: Vec<bool>,
-    alive: Option<Vec<bool>>,
+/// A still problem of 4 steps and its `steps x cells` silent flags (30 % silent).
+struct Silent {
+    base: Problem,
     silent: Vec<bool>,
-    steps: usize,
 }
 
-fn problem(variant: Variant, nb: Neighbourhood, seed: u64, with_dead: bool) -> Problem {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let model = NcaModel::random(config(variant, nb), 0.25, &mut rng);
-    let engine = Engine::with_backend(&model, Backend::Portable).unwrap();
-    let shape = BoardShape::new(2, 3, 4);
-    let states = random_states(&engine, shape, &mut rng);
-    let centres = (0..shape.batch).map(|_| [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)]).collect();
-    let steps = 4;
-    let masks = (0..steps * shape.cells()).map(|_| rng.gen_bool(0.75)).collect();
-    let alive = with_dead.then(|| (0..shape.cells()).map(|_| rng.gen_bool(0.8)).collect());
-    let silent = (0..steps * shape.cells()).map(|_| rng.gen_bool(0.3)).collect();
-    Problem { model, shape, states, centres, masks, alive, silent, steps }
+impl std::ops::Deref for Silent {
+    type Target = Problem;
+    fn deref(&self) -> &Problem {
+        &self.base
+    }
 }
 
-fn loss_f64(p: &Problem, weights: &[Vec<f64>; 4]) -> (f64, [Vec<f64>; 4]) {
-    let mut core: Core<f64> = Core::new(&p.model, Backend::Portable);
-    core.packed = Packed::from_torch(&core.dims, &weights[0], &weights[1], &weights[2], &weights[3]);
-    let mut ws = Workspace::new(&core);
-    let mut states: Vec<f64> = p.states.iter().map(|&v| v as f64).collect();
-    let centres: Vec<[f64; 2]> = p.centres.iter().map(|c| [c[0] as f64, c[1] as f64]).collect();
-    let per = core.loss_and_grad(
-        p.shape.rows,
-        p.shape.cols,
-        &mut states,
-        PassFrames::still(&centres, p.steps),
-        Fire::Masks(&p.masks),
-        p.alive.as_deref(),
-        Some(&p.silent),
-        LossKind::Mse,
-        &mut ChaCha8Rng::seed_from_u64(0),
-        &mut ws,
-    );
-    (per.iter().sum::<f64>() / per.len() as f64, ws.grads.to_model_order(&core.dims))
+fn silent_problem(variant: Variant, nb: Neighbourhood, seed: u64, with_dead: bool) -> Silent {
+    let (base, mut rng) = problem(variant, nb, seed, 4, 1, with_dead);
+    let silent = (0..base.steps * base.shape.cells()).map(|_| rng.gen_bool(0.3)).collect();
+    Silent { base, silent }
 }
 
 fn check_finite_differences(variant: Variant, nb: Neighbourhood, with_dead: bool) {
-    let p = problem(variant, nb, 41, with_dead);
-    let weights: [Vec<f64>; 4] =
-        [&p.model.w1, &p.model.b1, &p.model.w2, &p.model.b2].map(|t| t.iter().map(|&v| v as f64).collect());
-    let (_, analytic) = loss_f64(&p, &weights);
-    let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let h = 1e-6;
-    for (tensor, name) in ["w1", "b1", "w2", "b2"].iter().enumerate() {
-        for _ in 0..12 {
-            let i = rng.gen_range(0..weights[tensor].len());
-            let (mut plus, mut minus) = (weights.clone(), weights.clone());
-            plus[tensor][i] += h;
-            minus[tensor][i] -= h;
-            let fd = (loss_f64(&p, &plus).0 - loss_f64(&p, &minus).0) / (2.0 * h);
-            let an = analytic[tensor][i];
-            let rel = (fd - an).abs() / (fd.abs().max(an.abs())).max(1e-7);
-            assert!(
-                rel < 1e-3,
-                "{variant:?} {nb:?}: d loss / d {name}[{i}]: analytic {an:e}, finite differences {fd:e}"
-            );
-        }
-    }
-    assert!(analytic.iter().any(|t| t.iter().any(|&v| v.abs() > 1e-6)));
+    let p = silent_problem(variant, nb, 41, with_dead);
+    let inputs = PassInputs { silent: Some(&p.silent), ..PassInputs::still(LossKind::Mse) };
+    p.check_finite_differences(&format!("{variant:?} {nb:?} dead {with_dead}"), inputs, 12, 5);
 }
 
 #[test]
@@ -93,7 +44,7 @@ fn silent_gradient_matches_finite_differences() {
 }
 
 /// Run the pass and return its final states and result.
-fn pass(engine: &Engine, p: &Problem, silent: Option<&[bool]>) -> (Vec<f32>, LossAndGradients) {
+fn pass(engine: &Engine, p: &Silent, silent: Option<&[bool]>) -> (Vec<f32>, LossAndGradients) {
     let options = PassOptions { fire: Fire::Masks(&p.masks), alive: p.alive.as_deref(), silent, loss: LossKind::Mse };
     let mut states = p.states.clone();
     let mut out = LossAndGradients::default();
@@ -111,7 +62,7 @@ fn pass(engine: &Engine, p: &Problem, silent: Option<&[bool]>) -> (Vec<f32>, Los
 fn a_silent_cell_is_seen_as_zeros_by_its_neighbours_only() {
     for backend in backends() {
         for variant in [Variant::Absolute, Variant::Relative] {
-            let p = problem(variant, Neighbourhood::Chebyshev, 9, true);
+            let p = silent_problem(variant, Neighbourhood::Chebyshev, 9, true);
             let engine = Engine::with_backend(&p.model, backend).unwrap();
             let (states, _) = pass(&engine, &p, Some(&p.silent));
             let rule = p.model.rule().unwrap();
@@ -159,7 +110,7 @@ fn a_silent_cell_is_seen_as_zeros_by_its_neighbours_only() {
 /// A mask with no silent cell is no mask, bit for bit; a mask of the wrong length is refused.
 #[test]
 fn an_empty_silent_mask_changes_nothing_and_lengths_are_checked() {
-    let p = problem(Variant::Absolute, Neighbourhood::Chebyshev, 3, false);
+    let p = silent_problem(Variant::Absolute, Neighbourhood::Chebyshev, 3, false);
     let engine = Engine::with_backend(&p.model, Backend::Portable).unwrap();
     let none = vec![false; p.silent.len()];
     assert_eq!(pass(&engine, &p, None), pass(&engine, &p, Some(&none)));
