@@ -100,7 +100,19 @@ fn swarm_run_web_shows_the_agents_estimates_as_they_arrive() {
 
 #[test]
 fn ctrl_c_ends_swarm_run_web_at_once() {
-    let mut child = common::command()
+    use std::os::unix::process::CommandExt;
+    let mut command = common::command();
+    // SIGINT's default action for the child whatever the test inherited: a shell that starts
+    // the tests in the background without job control hands them SIGINT ignored, and the
+    // child would inherit that.
+    // SAFETY: signal(2) is async-signal-safe, the one call between fork and exec here.
+    unsafe {
+        command.pre_exec(|| {
+            libc::signal(libc::SIGINT, libc::SIG_DFL);
+            Ok(())
+        });
+    }
+    let mut child = command
         .args(["swarm", "run", "--model", &common::kit_arg("Calibrated.safetensors"), "--transport", "inproc"])
         .args(["--duration", "60", "--every", "0.5", "--json", "--web", "127.0.0.1:0"])
         .stdout(Stdio::null())
