@@ -36,7 +36,7 @@ fn eval_scores_a_trained_model_on_a_data_set() {
     // eval says how the file was trained: the default protocol with its dead agents, not for
     // motion.
     assert!(
-        text.contains("trained: protocol improved; fault-aware (dead=0.1,zeroed=0,stuck=0,drift=0,drop=0)\n"),
+        text.contains("trained: protocol improved; with the protocol's own dead agents (dead=0.1,zeroed=0,stuck=0,drift=0,drop=0)\n"),
         "{text}"
     );
     assert_eq!(v["trained"]["protocol"], "improved");

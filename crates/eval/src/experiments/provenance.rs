@@ -10,7 +10,7 @@ use thiserror::Error;
 
 use ncasense_train::faults::FAULTS_METADATA_KEY;
 use ncasense_train::motion::{MotionError, MotionMetadata};
-use ncasense_train::{FaultRates, FaultRatesError};
+use ncasense_train::{FaultRates, FaultRatesError, TrainProtocol};
 
 /// The metadata key of the training protocol (`paper`, `improved`).
 pub const PROTOCOL_METADATA_KEY: &str = "ncasense_protocol";
@@ -68,7 +68,12 @@ impl Provenance {
             return "trained: not recorded in the file\n".into();
         }
         let mut parts = vec![format!("protocol {}", self.protocol.as_deref().unwrap_or("not recorded"))];
+        // The improved protocol draws dead agents of its own; say so rather than call a default
+        // training fault-aware.
+        let own = (self.protocol.as_deref() == Some(TrainProtocol::Improved.name()))
+            .then(|| TrainProtocol::Improved.plan(0).config.faults);
         match &self.faults {
+            Some(f) if Some(*f) == own => parts.push(format!("with the protocol's own dead agents ({f})")),
             Some(f) => parts.push(format!("fault-aware ({f})")),
             None => parts.push("without faults".into()),
         }
@@ -97,6 +102,12 @@ mod tests {
         let p = Provenance::of_metadata(&meta).unwrap();
         assert_eq!((p.protocol.as_deref(), p.faults), (Some("improved"), Some(rates)));
         assert!(p.to_text().contains("fault-aware (dead=0.25,zeroed=0"), "{}", p.to_text());
+        // The improved protocol's own dead agents are not called fault-aware training.
+        let own = TrainProtocol::Improved.plan(0).config.faults;
+        let p = Provenance { faults: Some(own), ..p };
+        assert!(p.to_text().contains("with the protocol's own dead agents (dead=0.1,"), "{}", p.to_text());
+        let p = Provenance { protocol: Some("paper".into()), ..p };
+        assert!(p.to_text().contains("fault-aware (dead=0.1,"), "{}", p.to_text());
         let bad: BTreeMap<String, String> = [(FAULTS_METADATA_KEY.to_string(), "{\"dead\": 2}".to_string())].into();
         let e = Provenance::of_metadata(&bad).unwrap_err();
         assert!(e.to_string().contains(FAULTS_METADATA_KEY), "{e}");
