@@ -279,15 +279,27 @@ mod tests {
         assert!(scale > 1.0, "{scale}");
         let improved = TrainProtocol::Improved.plan(2);
         let paper = TrainConfig { seed: 2, ..TrainConfig::default() };
-        let departures = TrainConfig {
-            ema_decay: Some(IMPROVED_EMA_DECAY),
-            loss: LossKind::MeanDistance,
-            adam: AdamConfig { learning_rate: IMPROVED_LEARNING_RATE, ..paper.adam },
-            reset_fraction: IMPROVED_RESET_FRACTION,
-            faults: FaultRates { dead: IMPROVED_DEAD_RATE, ..FaultRates::none() },
-            ..paper
+        // The five departures are the only differences: undone, the plan is the paper's.
+        let c = improved.config;
+        assert_eq!(
+            (c.ema_decay, c.loss, c.adam.learning_rate, c.reset_fraction, c.faults.dead),
+            (
+                Some(IMPROVED_EMA_DECAY),
+                LossKind::MeanDistance,
+                IMPROVED_LEARNING_RATE,
+                IMPROVED_RESET_FRACTION,
+                IMPROVED_DEAD_RATE
+            )
+        );
+        let undone = TrainConfig {
+            ema_decay: None,
+            loss: paper.loss,
+            adam: paper.adam,
+            reset_fraction: paper.reset_fraction,
+            faults: FaultRates::none(),
+            ..c
         };
-        assert_eq!(improved.config, departures);
+        assert_eq!(undone, paper);
         assert_eq!(improved.reading_scale_target, None);
         let schedule = LrSchedule::WarmupCosine { warmup_steps: 3, final_fraction: 0.1 };
         let mut plan = TrainPlan { reading_scale_target: Some(1.0), ..small(improved) };

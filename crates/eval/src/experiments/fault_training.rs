@@ -21,9 +21,10 @@ use ncasense_train::FaultRates;
 pub const REPORT_FAULT_RATES: FaultRates = FaultRates { dead: 0.3, zeroed: 0.2, stuck: 0.0, drift: 0.0, drop: 0.05 };
 
 /// How many times the steps of the NCA trained without faults the fault-aware NCA trains for
-/// (2: 10,000 steps at the paper's 5000). At 5000 steps these rates left the 4-killed median
-/// at 1.60x to 1.68x over three seeds; at twice the steps it came under 1.6x on two of them,
-/// at 17 to 19 s a fault-aware model on the README's shared 2-vCPU machine.
+/// (2: 10,000 steps at the paper's 5000). At 5000 steps `dead=0.3,zeroed=0.2` left the
+/// 4-killed median at 1.60x to 1.68x over three seeds; at twice the steps, with the dropped
+/// messages of [`REPORT_FAULT_RATES`], it came under 1.6x on all three, at 20 to 27 s a
+/// fault-aware model on the README's shared 2-vCPU machine.
 pub const REPORT_FAULT_STEPS_FACTOR: usize = 2;
 
 /// The fault-aware NCA's figures beside the NCA trained without faults.

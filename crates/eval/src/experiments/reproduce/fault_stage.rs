@@ -8,15 +8,13 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::pipeline::PreparedData;
-use super::stages::{best_of_restarts, run_name, stage_seed, train_nca_with_faults, Stage};
+use super::pipeline::{best_nca, fault_kinds, validation_draw, PreparedData};
+use super::stages::{stage_seed, Stage};
 use super::ReproduceError;
 use crate::experiments::engine_predictor::EngineNca;
 use crate::experiments::fault_training::{FaultTrainingResults, REPORT_FAULT_RATES, REPORT_FAULT_STEPS_FACTOR};
-use crate::experiments::faults::FaultKind;
-use crate::experiments::protocols::{self, all_fault_counts, pick_samples};
+use crate::experiments::protocols::{self, all_fault_counts};
 use crate::experiments::results::{DataKind, ReproduceSettings};
-use ncasense_model::NcaConfig;
 
 /// Train the fault-aware calibrated NCA and measure it (see the module docs).
 pub(super) fn measure_fault_training(
@@ -28,25 +26,11 @@ pub(super) fn measure_fault_training(
     // The calibrated data (the first kind when the data hold only the other).
     let i = data.kinds.iter().position(|k| k.0 == DataKind::Calibrated).unwrap_or(0);
     let set = &data.train_sets[i];
-    let mut config = NcaConfig::paper_absolute();
-    config.pitch = data.pitch;
     let label = format!("NCA {} fault-aware (departure)", data.kinds[i].0.name());
-    let mut val_rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 19));
-    let val_indices =
-        data.val_sets.first().map(|v| pick_samples(v.len(), 500.min(v.len()), &mut val_rng)).unwrap_or_default();
     let mut training = Vec::new();
-    let model = best_of_restarts(data.restarts, &mut training, |r| {
-        let name = run_name(&label, data.restarts, r);
-        // The calibrated NCA's seeds: the same runs, with faults.
-        let run_seed = stage_seed(seed, 20 + i as u64 + 100 * r as u64);
-        let steps = settings.nca_train_steps * REPORT_FAULT_STEPS_FACTOR;
-        let (m, mut s) = train_nca_with_faults(&name, config, set, steps, run_seed, REPORT_FAULT_RATES, stage)?;
-        if let Some(v) = data.val_sets.get(i) {
-            let p = EngineNca::new(&m, set.rows, set.cols)?;
-            s.validation_error = Some(protocols::accuracy(&p, v, &val_indices, data.pitch, &mut val_rng)?.summary.mean);
-        }
-        Ok((m, s))
-    })?;
+    let steps = settings.nca_train_steps * REPORT_FAULT_STEPS_FACTOR;
+    let run = (label.as_str(), steps, REPORT_FAULT_RATES);
+    let model = best_nca(settings, data, i, run, &mut validation_draw(settings, data), &mut training, stage)?;
     let p = EngineNca::new(&model, set.rows, set.cols)?;
     let test = &data.test_sets[i];
     // The accuracy stage's test samples: its generator's first draw.
@@ -54,13 +38,7 @@ pub(super) fn measure_fault_training(
     let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 65));
     let accuracy = protocols::accuracy(&p, test, &indices, data.pitch, &mut rng)?;
     let ks = all_fault_counts(set.rows * set.cols);
-    let scale = data.scales[i];
-    let kinds = [
-        FaultKind::Zeroed,
-        FaultKind::Stuck { value: (settings.stuck_fraction as f64 * scale) as f32 },
-        FaultKind::Drift { offset: (settings.drift_fraction as f64 * scale) as f32 },
-        FaultKind::DeadAgent,
-    ];
+    let kinds = fault_kinds(settings, data.scales[i]);
     stage.start("fault tolerance of the fault-aware NCA", kinds.len() as u64);
     let mut curves = Vec::new();
     for kind in kinds {

@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::stages::{
     best_of_restarts, reading_scale, run_name, sample_set, stage_seed, tetromino_on_board, train_baseline, train_nca,
-    Stage,
+    train_nca_with_faults, Stage,
 };
 use super::user_data::{prepare_user_data, UserSplit};
 use super::DataSource;
@@ -28,6 +28,7 @@ use ncasense_board::BoardGeometry;
 use ncasense_data::{generate, Dataset, GenerateOptions, ReadingKind};
 use ncasense_model::{NcaConfig, NcaModel};
 use ncasense_train::scalability::{scalability_data, ScalabilityConfig};
+use ncasense_train::FaultRates;
 
 /// The two data kinds, as the report names them and as the data set stores them.
 const KINDS: [(DataKind, ReadingKind); 2] =
@@ -254,29 +255,19 @@ pub(super) fn train_models(
     stage: &mut Stage<'_>,
 ) -> Result<TrainedModels, ReproduceError> {
     let seed = settings.seed;
-    let (geometry, pitch, val_sets) = (data.geometry, data.pitch, &data.val_sets);
+    let (pitch, val_sets) = (data.pitch, &data.val_sets);
     let mut training = Vec::new();
-    let mut val_rng = ChaCha8Rng::seed_from_u64(stage_seed(seed, 19));
-    let val_indices =
-        val_sets.first().map(|v| pick_samples(v.len(), 500.min(v.len()), &mut val_rng)).unwrap_or_default();
+    let mut validation = validation_draw(settings, data);
     let mut ncas = Vec::new();
     let restarts = data.restarts;
-    for (i, (k, set)) in data.kinds.iter().zip(&data.train_sets).enumerate() {
-        let id = ModelId { architecture: Architecture::Nca, data: k.0 };
-        let mut config = NcaConfig::paper_absolute();
-        config.pitch = pitch;
-        let m = best_of_restarts(restarts, &mut training, |r| {
-            let name = run_name(&id.label(), restarts, r);
-            let run_seed = stage_seed(seed, 20 + i as u64 + 100 * r as u64);
-            let (m, mut s) = train_nca(&name, config, set, settings.nca_train_steps, run_seed, stage)?;
-            if let Some(v) = val_sets.get(i) {
-                let p = EngineNca::new(&m, geometry.rows, geometry.cols)?;
-                s.validation_error = Some(protocols::accuracy(&p, v, &val_indices, pitch, &mut val_rng)?.summary.mean);
-            }
-            Ok((m, s))
-        })?;
+    for (i, k) in data.kinds.iter().enumerate() {
+        let label = ModelId { architecture: Architecture::Nca, data: k.0 }.label();
+        let steps = settings.nca_train_steps;
+        let m =
+            best_nca(settings, data, i, (&label, steps, FaultRates::none()), &mut validation, &mut training, stage)?;
         ncas.push(m);
     }
+    let (val_indices, val_rng) = (&validation.0, &mut validation.1);
     let mut cnns = Vec::new();
     for (i, (k, set)) in data.kinds.iter().zip(&data.train_sets).enumerate() {
         let id = ModelId { architecture: Architecture::Cnn, data: k.0 };
@@ -285,7 +276,7 @@ pub(super) fn train_models(
             let run_seed = stage_seed(seed, 30 + i as u64 + 100 * r as u64);
             let (m, mut s) = train_baseline(&name, set, settings.cnn_train_steps, run_seed, stage)?;
             if let Some(v) = val_sets.get(i) {
-                s.validation_error = Some(protocols::accuracy(&m, v, &val_indices, pitch, &mut val_rng)?.summary.mean);
+                s.validation_error = Some(protocols::accuracy(&m, v, val_indices, pitch, val_rng)?.summary.mean);
             }
             Ok((m, s))
         })?;
@@ -293,6 +284,55 @@ pub(super) fn train_models(
     }
     let scale_model = train_scalability_model(settings, &mut training, stage)?;
     Ok(TrainedModels { ncas, cnns, scale_model, training })
+}
+
+/// The validation samples the choice among restarts scores (up to 500 of the validation
+/// placements' samples; none without restarts) and the generator after the draw, which every
+/// validation of the run goes on with.
+pub(super) fn validation_draw(settings: &ReproduceSettings, data: &PreparedData) -> (Vec<usize>, ChaCha8Rng) {
+    let mut rng = ChaCha8Rng::seed_from_u64(stage_seed(settings.seed, 19));
+    let indices = data.val_sets.first().map(|v| pick_samples(v.len(), 500.min(v.len()), &mut rng)).unwrap_or_default();
+    (indices, rng)
+}
+
+/// The paper's NCA on data kind `i`, `run = (label, steps, faults)`: `data.restarts` runs (the
+/// seeds of kind `i`'s NCA, so a fault-aware NCA trains the same runs with faults), each scored
+/// on the validation samples `validation` when the data hold some, the best kept
+/// ([`best_of_restarts`]); every run's summary goes to `training`.
+pub(super) fn best_nca(
+    settings: &ReproduceSettings,
+    data: &PreparedData,
+    i: usize,
+    (label, steps, faults): (&str, usize, FaultRates),
+    validation: &mut (Vec<usize>, ChaCha8Rng),
+    training: &mut Vec<TrainingSummary>,
+    stage: &mut Stage<'_>,
+) -> Result<NcaModel, ReproduceError> {
+    let (set, restarts) = (&data.train_sets[i], data.restarts);
+    let mut config = NcaConfig::paper_absolute();
+    config.pitch = data.pitch;
+    best_of_restarts(restarts, training, |r| {
+        let name = run_name(label, restarts, r);
+        let run_seed = stage_seed(settings.seed, 20 + i as u64 + 100 * r as u64);
+        let (m, mut s) = train_nca_with_faults(&name, config, set, steps, run_seed, faults, stage)?;
+        if let Some(v) = data.val_sets.get(i) {
+            let p = EngineNca::new(&m, set.rows, set.cols)?;
+            let (indices, rng) = (&validation.0, &mut validation.1);
+            s.validation_error = Some(protocols::accuracy(&p, v, indices, data.pitch, rng)?.summary.mean);
+        }
+        Ok((m, s))
+    })
+}
+
+/// The fault kinds of the fault stage for readings of scale `scale` (stuck and drift are
+/// fractions of it): zeroed, stuck, drift, dead agent.
+pub(super) fn fault_kinds(settings: &ReproduceSettings, scale: f64) -> [FaultKind; 4] {
+    [
+        FaultKind::Zeroed,
+        FaultKind::Stuck { value: (settings.stuck_fraction as f64 * scale) as f32 },
+        FaultKind::Drift { offset: (settings.drift_fraction as f64 * scale) as f32 },
+        FaultKind::DeadAgent,
+    ]
 }
 
 /// The scalability model: the same restarts, chosen on fresh 8x8 tetrominoes.
@@ -392,20 +432,12 @@ pub(super) fn measure_faults(
     stage: &mut Stage<'_>,
 ) -> Result<Vec<ModelCurve>, ReproduceError> {
     let ks = all_fault_counts(data.geometry.rows * data.geometry.cols);
-    let fault_kinds = |scale: f64| {
-        [
-            FaultKind::Zeroed,
-            FaultKind::Stuck { value: (settings.stuck_fraction as f64 * scale) as f32 },
-            FaultKind::Drift { offset: (settings.drift_fraction as f64 * scale) as f32 },
-            FaultKind::DeadAgent,
-        ]
-    };
     let jobs: Vec<(ModelId, FaultKind)> = data
         .models()
         .iter()
         .flat_map(|m| {
             let i = predictors.get(m).1;
-            let all = fault_kinds(data.scales[i]);
+            let all = fault_kinds(settings, data.scales[i]);
             let n = if m.architecture == Architecture::Nca { all.len() } else { 1 };
             all.into_iter().take(n).map(move |k| (*m, k))
         })

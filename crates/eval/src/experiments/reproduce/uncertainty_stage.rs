@@ -52,6 +52,9 @@ pub(super) fn measure_uncertainty(
         });
     }
     stage.start("uncertainty", calibrations.len() as u64);
+    // The accuracy stage's test samples (its generator's first draw; drawn from the whole
+    // split: the first ones would be one object's).
+    let indices = super::pipeline::accuracy_draw(settings, data).0;
     let mut out = Vec::new();
     for (kind, model, on, source) in calibrations {
         let pairs = spread_and_errors(&model, &on, &even_indices(on.targets.len(), options.max_samples), options.seed)
@@ -64,9 +67,6 @@ pub(super) fn measure_uncertainty(
         let mut calibrated = model;
         calibrated.config.uncertainty = Some(calibration);
         let test = &data.test_sets[data.index_of(kind)];
-        // The accuracy stage's test samples (its generator's first draw; drawn from the whole
-        // split: the first ones would be one object's).
-        let indices = super::pipeline::accuracy_draw(settings, data).0;
         let on_test = evaluate_uncertainty(&calibrated, test, &indices, stage_seed(settings.seed, 94), true)
             .map_err(EvaluateError::from)?;
         stage.progress.advance(1, "");
